@@ -1,0 +1,220 @@
+"""The second-order-plus-delay plant of equation (2): exact responses and exact sampling.
+
+P_p(s) = gain * w^2 / (s^2 + 2 zeta w s + w^2) * exp(-tau s). Frequency responses use the
+exact delay exp(-j w tau) (never Pade); discretization is the exact zero-order-hold sampling,
+with the delay split into whole samples and a fractional remainder handled by the modified
+z-transform, so that a 3.75 ms delay at 1 kHz is exactly 3.75 samples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from . import _validate
+from .constants import TABLE_I
+
+
+@dataclass(frozen=True)
+class PlantModel:
+    """Second-order-plus-delay model, equation (2) of the paper.
+
+    Parameters
+    ----------
+    freq_hz : float
+        Undamped natural frequency w / (2 pi), Hz, > 0.
+    zeta : float
+        Damping ratio, > 0 (lightly damped plants have 0.05-0.2).
+    delay_s : float
+        Pure delay tau, s, >= 0.
+    gain : float
+        Static gain, default 1 (the paper's unit-gain assumption), > 0.
+
+    Examples
+    --------
+    >>> p = PlantModel(freq_hz=32.02, zeta=0.0831, delay_s=3.75e-3)
+    >>> round(abs(p.frequency_response([0.0])[0]), 12)
+    1.0
+    """
+
+    freq_hz: float
+    zeta: float
+    delay_s: float
+    gain: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "freq_hz", _validate.positive("freq_hz", self.freq_hz))
+        object.__setattr__(self, "zeta", _validate.positive("zeta", self.zeta))
+        object.__setattr__(self, "delay_s", _validate.non_negative("delay_s", self.delay_s))
+        object.__setattr__(self, "gain", _validate.positive("gain", self.gain))
+
+    # -- presets ---------------------------------------------------------------------------
+    @classmethod
+    def from_table1(cls, hose_cm: int) -> "PlantModel":
+        """The plant identified in the paper's Table I for a hose of 100, 150 or 200 cm."""
+        if hose_cm not in TABLE_I:
+            raise ValueError(f"hose_cm must be one of {sorted(TABLE_I)} (Table I), got {hose_cm!r}")
+        f, z, d_ms = TABLE_I[hose_cm]
+        return cls(freq_hz=f, zeta=z, delay_s=d_ms * 1e-3)
+
+    # -- derived -----------------------------------------------------------------------------
+    @property
+    def omega_rad_s(self) -> float:
+        return 2.0 * np.pi * self.freq_hz
+
+    def delay_free(self) -> "PlantModel":
+        """P_p0 of (2): the same plant without its delay."""
+        return PlantModel(freq_hz=self.freq_hz, zeta=self.zeta, delay_s=0.0, gain=self.gain)
+
+    def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Delay-free (A, B, C) with states (y, dy/dt), so that y = C x exactly."""
+        w, z = self.omega_rad_s, self.zeta
+        a = np.array([[0.0, 1.0], [-w * w, -2.0 * z * w]])
+        b = np.array([0.0, self.gain * w * w])
+        c = np.array([1.0, 0.0])
+        return a, b, c
+
+    # -- responses ---------------------------------------------------------------------------
+    def frequency_response(self, freq_hz) -> np.ndarray:
+        """Complex response at ``freq_hz`` (Hz), exact delay exp(-j w tau)."""
+        f = np.asarray(freq_hz, dtype=float)
+        s = 2j * np.pi * f
+        w, z = self.omega_rad_s, self.zeta
+        return self.gain * w * w / (s * s + 2.0 * z * w * s + w * w) * np.exp(-s * self.delay_s)
+
+    def step_response(self, t_s) -> np.ndarray:
+        """Exact continuous unit-step response at times ``t_s`` (s), zero before the delay."""
+        t = np.asarray(t_s, dtype=float) - self.delay_s
+        w, z = self.omega_rad_s, self.zeta
+        y = np.zeros_like(t)
+        m = t > 0
+        tt = t[m]
+        if z < 1.0:
+            wd = w * np.sqrt(1.0 - z * z)
+            y[m] = 1.0 - np.exp(-z * w * tt) * (np.cos(wd * tt) + z * w / wd * np.sin(wd * tt))
+        elif z == 1.0:
+            y[m] = 1.0 - np.exp(-w * tt) * (1.0 + w * tt)
+        else:
+            r = np.sqrt(z * z - 1.0)
+            p1, p2 = -w * (z - r), -w * (z + r)
+            y[m] = 1.0 + (p2 * np.exp(p1 * tt) - p1 * np.exp(p2 * tt)) / (p1 - p2)
+        return self.gain * y
+
+    def poles(self) -> np.ndarray:
+        """Continuous poles, rad/s."""
+        return np.roots([1.0, 2.0 * self.zeta * self.omega_rad_s, self.omega_rad_s**2])
+
+    def discretize(self, dt_s: float, delay: str = "exact") -> "DiscretePlant":
+        """Exact zero-order-hold sampling at period ``dt_s`` (s).
+
+        Parameters
+        ----------
+        dt_s : float
+            Sample period, s, > 0.
+        delay : {"exact", "round"}
+            "exact" keeps the fractional part of tau / dt (modified z-transform);
+            "round" rounds tau to whole samples, the common shortcut this package avoids.
+        """
+        return DiscretePlant.from_plant(self, dt_s, delay=delay)
+
+
+def _zoh_integrals(a: np.ndarray, b: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """(exp(A t), int_0^t exp(A s) ds B) from one matrix exponential."""
+    n = a.shape[0]
+    m = np.zeros((n + 1, n + 1))
+    m[:n, :n] = a
+    m[:n, n] = b
+    e = expm(m * t)
+    return e[:n, :n], e[:n, n]
+
+
+@dataclass(frozen=True)
+class DiscretePlant:
+    """Exact ZOH sampling of (2): x[k+1] = Phi x[k] + Gamma_a u[k-d-1] + Gamma_b u[k-d],
+    y[k] = C x[k]; ``gamma`` is the delay-free input vector (d = 0, no fraction).
+
+    With tau = d dt + eps (0 <= eps < dt) the held input switches from u[k-d-1] to u[k-d]
+    at eps into each sample: Gamma_b integrates over the last dt - eps, Gamma_a over the
+    first eps, propagated to the end of the sample.
+    """
+
+    dt_s: float
+    phi: np.ndarray
+    gamma: np.ndarray
+    gamma_a: np.ndarray
+    gamma_b: np.ndarray
+    c: np.ndarray
+    delay_samples: int
+    delay_fraction: float  # eps / dt in [0, 1)
+
+    @classmethod
+    def from_plant(cls, plant: PlantModel, dt_s: float, delay: str = "exact") -> "DiscretePlant":
+        dt_s = _validate.positive("dt_s", dt_s)
+        if delay not in ("exact", "round"):
+            raise ValueError(f"delay must be 'exact' or 'round', got {delay!r}")
+        a, b, c = plant.state_space()
+        ratio = plant.delay_s / dt_s
+        if delay == "round":
+            ratio = float(np.round(ratio))
+        d = int(np.floor(ratio + 1e-12))
+        frac = max(0.0, ratio - d)
+        if frac < 1e-12:
+            frac = 0.0
+        eps = frac * dt_s
+        phi, gamma = _zoh_integrals(a, b, dt_s)
+        phi_rest, gamma_b = _zoh_integrals(a, b, dt_s - eps)
+        _, g_eps = _zoh_integrals(a, b, eps)
+        gamma_a = phi_rest @ g_eps
+        return cls(dt_s=dt_s, phi=phi, gamma=gamma, gamma_a=gamma_a, gamma_b=gamma_b, c=c,
+                   delay_samples=d, delay_fraction=frac)
+
+    @property
+    def delay_s(self) -> float:
+        return (self.delay_samples + self.delay_fraction) * self.dt_s
+
+    def transfer(self, z, delayed: bool = True) -> np.ndarray:
+        """Transfer function value at complex ``z``; ``delayed=False`` gives the delay-free part."""
+        z = np.atleast_1d(np.asarray(z, dtype=complex))
+        out = np.empty(z.shape, dtype=complex)
+        eye = np.eye(2)
+        for i, zi in enumerate(z):
+            res = np.linalg.solve(zi * eye - self.phi, eye)
+            if delayed:
+                g = (self.gamma_b + self.gamma_a / zi) * zi ** (-self.delay_samples)
+            else:
+                g = self.gamma
+            out[i] = self.c @ res @ g
+        return out
+
+    def frequency_response(self, freq_hz, delayed: bool = True) -> np.ndarray:
+        f = np.asarray(freq_hz, dtype=float)
+        return self.transfer(np.exp(2j * np.pi * f * self.dt_s), delayed=delayed).reshape(f.shape)
+
+    def tf_delay_free(self) -> tuple[np.ndarray, np.ndarray]:
+        """(num, den) in descending powers of z of the delay-free sampled plant:
+        (b1 z + b2) / (z^2 + a1 z + a2)."""
+        den = np.poly(np.linalg.eigvals(self.phi)).real
+        # C adj(zI - Phi) Gamma, with adj of a 2x2 matrix
+        p = self.phi
+        g = self.gamma
+        c = self.c
+        # adj(zI - Phi) = [[z - p11, p01], [p10, z - p00]]
+        b1 = c @ g
+        adj0 = np.array([[-p[1, 1], p[0, 1]], [p[1, 0], -p[0, 0]]])
+        b2 = c @ adj0 @ g
+        return np.array([b1, b2]), den
+
+    def simulate(self, u: np.ndarray) -> np.ndarray:
+        """Open-loop response to the sample sequence ``u`` (held), from rest."""
+        u = np.asarray(u, dtype=float)
+        n = u.size
+        d = self.delay_samples
+        up = np.concatenate([np.zeros(d + 1), u])
+        x = np.zeros(2)
+        y = np.empty(n)
+        for k in range(n):
+            y[k] = self.c @ x
+            x = self.phi @ x + self.gamma_a * up[k] + self.gamma_b * up[k + 1]
+        return y

@@ -1,0 +1,129 @@
+"""The discrete loop must deliver G_t of (8): issue #2, section 5."""
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from rdht import analysis
+from rdht.constants import PAPER_THEORY_OVERSHOOT_PERCENT, PAPER_THEORY_PHASE_MARGIN_DEG
+from rdht.controller import TorqueController
+from rdht.plant import PlantModel
+from rdht.tuning import target_model, tune
+
+from conftest import ZETA_T
+
+N = 250
+T = np.arange(N) * 1e-3
+
+
+@pytest.fixture(scope="module")
+def loops():
+    p = PlantModel.from_table1(150)
+    gt = target_model(p, 25.0, ZETA_T)
+    t_fine = np.arange(0, 0.25, 1e-5)
+    out = {"plant": p, "gt": gt, "gt_metrics": analysis.step_metrics(t_fine, gt.step_response(t_fine)),
+           "ref": gt.step_response(T)}
+    for name, ctl in {
+        "exact": TorqueController.design(p, 25.0, ZETA_T),
+        "tustin": TorqueController(tune(p, 25.0, ZETA_T), model=p, discretization="tustin"),
+        "nosmith": TorqueController.design(p, 25.0, ZETA_T, smith=False),
+    }.items():
+        y = analysis.simulate_loop(ctl, p, np.ones(N)).output
+        out[name] = (ctl, y, analysis.step_metrics(T, y), float(np.sqrt(np.mean((y - out["ref"]) ** 2))))
+    return out
+
+
+def test_target_theory_matches_the_paper(loops):
+    assert loops["gt_metrics"].overshoot_percent == pytest.approx(PAPER_THEORY_OVERSHOOT_PERCENT, abs=0.05)
+    m = analysis.delay_free_margins(tune(loops["plant"], 25.0, ZETA_T), loops["plant"])
+    assert m.phase_margin_deg == pytest.approx(PAPER_THEORY_PHASE_MARGIN_DEG, abs=0.1)
+    assert 15.0 < m.crossover_hz < 17.0
+    assert math.isinf(m.gain_margin)
+
+
+def test_smith_loop_delivers_the_target(loops):
+    _, y, m, rms = loops["exact"]
+    assert abs(m.overshoot_percent - 4.3) <= 1.0
+    gts = loops["gt_metrics"].settling_time_s
+    assert abs(m.settling_time_s - gts) <= 0.2 * gts
+    assert rms < 0.003
+    # the open- and closed-loop dead time is the plant's: nothing moves before tau
+    assert np.all(np.abs(y[T < loops["plant"].delay_s]) < 1e-12)
+
+
+def test_plain_tustin_misses_the_target(loops):
+    _, _, m, rms = loops["tustin"]
+    assert m.overshoot_percent > 5.3
+    assert rms > 0.004
+    assert rms > 10 * loops["exact"][3]
+
+
+def test_without_predictor_the_same_pid_rings(loops):
+    _, _, m, _ = loops["nosmith"]
+    assert m.overshoot_percent > 15.0
+    assert m.overshoot_percent > 3 * loops["exact"][2].overshoot_percent
+
+
+def test_closed_loop_frequency_response_matches_target_and_simulation(loops):
+    ctl = loops["exact"][0]
+    p = loops["plant"]
+    f = np.array([1.0, 5.0, 10.0, 20.0, 25.0, 32.0])
+    g = analysis.closed_loop_response(ctl, p, f)
+    assert_allclose(np.abs(g), np.abs(loops["gt"].frequency_response(f)), rtol=0.02)
+    # and the analytic sampled response equals a simulated sine
+    fs = 20.0
+    k = np.arange(3000)
+    res = analysis.simulate_loop(TorqueController.design(p, 25.0, ZETA_T, torque_limit=1e6), p,
+                                 np.cos(2 * np.pi * fs * k * 1e-3))
+    expect = np.real(analysis.closed_loop_response(ctl, p, fs) * np.exp(2j * np.pi * fs * k * 1e-3))
+    assert_allclose(res.output[-500:], expect[-500:], atol=1e-8)
+
+
+@pytest.mark.parametrize("w_scale", [0.9, 1.1])
+@pytest.mark.parametrize("dtau", [-0.5e-3, 0.5e-3])
+def test_stable_under_model_mismatch(loops, w_scale, dtau):
+    p = loops["plant"]
+    ctl = loops["exact"][0]
+    true = PlantModel(freq_hz=p.freq_hz * w_scale, zeta=p.zeta, delay_s=p.delay_s + dtau)
+    assert analysis.is_stable(ctl, true)
+    y = analysis.simulate_loop(ctl, true, np.ones(1500)).output
+    assert abs(y[-1] - 1.0) < 1e-3
+
+
+def test_delay_mismatch_margins_are_reported_and_true(loops):
+    ctl = loops["exact"][0]
+    p = loops["plant"]
+    m = analysis.delay_mismatch_margins(ctl, search_s=40e-3)
+    assert m.plus_s > 0.5e-3 and m.minus_s <= -0.5e-3
+    # just beyond the upper margin the loop is unstable, just inside it is stable
+    inside = PlantModel(freq_hz=p.freq_hz, zeta=p.zeta, delay_s=p.delay_s + m.plus_s - 0.2e-3)
+    outside = PlantModel(freq_hz=p.freq_hz, zeta=p.zeta, delay_s=p.delay_s + m.plus_s + 0.2e-3)
+    assert analysis.is_stable(ctl, inside) and not analysis.is_stable(ctl, outside)
+    big = TorqueController.design(p, 25.0, ZETA_T, torque_limit=1e9)
+    y = analysis.simulate_loop(big, outside, np.ones(20000)).output
+    assert np.max(np.abs(y[-2000:] - 1.0)) > 1.0  # the eigenvalue test agrees with a simulation
+
+
+def test_input_disturbance_rings_at_open_loop_damping(loops):
+    """The design cancels the plant poles, so they stay in the disturbance response."""
+    ctl = loops["exact"][0]
+    p = loops["plant"]
+    n = 600
+    d = np.ones(n)
+    res = analysis.simulate_loop(ctl, p, np.zeros(n), input_disturbance=d)
+    freq, zeta = analysis.ringing(res.t_s[60:], res.output[60:], final=0.0)
+    assert freq == pytest.approx(p.freq_hz * math.sqrt(1 - p.zeta**2), rel=0.03)
+    assert zeta == pytest.approx(p.zeta, rel=0.15)
+    poles = analysis.closed_loop_poles(ctl, p)
+    for pz in np.exp(p.poles() * 1e-3):
+        assert np.min(np.abs(poles - pz)) < 1e-5
+
+
+def test_step_metrics_on_closed_form():
+    t = np.linspace(0, 1, 100001)
+    y = 1 - np.exp(-t / 0.1)
+    m = analysis.step_metrics(t, y)
+    assert m.overshoot_percent == 0.0
+    assert m.rise_time_s == pytest.approx(0.1 * math.log(9), rel=1e-4)
+    assert m.settling_time_s == pytest.approx(0.1 * math.log(50), rel=1e-3)
