@@ -153,12 +153,15 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
     _add_tune(sub)
     _add_demo(sub)
-    for extra in _EXTRA_COMMANDS:
+    for extra in _extra_commands():
         extra(sub)
     return parser
 
 
-_EXTRA_COMMANDS: list = []
+def _extra_commands() -> list:
+    from .cli_ident import add_chirp, add_identify
+
+    return [add_identify, add_chirp]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -172,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as exc:
         print(f"rdht: error: {exc}", file=sys.stderr)
         return 2
-    except (ValueError, FileNotFoundError, KeyError) as exc:
+    except (ValueError, OSError) as exc:
         msg = exc.args[0] if exc.args else str(exc)
         print(f"rdht: error: {msg}", file=sys.stderr)
         return 2

@@ -176,17 +176,20 @@ class DiscretePlant:
 
     def transfer(self, z, delayed: bool = True) -> np.ndarray:
         """Transfer function value at complex ``z``; ``delayed=False`` gives the delay-free part."""
-        z = np.atleast_1d(np.asarray(z, dtype=complex))
-        out = np.empty(z.shape, dtype=complex)
-        eye = np.eye(2)
-        for i, zi in enumerate(z):
-            res = np.linalg.solve(zi * eye - self.phi, eye)
-            if delayed:
-                g = (self.gamma_b + self.gamma_a / zi) * zi ** (-self.delay_samples)
-            else:
-                g = self.gamma
-            out[i] = self.c @ res @ g
-        return out
+        z = np.asarray(z, dtype=complex)
+        p, c = self.phi, self.c
+        det = z * z - (p[0, 0] + p[1, 1]) * z + (p[0, 0] * p[1, 1] - p[0, 1] * p[1, 0])
+
+        def c_adj(g):  # C adj(zI - Phi) g for the 2x2 case, vectorized over z
+            v0 = (z - p[1, 1]) * g[0] + p[0, 1] * g[1]
+            v1 = p[1, 0] * g[0] + (z - p[0, 0]) * g[1]
+            return c[0] * v0 + c[1] * v1
+
+        if delayed:
+            num = (c_adj(self.gamma_b) + c_adj(self.gamma_a) / z) * z ** (-float(self.delay_samples))
+        else:
+            num = c_adj(self.gamma)
+        return num / det
 
     def frequency_response(self, freq_hz, delayed: bool = True) -> np.ndarray:
         f = np.asarray(freq_hz, dtype=float)

@@ -1,0 +1,70 @@
+"""Figures: Bode plots of measured FRFs with fitted models, coherence, linearity spread.
+
+Drawing only: every number drawn is computed elsewhere and passed in.
+"""
+
+from __future__ import annotations
+
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def save(fig, path: str | os.PathLike) -> None:
+    """Save atomically (a temporary file, then rename) and close."""
+    path = os.fspath(path)
+    root, ext = os.path.splitext(path)
+    tmp = root + ".part" + ext
+    try:
+        fig.savefig(tmp, dpi=130, bbox_inches="tight")
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def phase_deg(h: np.ndarray) -> np.ndarray:
+    return np.degrees(np.unwrap(np.angle(h)))
+
+
+def bode_fit(frf, fit, title: str = ""):
+    """Magnitude, phase and coherence of a measured FRF with the fitted model (2)."""
+    fig, ax = plt.subplots(3, 1, figsize=(7.5, 8), sharex=True,
+                           gridspec_kw={"height_ratios": [3, 3, 1.4]})
+    f = frf.freq_hz
+    m = f > 0
+    f = f[m]
+    h = frf.response[m]
+    hm = fit.model_response(f)
+    p = fit.plant
+    label = (f"fit: {p.freq_hz:.2f} Hz, zeta {p.zeta:.4f}, tau {p.delay_s * 1e3:.2f} ms"
+             f" ({fit.model})")
+    ax[0].semilogx(f, np.abs(h), ".", ms=2.5, color="C0", label="measured")
+    ax[0].semilogx(f, np.abs(hm), "-.", color="k", lw=1.2, label=label)
+    ax[0].set_ylabel("Magnitude (abs)")
+    ax[0].legend(loc="upper left", fontsize=8)
+    ax[1].semilogx(f, phase_deg(h), ".", ms=2.5, color="C0")
+    ax[1].semilogx(f, phase_deg(hm), "-.", color="k", lw=1.2)
+    ax[1].set_ylabel("Phase (deg)")
+    for a in ax[:2]:
+        a.axvspan(*fit.band_hz, color="0.93", zorder=-1)
+        a.grid(True, which="both", alpha=0.3)
+    coh = frf.coherence[m]
+    if np.any(np.isfinite(coh)):
+        ax[2].semilogx(f, coh, color="C2")
+        ax[2].set_ylim(0, 1.05)
+    else:
+        ax[2].text(0.5, 0.5, "coherence needs averaging (bands, segments or records)",
+                   transform=ax[2].transAxes, ha="center", va="center", fontsize=8)
+    ax[2].set_ylabel("Coherence")
+    ax[2].set_xlabel("Frequency (Hz)")
+    ax[2].grid(True, which="both", alpha=0.3)
+    if title:
+        ax[0].set_title(title)
+    fig.align_ylabels(ax)
+    return fig
