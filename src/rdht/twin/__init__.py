@@ -1,0 +1,9 @@
+"""Digital twin of the paper's RDHT test bench: physical parameters, compiled physics, virtual bench."""
+
+from .bench import Bench, BenchLog, OutputCondition, clamped, free_link, hand, imposed_motion
+from .human import POSTURES, ArmImpedance
+from .params import MotorParams, OutputParams, SensorParams, TransmissionParams, TwinParams, paper_bench
+
+__all__ = ["Bench", "BenchLog", "OutputCondition", "clamped", "free_link", "hand", "imposed_motion",
+           "POSTURES", "ArmImpedance", "TwinParams", "MotorParams", "TransmissionParams", "OutputParams",
+           "SensorParams", "paper_bench"]

@@ -1,0 +1,202 @@
+"""The virtual bench: experiments on the twin through the same 1 kHz tick a controller sees.
+
+Output conditions (what the link tip is attached to):
+- :func:`clamped`: the end effector fixed to ground through the load cell (identification and
+  setpoint tests);
+- :func:`free_link`: nothing at the tip;
+- :func:`hand`: a human hand holding the handle, a mass-spring-damper (see :mod:`.human`);
+- :func:`imposed_motion`: the hand moving the link along a sinusoid (backdrivability test).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import excitation
+from ..controller import TorqueController
+from . import physics
+from .human import POSTURES, ArmImpedance
+from .params import TwinParams, paper_bench
+
+
+@dataclass(frozen=True)
+class OutputCondition:
+    """Tip impedance (N, s, m at the lever b) and a reference tip angle (rad) over time."""
+
+    name: str
+    mass_kg: float
+    damping_n_s_m: float
+    stiffness_n_m: float
+    motion_amplitude_rad: float = 0.0
+    motion_freq_hz: float = 0.0
+
+    def reference(self, n_samples: int, dt: float) -> np.ndarray:
+        t = np.arange(n_samples + 1) * dt
+        if self.motion_amplitude_rad == 0.0:
+            return np.zeros(n_samples + 1)
+        return self.motion_amplitude_rad * np.sin(2 * np.pi * self.motion_freq_hz * t)
+
+
+def clamped(params: TwinParams | None = None) -> OutputCondition:
+    o = (params or paper_bench()).output
+    return OutputCondition("clamped", 0.0, o.load_cell_damping_n_s_m, o.load_cell_stiffness_n_m)
+
+
+def free_link() -> OutputCondition:
+    return OutputCondition("free", 0.0, 0.0, 0.0)
+
+
+def hand(posture: int | ArmImpedance) -> OutputCondition:
+    arm = POSTURES[posture] if isinstance(posture, int) else posture
+    return OutputCondition(f"hand: {arm.name}", arm.mass_kg, arm.damping_n_s_m, arm.stiffness_n_m)
+
+
+def imposed_motion(amplitude_deg: float, freq_hz: float, arm: ArmImpedance | None = None) -> OutputCondition:
+    """The user moves the link +/- ``amplitude_deg`` at ``freq_hz``; the hand is modelled as a
+    stiff arm (the user imposes the motion) following the sinusoid."""
+    arm = arm or POSTURES["moving"]
+    return OutputCondition(f"imposed {amplitude_deg:g} deg at {freq_hz:g} Hz", arm.mass_kg, arm.damping_n_s_m,
+                           arm.stiffness_n_m, math.radians(amplitude_deg), freq_hz)
+
+
+@dataclass(frozen=True)
+class BenchLog:
+    """What a real bench logs, at 1 kHz: time (s), T_d, T_p, T_o (Nm), p_A, p_B (bar),
+    theta_m (rad); plus the twin's true values (T_p_true, T_o_true, theta_o, T_m)."""
+
+    t_s: np.ndarray
+    channels: dict
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.channels[name]
+
+    LOG_COLUMNS = ("T_d", "T_p", "T_o", "p_A", "p_B", "theta_m")
+
+    def to_csv(self, path: str | os.PathLike) -> None:
+        cols = {"t": self.t_s}
+        cols.update({c: self.channels[c] for c in self.LOG_COLUMNS})
+        excitation.write_columns(path, cols)
+
+
+class Bench:
+    """The paper's bench as a digital twin.
+
+    Parameters
+    ----------
+    params : TwinParams, optional
+        Default: :func:`rdht.twin.params.paper_bench` with a 1.5 m hose.
+    seed : int
+        Seeds the sensors' static errors and their noise; same seed, same logs.
+    noise : bool
+        False gives a noise-free bench (ideal sensors: no noise, offset, gain error).
+    """
+
+    def __init__(self, params: TwinParams | None = None, seed: int = 0, noise: bool = True) -> None:
+        self.params = params or paper_bench()
+        self.seed = int(seed)
+        self.noise = bool(noise)
+        self._rng = np.random.default_rng(self.seed)
+        s = self.params.sensors
+        if self.noise:
+            gains = tuple(1.0 + self._rng.uniform(-s.pressure_gain_error, s.pressure_gain_error, 2))
+            offsets = tuple(self._rng.uniform(-s.pressure_offset_pa, s.pressure_offset_pa, 2))
+        else:
+            gains, offsets = (1.0, 1.0), (0.0, 0.0)
+        self._sensor_cal = (gains, offsets)
+
+    @classmethod
+    def with_hose(cls, hose_length_m: float, seed: int = 0, noise: bool = True) -> "Bench":
+        return cls(paper_bench(hose_length_m), seed=seed, noise=noise)
+
+    @property
+    def dt(self) -> float:
+        return self.params.sample_period_s
+
+    def _noise(self, n: int) -> np.ndarray:
+        s = self.params.sensors
+        if not self.noise:
+            return np.zeros((n, 3))
+        z = self._rng.standard_normal((n, 3))
+        z[:, 0] *= s.pressure_noise_pa
+        z[:, 1] *= s.pressure_noise_pa
+        z[:, 2] *= s.load_cell_noise_n
+        return z
+
+    def run(self, condition: OutputCondition, commands=None, controller: TorqueController | None = None,
+            setpoint=None, settle_s: float = 1.0, initial_command: float | None = None) -> BenchLog:
+        """Run one experiment from rest.
+
+        Open loop: ``commands`` (T_d per sample, Nm). Closed loop: ``controller`` and
+        ``setpoint`` (T_sp per sample); the controller's state is copied, not changed. Before
+        logging, the bench settles for ``settle_s`` at ``initial_command`` (default: the
+        first command or setpoint), so a bias does not start with a step.
+        """
+        if (commands is None) == (controller is None):
+            raise ValueError("give either commands (open loop) or a controller with a setpoint (closed loop)")
+        if controller is not None:
+            if setpoint is None:
+                raise ValueError("a closed-loop run needs a setpoint")
+            if abs(controller.dt - self.dt) > 1e-15:
+                raise ValueError(f"the controller runs at dt={controller.dt}, the bench at {self.dt}")
+            sp = np.ascontiguousarray(setpoint, dtype=float)
+            n = sp.size
+            cmd = np.zeros(n)
+            ctl = controller.state.copy()
+        else:
+            cmd = np.ascontiguousarray(commands, dtype=float)
+            n = cmd.size
+            sp = np.zeros(n)
+            ctl = np.zeros(1)
+        if n < 1:
+            raise ValueError("an experiment needs at least one sample")
+        if not np.all(np.isfinite(cmd)) or not np.all(np.isfinite(sp)):
+            raise ValueError("commands and setpoints must be finite")
+        gains, offsets = self._sensor_cal
+        p = physics.pack(self.params, condition.mass_kg, condition.damping_n_s_m, condition.stiffness_n_m,
+                         gains, offsets)
+        x, ring = physics.initial_state(p)
+        k0 = 0
+        u0 = float(cmd[0] if controller is None else sp[0]) if initial_command is None else float(initial_command)
+        n_settle = int(round(settle_s / self.dt))
+        if n_settle > 0:
+            scratch = np.zeros((n_settle, physics.N_CHANNELS))
+            physics.run(p, x, ring, 0, np.full(n_settle, u0), np.zeros(n_settle), np.zeros(n_settle + 1),
+                        np.zeros((n_settle, 3)), False, np.zeros(1), scratch)
+            k0 = n_settle
+            if controller is not None:
+                # the controller starts in the equilibrium of the settled bench: its integral
+                # holds the settled command and its predictor models sit at that output
+                _prime(ctl, u0)
+        ref = condition.reference(n, self.dt)
+        log = np.zeros((n, physics.N_CHANNELS))
+        physics.run(p, x, ring, k0, cmd, sp, ref, self._noise(n), controller is not None, ctl, log)
+        ch = {name: log[:, i].copy() for i, name in enumerate(physics.CHANNELS)}
+        ch["p_A"] = ch["p_A"] * 1e-5
+        ch["p_B"] = ch["p_B"] * 1e-5
+        return BenchLog(t_s=np.arange(n) * self.dt, channels=ch)
+
+    def chirp(self, f0_hz=0.0, f1_hz=100.0, duration_s=20.0, amplitude=0.5, bias=0.0,
+              condition: OutputCondition | None = None) -> BenchLog:
+        """The clamped open-loop identification experiment (T_d a linear chirp)."""
+        ex = excitation.chirp(f0_hz, f1_hz, duration_s, amplitude, bias=bias, fs_hz=1.0 / self.dt)
+        return self.run(condition or clamped(self.params), commands=ex.value)
+
+
+def _prime(ctl: np.ndarray, u0: float) -> None:
+    """Put a controller kernel array into the steady state of a constant command ``u0``."""
+    from .. import kernel as K
+
+    ctl[K.STATE_SLICE] = 0.0
+    ctl[K.S_I] = u0
+    ctl[K.S_U] = u0
+    # predictor models: steady state of x = Phi x + Gamma u  ->  x = (I - Phi)^-1 Gamma u0
+    phi = ctl[K.P_PHI:K.P_PHI + 4].reshape(2, 2)
+    for g, xs in ((ctl[K.P_G:K.P_G + 2], K.S_X0), (ctl[K.P_GA:K.P_GA + 2] + ctl[K.P_GB:K.P_GB + 2], K.S_XD)):
+        if np.any(phi):
+            ctl[xs:xs + 2] = np.linalg.solve(np.eye(2) - phi, g * u0)
+    nb = int(ctl[K.P_NB])
+    ctl[K.S_BUF:K.S_BUF + nb] = u0

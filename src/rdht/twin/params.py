@@ -1,0 +1,197 @@
+"""Physical parameters of the digital twin of the paper's test bench, in SI units.
+
+Each value says where it comes from: [paper]/[datasheet] (the paper's sec. II-B and the parts
+it names), [geometry] (computed from those), [assumed] (a typical value for such a part, not
+given in the paper) or [calibrated] (fitted once, by ``python -m rdht.twin.calibrate``, so that
+the twin's clamped chirp identified by the paper's criterion gives Table I; only the hose
+length changes between the three rows).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+from .. import _validate
+from ..constants import (EFFECTIVE_AREA_M2, HOSE_INNER_DIAMETER_M, LOAD_CELL_CAPACITY_N,
+                         LOAD_CELL_LEVER_M, MOTOR_PEAK_TORQUE_NM, PRESSURE_SENSOR_ACCURACY_PA,
+                         PRESSURE_SENSOR_RANGE_PA, PULLEY_RADIUS_M, SAMPLE_PERIOD_S)
+
+
+def _positive_fields(obj, names):
+    for n in names:
+        _validate.positive(n, getattr(obj, n))
+
+
+def _non_negative_fields(obj, names):
+    for n in names:
+        _validate.non_negative(n, getattr(obj, n))
+
+
+@dataclass(frozen=True)
+class MotorParams:
+    """Direct-drive motor, its drive and the cogging compensation (paper fig. 2)."""
+
+    rotor_inertia_kg_m2: float = 6.2e-4      # [datasheet] AKM52 rotor, ~6.2 kg cm^2
+    pulley_inertia_kg_m2: float = 2.0e-5    # [geometry] aluminium toothed pulley, r = 23.9 mm
+    torque_limit_nm: float = MOTOR_PEAK_TORQUE_NM  # [paper] peak torque 19.6 Nm
+    current_loop_time_constant_s: float = 0.2e-3  # [assumed] drive current loop, ~800 Hz
+    cogging_amplitude_nm: float = 0.06      # [assumed] ~0.7 % of rated torque
+    cogging_periods_per_rev: float = 30.0   # [assumed]
+    cogging_compensation_gain: float = 0.85  # [assumed] look-up table removes 85 % ...
+    cogging_compensation_phase_rad: float = 0.05  # [assumed] ... with a small phase error
+    coulomb_friction_nm: float = 0.12       # [assumed] bearings, seals (before the sensor)
+    viscous_friction_nm_s_rad: float = 0.004  # [assumed]
+    # Dahl break-away displacement of all friction before the sensor (input side) [assumed]
+    friction_break_away_rad: float = 0.02
+
+    def __post_init__(self):
+        _positive_fields(self, ["rotor_inertia_kg_m2", "torque_limit_nm", "current_loop_time_constant_s",
+                                "cogging_periods_per_rev", "friction_break_away_rad"])
+        _non_negative_fields(self, ["pulley_inertia_kg_m2", "cogging_amplitude_nm", "coulomb_friction_nm",
+                                    "viscous_friction_nm_s_rad"])
+
+
+@dataclass(frozen=True)
+class TransmissionParams:
+    """Rolling-diaphragm cylinders, belts, hoses and fluid (per side unless stated)."""
+
+    effective_area_m2: float = EFFECTIVE_AREA_M2   # [paper] mean-diameter rule, 510.7 mm^2
+    pulley_radius_m: float = PULLEY_RADIUS_M       # [paper] 23.9 mm
+    hose_length_m: float = 1.5                     # [paper] 1.0 / 1.5 / 2.0 m tested; any value
+    hose_inner_diameter_m: float = HOSE_INNER_DIAMETER_M  # [paper] 6 mm
+    fluid_density_kg_m3: float = 998.0             # [datasheet] water, 20 C
+    fluid_viscosity_pa_s: float = 1.0e-3           # [datasheet] water, 20 C
+    # effective bulk modulus of fluid + entrained air + Kevlar-braided hose wall [calibrated]
+    effective_bulk_modulus_pa: float = 3.9484e8
+    # oscillatory-flow friction factor on the Poiseuille resistance (Womersley number ~40 at
+    # the resonance, plus fittings) [calibrated]
+    hose_friction_factor: float = 13.22
+    input_side_stiffness_n_m: float = 2.0e7   # [calibrated, at its upper bound: input side near rigid]
+    output_side_stiffness_n_m: float = 7.6673e5  # [calibrated] output belt + diaphragm + cylinder
+    output_side_loss_s: float = 6.444e-4       # [calibrated] Kelvin-Voigt loss time of the output side
+    input_side_loss_s: float = 1.0e-4         # [assumed] same for the input side
+    preload_pa: float = 6.0e5                 # [assumed] static pressure of both lines
+    input_coulomb_friction_nm: float = 0.20   # [assumed] input diaphragm hysteresis (before the sensor)
+    output_coulomb_friction_nm: float = 0.10  # [assumed] output cylinders, belt (after the sensor)
+    output_viscous_friction_nm_s_rad: float = 0.02  # [assumed]
+    output_friction_break_away_rad: float = 0.004  # [assumed] Dahl break-away, output side
+    # explicit delay of the command path: constant software/sampling part plus a part growing
+    # with hose length that the lumped model does not produce [calibrated]
+    delay_constant_s: float = 2.2327e-3
+    delay_per_metre_s_m: float = 0.8729e-3
+
+    def __post_init__(self):
+        _positive_fields(self, ["effective_area_m2", "pulley_radius_m", "hose_length_m", "hose_inner_diameter_m",
+                                "output_friction_break_away_rad",
+                                "fluid_density_kg_m3", "fluid_viscosity_pa_s", "effective_bulk_modulus_pa",
+                                "input_side_stiffness_n_m", "output_side_stiffness_n_m"])
+        _non_negative_fields(self, ["hose_friction_factor", "output_side_loss_s", "input_side_loss_s", "preload_pa",
+                                    "input_coulomb_friction_nm", "output_coulomb_friction_nm",
+                                    "output_viscous_friction_nm_s_rad", "delay_constant_s",
+                                    "delay_per_metre_s_m"])
+
+    # -- derived (geometry) --------------------------------------------------------------------
+    @property
+    def hose_area_m2(self) -> float:
+        return math.pi / 4.0 * self.hose_inner_diameter_m**2
+
+    @property
+    def torque_per_pa_m3(self) -> float:
+        """A_e r of equation (1)."""
+        return self.effective_area_m2 * self.pulley_radius_m
+
+    @property
+    def hose_inertance_kg_m4(self) -> float:
+        return self.fluid_density_kg_m3 * self.hose_length_m / self.hose_area_m2
+
+    @property
+    def hose_resistance_pa_s_m3(self) -> float:
+        d = self.hose_inner_diameter_m
+        return self.hose_friction_factor * 128.0 * self.fluid_viscosity_pa_s * self.hose_length_m / (math.pi * d**4)
+
+    @property
+    def hose_compliance_m3_pa(self) -> float:
+        return self.hose_area_m2 * self.hose_length_m / self.effective_bulk_modulus_pa
+
+    @property
+    def proximal_compliance_m3_pa(self) -> float:
+        return self.effective_area_m2**2 / self.input_side_stiffness_n_m + 0.5 * self.hose_compliance_m3_pa
+
+    @property
+    def distal_compliance_m3_pa(self) -> float:
+        return self.effective_area_m2**2 / self.output_side_stiffness_n_m + 0.5 * self.hose_compliance_m3_pa
+
+    @property
+    def fluid_inertia_kg_m2(self) -> float:
+        """Both hoses' fluid reflected to a pulley: 2 rho L (A_e r)^2 / A_h."""
+        return 2.0 * self.hose_inertance_kg_m4 * self.torque_per_pa_m3**2
+
+    @property
+    def command_delay_s(self) -> float:
+        return self.delay_constant_s + self.delay_per_metre_s_m * self.hose_length_m
+
+
+@dataclass(frozen=True)
+class OutputParams:
+    """Output pulley, link and load cell."""
+
+    link_inertia_kg_m2: float = 0.026        # [geometry] pulley + 390 mm aluminium link + load-cell mount
+    lever_m: float = LOAD_CELL_LEVER_M       # [paper] b = 390 mm
+    load_cell_stiffness_n_m: float = 5.0e4   # [assumed] 3 kg single-point cell, ~0.6 mm at capacity
+    load_cell_damping_n_s_m: float = 3.0     # [assumed]
+    bearing_coulomb_friction_nm: float = 0.03  # [assumed] output bearings (after the sensor)
+
+    def __post_init__(self):
+        _positive_fields(self, ["link_inertia_kg_m2", "lever_m", "load_cell_stiffness_n_m"])
+        _non_negative_fields(self, ["load_cell_damping_n_s_m", "bearing_coulomb_friction_nm"])
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """Sensors, all sampled at 1 kHz."""
+
+    pressure_range_pa: float = PRESSURE_SENSOR_RANGE_PA     # [paper] Gems 3100, 16 bar
+    pressure_noise_pa: float = 0.5 * PRESSURE_SENSOR_ACCURACY_PA  # [assumed] 0.02 bar RMS
+    pressure_offset_pa: float = 0.5 * PRESSURE_SENSOR_ACCURACY_PA  # [assumed] max static offset, per sensor
+    pressure_gain_error: float = 1.5e-3       # [assumed] max gain error, per sensor
+    pressure_bits: int = 16                   # [assumed] ADC over the range
+    load_cell_capacity_n: float = LOAD_CELL_CAPACITY_N  # [paper] 3 kg
+    load_cell_noise_n: float = 0.015          # [assumed] 0.05 % of capacity
+    load_cell_bits: int = 16
+    encoder_bits: int = 20                    # [assumed] motor encoder counts per revolution
+
+    def __post_init__(self):
+        _positive_fields(self, ["pressure_range_pa", "load_cell_capacity_n"])
+        _non_negative_fields(self, ["pressure_noise_pa", "pressure_offset_pa", "pressure_gain_error",
+                                    "load_cell_noise_n"])
+
+
+@dataclass(frozen=True)
+class TwinParams:
+    """Everything the twin needs: the bench with one hose length."""
+
+    motor: MotorParams = field(default_factory=MotorParams)
+    transmission: TransmissionParams = field(default_factory=TransmissionParams)
+    output: OutputParams = field(default_factory=OutputParams)
+    sensors: SensorParams = field(default_factory=SensorParams)
+    sample_period_s: float = SAMPLE_PERIOD_S
+    substeps: int = 10  # internal integration steps per sample (100 us)
+
+    def __post_init__(self):
+        _validate.positive("sample_period_s", self.sample_period_s)
+        if not (isinstance(self.substeps, int) and self.substeps >= 1):
+            raise ValueError(f"substeps must be an integer >= 1, got {self.substeps!r}")
+
+    def with_hose(self, hose_length_m: float) -> "TwinParams":
+        return replace(self, transmission=replace(self.transmission, hose_length_m=float(hose_length_m)))
+
+    @property
+    def motor_side_inertia_kg_m2(self) -> float:
+        return self.motor.rotor_inertia_kg_m2 + self.motor.pulley_inertia_kg_m2
+
+
+def paper_bench(hose_length_m: float = 1.5) -> TwinParams:
+    """The paper's bench with a hose of ``hose_length_m`` (any length, m)."""
+    _validate.positive("hose_length_m", hose_length_m)
+    return TwinParams().with_hose(hose_length_m)
