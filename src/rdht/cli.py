@@ -159,9 +159,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _extra_commands() -> list:
+    from .cli_bench import add_bench
     from .cli_ident import add_chirp, add_identify
 
-    return [add_identify, add_chirp]
+    return [add_identify, add_chirp, add_bench]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -63,13 +63,13 @@ class TransmissionParams:
     fluid_density_kg_m3: float = 998.0             # [datasheet] water, 20 C
     fluid_viscosity_pa_s: float = 1.0e-3           # [datasheet] water, 20 C
     # effective bulk modulus of fluid + entrained air + Kevlar-braided hose wall [calibrated]
-    effective_bulk_modulus_pa: float = 3.9484e8
+    effective_bulk_modulus_pa: float = 3.5931e8
     # oscillatory-flow friction factor on the Poiseuille resistance (Womersley number ~40 at
     # the resonance, plus fittings) [calibrated]
-    hose_friction_factor: float = 13.22
+    hose_friction_factor: float = 12.86
     input_side_stiffness_n_m: float = 2.0e7   # [calibrated, at its upper bound: input side near rigid]
-    output_side_stiffness_n_m: float = 7.6673e5  # [calibrated] output belt + diaphragm + cylinder
-    output_side_loss_s: float = 6.444e-4       # [calibrated] Kelvin-Voigt loss time of the output side
+    output_side_stiffness_n_m: float = 8.5505e5  # [calibrated] output belt + diaphragm + cylinder
+    output_side_loss_s: float = 6.913e-4       # [calibrated] Kelvin-Voigt loss time of the output side
     input_side_loss_s: float = 1.0e-4         # [assumed] same for the input side
     preload_pa: float = 6.0e5                 # [assumed] static pressure of both lines
     input_coulomb_friction_nm: float = 0.20   # [assumed] input diaphragm hysteresis (before the sensor)
@@ -78,8 +78,8 @@ class TransmissionParams:
     output_friction_break_away_rad: float = 0.004  # [assumed] Dahl break-away, output side
     # explicit delay of the command path: constant software/sampling part plus a part growing
     # with hose length that the lumped model does not produce [calibrated]
-    delay_constant_s: float = 2.2327e-3
-    delay_per_metre_s_m: float = 0.8729e-3
+    delay_constant_s: float = 2.2242e-3
+    delay_per_metre_s_m: float = 0.8806e-3
 
     def __post_init__(self):
         _positive_fields(self, ["effective_area_m2", "pulley_radius_m", "hose_length_m", "hose_inner_diameter_m",
@@ -136,9 +136,9 @@ class TransmissionParams:
 class OutputParams:
     """Output pulley, link and load cell."""
 
-    link_inertia_kg_m2: float = 0.026        # [geometry] pulley + 390 mm aluminium link + load-cell mount
+    link_inertia_kg_m2: float = 0.015        # [geometry] pulley + light 390 mm link + load cell at its end
     lever_m: float = LOAD_CELL_LEVER_M       # [paper] b = 390 mm
-    load_cell_stiffness_n_m: float = 5.0e4   # [assumed] 3 kg single-point cell, ~0.6 mm at capacity
+    load_cell_stiffness_n_m: float = 3.0e4   # [assumed] 3 kg single-point cell, ~1 mm at capacity
     load_cell_damping_n_s_m: float = 3.0     # [assumed]
     bearing_coulomb_friction_nm: float = 0.03  # [assumed] output bearings (after the sensor)
 
