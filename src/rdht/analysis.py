@@ -329,3 +329,50 @@ def ringing(t_s, y, final: float) -> tuple[float, float]:
     wd = 2 * np.pi * freq
     zeta = sigma / math.hypot(sigma, wd)
     return freq, zeta
+
+
+def sine_fit(t_s, y, freq_hz: float) -> tuple[float, float, float]:
+    """Least-squares fit y ~ offset + a sin(2 pi f t) + b cos(2 pi f t); returns
+    (amplitude, phase_rad, offset) of amplitude * sin(2 pi f t + phase) + offset."""
+    t = np.asarray(t_s, float)
+    w = 2 * np.pi * freq_hz
+    m = np.column_stack([np.ones_like(t), np.sin(w * t), np.cos(w * t)])
+    coef, *_ = np.linalg.lstsq(m, np.asarray(y, float), rcond=None)
+    off, a, b = coef
+    return float(math.hypot(a, b)), float(math.atan2(b, a)), float(off)
+
+
+def bandwidth_hz(freq_hz, response, level: float = 1 / math.sqrt(2)) -> float:
+    """First frequency where |response| falls below ``level`` times its low-frequency value
+    (linear interpolation; NaN if it never does)."""
+    f = np.asarray(freq_hz, float)
+    mag = np.abs(np.asarray(response))
+    ref = float(np.median(mag[: max(3, f.size // 50)]))
+    below = np.nonzero(mag < level * ref)[0]
+    if below.size == 0 or below[0] == 0:
+        return math.nan
+    i = below[0]
+    x0, x1 = mag[i - 1] / ref, mag[i] / ref
+    return float(f[i - 1] + (level - x0) / (x1 - x0) * (f[i] - f[i - 1]))
+
+
+def zero_phase_lowpass(y, fs_hz: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
+    """Butterworth low-pass run forward and backward (no phase lag): measurement clean-up for
+    step metrics of noisy records."""
+    from scipy.signal import butter, sosfiltfilt
+
+    sos = butter(order, cutoff_hz, fs=fs_hz, output="sos")
+    return sosfiltfilt(sos, np.asarray(y, float))
+
+
+def peak_prominence(freq_hz, response, lo_hz: float, hi_hz: float, base_lo_hz: float) -> tuple[float, float]:
+    """(frequency, prominence) of the largest |response| in [lo, hi]: its ratio to the smallest
+    |response| between ``base_lo_hz`` and the peak (1 means no peak)."""
+    f = np.asarray(freq_hz, float)
+    mag = np.abs(np.asarray(response))
+    m = (f >= lo_hz) & (f <= hi_hz)
+    if not np.any(m):
+        return math.nan, math.nan
+    i = np.nonzero(m)[0][np.argmax(mag[m])]
+    base = (f >= base_lo_hz) & (f <= f[i])
+    return float(f[i]), float(mag[i] / np.min(mag[base]))

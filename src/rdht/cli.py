@@ -159,10 +159,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _extra_commands() -> list:
-    from .cli_bench import add_bench
+    from .cli_bench import add_bench, add_reproduce
     from .cli_ident import add_chirp, add_identify
 
-    return [add_identify, add_chirp, add_bench]
+    return [add_reproduce, add_identify, add_chirp, add_bench]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -75,7 +75,7 @@ class TransmissionParams:
     input_coulomb_friction_nm: float = 0.20   # [assumed] input diaphragm hysteresis (before the sensor)
     output_coulomb_friction_nm: float = 0.10  # [assumed] output cylinders, belt (after the sensor)
     output_viscous_friction_nm_s_rad: float = 0.02  # [assumed]
-    output_friction_break_away_rad: float = 0.004  # [assumed] Dahl break-away, output side
+    output_friction_break_away_rad: float = 0.01  # [assumed] Dahl break-away, output side
     # explicit delay of the command path: constant software/sampling part plus a part growing
     # with hose length that the lumped model does not produce [calibrated]
     delay_constant_s: float = 2.2242e-3
@@ -152,7 +152,7 @@ class SensorParams:
     """Sensors, all sampled at 1 kHz."""
 
     pressure_range_pa: float = PRESSURE_SENSOR_RANGE_PA     # [paper] Gems 3100, 16 bar
-    pressure_noise_pa: float = 0.5 * PRESSURE_SENSOR_ACCURACY_PA  # [assumed] 0.02 bar RMS
+    pressure_noise_pa: float = 0.25 * PRESSURE_SENSOR_ACCURACY_PA  # [assumed] 0.01 bar RMS (0.06 % FS)
     pressure_offset_pa: float = 0.5 * PRESSURE_SENSOR_ACCURACY_PA  # [assumed] max static offset, per sensor
     pressure_gain_error: float = 1.5e-3       # [assumed] max gain error, per sensor
     pressure_bits: int = 16                   # [assumed] ADC over the range
