@@ -6,7 +6,7 @@ import pytest
 from rdht.cli import main
 from rdht.constants import TABLE_I
 
-FIGS = ["fig3.png", "fig5.png", "fig6.png", "fig7.png", "fig8.png", "fig9.png"]
+FIGS = ["fig3.png", "linearity.png", "fig5.png", "fig6.png", "fig7.png", "fig8.png", "fig9.png"]
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +60,7 @@ def test_report_lists_every_comparison(outdir):
     m = json.loads((outdir / "metrics.json").read_text())
     md = (outdir / "report.md").read_text()
     for c in m["comparisons"]:
-        assert c["quantity"] in md
+        assert c["quantity"].replace("|", "\\|") in md
 
 
 def test_bad_out_is_one_line_and_writes_nothing(tmp_path, capsys):

@@ -68,3 +68,24 @@ def bode_fit(frf, fit, title: str = ""):
         ax[0].set_title(title)
     fig.align_ylabels(ax)
     return fig
+
+
+def linearity(families: dict, title: str = ""):
+    """Spread of |P| across each family per band: one bar group per family (e.g. hose length),
+    one bar per band, height = largest relative deviation from the family median."""
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    names = list(families)
+    bands = [f"{b['f_lo_hz']:g}-{b['f_hi_hz']:.0f} Hz" for b in families[names[0]]]
+    width = 0.8 / max(1, len(names))
+    x = np.arange(len(bands))
+    for i, name in enumerate(names):
+        vals = [100 * b["max_rel_mag_dev"] for b in families[name]]
+        ax.bar(x + i * width - 0.4 + width / 2, vals, width, label=str(name))
+    ax.set_xticks(x)
+    ax.set_xticklabels(bands)
+    ax.set_ylabel("max |P| deviation from family median (%)")
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title)
+    return fig

@@ -13,15 +13,20 @@ def _fmt(v) -> str:
     if isinstance(v, float):
         if v != v:
             return "n/a"
-        return f"{v:.4g}"
+        return f"{v:.5g}"
     if v is None:
         return "-"
     return str(v)
 
 
+def _cell(v) -> str:
+    return _fmt(v).replace("|", "\\|")
+
+
 def markdown(title: str, intro: list[str], sections: list[dict], comparisons: list[dict]) -> str:
     lines = [f"# {title}", ""]
-    lines += intro + [""]
+    for p in intro:
+        lines += [p, ""]
     for sec in sections:
         lines += [f"## {sec['title']}", ""]
         if sec.get("figure"):
@@ -30,8 +35,8 @@ def markdown(title: str, intro: list[str], sections: list[dict], comparisons: li
         if rows:
             lines += ["| quantity | paper | reproduced (twin) | tolerance | verdict |", "| --- | --- | --- | --- | --- |"]
             for c in rows:
-                lines.append(f"| {c['quantity']} | {_fmt(c['paper'])} | {_fmt(c['reproduced'])} | "
-                             f"{c['tolerance']} | {'pass' if c['pass'] else '**differs**'} |")
+                lines.append(f"| {_cell(c['quantity'])} | {_cell(c['paper'])} | {_cell(c['reproduced'])} | "
+                             f"{_cell(c['tolerance'])} | {'pass' if c['pass'] else '**differs**'} |")
             lines.append("")
         for note in sec.get("notes", []):
             lines += [note, ""]

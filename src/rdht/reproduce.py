@@ -101,6 +101,10 @@ def _experiments(cfg: X.Config, out: str, progress: bool):
         for cm in (100, 150, 200):
             ol[cm] = X.open_loop_family(cm, cfg, bar.update)
     save(figures.fig3(ol), os.path.join(out, "fig3.png"))
+    from .plots import linearity as linearity_figure
+    save(linearity_figure({f"L = {cm} cm": r.linearity for cm, r in ol.items()},
+                          "Linearity: spread of |P_p| over the bias x amplitude family, per band"),
+         os.path.join(out, "linearity.png"))
     table1 = []
     for cm, r in ol.items():
         fp, fd = r.fit_paper, r.fit_design
@@ -117,8 +121,8 @@ def _experiments(cfg: X.Config, out: str, progress: bool):
         comps += [_cmp("table1", f"w, L = {cm} cm", f_ref, row["freq_hz"], "3 %", abs(row["freq_hz"] / f_ref - 1) < 0.03, "Hz"),
                   _cmp("table1", f"zeta, L = {cm} cm", z_ref, row["zeta"], "15 %", abs(row["zeta"] / z_ref - 1) < 0.15),
                   _cmp("table1", f"tau, L = {cm} cm", d_ref, row["delay_ms"], "0.3 ms", abs(row["delay_ms"] - d_ref) < 0.3, "ms")]
-        lin = max((b["max_rel_mag_dev"] for b in r.linearity if b["f_hi_hz"] <= 60), default=math.nan)
-        comps.append(_cmp("fig3", f"family spread of |P_p| below 60 Hz, L = {cm} cm", "overlap", lin, "< 5 %",
+        lin = max((b["max_rel_mag_dev"] for b in r.linearity if b["f_lo_hz"] < 60), default=math.nan)
+        comps.append(_cmp("linearity", f"family spread of |P_p| below 60 Hz, L = {cm} cm", "overlap", lin, "< 5 %",
                           lin < 0.05))
         sp2 = r.second_peak
         comps.append(_cmp("fig3", f"second resonance 80-100 Hz: |P_o| / |model|, L = {cm} cm", "visible",
@@ -154,7 +158,10 @@ def _experiments(cfg: X.Config, out: str, progress: bool):
         {"key": "fig3", "title": "Fig. 3: open-loop frequency responses", "figure": "fig3.png",
          "notes": ["Read: colours are hose lengths, each drawn 'family' of curves is the bias x amplitude set; "
                    "black dash-dot lines are the identified models. Overlap means a linear plant; the P_o "
-                   "peak above 80 Hz is the link on the load cell, nearly cancelled in P_p."]}]
+                   "peak above 80 Hz is the link on the load cell, nearly cancelled in P_p."]},
+        {"key": "linearity", "title": "Linearity of the open loop (fig. 3 families)", "figure": "linearity.png",
+         "notes": ["Largest deviation of |P_p| of any record of a family from the family median, per band "
+                   "(FRFs on bands of 1/8 decade, so sensor noise averages out at 1 Hz)."]}]
 
     # ---- fig. 5 ----------------------------------------------------------------------------------
     with _bar(3, "fig 5: Smith predictor", progress) as bar:
