@@ -44,14 +44,7 @@ def _closed_loop(s, phi, gamma_a, gamma_b, c, d, setpoint, disturbance, noise, y
         if head >= nb:
             head = 0
         buf[head] = u + disturbance[k]
-        jb = head - d
-        if jb < 0:
-            jb += nb
-        ja = jb - 1
-        if ja < 0:
-            ja += nb
-        ua = buf[ja]
-        ub = buf[jb]
+        ua, ub = kernel.delay_taps(buf, 0, nb, head, d)
         na = phi[0, 0] * xa + phi[0, 1] * xb + gamma_a[0] * ua + gamma_b[0] * ub
         xb = phi[1, 0] * xa + phi[1, 1] * xb + gamma_a[1] * ua + gamma_b[1] * ub
         xa = na
@@ -180,31 +173,29 @@ def is_stable(controller: TorqueController, plant: PlantModel) -> bool:
     return bool(np.max(np.abs(closed_loop_poles(controller, plant))) < 1.0)
 
 
-def closed_loop_response(controller: TorqueController, plant: PlantModel, freq_hz) -> np.ndarray:
-    """Frequency response setpoint -> measured output of the sampled loop (no saturation)."""
+def _loop_pieces(controller: TorqueController, plant: PlantModel, freq_hz):
+    """(C, P, M0 - M) of the sampled loop at ``freq_hz``: controller, true plant, and the
+    predictor's delay-free minus delayed model (zero without predictor)."""
     f = np.asarray(freq_hz, dtype=float)
     z = np.exp(2j * np.pi * f * controller.dt)
     c = controller.pid.transfer(z)
     p = plant.discretize(controller.dt).transfer(z, delayed=True)
+    extra = 0.0
     if controller.smith:
         dm = controller.config.predictor()
         extra = dm.transfer(z, delayed=False) - dm.transfer(z, delayed=True)
-    else:
-        extra = 0.0
+    return f, c, p, extra
+
+
+def closed_loop_response(controller: TorqueController, plant: PlantModel, freq_hz) -> np.ndarray:
+    """Frequency response setpoint -> measured output of the sampled loop (no saturation)."""
+    f, c, p, extra = _loop_pieces(controller, plant, freq_hz)
     return (p * c / (1.0 + c * (p + extra))).reshape(f.shape)
 
 
 def disturbance_response(controller: TorqueController, plant: PlantModel, freq_hz) -> np.ndarray:
     """Frequency response input disturbance (added to the command) -> measured output."""
-    f = np.asarray(freq_hz, dtype=float)
-    z = np.exp(2j * np.pi * f * controller.dt)
-    c = controller.pid.transfer(z)
-    p = plant.discretize(controller.dt).transfer(z, delayed=True)
-    if controller.smith:
-        dm = controller.config.predictor()
-        extra = dm.transfer(z, delayed=False) - dm.transfer(z, delayed=True)
-    else:
-        extra = 0.0
+    f, c, p, extra = _loop_pieces(controller, plant, freq_hz)
     return (p * (1.0 + c * extra) / (1.0 + c * (p + extra))).reshape(f.shape)
 
 

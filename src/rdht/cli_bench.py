@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from .cli import UserError, _finite
-from .cli_ident import _check_out_path
+from .cli_ident import _check_out_path, add_chirp_arguments
 
 
 def _cmd_bench_chirp(args) -> int:
@@ -39,11 +39,7 @@ def add_bench(sub) -> None:
     bsub = p.add_subparsers(dest="experiment", parser_class=type(p))
     c = bsub.add_parser("chirp", help="clamped open-loop identification chirp; writes a log CSV")
     c.add_argument("--hose-cm", type=_finite("--hose-cm"), default=150.0, help="hose length, cm (any)")
-    c.add_argument("--f0", type=_finite("--f0"), default=0.0, help="start frequency, Hz")
-    c.add_argument("--f1", type=_finite("--f1"), default=100.0, help="end frequency, Hz")
-    c.add_argument("--duration", type=_finite("--duration"), default=20.0, help="s")
-    c.add_argument("--amplitude", type=_finite("--amplitude"), default=0.5, help="Nm")
-    c.add_argument("--bias", type=_finite("--bias"), default=0.0, help="Nm")
+    add_chirp_arguments(c)
     c.add_argument("--seed", type=int, default=0, help="seed of the sensor errors and noise")
     c.add_argument("--noise", action="store_true", default=True, help="realistic sensors (default)")
     c.add_argument("--no-noise", dest="noise", action="store_false", help="ideal sensors")

@@ -125,13 +125,18 @@ def _cmd_chirp(args) -> int:
     return 0
 
 
-def add_chirp(sub) -> None:
-    p = sub.add_parser("chirp", help="write a linear chirp excitation as CSV")
+def add_chirp_arguments(p) -> None:
+    """The linear chirp's flags, shared by ``rdht chirp`` and ``rdht bench chirp``."""
     p.add_argument("--f0", type=_finite("--f0"), default=0.0, help="start frequency, Hz")
     p.add_argument("--f1", type=_finite("--f1"), default=100.0, help="end frequency, Hz")
     p.add_argument("--duration", type=_finite("--duration"), default=20.0, help="s")
     p.add_argument("--amplitude", type=_finite("--amplitude"), default=0.5, help="Nm")
     p.add_argument("--bias", type=_finite("--bias"), default=0.0, help="Nm")
+
+
+def add_chirp(sub) -> None:
+    p = sub.add_parser("chirp", help="write a linear chirp excitation as CSV")
+    add_chirp_arguments(p)
     p.add_argument("--fs", type=_finite("--fs"), default=1000.0, help="sample rate, Hz")
     p.add_argument("--column", default="T_d", help="name of the signal column (default T_d)")
     p.add_argument("--out", required=True, help="CSV file to write")

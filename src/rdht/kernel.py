@@ -59,6 +59,19 @@ def layout_size(delay_samples: int) -> int:
 
 
 @njit(cache=True, nogil=True)
+def delay_taps(buf, base, nb, head, d):
+    """(u[k-d-1], u[k-d]) from a ring of ``nb`` inputs at ``buf[base:]`` whose newest (u[k])
+    sits at ``head``: the two inputs a fractional delay of d + eps samples mixes."""
+    jb = head - d
+    if jb < 0:
+        jb += nb
+    ja = jb - 1
+    if ja < 0:
+        ja += nb
+    return buf[base + ja], buf[base + jb]
+
+
+@njit(cache=True, nogil=True)
 def step(s, setpoint, measurement):
     """One controller sample; returns the desired motor torque T_d (Nm)."""
     fault = 0
@@ -108,15 +121,7 @@ def step(s, setpoint, measurement):
         head = 0
     s[S_HEAD] = head
     s[S_BUF + head] = u
-    d = int(s[P_D])
-    jb = head - d
-    if jb < 0:
-        jb += nb
-    ja = jb - 1
-    if ja < 0:
-        ja += nb
-    ub = s[S_BUF + jb]
-    ua = s[S_BUF + ja]
+    ua, ub = delay_taps(s, S_BUF, nb, head, int(s[P_D]))
     x0a, x0b = s[S_X0], s[S_X0 + 1]
     s[S_X0] = s[P_PHI] * x0a + s[P_PHI + 1] * x0b + s[P_G] * u
     s[S_X0 + 1] = s[P_PHI + 2] * x0a + s[P_PHI + 3] * x0b + s[P_G + 1] * u
