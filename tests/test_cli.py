@@ -21,6 +21,9 @@ def test_tune_json(capsys):
     assert out["ki_bar"] == pytest.approx(ref["kb_i"], rel=1e-3)
     assert out["kd"] == pytest.approx(ref["kd"], abs=1e-5)
     assert out["kp"] == pytest.approx(ref["kp"], abs=1e-4)
+    rob = out["robustness"]
+    assert rob["delay_margin_plus_ms"] > 0.5 and rob["delay_margin_minus_ms"] <= -0.5
+    assert rob["stable_with_freq_error"] == {"-10%": True, "+10%": True}
 
 
 def test_tune_table(capsys):

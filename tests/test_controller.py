@@ -1,4 +1,5 @@
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -67,8 +68,12 @@ def test_fractional_delay_beats_rounding(plant150):
     t = np.arange(n) * 1e-3
     ref = PlantModel(freq_hz=25.0, zeta=ZETA_T, delay_s=plant150.delay_s).step_response(t)
     rms = {}
+    with pytest.warns(UserWarning, match="rounded from 3.75 to 4 samples"):
+        TorqueController.design(plant150, 25.0, ZETA_T, delay_handling="round")
     for mode in ("exact", "round"):
-        c = TorqueController.design(plant150, 25.0, ZETA_T, delay_handling=mode)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            c = TorqueController.design(plant150, 25.0, ZETA_T, delay_handling=mode)
         y = analysis.simulate_loop(c, plant150, np.ones(n)).output
         rms[mode] = float(np.sqrt(np.mean((y - ref) ** 2)))
     assert rms["exact"] < 0.001

@@ -41,7 +41,8 @@ def _finite(name: str):
 
 
 def _cmd_tune(args) -> int:
-    from .analysis import delay_free_margins
+    from .analysis import delay_free_margins, delay_mismatch_margins, is_stable
+    from .controller import TorqueController
     from .plant import PlantModel
     from .tuning import target_model, tune, tune_discrete
 
@@ -53,6 +54,10 @@ def _cmd_tune(args) -> int:
     margins = delay_free_margins(kb, plant)
     target = target_model(plant, args.target_freq_hz, args.target_zeta)
     dp = plant.discretize(dt)
+    ctl = TorqueController(dpid, model=plant, dt=dt)
+    dm = delay_mismatch_margins(ctl, search_s=max(20e-3, 4 * plant.delay_s))
+    w_ok = {f"{s:+.0%}": is_stable(ctl, PlantModel(freq_hz=plant.freq_hz * (1 + s), zeta=plant.zeta,
+                                                 delay_s=plant.delay_s)) for s in (-0.1, 0.1)}
     out = {
         "plant": {"freq_hz": plant.freq_hz, "zeta": plant.zeta, "delay_ms": plant.delay_s * 1e3},
         "target": {"freq_hz": target.freq_hz, "zeta": target.zeta},
@@ -63,6 +68,9 @@ def _cmd_tune(args) -> int:
                      "ki_equivalent": dpid.integral_gain,
                      "tf_equivalent_s": dpid.filter_time_constant_s,
                      "delay_samples": dp.delay_samples + dp.delay_fraction},
+        "robustness": {"delay_margin_plus_ms": dm.plus_s * 1e3, "delay_margin_minus_ms": dm.minus_s * 1e3,
+                       "delay_margin_searched_ms": dm.search_s * 1e3,
+                       "stable_with_freq_error": w_ok},
     }
     if args.json:
         print(json.dumps(out, indent=2))
@@ -78,6 +86,11 @@ def _cmd_tune(args) -> int:
     print()
     print(f"delay-free loop C*P_p0: phase margin {margins.phase_margin_deg:.1f} deg at "
           f"{margins.crossover_hz:.2f} Hz")
+    tau_ms = plant.delay_s * 1e3
+    hi = "+" if dm.plus_s >= dm.search_s - 1e-9 else ""  # "+": no edge found within the search
+    print(f"Smith-predictor loop stable for a true plant delay from {tau_ms + dm.minus_s * 1e3:.2f} to "
+          f"{tau_ms + dm.plus_s * 1e3:.2f}{hi} ms (model {tau_ms:g} ms); with w off by -10 %: "
+          f"{'stable' if w_ok['-10%'] else 'UNSTABLE'}, +10 %: {'stable' if w_ok['+10%'] else 'UNSTABLE'}")
     print(f"discrete design at dt = {args.dt_ms:g} ms (exact ZOH, delay {dp.delay_samples + dp.delay_fraction:g}"
           f" samples): c0 = {dpid.c0:.6g}, r_i = {dpid.r_i:.6g}, r_f = {dpid.r_f:.6g}, a = {dpid.a:.6g}")
     return 0
@@ -122,8 +135,8 @@ def _cmd_demo(args) -> int:
         ("open loop (T_d = T_sp)", None),
         ("Smith + PID, exact discrete design", TorqueController.design(plant, args.target_freq_hz, args.target_zeta)),
         ("Smith + PID, Tustin of (5)", TorqueController(tune(plant, args.target_freq_hz, args.target_zeta), model=plant)),
-        ("Smith + PID, delay rounded", TorqueController.design(plant, args.target_freq_hz, args.target_zeta,
-                                                               delay_handling="round")),
+        ("Smith + PID, delay rounded", _quiet(lambda: TorqueController.design(
+            plant, args.target_freq_hz, args.target_zeta, delay_handling="round"))),
         ("PID without predictor", TorqueController.design(plant, args.target_freq_hz, args.target_zeta, smith=False)),
     ]
     t = np.arange(n) * 1e-3
@@ -135,6 +148,14 @@ def _cmd_demo(args) -> int:
         settle = "not settled" if not math.isfinite(m.settling_time_s) else f"{m.settling_time_s*1e3:.1f}"
         print(f"{name:<34}{m.overshoot_percent:>12.2f}{settle:>13}{rms:>12.4f}")
     return 0
+
+
+def _quiet(make):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return make()
 
 
 def _add_demo(sub) -> None:

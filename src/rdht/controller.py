@@ -15,6 +15,7 @@ can overflow; with normal data this clip is never reached.
 from __future__ import annotations
 
 import functools
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,6 +119,11 @@ class TorqueController:
         self._config = ControllerConfig(pid=pid, model=model, smith=bool(smith),
                                         torque_limit=torque_limit, safe_output=float(safe_output),
                                         error_limit=float(error_limit), delay_handling=delay_handling)
+        if smith and delay_handling == "round" and model is not None:
+            exact = model.delay_s / dt
+            if abs(exact - round(exact)) > 1e-9:
+                warnings.warn(f"predictor delay rounded from {exact:.3g} to {round(exact)} samples; "
+                              "delay_handling='exact' keeps the fraction", stacklevel=2)
         self._s = self._config.pack()
         kernel.step(self._s.copy(), 0.0, 0.0)  # compile (or load from cache) now, not in the loop
         # the per-sample path: the compiled kernel bound to this controller's array (an
