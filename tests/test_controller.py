@@ -208,3 +208,10 @@ def test_controller_validation(plant150):
         TorqueController(pid, model=plant150, delay_handling="pade")
     with pytest.raises(TypeError):
         TorqueController({"kp": 1})
+
+
+def test_prime_starts_in_steady_state(plant150):
+    c = TorqueController.design(plant150, 25.0, ZETA_T)
+    c.prime(3.0)
+    outs = [c.step(3.0, 3.0) for _ in range(50)]
+    np.testing.assert_allclose(outs, 3.0, atol=1e-9)

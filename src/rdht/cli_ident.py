@@ -22,7 +22,8 @@ def _check_out_path(path: str, exts: tuple[str, ...], flag: str) -> str:
 
 def identify_log(path: str, input_col: str, output_col: str, band_hz, *, time_column="t",
                  fs_hz=None, model=None, free_gain=False, segment_s=None):
-    """FRF + fit from a log file or an FRF file; returns (frf, fit, fit_continuous, n_low_coh)."""
+    """FRF + fit from a log file or an FRF file; returns (frf, fit, fit_continuous, log), the
+    last two None for an FRF file."""
     from . import logs
     from .fit import fit_sopdt
     from .frf import estimate_frf
@@ -30,7 +31,7 @@ def identify_log(path: str, input_col: str, output_col: str, band_hz, *, time_co
     if logs.is_frf_file(path):
         frf = logs.read_frf(path)
         fit = fit_sopdt(frf, band_hz, model=model or "continuous", free_gain=free_gain)
-        return frf, fit, None
+        return frf, fit, None, None
     log = logs.read_log(path, [input_col, output_col], time_column=time_column, fs_hz=fs_hz)
     logs.check_excitation(log, input_col, band_hz)
     with warnings.catch_warnings():
@@ -38,25 +39,24 @@ def identify_log(path: str, input_col: str, output_col: str, band_hz, *, time_co
         frf = estimate_frf(log[input_col], log[output_col], log.fs_hz, segment_s=segment_s)
     fit = fit_sopdt(frf, band_hz, model=model or "sampled", free_gain=free_gain)
     cont = fit_sopdt(frf, band_hz, model="continuous", free_gain=free_gain) if fit.model == "sampled" else None
-    return frf, fit, cont
+    return frf, fit, cont, log
 
 
 def _cmd_identify(args) -> int:
     from .frf import estimate_frf, log_grid
-    from . import logs, plots
+    from . import plots
 
     band = tuple(args.band)
     if not (0 <= band[0] < band[1]):
         raise UserError(f"--band must be two frequencies LOW HIGH with 0 <= LOW < HIGH, got {band[0]:g} {band[1]:g}")
     if args.plot:
         _check_out_path(args.plot, (".png",), "--plot")
-    frf, fit, cont = identify_log(args.log, args.input, args.output, band, time_column=args.time_column,
+    frf, fit, cont, log = identify_log(args.log, args.input, args.output, band, time_column=args.time_column,
                                   fs_hz=args.fs, model=args.model, free_gain=args.free_gain,
                                   segment_s=args.segment_s)
     low = []
     plot_frf = frf
-    if frf.sample_period_s is not None:
-        log = logs.read_log(args.log, [args.input, args.output], time_column=args.time_column, fs_hz=args.fs)
+    if log is not None:
         grid = log_grid(max(band[0], 0.2), min(0.45 * log.fs_hz, 2 * band[1]), 40)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -151,6 +151,11 @@ class TorqueController:
         """Clear all state (PID, predictor models, delay line, fault counters)."""
         self._s[kernel.STATE_SLICE] = 0.0
 
+    def prime(self, command: float) -> None:
+        """Reset into the steady state of a constant ``command`` (Nm): for starting on a bench
+        already settled at that torque, without a transient."""
+        kernel.prime(self._s, float(command))
+
     def retune(self, target_freq_hz: float, target_zeta: float) -> None:
         """New target (w_t, xi_t) while running, without a bump in the output."""
         if self._config.model is None:

@@ -167,3 +167,19 @@ def write_gains(s: np.ndarray, c0, r_i, r_f, a) -> None:
         s[P_KI], s[P_KF] = r_i / c0, r_f / c0  # Hanus conditioning
     else:  # strictly proper controller: plain back-calculation of the integrator
         s[P_KI], s[P_KF] = 1.0, 0.0
+
+
+def prime(s: np.ndarray, command: float) -> None:
+    """Clear the state and put the controller in the steady state of a constant ``command``
+    (plant settled at that torque): the integral holds it, the predictor models sit at their
+    equilibrium, the delay line is full of it. For starting on a pre-loaded bench."""
+    s[STATE_SLICE] = 0.0
+    s[S_I] = command
+    s[S_U] = command
+    phi = s[P_PHI:P_PHI + 4].reshape(2, 2)
+    if np.any(phi):
+        eye = np.eye(2)
+        s[S_X0:S_X0 + 2] = np.linalg.solve(eye - phi, s[P_G:P_G + 2] * command)
+        s[S_XD:S_XD + 2] = np.linalg.solve(eye - phi, (s[P_GA:P_GA + 2] + s[P_GB:P_GB + 2]) * command)
+    nb = int(s[P_NB])
+    s[S_BUF:S_BUF + nb] = command

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import excitation
+from .. import kernel as ctl_kernel
 from ..controller import TorqueController
 from . import physics
 from .human import POSTURES, ArmImpedance
@@ -170,7 +171,7 @@ class Bench:
             if controller is not None:
                 # the controller starts in the equilibrium of the settled bench: its integral
                 # holds the settled command and its predictor models sit at that output
-                _prime(ctl, u0)
+                ctl_kernel.prime(ctl, u0)
         ref = condition.reference(n, self.dt)
         log = np.zeros((n, physics.N_CHANNELS))
         physics.run(p, x, ring, k0, cmd, sp, ref, self._noise(n), controller is not None, ctl, log)
@@ -184,19 +185,3 @@ class Bench:
         """The clamped open-loop identification experiment (T_d a linear chirp)."""
         ex = excitation.chirp(f0_hz, f1_hz, duration_s, amplitude, bias=bias, fs_hz=1.0 / self.dt)
         return self.run(condition or clamped(self.params), commands=ex.value)
-
-
-def _prime(ctl: np.ndarray, u0: float) -> None:
-    """Put a controller kernel array into the steady state of a constant command ``u0``."""
-    from .. import kernel as K
-
-    ctl[K.STATE_SLICE] = 0.0
-    ctl[K.S_I] = u0
-    ctl[K.S_U] = u0
-    # predictor models: steady state of x = Phi x + Gamma u  ->  x = (I - Phi)^-1 Gamma u0
-    phi = ctl[K.P_PHI:K.P_PHI + 4].reshape(2, 2)
-    for g, xs in ((ctl[K.P_G:K.P_G + 2], K.S_X0), (ctl[K.P_GA:K.P_GA + 2] + ctl[K.P_GB:K.P_GB + 2], K.S_XD)):
-        if np.any(phi):
-            ctl[xs:xs + 2] = np.linalg.solve(np.eye(2) - phi, g * u0)
-    nb = int(ctl[K.P_NB])
-    ctl[K.S_BUF:K.S_BUF + nb] = u0
