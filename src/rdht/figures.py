@@ -19,19 +19,24 @@ def _bode_axes(ax_mag, ax_ph):
     ax_ph.set_xlabel("Frequency (Hz)")
 
 
+def _bode_line(ax_mag, ax_ph, f, h, **style):
+    """One response on a magnitude and a phase axis."""
+    label = style.pop("label", None)
+    ax_mag.plot(f, np.abs(h), label=label, **style)
+    ax_ph.plot(f, phase_deg(h), **style)
+
+
 def fig3(results: dict):
     fig, ax = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
     for cm, r in results.items():
         c = L_COLORS.get(cm, None)
         for j, frfs in enumerate((r.frf_p, r.frf_o)):
             for k, fr in enumerate(frfs):
-                ax[0, j].plot(fr.freq_hz, fr.magnitude, color=c, lw=0.8, alpha=0.8,
-                              label=f"L = {cm} cm" if k == 0 else None)
-                ax[1, j].plot(fr.freq_hz, phase_deg(fr.response), color=c, lw=0.8, alpha=0.8)
+                _bode_line(ax[0, j], ax[1, j], fr.freq_hz, fr.response, color=c, lw=0.8, alpha=0.8,
+                           label=f"L = {cm} cm" if k == 0 else None)
         f = r.frf_p[0].freq_hz
-        h = r.fit_paper.model_response(f)
-        ax[0, 0].plot(f, np.abs(h), "-.", color="k", lw=1.1, label="Identification" if cm == min(results) else None)
-        ax[1, 0].plot(f, phase_deg(h), "-.", color="k", lw=1.1)
+        _bode_line(ax[0, 0], ax[1, 0], f, r.fit_paper.model_response(f), ls="-.", color="k", lw=1.1,
+                   label="Identification" if cm == min(results) else None)
     for j in range(2):
         _bode_axes(ax[0, j], ax[1, j])
         ax[0, j].legend(fontsize=8)
@@ -51,13 +56,11 @@ def fig5(data: dict):
     st = fig.add_subplot(1, 2, 2)
     colors = {"open": "tab:purple", "no_smith": "tab:blue", "smith": "tab:red"}
     for key, c in cases.items():
-        gm.plot(c.frf.freq_hz, c.frf.magnitude, color=colors[key], lw=1.0, label=c.label)
-        gp.plot(c.frf.freq_hz, phase_deg(c.frf.response), color=colors[key], lw=1.0)
+        _bode_line(gm, gp, c.frf.freq_hz, c.frf.response, color=colors[key], lw=1.0, label=c.label)
         st.plot(c.step_t_s, c.step, color=colors[key], lw=1.0, label=c.label)
         st.plot(c.step_t_s[:30], c.step[:30], "o", color=colors[key], ms=3, mfc="none")
     f = cases["smith"].frf.freq_hz
-    gm.plot(f, np.abs(target.frequency_response(f)), "-.", color="k", label="Desired response")
-    gp.plot(f, phase_deg(target.frequency_response(f)), "-.", color="k")
+    _bode_line(gm, gp, f, target.frequency_response(f), ls="-.", color="k", label="Desired response")
     t = cases["smith"].step_t_s
     st.plot(t, target.step_response(t), "-.", color="k", label="Desired response")
     _bode_axes(gm, gp)
@@ -107,12 +110,10 @@ def fig7(data: dict):
     target = data["target"]
     for k, d in data["postures"].items():
         for j, fr in enumerate((d["frf_p"], d["frf_o"])):
-            ax[0, j].plot(fr.freq_hz, fr.magnitude, color=colors[k], lw=0.9, label=f"Posture {k}")
-            ax[1, j].plot(fr.freq_hz, phase_deg(fr.response), color=colors[k], lw=0.9)
+            _bode_line(ax[0, j], ax[1, j], fr.freq_hz, fr.response, color=colors[k], lw=0.9, label=f"Posture {k}")
     f = data["postures"][1]["frf_p"].freq_hz
     for j in range(2):
-        ax[0, j].plot(f, np.abs(target.frequency_response(f)), "-.", color="k", label="Desired Response")
-        ax[1, j].plot(f, phase_deg(target.frequency_response(f)), "-.", color="k")
+        _bode_line(ax[0, j], ax[1, j], f, target.frequency_response(f), ls="-.", color="k", label="Desired Response")
         _bode_axes(ax[0, j], ax[1, j])
         ax[0, j].legend(fontsize=8)
     ax[0, 0].set_title("T_sp -> T_p (pressure tracking)")
