@@ -13,6 +13,7 @@ from rdht.frf import estimate_frf, log_grid, spread
 from rdht.twin import Bench, clamped, free_link, hand, imposed_motion, paper_bench
 from rdht.twin import physics
 from rdht.twin.calibrate import identify_twin, table1_errors
+from rdht.twin.checks import static_checks
 
 
 @pytest.fixture(scope="module")
@@ -75,19 +76,13 @@ def test_second_resonance_shows_in_load_cell_not_in_pressure():
 
 
 def test_static_accuracy_and_quasi_static_stiffness():
-    bench = Bench.with_hose(1.5, seed=4)
-    t = np.arange(20000) * 1e-3
-    cmd = 15.0 * np.sin(2 * np.pi * 0.05 * t)
-    log = bench.run(clamped(bench.params), commands=cmd)
-    err = log["T_p"] - log["T_o"]
-    accuracy = np.max(np.abs(err)) / 20.0
-    print(f"static accuracy of T_p vs load cell: {100 * accuracy:.2f} % of 20 Nm")
-    assert 0.002 < accuracy < 0.015  # about 1 % of 20 Nm: sensor errors + friction after the sensor
-    m = np.abs(cmd) < 10
-    k = np.polyfit((log["theta_m"] - log["theta_o"])[m], log["T_p_true"][m], 1)[0]
+    c = static_checks(Bench.with_hose(1.5, seed=4))
+    print(f"static accuracy of T_p vs load cell: {100 * c.accuracy_fraction_of_max:.2f} % of 20 Nm")
+    assert 0.002 < c.accuracy_fraction_of_max < 0.015  # about 1 %: sensor errors + friction after the sensor
+    k = c.stiffness_nm_per_rad
     print(f"quasi-static stiffness motor->output {k:.0f} Nm/rad vs {MEASURED_STIFFNESS_NM_PER_RAD:.0f} measured")
     # The twin's stiffness is what its 32 Hz resonance with the fluid inertia of a 6 mm hose
-    # requires: about 2.8x the paper's quasi-static 230 Nm/rad (see README); bound it there.
+    # requires: about 3x the paper's quasi-static 230 Nm/rad (see README); bound it there.
     assert 2.0 * MEASURED_STIFFNESS_NM_PER_RAD < k < 4.0 * MEASURED_STIFFNESS_NM_PER_RAD
 
 

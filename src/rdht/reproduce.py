@@ -163,6 +163,30 @@ def _experiments(cfg: X.Config, out: str, progress: bool):
          "notes": ["Largest deviation of |P_p| of any record of a family from the family median, per band "
                    "(FRFs on bands of 1/8 decade, so sensor noise averages out at 1 Hz)."]}]
 
+    # ---- the twin's static checks (paper sec. II) -------------------------------------------------
+    from .twin import Bench, paper_bench
+    from .twin.checks import static_checks
+
+    sc_ = static_checks(Bench(paper_bench(1.5), seed=cfg.seed + 400))
+    M["static"] = {"accuracy_percent_of_20_nm": 100 * sc_.accuracy_fraction_of_max,
+                   "stiffness_nm_per_rad": sc_.stiffness_nm_per_rad,
+                   "measured_stiffness_nm_per_rad": sc_.measured_stiffness_nm_per_rad}
+    comps += [_cmp("static", "accuracy of the pressure torque vs the load cell, % of 20 Nm",
+                   100 * C.TORQUE_ESTIMATE_ACCURACY_FRACTION, 100 * sc_.accuracy_fraction_of_max, "0.2-1.5 %",
+                   0.2 <= 100 * sc_.accuracy_fraction_of_max <= 1.5, "%"),
+              _cmp("static", "quasi-static stiffness motor -> output", C.MEASURED_STIFFNESS_NM_PER_RAD,
+                   sc_.stiffness_nm_per_rad, "+/- 30 %",
+                   abs(sc_.stiffness_nm_per_rad / C.MEASURED_STIFFNESS_NM_PER_RAD - 1) <= 0.3, "Nm/rad")]
+    j_f = paper_bench(1.5).transmission.fluid_inertia_kg_m2 + paper_bench(1.5).motor_side_inertia_kg_m2
+    f_230 = (C.MEASURED_STIFFNESS_NM_PER_RAD / j_f) ** 0.5 / (2 * math.pi)
+    sections.append({"key": "static", "title": "The twin's static checks (paper sec. II)", "figure": None,
+                     "notes": [f"A slow +/-15 Nm sweep on the clamped twin. The stiffness differs: with the fluid "
+                               f"inertia of two 1.5 m hoses of 6 mm bore reflected through the area ratio "
+                               f"({j_f:.4f} kg m^2 with the rotor), 230 Nm/rad would put the resonance at "
+                               f"{f_230:.1f} Hz, not 32 Hz. The bench's 230 Nm/rad came from a separate "
+                               "large-deflection static test (entrained air at low pressure, hose creep, belt "
+                               "slack) that this linear small-signal twin does not model."]})
+
     # ---- fig. 5 ----------------------------------------------------------------------------------
     with _bar(3, "fig 5: Smith predictor", progress) as bar:
         f5 = X.smith_comparison(design_plant, cfg, bar.update)
