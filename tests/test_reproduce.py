@@ -18,7 +18,7 @@ def outdir(tmp_path_factory):
 
 def test_all_outputs_present(outdir):
     for name in FIGS + ["metrics.json", "report.md", "report.html", "table1.csv", "fig5_step.csv",
-                        "fig5_frf.csv", "fig7.csv", "fig3_150cm.csv"]:
+                        "fig5_frf.csv", "fig6_freq_frf.csv", "fig6_zeta_step.csv", "fig7.csv", "fig3_150cm.csv"]:
         assert (outdir / name).stat().st_size > 0, name
     assert list(outdir.glob("fig8_*.csv")) and list(outdir.glob("fig9_*.csv"))
     html = (outdir / "report.html").read_text()

@@ -353,8 +353,10 @@ def _csv_rows(path, rows):
 
 
 def _frf_cols(prefix, frf, cols):
-    cols[f"{prefix}_abs"] = frf.magnitude
-    cols[f"{prefix}_deg"] = np.degrees(np.unwrap(np.angle(frf.response)))
+    """Magnitude and unwrapped phase columns of a FrequencyResponse or a complex array."""
+    h = frf.response if hasattr(frf, "response") else np.asarray(frf)
+    cols[f"{prefix}_abs"] = np.abs(h)
+    cols[f"{prefix}_deg"] = np.degrees(np.unwrap(np.angle(h)))
 
 
 def _common(frfs):
@@ -399,6 +401,13 @@ def _csv_fig6(out, f6):
             cols[f"step_{v:g}"] = c.step
             cols[f"target_{v:g}"] = c.target.step_response(t)
         write_columns(os.path.join(out, f"fig6_{kind}_step.csv"), cols)
+        frfs = _common([c.frf for c in d.values()])
+        cols = {"freq_hz": frfs[0].freq_hz}
+        for v, c in d.items():
+            if c.frf.freq_hz.size == cols["freq_hz"].size:
+                _frf_cols(f"closed_{v:g}", c.frf, cols)
+                _frf_cols(f"target_{v:g}", c.target.frequency_response(cols["freq_hz"]), cols)
+        write_columns(os.path.join(out, f"fig6_{kind}_frf.csv"), cols)
 
 
 def _csv_fig7(out, f7):
