@@ -99,7 +99,7 @@ def open_loop_family(hose_cm: int, cfg: Config, progress=None) -> OpenLoopResult
         if progress:
             progress()
     fam = fit_family(native_p, (1.0, 80.0), model="continuous")
-    design = fit_family(native_p, (1.0, 80.0), model="sampled")["joint"]
+    design = fit_family(native_p, (1.0, 80.0), each=False, model="sampled")["joint"]
     # linearity on wide bands (8 per decade), so sensor noise averages out at 1 Hz
     coarse = log_grid(1.0, 60.0, 8)
     lin_frfs = [_frf(log_u, log_y, coarse) for log_u, log_y in lin_records]

@@ -233,19 +233,16 @@ def _correlation_inflation(r: np.ndarray, max_lag: int = 20) -> float:
     return float(max(1.0, np.mean(total)))
 
 
-def fit_family(frfs: list[FrequencyResponse], band_hz=(1.0, 80.0), **kwargs) -> dict:
-    """Fit a family of records (e.g. bias x amplitude) jointly (one parameter set for all) and
-    one by one. Returns ``{"joint": FitResult, "each": [FitResult, ...]}``."""
+def fit_family(frfs: list[FrequencyResponse], band_hz=(1.0, 80.0), each: bool = True, **kwargs) -> dict:
+    """Fit a family of records (e.g. bias x amplitude) jointly (one parameter set for all: the
+    fit of the family's mean response) and, with ``each``, one by one. Returns
+    ``{"joint": FitResult, "each": [FitResult, ...]}`` (``each`` empty when not asked for)."""
     if not frfs:
         raise ValueError("frfs must hold at least one FrequencyResponse")
-    each = [fit_sopdt(r, band_hz, **kwargs) for r in frfs]
-    dts = {r.sample_period_s for r in frfs}
-    if len(dts) != 1:
+    if len({r.sample_period_s for r in frfs}) != 1:
         raise ValueError("all FRFs of a family must share one sample period")
-    # joint fit: mean response on the common grid, weighted equally
     f = frfs[0].freq_hz
-    same = all(r.freq_hz.shape == f.shape and np.allclose(r.freq_hz, f) for r in frfs)
-    if not same:
+    if not all(r.freq_hz.shape == f.shape and np.allclose(r.freq_hz, f) for r in frfs):
         raise ValueError("a joint fit needs all FRFs on one frequency grid")
     coh = np.array([r.coherence for r in frfs])
     mean = FrequencyResponse(freq_hz=f, response=np.mean([r.response for r in frfs], axis=0),
@@ -253,4 +250,4 @@ def fit_family(frfs: list[FrequencyResponse], band_hz=(1.0, 80.0), **kwargs) -> 
                              n_averages=np.sum([r.n_averages for r in frfs], axis=0),
                              sample_period_s=frfs[0].sample_period_s)
     joint = fit_sopdt(mean, band_hz, **kwargs)
-    return {"joint": joint, "each": each}
+    return {"joint": joint, "each": [fit_sopdt(r, band_hz, **kwargs) for r in frfs] if each else []}
