@@ -127,3 +127,26 @@ def test_step_metrics_on_closed_form():
     assert m.overshoot_percent == 0.0
     assert m.rise_time_s == pytest.approx(0.1 * math.log(9), rel=1e-4)
     assert m.settling_time_s == pytest.approx(0.1 * math.log(50), rel=1e-3)
+
+
+def test_disturbance_response_matches_simulation_and_rings(loops):
+    ctl = TorqueController.design(loops["plant"], 25.0, ZETA_T, torque_limit=1e6)
+    p = loops["plant"]
+    fs = 30.0
+    k = np.arange(4000)
+    d = np.cos(2 * np.pi * fs * k * 1e-3)
+    res = analysis.simulate_loop(ctl, p, np.zeros(k.size), input_disturbance=d)
+    h = analysis.disturbance_response(ctl, p, fs)
+    expect = np.real(h * np.exp(2j * np.pi * fs * k * 1e-3))
+    assert_allclose(res.output[-500:], expect[-500:], atol=1e-6)
+    # the uncancelled plant resonance: near 32 Hz the disturbance passes amplified
+    assert abs(analysis.disturbance_response(ctl, p, p.freq_hz)) > 2.0
+
+
+def test_sampled_delay_free_margins_approach_the_continuous_ones(loops):
+    ctl = loops["exact"][0]
+    cont = analysis.delay_free_margins(tune(loops["plant"], 25.0, ZETA_T), loops["plant"])
+    samp = analysis.sampled_delay_free_margins(ctl)
+    assert samp.phase_margin_deg == pytest.approx(cont.phase_margin_deg, abs=2.0)
+    assert samp.crossover_hz == pytest.approx(cont.crossover_hz, rel=0.05)
+    assert samp.gain_margin > 5.0  # sampling adds a phase crossover the continuous loop lacks

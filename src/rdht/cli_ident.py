@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import warnings
 
 import numpy as np
 
@@ -34,9 +33,7 @@ def identify_log(path: str, input_col: str, output_col: str, band_hz, *, time_co
         return frf, fit, None, None
     log = logs.read_log(path, [input_col, output_col], time_column=time_column, fs_hz=fs_hz)
     logs.check_excitation(log, input_col, band_hz)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        frf = estimate_frf(log[input_col], log[output_col], log.fs_hz, segment_s=segment_s)
+    frf = estimate_frf(log[input_col], log[output_col], log.fs_hz, segment_s=segment_s, warn=False)
     fit = fit_sopdt(frf, band_hz, model=model or "sampled", free_gain=free_gain)
     cont = fit_sopdt(frf, band_hz, model="continuous", free_gain=free_gain) if fit.model == "sampled" else None
     return frf, fit, cont, log
@@ -58,10 +55,8 @@ def _cmd_identify(args) -> int:
     plot_frf = frf
     if log is not None:
         grid = log_grid(max(band[0], 0.2), min(0.45 * log.fs_hz, 2 * band[1]), 40)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            plot_frf = estimate_frf(log[args.input], log[args.output], log.fs_hz, freq_hz=grid,
-                                    segment_s=args.segment_s, warn=False)
+        plot_frf = estimate_frf(log[args.input], log[args.output], log.fs_hz, freq_hz=grid,
+                                segment_s=args.segment_s, warn=False)
         low = [(a, b) for a, b in plot_frf.band(*band).low_coherence_bands(0.9)]
     out = fit.as_dict()
     if cont is not None:

@@ -10,7 +10,6 @@ the library modules this calls.
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -54,9 +53,7 @@ class Config:
 
 
 def _frf(u, y, grid=None) -> FrequencyResponse:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return estimate_frf(u, y, 1000.0, freq_hz=grid)
+    return estimate_frf(u, y, 1000.0, freq_hz=grid, warn=False)
 
 
 def _same_grid(frfs) -> bool:

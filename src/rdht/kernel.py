@@ -131,18 +131,6 @@ def step(s, setpoint, measurement):
     return u
 
 
-@njit(cache=True, nogil=True)
-def reset(s):
-    s[STATE_SLICE.start:] = 0.0
-
-
-@njit(cache=True, nogil=True)
-def run(s, setpoint, measurement, out):
-    """Feed whole arrays through ``step`` (used to check the runtime against simulations)."""
-    for k in range(setpoint.size):
-        out[k] = step(s, setpoint[k], measurement[k])
-
-
 def pack(c0, r_i, r_f, a, torque_limit, safe_output, error_limit, phi, gamma, gamma_a, gamma_b,
          c, delay_samples) -> np.ndarray:
     """Build a fresh parameter + state array (all state zero)."""

@@ -177,7 +177,8 @@ def _experiments(cfg: X.Config, out: str, progress: bool):
               _cmp("static", "quasi-static stiffness motor -> output", C.MEASURED_STIFFNESS_NM_PER_RAD,
                    sc_.stiffness_nm_per_rad, "+/- 30 %",
                    abs(sc_.stiffness_nm_per_rad / C.MEASURED_STIFFNESS_NM_PER_RAD - 1) <= 0.3, "Nm/rad")]
-    j_f = paper_bench(1.5).transmission.fluid_inertia_kg_m2 + paper_bench(1.5).motor_side_inertia_kg_m2
+    bench150 = paper_bench(1.5)
+    j_f = bench150.transmission.fluid_inertia_kg_m2 + bench150.motor_side_inertia_kg_m2
     f_230 = (C.MEASURED_STIFFNESS_NM_PER_RAD / j_f) ** 0.5 / (2 * math.pi)
     sections.append({"key": "static", "title": "The twin's static checks (paper sec. II)", "figure": None,
                      "notes": [f"A slow +/-15 Nm sweep on the clamped twin. The stiffness differs: with the fluid "

@@ -9,7 +9,6 @@ give Table I, and prints them; they are then written into params.py by hand, onc
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -34,9 +33,7 @@ def identify_twin(params: TwinParams | None = None, hose_lengths_m=(1.0, 1.5, 2.
     for L in hose_lengths_m:
         bench = Bench(base.with_hose(L), seed=seed, noise=noise)
         log = bench.chirp(0.0, 100.0, duration_s, amplitude, bias)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            frf = estimate_frf(log["T_d"], log[output], 1.0 / bench.dt)
+        frf = estimate_frf(log["T_d"], log[output], 1.0 / bench.dt, warn=False)
         out[L] = fit_sopdt(frf, (1.0, 80.0), model=model)
     return out
 
