@@ -12,12 +12,11 @@ through the one description of the loop's polynomials,
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
-from threadpoolctl import threadpool_limits
 
 from rdht._validate import InputError
 from rdht.control import kernel, structures
@@ -30,7 +29,6 @@ from rdht.model.plant import DiscretePlant, PlantModel
 # ---------------------------------------------------------------------------------------------
 
 
-@njit(cache=True, nogil=True)
 def _closed_loop(s, phi, gamma_a, gamma_b, c, d, setpoint, disturbance, noise, y_out, u_out):
     n = setpoint.size
     nb = d + 2
@@ -51,6 +49,15 @@ def _closed_loop(s, phi, gamma_a, gamma_b, c, d, setpoint, disturbance, noise, y
         na = phi[0, 0] * xa + phi[0, 1] * xb + gamma_a[0] * ua + gamma_b[0] * ub
         xb = phi[1, 0] * xa + phi[1, 1] * xb + gamma_a[1] * ua + gamma_b[1] * ub
         xa = na
+
+
+@functools.cache
+def _compiled_closed_loop():
+    """:func:`_closed_loop` compiled by numba (cached on disk), built on the first simulation:
+    numba is not imported by the analyses that need none (``rdht tune``)."""
+    from numba import njit
+
+    return njit(cache=True, nogil=True)(_closed_loop)
 
 
 @dataclass(frozen=True)
@@ -100,7 +107,7 @@ def simulate_loop(
         s[kernel.STATE_SLICE] = 0.0  # what TorqueController.reset() clears
     y = np.empty(n)
     u = np.empty(n)
-    _closed_loop(s, dp.phi, dp.gamma_a, dp.gamma_b, dp.c, dp.delay_samples, r, dist, noise, y, u)
+    _compiled_closed_loop()(s, dp.phi, dp.gamma_a, dp.gamma_b, dp.c, dp.delay_samples, r, dist, noise, y, u)
     return LoopResult(t_s=np.arange(n) * controller.dt, setpoint=r, output=y, command=u)
 
 
@@ -493,6 +500,8 @@ def sine_fit(t_s, y, freq_hz: float) -> tuple[float, float, float]:
     t = np.asarray(t_s, float)
     w = 2 * np.pi * freq_hz
     m = np.column_stack([np.ones_like(t), np.sin(w * t), np.cos(w * t)])
+    from threadpoolctl import threadpool_limits
+
     # a tall n x 3 least squares, called once per frequency of a sweep: one BLAS thread, as
     # threads only oversubscribe a busy machine at this size
     with threadpool_limits(limits=1, user_api="blas"):

@@ -7,18 +7,21 @@ compiled simulation loop. ``step`` is pure float arithmetic: no allocation, no c
 branch on configuration (``smith=False`` is a zero predictor model, not an ``if``). The
 equations themselves, and what ``c0``, ``r_i``, ``r_f``, ``a`` are, are documented in
 :mod:`rdht.control.equations`; this module only packs arrays and reads them back by name.
+
+The compiled functions (``step``, ``delay_taps`` and the compiled reset / prime) are built on
+first use, when the attribute is first read (``kernel.step``, also from inside a numba loop
+being compiled): importing numba costs 0.15-0.5 s, which a design-only controller (``rdht
+tune``'s) never needs. They are numba-compiled with ``cache=True``, as they always were.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from rdht.control import _kernel_generated as _gen
 from rdht.control import equations as eq
 from rdht.control._kernel_generated import *  # noqa: F403  (P_* / S_* index constants)
-from rdht.control._kernel_generated import RING, S_FAULT, step
-from rdht.control._kernel_generated import prime as _prime
-from rdht.control._kernel_generated import reset as _reset
+from rdht.control._kernel_generated import RING, S_FAULT
 
 __all__ = [
     "FAULT_MEASUREMENT",
@@ -26,7 +29,7 @@ __all__ = [
     "FAULT_STATE",
     "STATE_SLICE",
     "antiwindup_gains",
-    "delay_taps",
+    "delay_taps",  # noqa: F405  (compiled on first use: module __getattr__)
     "layout_size",
     "pack",
     "pack_coefficients",
@@ -34,7 +37,7 @@ __all__ = [
     "read_params",
     "read_state",
     "reset",
-    "step",
+    "step",  # noqa: F405  (compiled on first use: module __getattr__)
     "warm",
     "write_gains",
 ]
@@ -53,8 +56,7 @@ def layout_size(delay_samples: int) -> int:
     return RING + int(delay_samples) + 2
 
 
-@njit(cache=True, nogil=True)
-def delay_taps(buf, base, nb, head, d):
+def _delay_taps(buf, base, nb, head, d):
     """(u[k-d-1], u[k-d]) from a ring of ``nb`` inputs at ``buf[base:]`` whose newest (u[k])
     sits at ``head``: the two inputs a fractional delay of d + eps samples mixes (the same
     index arithmetic as the generated ``step``)."""
@@ -90,9 +92,27 @@ def write_gains(s: np.ndarray, c0, r_i, r_f, a) -> None:
     s[P_K_I], s[P_K_F] = antiwindup_gains(c0, r_i, r_f, a)  # noqa: F405
 
 
-def _python(fn):
-    """The plain-Python function behind a compiled one (itself under NUMBA_DISABLE_JIT=1)."""
-    return getattr(fn, "py_func", fn)
+#: the functions compiled on first use, by the name they are read as: their plain Python
+_PLAIN = {"step": _gen.step, "delay_taps": _delay_taps, "_reset": _gen.reset, "_prime": _gen.prime}
+
+
+def _jit(name: str):
+    """The numba-compiled ``name`` (one of ``step``, ``delay_taps``, ``_reset``, ``_prime``),
+    built (and bound as the module attribute) on first use; what ``kernel.<name>`` returns.
+    Under NUMBA_DISABLE_JIT=1 it is the plain function itself."""
+    fn = globals().get(name)
+    if fn is None:
+        from numba import njit
+
+        fn = njit(cache=True, nogil=True)(_PLAIN[name])
+        globals()[name] = fn  # later reads of kernel.<name> do not come back here
+    return fn
+
+
+def __getattr__(name: str):
+    if name in _PLAIN:
+        return _jit(name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def pack_coefficients(coeffs: dict) -> np.ndarray:
@@ -106,7 +126,7 @@ def pack_coefficients(coeffs: dict) -> np.ndarray:
         s[eq.INDEX[name]] = coeffs[name]
     # the pure-Python reset (same arithmetic, no compiled code loaded): packing is design work;
     # a controller that will run loads its compiled functions with :func:`warm`
-    _python(_reset)(s)
+    _gen.reset(s)
     return s
 
 
@@ -155,14 +175,14 @@ def warm(s: np.ndarray) -> None:
     a scratch copy of ``s``: what a controller that will run does before its first sample, so
     that nothing is compiled or loaded inside the loop."""
     scratch = s.copy()
-    step(scratch, 0.0, 0.0)
-    _reset(scratch)
+    _jit("step")(scratch, 0.0, 0.0)
+    _jit("_reset")(scratch)
 
 
 def reset(s: np.ndarray, compiled: bool = True) -> None:
     """All state at rest (zero), delay line cleared; ``compiled=False``: the same function run
     as plain Python (for a controller whose compiled kernel is not loaded)."""
-    (_reset if compiled else _python(_reset))(s)
+    (_jit("_reset") if compiled else _gen.reset)(s)
 
 
 def prime(s: np.ndarray, command: float, compiled: bool = True) -> None:
@@ -171,7 +191,7 @@ def prime(s: np.ndarray, command: float, compiled: bool = True) -> None:
     equilibrium, the delay line is full of it. For starting on a pre-loaded bench. A command
     beyond the limit is saturated; a non-finite one primes at the safe output and raises
     fault bit 4. ``compiled=False``: the same function run as plain Python."""
-    (_prime if compiled else _python(_prime))(s, float(command))
+    (_jit("_prime") if compiled else _gen.prime)(s, float(command))
 
 
 def read_params(s: np.ndarray) -> dict:

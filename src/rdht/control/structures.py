@@ -342,6 +342,32 @@ class LoopTransfer:
         num, den = getattr(self, which)
         return lfilter(num, den, np.asarray(x, float))
 
+    def step_response(self, which: str, n: int) -> np.ndarray:
+        """Response from rest of the named path to a unit step, ``n`` samples: what
+        ``simulate(which, np.ones(n))`` computes (to ~1e-13 of the response's scale), without
+        scipy, whose import costs ``rdht tune`` most of its time.
+
+        H = num / den on N points of the unit circle (the FFT of the q polynomials,
+        H_k = fft(num)_k / fft(den)_k), inverse FFT: the impulse response h aliased with period
+        N, h[k] + sum_{m >= 1} h[k + mN]. A pole of modulus rho and multiplicity <= 3 (the
+        plant's and the target's poles appear up to twice in these loops) contributes terms
+        ~ k^2 rho^k, so the alias on the first N samples is within N^2 rho^N of the response's
+        scale: N is the smallest power of two >= 2 n with N^2 rho_max^N <= 1e-12. The step
+        response is the running sum of h. An unstable loop (rho_max >= 1), or one whose slowest
+        pole needs N > 2^22 (rho_max within ~1e-5 of 1), is filtered by :meth:`simulate`.
+        """
+        n = int(n)
+        num, den = (np.asarray(c, float) for c in getattr(self, which))
+        rho = float(np.max(np.abs(poles_z(den)), initial=0.0))
+        size = 1 << max(int(2 * n - 1).bit_length(), max(num.size, den.size).bit_length(), 4)
+        log_rho = math.log(rho) if 0.0 < rho < 1.0 else (-math.inf if rho == 0.0 else 0.0)
+        while log_rho < 0.0 and size <= 1 << 22 and 2.0 * math.log(size) + size * log_rho > math.log(1e-12):
+            size *= 2
+        if log_rho >= 0.0 or size > 1 << 22:
+            return self.simulate(which, np.ones(n))
+        h = np.fft.irfft(np.fft.rfft(num, size) / np.fft.rfft(den, size), size)
+        return np.cumsum(h[:n])
+
 
 def loop_transfer(pid: DiscretePid, filt: Biquad, dp_model: DiscretePlant | None, np_q, dp_q) -> LoopTransfer:
     """The loop's transfer functions with true plant Np/Dp (polynomials in q;
@@ -351,7 +377,11 @@ def loop_transfer(pid: DiscretePid, filt: Biquad, dp_model: DiscretePlant | None
 
 def plant_q(plant: PlantModel, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
     """(Np, Dp) in ascending q of a second-order-plus-delay plant, exactly ZOH-sampled."""
-    a, _, nd = model_polynomials(plant.discretize(dt_s))
+    return _plant_q_of(plant.discretize(dt_s))
+
+
+def _plant_q_of(dp: DiscretePlant) -> tuple[np.ndarray, np.ndarray]:
+    a, _, nd = model_polynomials(dp)
     return nd, a
 
 
@@ -447,8 +477,9 @@ def summarize(
     dt = pid.dt_s
     if duration_s is None:
         duration_s = 1.5 + plant.delay_s
-    lt = loop_transfer(pid, filt, plant.discretize(dt), *plant_q(plant, dt))
-    y = lt.simulate("disturbance", np.ones(round(duration_s / dt)))
+    dp = plant.discretize(dt)
+    lt = loop_transfer(pid, filt, dp, *_plant_q_of(dp))
+    y = lt.step_response("disturbance", round(duration_s / dt))
     peak = float(np.max(np.abs(y)))
     out = np.nonzero(np.abs(y) > 0.02 * peak)[0]
     settle = math.nan if out[-1] == y.size - 1 else (out[-1] + 1) * dt
