@@ -55,14 +55,25 @@ class _ExpmDiscretePlant(DiscretePlant):
         )
 
 
+#: the imports no ``rdht identify`` can avoid: numpy, and scipy's welch / csd (frf), chirp
+#: (excitation) and least_squares (fit)
+FLOOR = "import numpy, scipy.optimize, scipy.signal"
+
+
 def _cli_series(path, repeat):
-    cli, base = np.empty(repeat), np.empty(repeat)
+    """Wall times (s) of ``rdht identify LOG``, of ``import numpy`` and of the scipy floor,
+    interleaved run by run."""
+    cli, base, floor = np.empty(repeat), np.empty(repeat), np.empty(repeat)
     for i in range(repeat):
-        for out, argv in ((base, ["-c", "import numpy"]), (cli, ["-m", "rdht", "identify", path])):
+        for out, argv in (
+            (base, ["-c", "import numpy"]),
+            (floor, ["-c", FLOOR]),
+            (cli, ["-m", "rdht", "identify", path]),
+        ):
             t0 = time.perf_counter()
             subprocess.run([sys.executable, *argv], check=True, stdout=subprocess.DEVNULL)
             out[i] = time.perf_counter() - t0
-    return cli, base
+    return cli, base, floor
 
 
 def main(repeat: int = 5, n_load: int = 2) -> list[Row]:
@@ -91,18 +102,20 @@ def main(repeat: int = 5, n_load: int = 2) -> list[Row]:
         subprocess.run([sys.executable, "-m", "rdht", "identify", path], check=True, stdout=subprocess.DEVNULL)
         f_i, h_i = paired(fit, h1, repeat)
         e_i, _ = paired(fit_expm, h1, max(2, repeat // 2))
-        c_i, cb_i = _cli_series(path, repeat)
+        c_i, cb_i, cf_i = _cli_series(path, repeat)
         with cpu_load(n_load):
             f_l, h_l = paired(fit, h1, repeat)
             e_l, _ = paired(fit_expm, h1, max(2, repeat // 2))
-            c_l, cb_l = _cli_series(path, repeat)
+            c_l, cb_l, cf_l = _cli_series(path, repeat)
     return [
         Row("baseline: scipy welch + csd of the record", "ms", h_i, h_l, scale=1e3),
         Row("baseline: fit_sopdt with expm sampling", "ms", e_i, e_l, scale=1e3),
         check(Row("fit_sopdt (20 s log, sampled model)", "ms", f_i, f_l, target="<= 300 ms", scale=1e3), 300),
         Row("fit_sopdt / (welch + csd)", "x", f_i / h_i, f_l / h_l),
         Row("baseline: python -c 'import numpy'", "s", cb_i, cb_l),
+        Row(f"floor: python -c '{FLOOR}'", "s", cf_i, cf_l),
         check(Row("rdht identify LOG (fresh process, wall)", "s", c_i, c_l, target="<= 1 s"), 1.0),
+        Row("rdht identify - floor (what is rdht's)", "s", c_i - cf_i, c_l - cf_l),
         Row("rdht identify / baseline", "x", c_i / cb_i, c_l / cb_l),
     ]
 

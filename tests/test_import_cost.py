@@ -132,3 +132,25 @@ def test_step_response_falls_back_to_lfilter_for_an_unstable_loop():
     y = lt.step_response("setpoint", 200)
     assert np.array_equal(y, lt.simulate("setpoint", np.ones(200)))
     assert y[-1] > 100.0  # the growing response, not an aliased one
+
+
+def test_the_grid_searchs_vectorized_sampled_response_is_the_plants_own():
+    """rdht.ident.fit.response over many models at once (the fit's grid search) computes what
+    DiscretePlant.frequency_response computes model by model, delays across whole samples."""
+    from rdht.ident.fit import response
+    from rdht.model.plant import DiscretePlant
+
+    f = np.linspace(1.0, 80.0, 160)
+    fn, zeta, tau = np.meshgrid(np.geomspace(0.25, 450.0, 9), np.geomspace(0.004, 8.0, 5), [0.0, 1.5e-3, 3.1e-3])
+    fn, zeta, tau = (a.ravel()[:, None] for a in (fn, zeta, tau))
+    many = response(f, fn, zeta, tau, 1.0, "sampled", 1e-3)
+    one_by_one = np.array(
+        [
+            DiscretePlant.from_plant(PlantModel(a, b, c, 1.0), 1e-3).frequency_response(f)
+            for a, b, c in zip(fn.ravel(), zeta.ravel(), tau.ravel(), strict=True)
+        ]
+    )
+    # the same operations in the same order (bit-identical on the machines measured); 1e-13
+    # leaves room for a SIMD loop that rounds a complex product differently elsewhere
+    np.testing.assert_allclose(many, one_by_one, rtol=1e-13, atol=0)
+    assert response(f, 32.0, 0.08, 3.1e-3, 1.0, "sampled", 1e-3).shape == f.shape

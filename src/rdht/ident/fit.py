@@ -149,12 +149,22 @@ def response(f, freq_hz, zeta, delay_s, gain, model, dt=None):
         )
     params = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (freq_hz, zeta, delay_s, gain)))
     shape = np.broadcast_shapes(params[0].shape, f.shape)
+    # one model per index of the leading axes (a parameter is constant along the last one)
+    flat = [p.reshape(-1, p.shape[-1])[:, 0].tolist() if p.ndim else [float(p)] for p in params]
+    plants = [DiscretePlant.from_plant(PlantModel(*x), dt) for x in zip(*flat, strict=True)]
+    if len(plants) == 1:
+        return np.broadcast_to(plants[0].frequency_response(f), shape).copy()
+    # many models (the grid search): their coefficients, sampled one by one, and every
+    # response at once, in DiscretePlant.frequency_response's own arithmetic (tests check it)
     out = np.empty(shape, dtype=complex)
-    lead = params[0].shape[:-1] if params[0].ndim else ()
-    for idx in np.ndindex(*lead) if lead else [()]:
-        fn, z, tau, g = (float(np.ravel(p[idx])[0]) for p in params)
-        plant = PlantModel(freq_hz=fn, zeta=z, delay_s=tau, gain=g)
-        out[idx] = DiscretePlant.from_plant(plant, dt).frequency_response(f)
+    coef = np.array([dp._coefficients for dp in plants])  # (models, 7): a1, a2, m0, m1, m2, b1, b2
+    shift = np.array([dp.delay_samples + 1 for dp in plants])
+    zi = np.exp(-1j * ((2.0 * np.pi * plants[0].dt_s) * f))
+    for k in np.unique(shift):  # q^(d+1) by integer power, per whole-sample delay
+        rows = np.nonzero(shift == k)[0]
+        a1, a2, m0, m1, m2 = (coef[rows, j].reshape((-1,) + (1,) * f.ndim) for j in range(5))
+        den = 1.0 + zi * (a1 + zi * a2)
+        out.reshape((-1, *f.shape))[rows] = (m0 + zi * (m1 + zi * m2)) * zi ** int(k) / den
     return out
 
 
