@@ -1,12 +1,19 @@
 """``rdht tune`` (with its robustness report) as a user runs it: a fresh process, timed
 wall-clock, idle and with two busy background processes; baseline in the same run: a bare
 ``python -c "import numpy"`` process (the interpreter + numpy floor no command can beat), and
-the floors of the two heavy imports the tune path still makes: numba (rdht.control.analysis
-imports it at the top) and scipy.signal (rdht.control.structures' disturbance step, lfilter).
+for comparison the two heavy imports ``rdht tune`` no longer makes (tests/test_import_cost.py
+checks it): numba (the controller's compiled kernel is built on first use, and a design-only
+controller never uses it) and scipy.signal (the disturbance step of the side-by-side table is
+an FFT of the loop's transfer function, not ``lfilter``).
 Then where the time goes, measured in one child process: imports, the first call (lazy
 imports; the controller is design-only, so no compiled kernel is loaded), a warm call, and for
-comparison the construction of a controller that runs (its cached kernel loaded).
+comparison the construction of a controller that runs (numba imported, its cached kernel
+loaded).
 Target: <= 0.5 s loaded.
+
+Measured (2-core machine, other work beside it; medians): rdht tune 0.22 s idle / 0.31 s
+loaded (before issue 14's last part: 1.23 / 1.78 s in the same conditions, 1.27 / 4.8 s on a
+busier day), ``import numpy`` 0.10 / 0.20 s, the math of a warm call ~22 ms.
 
     python benchmarks/bench_tune.py
 """
@@ -39,7 +46,7 @@ TUNE = [
 BREAKDOWN = r"""
 import argparse, contextlib, io, json, time
 t0 = time.perf_counter()
-import rdht  # the package (imports the controller, hence numba)
+import rdht  # the package (its names are loaded on first use)
 t1 = time.perf_counter()
 from rdht.cli import build_parser
 parser = build_parser()  # imports every subcommand module
