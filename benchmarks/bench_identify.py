@@ -2,8 +2,17 @@
 ``rdht identify`` on that log as a fresh process (target <= 1 s), idle and with two busy
 background processes. Baselines in the same run: scipy's own H1 ingredients (one welch + one
 csd call on the record) for the in-process fit, the same fit with the former expm-based
-sampled model (to show what the closed form buys), and a bare ``python -c "import numpy"``
-process for the CLI.
+sampled model (to show what the closed form buys), and for the CLI a bare
+``python -c "import numpy"`` process and the floor no ``rdht identify`` can beat,
+``python -c "import numpy, scipy.optimize, scipy.signal"`` (welch / csd, chirp and
+least_squares are scipy's: importing them is most of the command's time); the row "rdht
+identify - floor" is what is rdht's own. rdht is byte-compiled first
+(:func:`compile_bytecode`), as an installed package is.
+
+Measured (2-core machine, other work beside it; medians, idle / loaded): rdht identify 1.04 /
+1.44 s, its floor 0.86 / 1.18 s, so rdht's own share 0.16 / 0.32 s (imports, reading the log,
+the FRFs, both fits); fit_sopdt 73 / 106 ms. Before issue 14's last part, in the same
+conditions: 1.05 / 1.53 s and 82 / 99 ms.
 
     python benchmarks/bench_identify.py
 """
@@ -60,6 +69,18 @@ class _ExpmDiscretePlant(DiscretePlant):
 FLOOR = "import numpy, scipy.optimize, scipy.signal"
 
 
+def compile_bytecode() -> None:
+    """Byte-compile the rdht being measured, as ``pip install`` does. Where
+    PYTHONDONTWRITEBYTECODE is set (this machine's sessions set it) a source checkout has no
+    .pyc, and every fresh process would compile rdht's modules from source (~60 ms here), a
+    cost the installed package never pays (numpy and scipy, installed, are not compiled)."""
+    import compileall
+
+    import rdht
+
+    compileall.compile_dir(os.path.dirname(rdht.__file__), quiet=1)
+
+
 def _cli_series(path, repeat):
     """Wall times (s) of ``rdht identify LOG``, of ``import numpy`` and of the scipy floor,
     interleaved run by run."""
@@ -99,6 +120,7 @@ def main(repeat: int = 5, n_load: int = 2) -> list[Row]:
         path = os.path.join(tmp, "chirp20s.csv")
         t = np.arange(u.size) * 1e-3
         np.savetxt(path, np.column_stack([t, u, y]), delimiter=",", header="t,T_d,T_p", comments="")
+        compile_bytecode()
         subprocess.run([sys.executable, "-m", "rdht", "identify", path], check=True, stdout=subprocess.DEVNULL)
         f_i, h_i = paired(fit, h1, repeat)
         e_i, _ = paired(fit_expm, h1, max(2, repeat // 2))

@@ -9,7 +9,8 @@ Then where the time goes, measured in one child process: imports, the first call
 imports; the controller is design-only, so no compiled kernel is loaded), a warm call, and for
 comparison the construction of a controller that runs (numba imported, its cached kernel
 loaded).
-Target: <= 0.5 s loaded.
+Target: <= 0.5 s loaded. rdht is byte-compiled first (:func:`compile_bytecode`), as an
+installed package is.
 
 Measured (2-core machine, other work beside it; medians): rdht tune 0.22 s idle / 0.31 s
 loaded (before issue 14's last part: 1.23 / 1.78 s in the same conditions, 1.27 / 4.8 s on a
@@ -21,6 +22,7 @@ busier day), ``import numpy`` 0.10 / 0.20 s, the math of a warm call ~22 ms.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -64,6 +66,18 @@ print(json.dumps({"import_rdht_s": t1 - t0, "build_parser_s": t2 - t1, "first_ca
 """.replace("ARGS", repr(TUNE[2:]))
 
 
+def compile_bytecode() -> None:
+    """Byte-compile the rdht being measured, as ``pip install`` does. Where
+    PYTHONDONTWRITEBYTECODE is set (this machine's sessions set it) a source checkout has no
+    .pyc, and every fresh process would compile rdht's modules from source (~60 ms here), a
+    cost the installed package never pays (numpy and scipy, installed, are not compiled)."""
+    import compileall
+
+    import rdht
+
+    compileall.compile_dir(os.path.dirname(rdht.__file__), quiet=1)
+
+
 def _wall(argv) -> float:
     import time
 
@@ -94,6 +108,7 @@ def _breakdown(repeat):
 
 
 def main(repeat: int = 5, n_load: int = 2) -> list[Row]:
+    compile_bytecode()
     _wall(TUNE)  # numba cache filled, files in the page cache: "warm"
     s_i = _series(repeat)
     k_i = _breakdown(3)

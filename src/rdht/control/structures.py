@@ -344,8 +344,11 @@ class LoopTransfer:
 
     def step_response(self, which: str, n: int) -> np.ndarray:
         """Response from rest of the named path to a unit step, ``n`` samples: what
-        ``simulate(which, np.ones(n))`` computes (to ~1e-13 of the response's scale), without
-        scipy, whose import costs ``rdht tune`` most of its time.
+        ``simulate(which, np.ones(n))`` computes, without scipy (whose import cost ``rdht tune``
+        most of its time). The two agree to ~1e-7 of the response's scale, and each is that
+        close to the exact response of the same float coefficients: the loop's polynomials carry
+        the design's near pole-zero cancellations next to poles of modulus ~0.98, so their
+        evaluation order shows at that level (tests/test_import_cost.py).
 
         H = num / den on N points of the unit circle (the FFT of the q polynomials,
         H_k = fft(num)_k / fft(den)_k), inverse FFT: the impulse response h aliased with period
@@ -377,11 +380,7 @@ def loop_transfer(pid: DiscretePid, filt: Biquad, dp_model: DiscretePlant | None
 
 def plant_q(plant: PlantModel, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
     """(Np, Dp) in ascending q of a second-order-plus-delay plant, exactly ZOH-sampled."""
-    return _plant_q_of(plant.discretize(dt_s))
-
-
-def _plant_q_of(dp: DiscretePlant) -> tuple[np.ndarray, np.ndarray]:
-    a, _, nd = model_polynomials(dp)
+    a, _, nd = model_polynomials(plant.discretize(dt_s))
     return nd, a
 
 
@@ -477,8 +476,9 @@ def summarize(
     dt = pid.dt_s
     if duration_s is None:
         duration_s = 1.5 + plant.delay_s
-    dp = plant.discretize(dt)
-    lt = loop_transfer(pid, filt, dp, *_plant_q_of(dp))
+    dp = plant.discretize(dt)  # the model, and the true plant (plant_q) of this summary
+    a, _, nd = model_polynomials(dp)
+    lt = loop_transfer(pid, filt, dp, nd, a)
     y = lt.step_response("disturbance", round(duration_s / dt))
     peak = float(np.max(np.abs(y)))
     out = np.nonzero(np.abs(y) > 0.02 * peak)[0]
