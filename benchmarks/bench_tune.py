@@ -59,7 +59,7 @@ with contextlib.redirect_stdout(io.StringIO()):
 from rdht.control.controller import TorqueController
 from rdht.model.plant import PlantModel
 t6 = time.perf_counter()
-TorqueController.design(PlantModel(32.77, 0.0889, 2.59e-3), 25.0, 0.7071)  # one that runs: kernel loaded
+TorqueController.design(PlantModel(32.77, 0.0889, 2.59e-3), 25.0, 0.7071)  # one that runs: numba, kernel loaded
 t7 = time.perf_counter()
 print(json.dumps({"import_rdht_s": t1 - t0, "build_parser_s": t2 - t1, "first_call_s": t4 - t3,
                   "warm_call_s": t5 - t4, "runtime_ctl_s": t7 - t6}))
@@ -127,7 +127,7 @@ def main(repeat: int = 5, n_load: int = 2) -> list[Row]:
         "build_parser_s": "  build_parser (all subcommands)",
         "first_call_s": "  first tune call (lazy imports, no kernel)",
         "warm_call_s": "  warm tune call (the math)",
-        "runtime_ctl_s": "  for comparison: a controller that runs (kernel load)",
+        "runtime_ctl_s": "  for comparison: a controller that runs (numba + cached kernel)",
     }
     rows += [Row(labels[k], "ms", k_i[k], k_l[k], scale=1e3) for k in labels]
     return rows
