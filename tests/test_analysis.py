@@ -309,24 +309,33 @@ def _true_plant(f, case):
     delay = {
         "delay+": p.delay_s + 0.5e-3,
         "delay-": p.delay_s - 0.5e-3,
-        "inside": p.delay_s + f["margins"].plus_s - 0.2e-3,
-        "outside": p.delay_s + f["margins"].plus_s + 0.2e-3,
-        "15ms": 15e-3,
+        # 1 ms from the edge: the pole that crosses there (the plant's mode) moves by ~5e-4 in
+        # |z| per ms, so the loop decays (or grows) by > 1e3 within the 20 s simulated
+        "inside": p.delay_s + f["margins"].plus_s - 1e-3,
+        "outside": p.delay_s + f["margins"].plus_s + 1e-3,
     }.get(case, p.delay_s)
     scale = {"freq-10%": 0.9, "freq+10%": 1.1}.get(case, 1.0)
     return PlantModel(freq_hz=p.freq_hz * scale, zeta=p.zeta, delay_s=delay, gain=p.gain)
 
 
-def _dominant_radius(dy, lo, hi):
-    """|pole| of the 2nd-order linear predictor dy[k] = a1 dy[k-1] + a2 dy[k-2] fitted (least
-    squares) on dy[lo:hi]: the magnitude of the one pair (or real pole) that dominates there."""
-    m = np.column_stack([dy[lo + 1 : hi - 1], dy[lo : hi - 2]])
-    (a1, a2), *_ = np.linalg.lstsq(m, dy[lo + 2 : hi], rcond=None)
-    return float(np.max(np.abs(np.roots([1.0, -a1, -a2]))))
+def _dominant_radius(dy, lo, hi, order=2):
+    """|pole| of the linear predictor dy[k] = a1 dy[k-1] + ... + a_n dy[k-n] (n = ``order``)
+    fitted (least squares) on dy[lo:hi]: the magnitude of the one pair (or real pole) that
+    dominates there; ``order`` 4 when that pair is double (k rho^k terms: two pairs that a
+    second-order predictor cannot represent)."""
+    m = np.column_stack([dy[lo + order - j : hi - j] for j in range(1, order + 1)])
+    coef, *_ = np.linalg.lstsq(m, dy[lo + order : hi], rcond=None)
+    return float(np.max(np.abs(np.roots([1.0, *(-coef)]))))
+
+
+def _largest_multiplicity(poles, rho, tol=1e-3):
+    """How many pole pairs (or real poles) lie within ``tol`` of the largest radius ``rho``."""
+    near = poles[np.abs(np.abs(poles) - rho) < tol]
+    return max(1, int(np.sum(near.imag >= 0)))
 
 
 @pytest.mark.parametrize(
-    "case", ["exact", "delay+", "delay-", "freq-10%", "freq+10%", "inside", "outside", "15ms", "nosmith"]
+    "case", ["exact", "delay+", "delay-", "freq-10%", "freq+10%", "inside", "outside", "nosmith"]
 )
 def test_filtered_smith_poles_and_stability_agree_with_a_long_simulation(filtered, case):
     """is_stable and closed_loop_poles describe the loop simulate_loop runs (the compiled
@@ -349,16 +358,17 @@ def test_filtered_smith_poles_and_stability_agree_with_a_long_simulation(filtere
         # ... never slower than the largest pole (the predictor model's own pair A, cancelled by
         # the PID's zeros, is a pole of the loop that no input excites: on the exact and near
         # models the response decays faster than rho)
-        assert _dominant_radius(dy, hi - 300, hi) <= rho + 1e-6
+        poles = analysis.closed_loop_poles(ctl, true)
+        order = 2 * _largest_multiplicity(poles, rho)
+        assert _dominant_radius(dy, hi - 300, hi, order) <= rho + 1e-6
     else:
         assert hi < n - 2 or np.abs(dy[-1]) > 1e3 * np.abs(dy[1000])  # grows
-    if case in ("inside", "outside", "15ms", "nosmith"):
+    if case in ("inside", "outside", "nosmith"):
         # the largest pole dominates the last 300 live samples by (rho2 / rho)^k < 1e-6 of the
         # others: the fitted pair is rho to that relative size
         assert _dominant_radius(dy, hi - 300, hi) == pytest.approx(rho, abs=1e-6)
-    if case in ("outside", "15ms"):
-        # stable for the paper's loop (F = 1): the analysis must not answer for that one
-        assert not stable and analysis.is_stable(filtered["smith"], true)
+    if case == "outside":
+        assert not stable
 
 
 def _old_characteristic(ctl, true):
@@ -438,8 +448,10 @@ def test_filtered_smith_delay_margins_match_the_structures_search(filtered):
     rep = analysis.robustness(ctl, search_s=20e-3)
     assert rep.delay == dm
     assert rep.stable_with_freq_error == (rob.stable_freq_minus_10, rob.stable_freq_plus_10) == (True, True)
-    # the paper's loop survives ~3.8 ms more delay: the filtered margin is a different number
-    assert analysis.delay_mismatch_margins(filtered["smith"], search_s=20e-3).plus_s > dm.plus_s + 1e-3
+    # the filtered loop survives no less delay than the paper's (the issue's "no worse"; 14.60 vs
+    # 14.43 ms beyond the model on this plant), and its margin is a number of its own
+    smith_plus = analysis.delay_mismatch_margins(filtered["smith"], search_s=20e-3).plus_s
+    assert dm.plus_s >= smith_plus and abs(dm.plus_s - smith_plus) > 1e-4
 
 
 def test_identity_filter_gives_the_smith_loop_bit_for_bit(filtered):

@@ -20,7 +20,8 @@ N = 600
 
 def _per_sample(design, filt, true_plant, setpoint, disturbance):
     """The structure's difference equations written out sample by sample (state space, delay
-    line, partial-fraction PID, direct-form biquad): independent of the polynomial algebra."""
+    line, partial-fraction PID, each section of F = F1 F2 a direct-form biquad): independent of
+    the polynomial algebra."""
     pid = design.pid
     dm = design.model.discretize(DT)
     dp = true_plant.discretize(DT)
@@ -31,17 +32,19 @@ def _per_sample(design, filt, true_plant, setpoint, disturbance):
     i = f = 0.0
     ubuf = np.zeros(n + 50)  # u[k] at ubuf[k + 20]
     pbuf = np.zeros(n + 50)
-    fin = [0.0, 0.0]
-    fout = [0.0, 0.0]
+    sections = structures.ErrorFilter.of(filt).sections
+    hist = [([0.0, 0.0], [0.0, 0.0]) for _ in sections]  # (inputs, outputs) of each section
     y_out, u_out = np.zeros(n), np.zeros(n)
     o = 20
     for k in range(n):
         y = dp.c @ x
         y0, yd = dm.c @ x0, dm.c @ xd
         m = y - yd
-        fm = filt.b0 * m + filt.b1 * fin[0] + filt.b2 * fin[1] - filt.a1 * fout[0] - filt.a2 * fout[1]
-        fin = [m, fin[0]]
-        fout = [fm, fout[0]]
+        fm = m
+        for j, (sec, (fin, fout)) in enumerate(zip(sections, hist, strict=True)):
+            out = sec.b0 * fm + sec.b1 * fin[0] + sec.b2 * fin[1] - sec.a1 * fout[0] - sec.a2 * fout[1]
+            hist[j] = ([fm, fin[0]], [out, fout[0]])
+            fm = out
         e = setpoint[k] - (y0 + fm)
         u = pid.c0 * e + i + f
         i += pid.r_i * e
@@ -81,9 +84,11 @@ def test_polynomials_match_a_per_sample_simulation(paper150, mismatch):
     lt = structures.loop_transfer(des.pid, des.filter, plant.discretize(DT), *structures.plant_q(true, DT))
     y = lt.simulate("setpoint", r) + lt.simulate("disturbance", d)
     u = lt.simulate("setpoint_command", r) + lt.simulate("disturbance_command", d)
-    # the two computations differ only by rounding; 1e-9 of a response of order 1
-    assert_allclose(y, y_ref, atol=1e-9)
-    assert_allclose(u, u_ref, atol=1e-9)
+    # the two computations differ only by rounding, amplified in lfilter's recursion through an
+    # unreduced transfer function whose denominator has double roots (the plant pair, F's pair):
+    # rounding splits them by ~sqrt(eps), ~1e-6 in the response; a wrong equation is O(1)
+    assert_allclose(y, y_ref, atol=1e-5)
+    assert_allclose(u, u_ref, atol=1e-5 * max(1.0, float(np.max(np.abs(u_ref)))))
 
 
 def test_identity_filter_is_the_papers_loop(paper150):
@@ -104,13 +109,21 @@ def test_identity_filter_is_the_papers_loop(paper150):
 
 
 def test_setpoint_response_is_untouched(paper150):
-    """y = yd with an exact model: F never acts on a setpoint, so y/r is G_t of (4)."""
+    """y = yd with an exact model: F never acts on a setpoint, so y/r is G_t of (4). Run by the
+    kernel (the model error is exactly 0 in the simulation, so the two structures agree to
+    rounding); the polynomial loop agrees too, to what its unreduced transfer function
+    allows: the plant pair is a double root of its characteristic polynomial and F's pair
+    another, which rounding splits by ~1e-8 (a double root's sqrt(eps)), ~1e-6 in the step."""
     plant, des = paper150
-    dm = plant.discretize(DT)
-    pq = structures.plant_q(plant, DT)
-    y_new = structures.loop_transfer(des.pid, des.filter, dm, *pq).simulate("setpoint", np.ones(N))
-    y_old = structures.loop_transfer(des.pid, structures.Biquad(), dm, *pq).simulate("setpoint", np.ones(N))
+    r = np.ones(N)
+    ctl_new = TorqueController.design(plant, 25.0, ZETA_T, structure="filtered_smith", torque_limit=1e9)
+    ctl_old = TorqueController.design(plant, 25.0, ZETA_T, torque_limit=1e9)
+    y_new = analysis.simulate_loop(ctl_new, plant, r).output
+    y_old = analysis.simulate_loop(ctl_old, plant, r).output
     assert_allclose(y_new, y_old, atol=1e-12)
+    pq = structures.plant_q(plant, DT)
+    y_poly = structures.loop_transfer(des.pid, des.filter, plant.discretize(DT), *pq).simulate("setpoint", r)
+    assert_allclose(y_poly, y_old, atol=1e-5)
     t = np.arange(N) * DT
     gt = target_model(plant, 25.0, ZETA_T)
     over = analysis.step_metrics(t, y_new).overshoot_percent
@@ -155,10 +168,12 @@ def test_disturbance_settles_faster_and_well_damped(hose, target, speedup):
         assert (np.max(np.abs(rem)) < 1e-9 * np.max(np.abs(num))) == divisible
     red, rem = P.polydiv(lt_new.disturbance[1], a2)
     assert np.max(np.abs(rem)) < 1e-9 * np.max(np.abs(lt_new.disturbance[1]))
-    # ... and what is left (the target's and F's poles) is at least as damped as the issue's 0.5
+    # ... and what is left (the target's and F's poles) is at least as damped as the issue's 0.5:
+    # F's pair is exactly 0.5 and double, and the roots of a double pair are found only to
+    # ~sqrt(eps) relative (1e-8), a damping off by < 1e-4
     s = np.log(structures.poles_z(red).astype(complex)) / DT
     osc = s[np.abs(s.imag) > 1.0]
-    assert np.min(-osc.real / np.abs(osc)) >= 0.5
+    assert np.min(-osc.real / np.abs(osc)) >= 0.5 - 1e-4
 
 
 def test_delay_and_frequency_robustness(paper150):
@@ -171,8 +186,10 @@ def test_delay_and_frequency_robustness(paper150):
 
 def test_validators_fire():
     p = PlantModel.from_table1(150)
-    with pytest.raises(ValueError, match="ratio must be"):
-        structures.design_filter(p, tune_discrete(p, 25.0, ZETA_T, DT), ratio=0.0)
+    with pytest.raises(ValueError, match="freq_ratio must be"):
+        structures.design_filter(p, tune_discrete(p, 25.0, ZETA_T, DT), freq_ratio=0.0)
+    with pytest.raises(ValueError, match="zeta must be"):
+        structures.design_filter(p, tune_discrete(p, 25.0, ZETA_T, DT), zeta=-1.0)
     other = tune_discrete(PlantModel(40.0, 0.1, 3e-3), 25.0, ZETA_T, DT)
     with pytest.raises(ValueError, match="does not cancel the model's poles"):
         structures.design_filter(p, other)
@@ -204,9 +221,10 @@ def test_kernel_runs_the_designed_structure(paper150, structure):
 
 def test_structure_options():
     p = PlantModel.from_table1(150)
-    a = TorqueController.design(p, 25.0, ZETA_T, structure="filtered_smith", structure_options={"ratio": 1.5})
-    assert a.config.error_filter == structures.design_filter(p, tune_discrete(p, 25.0, ZETA_T, DT), ratio=1.5)
-    with pytest.raises(ValueError, match="takes only the option 'ratio'"):
+    opts = {"freq_ratio": 1.5, "zeta": 0.7}
+    a = TorqueController.design(p, 25.0, ZETA_T, structure="filtered_smith", structure_options=opts)
+    assert a.config.error_filter == structures.design_filter(p, tune_discrete(p, 25.0, ZETA_T, DT), **opts)
+    with pytest.raises(ValueError, match="takes only the options 'freq_ratio' and 'zeta'"):
         TorqueController.design(p, 25.0, ZETA_T, structure="filtered_smith", structure_options={"w": 1.0})
     with pytest.raises(ValueError, match="structure must be one of"):
         structures.filter_for("dob", p, tune_discrete(p, 25.0, ZETA_T, DT))
@@ -343,9 +361,11 @@ def test_tune_warns_above_the_robust_maximum(tmp_path, capsys):
     cap = capsys.readouterr()
     out = json.loads(cap.out)
     assert out["robust"]["max_target_freq_hz"] > 20.0 and "robust maximum" not in cap.err
-    assert main([*base, "--target-freq-hz", "45"]) == 0
+    # 75 Hz: above what the chirp certifies for either structure (smith ~38 Hz, filtered_smith ~66 Hz,
+    # whose F falls off where the model is wrong)
+    assert main([*base, "--target-freq-hz", "75"]) == 0
     cap = capsys.readouterr()
-    assert json.loads(cap.out)["robust"]["max_target_freq_hz"] < 45.0
+    assert json.loads(cap.out)["robust"]["max_target_freq_hz"] < 75.0
     assert "exceeds the robust maximum" in cap.err and "filtered_smith" in cap.err
 
 
@@ -364,7 +384,7 @@ def test_tune_takes_the_frf_from_the_plant_files_source(tmp_path, capsys):
     )
     pf.save(tmp_path / "plant.json")
     argv = ["tune", "--plant", str(tmp_path / "plant.json"), "--target-zeta", "0.7071", "--structure", "filtered_smith"]
-    assert main([*argv, "--target-freq-hz", "45"]) == 0
+    assert main([*argv, "--target-freq-hz", "75"]) == 0
     cap = capsys.readouterr()
     assert "exceeds the robust maximum" in cap.err and str(log) in cap.err
     assert "robust maximum target for filtered_smith" in cap.out

@@ -134,7 +134,8 @@ def _cmd_tune(args) -> int:
         "saved": args.save,
     }
     out["structure"] = args.structure
-    out["filter"] = side[TorqueController.structures.index(args.structure)].to_dict()["filter"]
+    out["filter"] = chosen.to_dict()["filter"]
+    out["filter_2"] = chosen.to_dict()["filter_2"]
     out["structures"] = [x.to_dict() for x in side]
     out["robust"] = robust_out
     if warn:
@@ -185,11 +186,12 @@ def _cmd_tune(args) -> int:
             + (f"{x.disturbance_settling_s * 1e3:.0f} ms" if math.isfinite(x.disturbance_settling_s) else "not settled")
         )
     if args.structure != "smith":
-        f = chosen.filter
-        print(
-            f"  model-error filter, e = r - (y0 + F(z) (y - yd)): F(z) = ({f.b0:.6g} + {f.b1:.6g} z^-1 + "
-            f"{f.b2:.6g} z^-2) / (1 + {f.a1:.6g} z^-1 + {f.a2:.6g} z^-2)"
-        )
+        print("  model-error filter, e = r - (y0 + F(z) (y - yd)), F(z) = F1(z) F2(z):")
+        for label, f in (("F1", chosen.filter.first), ("F2", chosen.filter.second)):
+            print(
+                f"    {label}(z) = ({f.b0:.6g} + {f.b1:.6g} z^-1 + {f.b2:.6g} z^-2) / "
+                f"(1 + {f.a1:.6g} z^-1 + {f.a2:.6g} z^-2)"
+            )
     if robust_out is not None:
         m = robust_out["max_target_freq_hz"]
         print(

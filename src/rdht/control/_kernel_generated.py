@@ -5,7 +5,7 @@ prime of the controller (tests/test_export.py checks that this file is current).
 from numba import njit
 
 REAL_MAX = 1.7976931348623157e308
-RING = 50  # the delay line follows the named fields
+RING = 57  # the delay line follows the named fields
 
 P_C0 = 0  # param: direct (proportional) gain of C(z), Nm/Nm
 P_R_I = 1  # param: integrator gain per sample (k_i dt), Nm/Nm
@@ -38,25 +38,32 @@ P_FB1 = 27  # param: F(z) numerator b1
 P_FB2 = 28  # param: F(z) numerator b2
 P_FA1 = 29  # param: F(z) denominator a1
 P_FA2 = 30  # param: F(z) denominator a2
-P_D = 31  # param: whole-sample part of the predictor delay
-P_NB = 32  # param: delay line length d + 2
-S_I = 33  # state: integral state, Nm
-S_F = 34  # state: filter state, Nm
-S_X0_0 = 35  # state: delay-free model state [0]
-S_X0_1 = 36  # state: delay-free model state [1]
-S_XD_0 = 37  # state: delayed model state [0]
-S_XD_1 = 38  # state: delayed model state [1]
-S_FZ1 = 39  # state: F(z) state 1
-S_FZ2 = 40  # state: F(z) state 2
-S_FAULT = 41  # state: fault bits of the last sample
-S_PREV_FAULT = 42  # state: fault bits of the sample before
-S_NFAULT = 43  # state: samples in fault since reset (saturates at 2^31 - 1)
-S_E = 44  # state: last error, Nm
-S_U = 45  # state: last command, Nm
-S_P_OUT = 46  # state: last proportional part c0 e, Nm
-S_I_OUT = 47  # state: last integral part, Nm
-S_F_OUT = 48  # state: last filtered part, Nm
-S_HEAD = 49  # state: index of the newest command in the delay line
+P_F2B0 = 31  # param: second section F2(z) of F = F1 F2: numerator b0
+P_F2B1 = 32  # param: F2(z) numerator b1
+P_F2B2 = 33  # param: F2(z) numerator b2
+P_F2A1 = 34  # param: F2(z) denominator a1
+P_F2A2 = 35  # param: F2(z) denominator a2
+P_D = 36  # param: whole-sample part of the predictor delay
+P_NB = 37  # param: delay line length d + 2
+S_I = 38  # state: integral state, Nm
+S_F = 39  # state: filter state, Nm
+S_X0_0 = 40  # state: delay-free model state [0]
+S_X0_1 = 41  # state: delay-free model state [1]
+S_XD_0 = 42  # state: delayed model state [0]
+S_XD_1 = 43  # state: delayed model state [1]
+S_FZ1 = 44  # state: F(z) state 1
+S_FZ2 = 45  # state: F(z) state 2
+S_F2Z1 = 46  # state: F2(z) state 1
+S_F2Z2 = 47  # state: F2(z) state 2
+S_FAULT = 48  # state: fault bits of the last sample
+S_PREV_FAULT = 49  # state: fault bits of the sample before
+S_NFAULT = 50  # state: samples in fault since reset (saturates at 2^31 - 1)
+S_E = 51  # state: last error, Nm
+S_U = 52  # state: last command, Nm
+S_P_OUT = 53  # state: last proportional part c0 e, Nm
+S_I_OUT = 54  # state: last integral part, Nm
+S_F_OUT = 55  # state: last filtered part, Nm
+S_HEAD = 56  # state: index of the newest command in the delay line
 
 
 @njit(cache=True, nogil=True)
@@ -67,6 +74,7 @@ def step(s, setpoint, measurement):
     y0 = 0.0
     yd = 0.0
     mm = 0.0
+    mf1 = 0.0
     mf = 0.0
     err = 0.0
     pp = 0.0
@@ -90,7 +98,8 @@ def step(s, setpoint, measurement):
     yd = (s[P_C_0] * s[S_XD_0]) + (s[P_C_1] * s[S_XD_1])
     if flt == 0:
         mm = measurement - yd
-        mf = (s[P_FB0] * mm) + s[S_FZ1]
+        mf1 = (s[P_FB0] * mm) + s[S_FZ1]
+        mf = (s[P_F2B0] * mf1) + s[S_F2Z1]
         err = setpoint - (y0 + mf)
         if err > s[P_E_MAX]:
             err = s[P_E_MAX]
@@ -113,8 +122,10 @@ def step(s, setpoint, measurement):
         ww = uu - vv
         s[S_I] = s[S_I] + ((s[P_R_I] * err) + (s[P_K_I] * ww))
         s[S_F] = ((s[P_A] * s[S_F]) + (s[P_R_F] * err)) + (s[P_K_F] * ww)
-        s[S_FZ1] = ((s[P_FB1] * mm) - (s[P_FA1] * mf)) + s[S_FZ2]
-        s[S_FZ2] = (s[P_FB2] * mm) - (s[P_FA2] * mf)
+        s[S_FZ1] = ((s[P_FB1] * mm) - (s[P_FA1] * mf1)) + s[S_FZ2]
+        s[S_FZ2] = (s[P_FB2] * mm) - (s[P_FA2] * mf1)
+        s[S_F2Z1] = ((s[P_F2B1] * mf1) - (s[P_F2A1] * mf)) + s[S_F2Z2]
+        s[S_F2Z2] = (s[P_F2B2] * mf1) - (s[P_F2A2] * mf)
         s[S_E] = err
     else:
         uu = s[P_SAFE]
@@ -157,6 +168,10 @@ def step(s, setpoint, measurement):
     if ok:
         ok = (s[S_FZ2] == s[S_FZ2]) and (s[S_FZ2] <= REAL_MAX) and (s[S_FZ2] >= -REAL_MAX)
     if ok:
+        ok = (s[S_F2Z1] == s[S_F2Z1]) and (s[S_F2Z1] <= REAL_MAX) and (s[S_F2Z1] >= -REAL_MAX)
+    if ok:
+        ok = (s[S_F2Z2] == s[S_F2Z2]) and (s[S_F2Z2] <= REAL_MAX) and (s[S_F2Z2] >= -REAL_MAX)
+    if ok:
         ok = (s[S_U] == s[S_U]) and (s[S_U] <= REAL_MAX) and (s[S_U] >= -REAL_MAX)
     if not ok:
         uu = s[P_SAFE]
@@ -168,6 +183,8 @@ def step(s, setpoint, measurement):
         s[S_XD_1] = s[P_XSD_1] * s[P_SAFE]
         s[S_FZ1] = 0.0
         s[S_FZ2] = 0.0
+        s[S_F2Z1] = 0.0
+        s[S_F2Z2] = 0.0
         s[S_E] = 0.0
         s[S_U] = s[P_SAFE]
         s[S_P_OUT] = 0.0
@@ -195,6 +212,8 @@ def reset(s):
     s[S_XD_1] = s[P_XSD_1] * 0.0
     s[S_FZ1] = 0.0
     s[S_FZ2] = 0.0
+    s[S_F2Z1] = 0.0
+    s[S_F2Z2] = 0.0
     s[S_E] = 0.0
     s[S_U] = 0.0
     s[S_P_OUT] = 0.0
@@ -236,6 +255,8 @@ def prime(s, command):
     s[S_XD_1] = s[P_XSD_1] * cmd
     s[S_FZ1] = 0.0
     s[S_FZ2] = 0.0
+    s[S_F2Z1] = 0.0
+    s[S_F2Z2] = 0.0
     s[S_E] = 0.0
     s[S_U] = cmd
     s[S_P_OUT] = 0.0

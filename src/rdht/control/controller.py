@@ -146,7 +146,7 @@ class ControllerConfig:
     error_limit: float
     delay_handling: str
     structure: str = "smith"
-    error_filter: eq.Biquad = field(default_factory=eq.Biquad)
+    error_filter: eq.ErrorFilter = field(default_factory=eq.ErrorFilter)
 
     def __post_init__(self) -> None:
         _validate.positive("torque_limit", self.torque_limit)
@@ -166,8 +166,10 @@ class ControllerConfig:
             raise InputError(f"delay_handling must be 'exact' or 'round', got {self.delay_handling!r}")
         if self.structure not in eq.STRUCTURES:
             raise InputError(f"structure must be one of {tuple(eq.STRUCTURES)}, got {self.structure!r}")
-        if not isinstance(self.error_filter, eq.Biquad):
-            raise TypeError("error_filter must be an rdht.control.equations.Biquad")
+        if isinstance(self.error_filter, eq.Biquad):  # one section: the cascade with an identity second
+            object.__setattr__(self, "error_filter", eq.ErrorFilter(first=self.error_filter))
+        if not isinstance(self.error_filter, eq.ErrorFilter):
+            raise TypeError("error_filter must be an rdht.control.equations.ErrorFilter (or Biquad)")
         _check_pid(self.pid)
         check_sampling(self.pid.dt_s, self.model.delay_s if (self.smith and self.model) else 0.0)
 
@@ -235,8 +237,9 @@ class TorqueController:
         Fractional predictor delay (default) or delay rounded to whole samples.
     structure : str
         One of :attr:`structures` (default "smith", the paper's predictor).
-    error_filter : Biquad, optional
-        F(z) on the predictor's model-error path (default: the identity of "smith").
+    error_filter : ErrorFilter or Biquad, optional
+        F(z) = F1 F2 on the predictor's model-error path (default: the identity of "smith";
+        a Biquad is the cascade with an identity second section).
     design_only : bool
         False (default): the compiled kernel is loaded now, before the first sample, so that
         nothing is compiled or loaded inside the loop. True: it is not loaded (a few tenths of
@@ -272,7 +275,7 @@ class TorqueController:
         discretization: str = "tustin",
         delay_handling: str = "exact",
         structure: str = "smith",
-        error_filter: eq.Biquad | None = None,
+        error_filter: eq.ErrorFilter | eq.Biquad | None = None,
         *,
         design_only: bool = False,
     ) -> None:
@@ -304,7 +307,7 @@ class TorqueController:
             error_limit=_validate.positive("error_limit", error_limit),
             delay_handling=delay_handling,
             structure=structure,
-            error_filter=error_filter or eq.Biquad(),
+            error_filter=eq.ErrorFilter.of(error_filter),
         )
         if smith and delay_handling == "round" and model is not None:
             exact = model.delay_s / dt
@@ -452,8 +455,10 @@ class TorqueController:
         kernel.write_gains(s, pid.c0, pid.r_i, pid.r_f, pid.a)
         changes = {"pid": pid}
         if filt is not None:
-            for name in ("b0", "b1", "b2", "a1", "a2"):
-                s[eq.INDEX["f" + name]] = getattr(filt, name)
+            filt = eq.ErrorFilter.of(filt)
+            for prefix, sec in zip(("f", "f2"), filt.sections, strict=True):
+                for name in ("b0", "b1", "b2", "a1", "a2"):
+                    s[eq.INDEX[prefix + name]] = getattr(sec, name)
             changes["error_filter"] = filt
         self._config = cfg.replace(**changes)
         self._gains_given = pid
@@ -554,7 +559,8 @@ class TorqueController:
         d + 1 commands (the delay line as a shift register)."""
         k = self.coefficients
         d = k["d"]
-        names = ["i", "f", "x0_0", "x0_1", "xd_0", "xd_1", "fz1", "fz2"] + [f"u{j}" for j in range(1, d + 2)]
+        names = ["i", "f", "x0_0", "x0_1", "xd_0", "xd_1", "fz1", "fz2", "f2z1", "f2z2"]
+        names += [f"u{j}" for j in range(1, d + 2)]
         n = len(names)
         pos = {nm: j for j, nm in enumerate(names)}
 
@@ -570,7 +576,8 @@ class TorqueController:
         y0 = k["c_0"] * var("x0_0") + k["c_1"] * var("x0_1")
         yd = k["c_0"] * var("xd_0") + k["c_1"] * var("xd_1")
         m = y - yd
-        mf = k["fb0"] * m + var("fz1")
+        mf1 = k["fb0"] * m + var("fz1")
+        mf = k["f2b0"] * mf1 + var("f2z1")
         e = r - (y0 + mf)
         u = k["c0"] * e + var("i") + var("f")
         hist = {0: u, **{j: var(f"u{j}") for j in range(1, d + 2)}}  # hist[j] = u[k - j]
@@ -582,8 +589,10 @@ class TorqueController:
             "x0_1": k["phi10"] * var("x0_0") + k["phi11"] * var("x0_1") + k["g1"] * u,
             "xd_0": k["phi00"] * var("xd_0") + k["phi01"] * var("xd_1") + k["ga0"] * ua + k["gb0"] * ub,
             "xd_1": k["phi10"] * var("xd_0") + k["phi11"] * var("xd_1") + k["ga1"] * ua + k["gb1"] * ub,
-            "fz1": k["fb1"] * m - k["fa1"] * mf + var("fz2"),
-            "fz2": k["fb2"] * m - k["fa2"] * mf,
+            "fz1": k["fb1"] * m - k["fa1"] * mf1 + var("fz2"),
+            "fz2": k["fb2"] * m - k["fa2"] * mf1,
+            "f2z1": k["f2b1"] * mf1 - k["f2a1"] * mf + var("f2z2"),
+            "f2z2": k["f2b2"] * mf1 - k["f2a2"] * mf,
             **{f"u{j}": hist[j - 1] for j in range(1, d + 2)},
         }
         rows = np.array([new[nm] for nm in names])

@@ -1,7 +1,8 @@
 """ctl.json: a designed controller carried to ``rdht export`` and ``rdht run`` with every number
 the kernel uses, so the exported code computes exactly what was designed and tested.
 
-Schema (version 1)::
+Schema (version 2; version 1 files, from rdht 0.2, have no "filter_2" and no f2* coefficients
+and load with an identity second section)::
 
     {"format": "rdht-controller", "version": 1, "structure": "smith", "smith": true,
      "plant": {"freq_hz", "zeta", "delay_s", "gain", "convention": "sampled"} | null,
@@ -12,7 +13,8 @@ Schema (version 1)::
      "gains": {"discrete": {"c0", "r_i", "r_f", "a", "method"},       # what runs
                "kb": {"kb_p", "kb_i", "kb_d", "tf_s"} | null,          # continuous (6)/(7)
                "parallel": {"kp", "ki", "kd", "tf_s"} | null},         # continuous (5)
-     "filter": {"b0", "b1", "b2", "a1", "a2"},                          # F(z) of the structure
+     "filter": {"b0", "b1", "b2", "a1", "a2"},                          # F = F1 F2 of the structure:
+     "filter_2": {"b0", "b1", "b2", "a1", "a2"},                        #   its two biquad sections
      "coefficients": {every parameter of rdht.control.equations.LAYOUT}}
 
 Loading rebuilds the controller from the design fields, checks that the stored coefficients
@@ -34,7 +36,11 @@ from rdht.model.plant import PlantModel
 from rdht.model.plantfile import write_text_atomic
 
 FORMAT = "rdht-controller"
-VERSION = 1
+VERSION = 2
+#: versions this rdht reads
+READS_VERSIONS = (1, 2)
+#: the second filter section's coefficients, absent from version 1 files: an identity section
+_V1_DEFAULTS = {"f2b0": 1.0, "f2b1": 0.0, "f2b2": 0.0, "f2a1": 0.0, "f2a2": 0.0}
 #: stored coefficients must agree with the design they describe to this relative tolerance:
 #: far above rounding (1e-16) and far below any change that would matter to the loop
 COEFF_RTOL = 1e-9
@@ -86,7 +92,8 @@ def controller_to_dict(ctl) -> dict:
             "kb": None if kb is None else {"kb_p": kb.kb_p, "kb_i": kb.kb_i, "kb_d": kb.kb_d, "tf_s": kb.tf_s},
             "parallel": None if par is None else {"kp": par.kp, "ki": par.ki, "kd": par.kd, "tf_s": par.tf_s},
         },
-        "filter": {"b0": f.b0, "b1": f.b1, "b2": f.b2, "a1": f.a1, "a2": f.a2},
+        "filter": f.first.to_dict(),
+        "filter_2": f.second.to_dict(),
         "coefficients": ctl.coefficients,
     }
 
@@ -127,8 +134,9 @@ def controller_from_dict(d):
         raise InputError("the top level must be a JSON object")
     if d.get("format") != FORMAT:
         raise InputError(f'"format" must be "{FORMAT}", got {d.get("format")!r}')
-    if d.get("version") != VERSION:
-        raise InputError(f'"version" {d.get("version")!r} is not supported (this rdht reads version {VERSION})')
+    version = d.get("version")
+    if isinstance(version, bool) or version not in READS_VERSIONS:
+        raise InputError(f'"version" {version!r} is not supported (this rdht reads versions {READS_VERSIONS})')
     structure = d.get("structure")
     if structure not in eq.STRUCTURES:
         raise InputError(f'"structure" {structure!r} is not known to this rdht (known: {tuple(eq.STRUCTURES)})')
@@ -159,10 +167,16 @@ def controller_from_dict(d):
         dt_s=dt,
         method=method,
     )
-    fl = _obj(d, "filter")
-    filt = eq.Biquad(**{k: _num(fl, k, "filter.") for k in ("b0", "b1", "b2", "a1", "a2")})
+    keys = ("b0", "b1", "b2", "a1", "a2")
+    first = eq.Biquad(**{k: _num(_obj(d, "filter"), k, "filter.") for k in keys})
+    second = eq.Biquad()
+    if version >= 2:
+        second = eq.Biquad(**{k: _num(_obj(d, "filter_2"), k, "filter_2.") for k in keys})
+    elif "filter_2" in d:
+        raise InputError('"filter_2" is not part of version 1')
+    filt = eq.ErrorFilter(first=first, second=second)
     if _num(d, "input_limit_nm", "") != eq.INPUT_LIMIT_NM:
-        raise InputError(f'"input_limit_nm" must be {eq.INPUT_LIMIT_NM:g} in version {VERSION}')
+        raise InputError(f'"input_limit_nm" must be {eq.INPUT_LIMIT_NM:g} in version {version}')
     dh = d.get("delay_handling")
     ctl = TorqueController(
         pid,
@@ -195,6 +209,10 @@ def controller_from_dict(d):
                     f"({want!r}); the file was edited or is corrupt"
                 )
     stored = _obj(d, "coefficients")
+    if version == 1:
+        if set(_V1_DEFAULTS) & set(stored):
+            raise InputError(f'"coefficients" of version 1 have no entries {sorted(_V1_DEFAULTS)}')
+        stored = {**stored, **_V1_DEFAULTS}
     mine = ctl.coefficients
     coeffs = {}
     for name in eq.PARAMS:

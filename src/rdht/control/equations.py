@@ -14,7 +14,8 @@ Per sample k, measurement y and setpoint r (Nm), control law (3) of the paper::
 
     y0 = C x0,  yd = C xd                  delay-free and delayed predictor outputs
     m  = y - yd                            model error (plant minus delayed model)
-    mf = F(z) m                            biquad on the model error (F = 1: the Smith predictor)
+    mf = F(z) m                            F = F1 F2, two biquads in series on the model error
+                                           (F = 1: the Smith predictor)
     e  = clip(r - (y0 + mf), +/- e_max)    predictor error
     v  = c0 e + i + f,   u = sat(v, +/- u_max)
     i <- i + (r_i e + k_i (u - v))         integral state, Hanus-conditioned anti-windup
@@ -27,8 +28,9 @@ so that without saturation C(z) = c0 + r_i / (z - 1) + r_f / (z - a): c0 is the 
 pole of the first-order filtered part. (k_i, k_f) = (r_i, r_f) / c0 move the states as if the
 error were the one that gives exactly u (Hanus conditioning); they are used when the
 controller's zeros lie inside the unit circle (then the conditioned states are stable);
-otherwise plain back-calculation (k_i, k_f) = (1, 0). F(z) = (b0 + b1 z^-1 + b2 z^-2) /
-(1 + a1 z^-1 + a2 z^-2) in transposed direct form II.
+otherwise plain back-calculation (k_i, k_f) = (1, 0). Each section of F(z) = F1(z) F2(z) is
+(b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2) in transposed direct form II (parameters
+fb*/fa* of F1, f2b*/f2a* of F2; an identity section passes its input through exactly).
 
 Structures are coefficient choices of these equations, never an ``if``: ``smith=False`` is a
 zero predictor model, the paper's "smith" structure is F = 1, and a structure registered in
@@ -263,6 +265,11 @@ LAYOUT: tuple[Field, ...] = (
     _p("fb2", "F(z) numerator b2"),
     _p("fa1", "F(z) denominator a1"),
     _p("fa2", "F(z) denominator a2"),
+    _p("f2b0", "second section F2(z) of F = F1 F2: numerator b0"),
+    _p("f2b1", "F2(z) numerator b1"),
+    _p("f2b2", "F2(z) numerator b2"),
+    _p("f2a1", "F2(z) denominator a1"),
+    _p("f2a2", "F2(z) denominator a2"),
     _p("d", "whole-sample part of the predictor delay", "int"),
     _p("nb", "delay line length d + 2", "int"),
     _s("i", "integral state, Nm"),
@@ -273,6 +280,8 @@ LAYOUT: tuple[Field, ...] = (
     _s("xd_1", "delayed model state [1]"),
     _s("fz1", "F(z) state 1"),
     _s("fz2", "F(z) state 2"),
+    _s("f2z1", "F2(z) state 1"),
+    _s("f2z2", "F2(z) state 2"),
     _s("fault", "fault bits of the last sample", "int"),
     _s("prev_fault", "fault bits of the sample before", "int"),
     _s("nfault", "samples in fault since reset (saturates at 2^31 - 1)", "int"),
@@ -338,6 +347,8 @@ def _rest_at(cmd: Expr) -> tuple:
         Assign("xd_1", V.xsd_1 * cmd),
         Assign("fz1", R(0.0)),
         Assign("fz2", R(0.0)),
+        Assign("f2z1", R(0.0)),
+        Assign("f2z2", R(0.0)),
         Assign("e", R(0.0)),
         Assign("u", cmd),
         Assign("p_out", R(0.0)),
@@ -352,7 +363,7 @@ def _count_fault() -> If:
     return If(V.nfault < I(NFAULT_MAX), (Assign("nfault", V.nfault + I(1)),))
 
 
-_GUARDED = ("i", "f", "x0_0", "x0_1", "xd_0", "xd_1", "fz1", "fz2", "u")
+_GUARDED = ("i", "f", "x0_0", "x0_1", "xd_0", "xd_1", "fz1", "fz2", "f2z1", "f2z2", "u")
 
 STEP = Procedure(
     name="step",
@@ -363,6 +374,7 @@ STEP = Procedure(
         "y0": "real",
         "yd": "real",
         "mm": "real",
+        "mf1": "real",
         "mf": "real",
         "err": "real",
         "pp": "real",
@@ -390,7 +402,8 @@ STEP = Procedure(
             eq(V.flt, I(0)),
             (
                 Assign("mm", V.measurement - V.yd),
-                Assign("mf", V.fb0 * V.mm + V.fz1),
+                Assign("mf1", V.fb0 * V.mm + V.fz1),
+                Assign("mf", V.f2b0 * V.mf1 + V.f2z1),
                 Assign("err", V.setpoint - (V.y0 + V.mf)),
                 _clamp("err", -V.e_max, V.e_max),
                 # first good sample after a fault: start again from the command actually sent
@@ -405,8 +418,10 @@ STEP = Procedure(
                 Assign("ww", V.uu - V.vv),
                 Assign("i", V.i + (V.r_i * V.err + V.k_i * V.ww)),
                 Assign("f", V.a * V.f + V.r_f * V.err + V.k_f * V.ww),
-                Assign("fz1", V.fb1 * V.mm - V.fa1 * V.mf + V.fz2),
-                Assign("fz2", V.fb2 * V.mm - V.fa2 * V.mf),
+                Assign("fz1", V.fb1 * V.mm - V.fa1 * V.mf1 + V.fz2),
+                Assign("fz2", V.fb2 * V.mm - V.fa2 * V.mf1),
+                Assign("f2z1", V.f2b1 * V.mf1 - V.f2a1 * V.mf + V.f2z2),
+                Assign("f2z2", V.f2b2 * V.mf1 - V.f2a2 * V.mf),
                 Assign("e", V.err),
             ),
             (
@@ -521,21 +536,58 @@ class Biquad:
     def is_identity(self) -> bool:
         return (self.b0, self.b1, self.b2, self.a1, self.a2) == (1.0, 0.0, 0.0, 0.0, 0.0)
 
+    def to_dict(self) -> dict:
+        return {"b0": self.b0, "b1": self.b1, "b2": self.b2, "a1": self.a1, "a2": self.a2}
 
-def _smith_filter(plant, pid, dt_s: float, **options) -> Biquad:
+
+@dataclass(frozen=True)
+class ErrorFilter:
+    """F(z) = F1(z) F2(z) on the model-error path: two :class:`Biquad` sections in series
+    (the kernel's fb*/fa* and f2b*/f2a* parameters). The default is F = 1 (the paper's
+    Smith predictor); a single Biquad is the cascade with an identity second section."""
+
+    first: Biquad = field(default_factory=Biquad)
+    second: Biquad = field(default_factory=Biquad)
+
+    def __post_init__(self) -> None:
+        for name in ("first", "second"):
+            if not isinstance(getattr(self, name), Biquad):
+                raise InputError(f"ErrorFilter.{name} must be a Biquad, got {getattr(self, name)!r}")
+
+    @classmethod
+    def of(cls, filt) -> ErrorFilter:
+        """``filt`` as a cascade: an ErrorFilter as it is, a Biquad as (filt, identity), None as F = 1."""
+        if filt is None:
+            return cls()
+        if isinstance(filt, cls):
+            return filt
+        if isinstance(filt, Biquad):
+            return cls(first=filt)
+        raise InputError(f"a model-error filter must be a Biquad or an ErrorFilter, got {filt!r}")
+
+    @property
+    def sections(self) -> tuple[Biquad, Biquad]:
+        return (self.first, self.second)
+
+    @property
+    def is_identity(self) -> bool:
+        return self.first.is_identity and self.second.is_identity
+
+
+def _smith_filter(plant, pid, dt_s: float, **options) -> ErrorFilter:
     """The paper's Smith predictor: the model error enters unfiltered (F = 1)."""
     if options:
         raise InputError(f"structure 'smith' takes no options, got {sorted(options)}")
-    return Biquad()
+    return ErrorFilter()
 
 
-#: structure name -> function(plant, pid, dt_s, **options) -> Biquad giving F(z). "smith"
+#: structure name -> function(plant, pid, dt_s, **options) -> ErrorFilter giving F(z). "smith"
 #: first (the default). Other branches add their structure in a separate block below.
 STRUCTURES: dict = {"smith": _smith_filter}
 
 
 def register_structure(name: str, design_filter) -> None:
-    """Add a structure: ``design_filter(plant, pid, dt_s, **options) -> Biquad``."""
+    """Add a structure: ``design_filter(plant, pid, dt_s, **options) -> ErrorFilter``."""
     if not isinstance(name, str) or not name.isidentifier():
         raise ValueError(f"structure name must be an identifier, got {name!r}")
     if name in STRUCTURES:
@@ -544,7 +596,7 @@ def register_structure(name: str, design_filter) -> None:
 
 
 # ---- structures added by other modules: one clearly separated block each, below this line ----
-# (a block defines design_filter(plant, pid, dt_s, **options) -> Biquad and calls
+# (a block defines design_filter(plant, pid, dt_s, **options) -> ErrorFilter and calls
 #  register_structure("<name>", design_filter); it appears in TorqueController.structures,
 #  TorqueController.design(..., structure="<name>", structure_options={...}), ctl.json and
 #  every export, with no change to the equations or the generated code)
@@ -557,14 +609,16 @@ def register_structure(name: str, design_filter) -> None:
 # ---------------------------------------------------------------------------------------------
 
 
-def _filtered_smith_filter(plant, pid, dt_s: float, **options) -> Biquad:
+def _filtered_smith_filter(plant, pid, dt_s: float, **options) -> ErrorFilter:
     """Filtered Smith predictor: F from interpolation at the sampled plant poles
-    (:func:`rdht.control.structures.design_filter`; option ``ratio``)."""
+    (:func:`rdht.control.structures.design_filter`; options ``freq_ratio`` and ``zeta``)."""
     from rdht.control import structures  # imports this module: resolved at call time
 
-    unknown = set(options) - {"ratio"}
+    unknown = set(options) - {"freq_ratio", "zeta"}
     if unknown:
-        raise ValueError(f"structure 'filtered_smith' takes only the option 'ratio', got {sorted(unknown)}")
+        raise InputError(
+            f"structure 'filtered_smith' takes only the options 'freq_ratio' and 'zeta', got {sorted(unknown)}"
+        )
     return structures.design_filter(plant, pid, **options)
 
 
@@ -709,7 +763,7 @@ def coefficients(
     gamma_b,
     c,
     delay_samples,
-    filt: Biquad,
+    filt: Biquad | ErrorFilter,
     input_limit=INPUT_LIMIT_NM,
 ) -> dict:
     """Every parameter of :data:`LAYOUT` by name, from the design quantities."""
@@ -724,6 +778,7 @@ def coefficients(
     else:
         xs0 = xsd = np.zeros(2)
     d = int(delay_samples)
+    f1, f2 = ErrorFilter.of(filt).sections
     vals = dict(
         c0=c0,
         r_i=r_i,
@@ -751,11 +806,16 @@ def coefficients(
         xs0_1=xs0[1],
         xsd_0=xsd[0],
         xsd_1=xsd[1],
-        fb0=filt.b0,
-        fb1=filt.b1,
-        fb2=filt.b2,
-        fa1=filt.a1,
-        fa2=filt.a2,
+        fb0=f1.b0,
+        fb1=f1.b1,
+        fb2=f1.b2,
+        fa1=f1.a1,
+        fa2=f1.a2,
+        f2b0=f2.b0,
+        f2b1=f2.b1,
+        f2b2=f2.b2,
+        f2a1=f2.a1,
+        f2a2=f2.a2,
         d=d,
         nb=d + 2,
     )

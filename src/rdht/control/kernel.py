@@ -124,7 +124,7 @@ def pack(
     gamma_b,
     c,
     delay_samples,
-    filt: eq.Biquad | None = None,
+    filt: eq.Biquad | eq.ErrorFilter | None = None,
 ) -> np.ndarray:
     """Build a fresh parameter + state array (state at rest)."""
     k_i, k_f = antiwindup_gains(c0, r_i, r_f, a)
@@ -145,7 +145,7 @@ def pack(
             gamma_b,
             c,
             delay_samples,
-            filt or eq.Biquad(),
+            eq.ErrorFilter.of(filt),
         )
     )
 

@@ -1,4 +1,4 @@
-"""The filtered Smith predictor: the paper's loop (3) with a biquad F(z) on the model-error
+"""The filtered Smith predictor: the paper's loop (3) with a filter F(z) on the model-error
 path, designed analytically so that an input disturbance no longer rings at the plant's
 open-loop damping, while the setpoint response G_t e^{-s tau} of (4) is left exactly as it is.
 
@@ -9,9 +9,9 @@ the disturbance's full response through the slow plant poles. Filtering that fee
 F(z) and choosing F's zeros so that the closed loop's disturbance response has zeros at p, p*
 removes those modes from it.
 
-Equations (sampled, z = e^{s dt}; M0 the delay-free and Md the delayed ZOH model, P the true
-plant, C the tuned PID of :func:`rdht.control.tuning.tune_discrete`, C M0 = K N0 / ((z-1)(z-a))
-because C's numerator is K A(z), the model's denominator)::
+Equations (sampled, z = e^{s dt}, q = 1/z; M0 the delay-free and Md the delayed ZOH model, P
+the true plant, C the tuned PID of :func:`rdht.control.tuning.tune_discrete`, C M0 = K N0 /
+((z-1)(z-a)) because C's numerator is K A(z), the model's denominator)::
 
     e  = r - (y0 + F(z) [y - yd]),      y0 = M0 u,  yd = Md u,  u = C e
     y  = P (u + d)
@@ -20,30 +20,37 @@ because C's numerator is K A(z), the model's denominator)::
     disturbance:  y / d = P (1 - F Q),   Q = T0 Md / M0,  T0 = C M0 / (1 + C M0)
                         = K N0 / ((z-1)(z-a) + K N0)  (the sampled target, poles e^{s_t dt})
 
-    F(z) = (b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2)      (the kernel's biquad)
+    F(z) = (b0 + b1 q + b2 q^2) / D(q)^2,  D(q) = 1 + a1 q + a2 q^2      (kernel: F1 F2 with
+           F1 = (b0 + b1 q + b2 q^2) / D,  F2 = 1 / D)
 
     interpolation:  F(p) Q(p) = 1        (one complex condition: the disturbance response
                                           has zeros at the plant poles p, p*)
                     F(1) = 1             (with Q(1) = 1: no steady-state error of y to d,
                                           and the loop still integrates a model mismatch)
-    F's poles:      z_t^ratio = e^{ratio s_t dt}, z_t the poles of the sampled T0 (the roots
-                    of (z-1)(z-a) + K N0); ratio = 1 by default: F's denominator is T0's, so
-                    the disturbance response keeps only the target's poles (twice)
+    F's poles:      a double pair e^{s_f dt}, s_f = w_f (-zeta_f +/- j sqrt(1 - zeta_f^2)),
+                    w_f = FILTER_FREQ_RATIO w (the plant's frequency, default 1.2),
+                    zeta_f = FILTER_ZETA (default 0.5)
 
 The three conditions are linear in (b0, b1, b2): a 3x3 real system, solved exactly, from the
 plant model and the PID alone (the target is implicit in them). The disturbance response is
-then y/d = Nd S / (Tchar Fd) with A^2 S = Fd Tchar - K Fn Nd: the plant poles are gone and it
-decays at the target's damping xi_t instead of the plant's. Robust stability against a
-multiplicative model error Delta = P / Md - 1 becomes |Q F| |Delta| < 1 (the paper's loop:
-|Q| |Delta| < 1, |Q| = |T0| up to the fractional-delay sampling), which
-:mod:`rdht.control.robust` evaluates per structure.
+then y/d = Nd S / (Tchar D^2): the plant poles are gone, and what is left decays with the
+target's poles (xi_t) and F's (zeta_f = 0.5): a damping >= 0.5 instead of the plant's.
+Robust stability against a multiplicative model error Delta = P / Md - 1 becomes
+|Q F| |Delta| < 1 (the paper's loop: |Q| |Delta| < 1), which :mod:`rdht.control.robust`
+evaluates per structure.
 
-What it costs: F(p) = 1 / Q(p) must undo the phase of the delay and of T0 at the plant
-frequency, so F lags the model error by 60-140 deg at 10-30 Hz for the paper's 25 Hz design.
-A wrong model (a hand on the link, a backdriving user, the twin instead of the fitted model)
-is then corrected later than by the paper's predictor, the range of true delays survived
-shrinks (0-13.8 ms instead of 0-17.3 ms on the 150 cm plant), and for targets well below the
-plant frequency F must be large. ``rdht reproduce`` shows both structures in the same runs.
+Why these poles. F(p) = 1 / Q(p) must undo the phase of the delay and of T0 at the plant
+frequency, so F leads the model error there; above it F must fall off, because that is where
+a fitted second-order model is wrong (a second mode, the hose line). A numerator of degree 2
+over a double pole pair rolls off as q^-2 / q^-4: |F| is ~0.02 at 100 Hz on the 150 cm plant
+(the earlier biquad with the target's poles: 0.6, which rang a 61 Hz mode of the twin). With
+the pair at 1.2 w and zeta 0.5 the range of true delays the loop survives is the widest of
+the family on the paper's plant (0-19.5 ms, the paper's loop 0-17.0 ms) and the disturbance
+settles 4.4x faster on the model; a lower zeta_f widens the delay range further but lets F's
+own poles ring below the 0.5 damping asked for. The rule was chosen on the paper's 150 cm
+plant and its 25 Hz target; on other plants ``rdht tune`` prints both structures' delay range
+side by side: for targets well below the plant frequency (w_t < 0.7 w) the paper's loop
+tolerates more delay error than this one.
 """
 
 from __future__ import annotations
@@ -55,25 +62,29 @@ import numpy as np
 from numpy.polynomial import polynomial as P
 
 from rdht import _validate
-from rdht.control.equations import Biquad
+from rdht.control.equations import Biquad, ErrorFilter
 from rdht.control.tuning import DiscretePid, tune_discrete
 from rdht.model.plant import DiscretePlant, PlantModel
 
-#: default ratio w_f / w_t of the filter's poles (see :func:`design_filter`)
-FILTER_FREQ_RATIO = 1.0
+#: default w_f / w of F's double pole pair, w the plant's natural frequency (module docstring)
+FILTER_FREQ_RATIO = 1.2
+#: default damping of F's double pole pair: the least damping the disturbance response may have
+FILTER_ZETA = 0.5
 
 
-def filter_num_q(filt: Biquad) -> np.ndarray:
-    """F's numerator (b0, b1, b2) in ascending powers of q = 1/z."""
-    return np.array([filt.b0, filt.b1, filt.b2])
+def filter_num_q(filt: Biquad | ErrorFilter) -> np.ndarray:
+    """F's numerator in ascending powers of q = 1/z (the product of the sections')."""
+    f1, f2 = ErrorFilter.of(filt).sections
+    return np.trim_zeros(P.polymul([f1.b0, f1.b1, f1.b2], [f2.b0, f2.b1, f2.b2]), "b")
 
 
-def filter_den_q(filt: Biquad) -> np.ndarray:
-    """F's denominator (1, a1, a2) in ascending powers of q = 1/z."""
-    return np.array([1.0, filt.a1, filt.a2])
+def filter_den_q(filt: Biquad | ErrorFilter) -> np.ndarray:
+    """F's denominator in ascending powers of q = 1/z (the product of the sections', leading 1)."""
+    f1, f2 = ErrorFilter.of(filt).sections
+    return np.trim_zeros(P.polymul([1.0, f1.a1, f1.a2], [1.0, f2.a1, f2.a2]), "b")
 
 
-def filter_transfer(filt: Biquad, z) -> np.ndarray:
+def filter_transfer(filt: Biquad | ErrorFilter, z) -> np.ndarray:
     """F(z) at complex ``z``."""
     q = 1.0 / np.asarray(z, dtype=complex)
     return P.polyval(q, filter_num_q(filt)) / P.polyval(q, filter_den_q(filt))
@@ -131,26 +142,34 @@ def q_transfer(pid: DiscretePid, dp: DiscretePlant, z) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 
 
-def filter_poles(pid: DiscretePid, dp: DiscretePlant, ratio: float = FILTER_FREQ_RATIO) -> tuple[float, float]:
-    """(a1, a2) of F's denominator: the poles z_t of the sampled target T0 (the roots of
-    (z - 1)(z - a) + K N0, i.e. e^{s_t dt}) raised to ``ratio``, i.e. e^{ratio s_t dt}: the
-    same damping xi_t at ratio w_t."""
-    ratio = _validate.positive("ratio", ratio)
-    _, char = _target_q(pid, dp)
-    zt = poles_z(char)
-    zt = zt[np.abs(zt) > 1e-12]
-    if zt.size != 2:
-        raise ValueError(f"the sampled target has {zt.size} poles, expected 2")
-    zf = np.exp(ratio * np.log(zt.astype(complex)))
-    den = np.poly(zf).real
-    return float(den[1]), float(den[2])
+def filter_poles(
+    plant: PlantModel, dt_s: float, freq_ratio: float = FILTER_FREQ_RATIO, zeta: float = FILTER_ZETA
+) -> tuple[float, float]:
+    """(a1, a2) of D(q) = 1 + a1 q + a2 q^2, one of F's two identical pole pairs: the sampled
+    pair e^{s_f dt} of frequency ``freq_ratio`` x the plant's and damping ``zeta``."""
+    freq_ratio = _validate.positive("freq_ratio", freq_ratio)
+    zeta = _validate.positive("zeta", zeta)
+    if freq_ratio > 10.0 or zeta > 10.0:
+        raise _validate.InputError(f"freq_ratio and zeta must be <= 10, got {freq_ratio!r} and {zeta!r}")
+    w = 2.0 * math.pi * plant.freq_hz * freq_ratio
+    if zeta < 1.0:
+        s_f = complex(-zeta * w, w * math.sqrt(1.0 - zeta * zeta))
+        r, th = math.exp(s_f.real * dt_s), s_f.imag * dt_s
+        return -2.0 * r * math.cos(th), r * r
+    root = math.sqrt(zeta * zeta - 1.0)
+    z1, z2 = math.exp((-zeta + root) * w * dt_s), math.exp((-zeta - root) * w * dt_s)
+    return -(z1 + z2), z1 * z2
 
 
 def design_filter(
-    plant: PlantModel, pid: DiscretePid, ratio: float = FILTER_FREQ_RATIO, dp: DiscretePlant | None = None
-) -> Biquad:
-    """The biquad F(z) of the filtered Smith predictor (module docstring): zeros from
-    F(p) Q(p) = 1 at the sampled plant pole p and F(1) = 1; poles at e^{s_f dt}.
+    plant: PlantModel,
+    pid: DiscretePid,
+    freq_ratio: float = FILTER_FREQ_RATIO,
+    zeta: float = FILTER_ZETA,
+    dp: DiscretePlant | None = None,
+) -> ErrorFilter:
+    """F(z) of the filtered Smith predictor (module docstring): numerator from F(p) Q(p) = 1
+    at the sampled plant pole p and F(1) = 1, over a double pole pair.
 
     Parameters
     ----------
@@ -158,41 +177,47 @@ def design_filter(
         The model of the predictor (sampled convention).
     pid : DiscretePid
         The PID designed for it by :func:`rdht.control.tuning.tune_discrete`.
-    ratio : float
-        w_f / w_t of F's poles, > 0. Default 1 (the target's poles). On the paper's plant
-        a higher ratio lowers the disturbance peak a little (1.5: 1.52 Nm instead of 1.84 Nm
-        for 1 Nm) but raises |F| above the target (2.7 at Nyquist instead of 1.0), which makes
-        the loop lose stability on unmodelled modes the paper's loop tolerates.
+    freq_ratio : float
+        w_f / w of F's pole pair, > 0 (default 1.2). Lower: F falls off earlier (less
+        high-frequency gain) but must lead more at the plant frequency; higher: the reverse.
+    zeta : float
+        Damping of F's pole pair, > 0 (default 0.5). The disturbance response decays with
+        min(zeta, xi_t): below 0.5 it rings more, above it the delay range narrows.
     dp : DiscretePlant, optional
         ``plant.discretize(pid.dt_s)`` if already at hand.
+
+    Returns
+    -------
+    ErrorFilter
+        F1 = (b0 + b1 q + b2 q^2) / D, F2 = 1 / D.
     """
     dt = pid.dt_s
     dp = plant.discretize(dt) if dp is None else dp
-    a1, a2 = filter_poles(pid, dp, ratio)
+    a1, a2 = filter_poles(plant, dt, freq_ratio, zeta)
     poles = np.linalg.eigvals(dp.phi)
     p = poles[np.argmax(poles.imag)]
     if abs(p.imag) < 1e-12:
-        raise ValueError(
+        raise _validate.InputError(
             f"plant zeta={plant.zeta!r} gives real sampled poles: there is no "
             "lightly damped pair for the filter to remove"
         )
     qp = q_transfer(pid, dp, p)[()]
-    fd = lambda z: 1.0 + a1 / z + a2 / (z * z)  # noqa: E731
-    rhs = fd(p) / qp  # N(p) = Fd(p) / Q(p)
+    d = 1.0 + a1 / p + a2 / (p * p)
+    rhs = d * d / qp  # N(p) = D(p)^2 / Q(p)
     row = np.array([1.0, 1.0 / p, 1.0 / (p * p)])
     m = np.array([row.real, row.imag, [1.0, 1.0, 1.0]])
-    b = np.array([rhs.real, rhs.imag, 1.0 + a1 + a2])
+    b = np.array([rhs.real, rhs.imag, (1.0 + a1 + a2) ** 2])
     n0, n1, n2 = np.linalg.solve(m, b)
-    return Biquad(float(n0), float(n1), float(n2), a1, a2)
+    return ErrorFilter(first=Biquad(float(n0), float(n1), float(n2), a1, a2), second=Biquad(1.0, 0.0, 0.0, a1, a2))
 
 
-def filter_for(structure: str, plant: PlantModel, pid: DiscretePid) -> Biquad:
+def filter_for(structure: str, plant: PlantModel, pid: DiscretePid) -> ErrorFilter:
     """The model-error filter of a registered ``structure`` (:data:`rdht.control.equations.STRUCTURES`)."""
     from rdht.control import equations
 
     if structure not in equations.STRUCTURES:
         raise ValueError(f"structure must be one of {tuple(equations.STRUCTURES)}, got {structure!r}")
-    return equations.STRUCTURES[structure](plant, pid, pid.dt_s)
+    return ErrorFilter.of(equations.STRUCTURES[structure](plant, pid, pid.dt_s))
 
 
 @dataclass(frozen=True)
@@ -200,20 +225,25 @@ class FilteredSmithDesign:
     """A filtered Smith predictor: the paper's PID (7) plus the model-error filter F."""
 
     pid: DiscretePid
-    filter: Biquad
+    filter: ErrorFilter
     model: PlantModel
     target_freq_hz: float
     target_zeta: float
 
 
 def design(
-    plant: PlantModel, target_freq_hz: float, target_zeta: float, dt_s: float, ratio: float = FILTER_FREQ_RATIO
+    plant: PlantModel,
+    target_freq_hz: float,
+    target_zeta: float,
+    dt_s: float,
+    freq_ratio: float = FILTER_FREQ_RATIO,
+    zeta: float = FILTER_ZETA,
 ) -> FilteredSmithDesign:
     """PID by (7) on the sampled plant, F by :func:`design_filter`."""
     pid = tune_discrete(plant, target_freq_hz, target_zeta, dt_s)
     return FilteredSmithDesign(
         pid=pid,
-        filter=design_filter(plant, pid, ratio),
+        filter=design_filter(plant, pid, freq_ratio, zeta),
         model=plant,
         target_freq_hz=float(target_freq_hz),
         target_zeta=float(target_zeta),
@@ -286,7 +316,7 @@ class LoopPolynomials:
         )
 
 
-def loop_polynomials(pid: DiscretePid, filt: Biquad, dp_model: DiscretePlant | None) -> LoopPolynomials:
+def loop_polynomials(pid: DiscretePid, filt: Biquad | ErrorFilter, dp_model: DiscretePlant | None) -> LoopPolynomials:
     """:class:`LoopPolynomials` of the controller (``pid``, F = ``filt``, predictor model
     ``dp_model``; ``None`` without predictor)."""
     a, n0, nd = model_polynomials(dp_model)
@@ -294,7 +324,7 @@ def loop_polynomials(pid: DiscretePid, filt: Biquad, dp_model: DiscretePlant | N
     return LoopPolynomials(cn=cn, cd=cd, a=a, n0=n0, nd=nd, fn=filter_num_q(filt), fd=filter_den_q(filt))
 
 
-def characteristic(pid: DiscretePid, filt: Biquad, dp_model: DiscretePlant | None, np_q, dp_q) -> np.ndarray:
+def characteristic(pid: DiscretePid, filt: Biquad | ErrorFilter, dp_model: DiscretePlant | None, np_q, dp_q) -> np.ndarray:
     """Characteristic polynomial (ascending q) of the loop with true plant Np/Dp
     (:meth:`LoopPolynomials.characteristic`). With Fn = Fd = 1 it is the paper's loop."""
     return loop_polynomials(pid, filt, dp_model).characteristic(np_q, dp_q)
@@ -313,7 +343,7 @@ def poles_z(char_q: np.ndarray) -> np.ndarray:
     return np.roots(np.asarray(char_q, float))
 
 
-def loop_responses(pid: DiscretePid, filt: Biquad, dp_model: DiscretePlant | None, plant_z, z):
+def loop_responses(pid: DiscretePid, filt: Biquad | ErrorFilter, dp_model: DiscretePlant | None, plant_z, z):
     """(setpoint -> y, input disturbance -> y) at ``z`` with the true plant value ``plant_z``:
     P C / (1 + C (F P + M0 - F Md)) and P (1 + C (M0 - F Md)) / (same); ``dp_model`` None: no
     predictor (M0 = Md = 0, the kernel's zero model, so e = r - F y)."""
@@ -343,7 +373,7 @@ class LoopTransfer:
         return lfilter(num, den, np.asarray(x, float))
 
 
-def loop_transfer(pid: DiscretePid, filt: Biquad, dp_model: DiscretePlant | None, np_q, dp_q) -> LoopTransfer:
+def loop_transfer(pid: DiscretePid, filt: Biquad | ErrorFilter, dp_model: DiscretePlant | None, np_q, dp_q) -> LoopTransfer:
     """The loop's transfer functions with true plant Np/Dp (polynomials in q;
     :meth:`LoopPolynomials.transfer`)."""
     return loop_polynomials(pid, filt, dp_model).transfer(np_q, dp_q)
@@ -355,7 +385,7 @@ def plant_q(plant: PlantModel, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
     return nd, a
 
 
-def is_stable_with(pid: DiscretePid, filt: Biquad, model: PlantModel, np_q, dp_q) -> bool:
+def is_stable_with(pid: DiscretePid, filt: Biquad | ErrorFilter, model: PlantModel, np_q, dp_q) -> bool:
     """Is the loop designed on ``model`` stable with the true plant Np/Dp?"""
     char = characteristic(pid, filt, model.discretize(pid.dt_s), np_q, dp_q)
     return bool(np.max(np.abs(poles_z(char))) < 1.0)
@@ -379,7 +409,7 @@ class Robustness:
 
 
 def robustness(
-    pid: DiscretePid, filt: Biquad, model: PlantModel, search_s: float = 20e-3, resolution_s: float = 1e-6
+    pid: DiscretePid, filt: Biquad | ErrorFilter, model: PlantModel, search_s: float = 20e-3, resolution_s: float = 1e-6
 ) -> Robustness:
     """Delay range and +/-10 % frequency robustness of the loop designed on ``model``: the true
     delays from the model's outward (up to ``search_s``, absolute) for which the sampled loop
@@ -410,7 +440,7 @@ class StructureSummary:
     1 Nm input-disturbance step (peak of y, time to stay within 2 % of that peak)."""
 
     structure: str
-    filter: Biquad
+    filter: ErrorFilter
     robustness: Robustness
     disturbance_peak: float
     disturbance_settling_s: float
@@ -419,13 +449,8 @@ class StructureSummary:
         r = self.robustness
         return {
             "structure": self.structure,
-            "filter": {
-                "b0": self.filter.b0,
-                "b1": self.filter.b1,
-                "b2": self.filter.b2,
-                "a1": self.filter.a1,
-                "a2": self.filter.a2,
-            },
+            "filter": self.filter.first.to_dict(),
+            "filter_2": self.filter.second.to_dict(),
             "delay_min_ms": r.delay_min_s * 1e3,
             "delay_max_ms": r.delay_max_s * 1e3,
             "delay_searched_ms": r.search_s * 1e3,
