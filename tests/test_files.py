@@ -106,7 +106,7 @@ def test_controller_file_round_trip_runs_the_same_numbers(tmp_path):
     path = tmp_path / "ctl.json"
     ctl.save(path)
     d = json.loads(path.read_text())
-    assert d["format"] == "rdht-controller" and d["version"] == 1 and d["structure"] == "smith"
+    assert d["format"] == "rdht-controller" and d["version"] == 2 and d["structure"] == "smith"
     assert d["plant"]["convention"] == "sampled" and d["target"] == {"freq_hz": 25.0, "zeta": 0.7071}
     assert set(d["coefficients"]) == set(equations.PARAMS)
     assert d["gains"]["kb"]["kb_p"] == pytest.approx(0.0918, abs=1e-4)  # (7), Table II
@@ -115,6 +115,32 @@ def test_controller_file_round_trip_runs_the_same_numbers(tmp_path):
     assert back.coefficients == ctl.coefficients and back.target == ctl.target
     assert np.array_equal(_stream(back), _stream(ctl))
     assert os.listdir(tmp_path) == ["ctl.json"]
+
+
+def test_controller_file_version_1_still_loads(tmp_path):
+    """A ctl.json of rdht 0.2 (version 1: one filter section, no f2* coefficients) loads with an
+    identity second section and runs what it ran then: the one-section F of the file, exactly."""
+    from rdht.control import structures
+
+    plant = PlantModel.from_table1(150)
+    old_f = structures.Biquad(0.23, -0.73, 0.5256, -1.7787, 0.8008)  # a one-section F as v1 stored
+    ctl = TorqueController.design(plant, 25.0, 0.7071, structure="filtered_smith")
+    ctl = TorqueController(ctl.pid, model=plant, structure="filtered_smith", error_filter=old_f)
+    ctl.save(tmp_path / "v2.json")
+    d = json.loads((tmp_path / "v2.json").read_text())
+    d["version"] = 1
+    del d["filter_2"]
+    for k in ("f2b0", "f2b1", "f2b2", "f2a1", "f2a2"):
+        del d["coefficients"][k]
+    (tmp_path / "v1.json").write_text(json.dumps(d))
+    back = TorqueController.load(tmp_path / "v1.json")
+    assert back.config.error_filter == structures.ErrorFilter(first=old_f)
+    assert back.coefficients == ctl.coefficients
+    assert np.array_equal(_stream(back), _stream(ctl))
+    d["filter_2"] = {"b0": 1.0, "b1": 0.0, "b2": 0.0, "a1": 0.0, "a2": 0.0}
+    (tmp_path / "bad.json").write_text(json.dumps(d))
+    with pytest.raises(ValueError, match='"filter_2" is not part of version 1'):
+        TorqueController.load(tmp_path / "bad.json")
 
 
 def test_controller_file_explicit_gains(tmp_path):
@@ -129,7 +155,9 @@ def test_controller_file_explicit_gains(tmp_path):
 @pytest.mark.parametrize(
     "mutate, match",
     [
-        (lambda d: d.update(version=2), '"version" 2 is not supported'),
+        (lambda d: d.update(version=3), '"version" 3 is not supported'),
+        (lambda d: d.update(version=True), '"version" True is not supported'),
+        (lambda d: d.pop("filter_2"), '"filter_2" is missing'),
         (lambda d: d.update(format="rdht-plant"), '"format" must be "rdht-controller"'),
         (lambda d: d.update(structure="nope"), "\"structure\" 'nope' is not known"),
         (lambda d: d.update(smith="yes"), '"smith" must be true or false'),
