@@ -334,9 +334,7 @@ def _largest_multiplicity(poles, rho, tol=1e-3):
     return max(1, int(np.sum(near.imag >= 0)))
 
 
-@pytest.mark.parametrize(
-    "case", ["exact", "delay+", "delay-", "freq-10%", "freq+10%", "inside", "outside", "nosmith"]
-)
+@pytest.mark.parametrize("case", ["exact", "delay+", "delay-", "freq-10%", "freq+10%", "inside", "outside", "nosmith"])
 def test_filtered_smith_poles_and_stability_agree_with_a_long_simulation(filtered, case):
     """is_stable and closed_loop_poles describe the loop simulate_loop runs (the compiled
     kernel, F included): it decays or grows, and where the largest pole is excited (near the

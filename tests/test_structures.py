@@ -234,8 +234,8 @@ def test_on_the_twin_the_plant_mode_leaves_the_disturbance_response():
     """The same 1 Nm steps at the drive's command and at the link, on the noise-free twin, both
     structures designed from the twin's own chirp. The twin is not its fitted model, so the
     issue's 3x settling (tested on the model above) is reported by rdht reproduce, not asserted
-    here (4.0x on the lumped twin, 2.4x on the distributed-line twin, whose 61 Hz mode the
-    filtered loop excites); what the design guarantees is that the plant's own mode is gone."""
+    here (2.8x at the motor on the distributed-line twin); what the design guarantees is that
+    the plant's own mode is gone."""
     from rdht.paper import beyond
     from rdht.twin import Bench, paper_bench
 

@@ -457,13 +457,19 @@ def robustness(
     )
 
 
-def ringing(t_s, y, final: float) -> tuple[float, float]:
+def ringing(t_s, y, final: float, floor: float = 1e-3) -> tuple[float, float]:
     """(frequency Hz, damping ratio) of the oscillation of ``y`` about ``final``, from the
-    successive extrema (logarithmic decrement)."""
+    successive extrema (logarithmic decrement) at least ``floor`` x the largest |y - final|
+    (below it: rounding or noise, whose extrema say nothing of a mode's damping). NaN when
+    fewer than four alternating extrema are that large: with the default 1e-3 a single mode
+    of damping above ~0.65 decays below the floor within three half periods."""
     t = np.asarray(t_s, float)
     x = np.asarray(y, float) - final
+    big = np.abs(x[1:-1]) >= floor * np.max(np.abs(x))
     i = (
-        np.nonzero((np.abs(x[1:-1]) >= np.abs(x[:-2])) & (np.abs(x[1:-1]) > np.abs(x[2:])) & (np.sign(x[1:-1]) != 0))[0]
+        np.nonzero(
+            big & (np.abs(x[1:-1]) >= np.abs(x[:-2])) & (np.abs(x[1:-1]) > np.abs(x[2:])) & (np.sign(x[1:-1]) != 0)
+        )[0]
         + 1
     )
     # keep alternating-sign extrema only

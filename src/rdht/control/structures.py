@@ -324,7 +324,9 @@ def loop_polynomials(pid: DiscretePid, filt: Biquad | ErrorFilter, dp_model: Dis
     return LoopPolynomials(cn=cn, cd=cd, a=a, n0=n0, nd=nd, fn=filter_num_q(filt), fd=filter_den_q(filt))
 
 
-def characteristic(pid: DiscretePid, filt: Biquad | ErrorFilter, dp_model: DiscretePlant | None, np_q, dp_q) -> np.ndarray:
+def characteristic(
+    pid: DiscretePid, filt: Biquad | ErrorFilter, dp_model: DiscretePlant | None, np_q, dp_q
+) -> np.ndarray:
     """Characteristic polynomial (ascending q) of the loop with true plant Np/Dp
     (:meth:`LoopPolynomials.characteristic`). With Fn = Fd = 1 it is the paper's loop."""
     return loop_polynomials(pid, filt, dp_model).characteristic(np_q, dp_q)
@@ -373,7 +375,9 @@ class LoopTransfer:
         return lfilter(num, den, np.asarray(x, float))
 
 
-def loop_transfer(pid: DiscretePid, filt: Biquad | ErrorFilter, dp_model: DiscretePlant | None, np_q, dp_q) -> LoopTransfer:
+def loop_transfer(
+    pid: DiscretePid, filt: Biquad | ErrorFilter, dp_model: DiscretePlant | None, np_q, dp_q
+) -> LoopTransfer:
     """The loop's transfer functions with true plant Np/Dp (polynomials in q;
     :meth:`LoopPolynomials.transfer`)."""
     return loop_polynomials(pid, filt, dp_model).transfer(np_q, dp_q)
@@ -432,6 +436,30 @@ def robustness(
         stable_freq_minus_10=rob.stable_with_freq_error[0],
         stable_freq_plus_10=rob.stable_with_freq_error[1],
     )
+
+
+def disturbance_damping(pid: DiscretePid, filt: Biquad | ErrorFilter, model: PlantModel) -> float:
+    """Least damping ratio of the modes of the input-disturbance response y/d on the exact
+    ``model``: the poles of y/d after dividing its numerator and denominator by the plant's
+    denominator squared where both are divisible by it (the plant poles cancelled, as F(p) Q(p)
+    = 1 makes them; divisibility to 1e-9 of the coefficients, far above rounding), the poles
+    of the whole denominator otherwise (F = 1: the plant's own pair is left)."""
+    dt = pid.dt_s
+    dm = model.discretize(dt)
+    num, den = loop_transfer(pid, filt, dm, *plant_q(model, dt)).disturbance
+    a, _, _ = model_polynomials(dm)
+    a2 = P.polymul(a, a)
+
+    def divides(x):
+        _, rem = P.polydiv(x, a2)
+        return np.max(np.abs(rem)) < 1e-9 * np.max(np.abs(x))
+
+    if divides(num) and divides(den):
+        den = P.polydiv(den, a2)[0]
+    z = poles_z(den)
+    s = np.log(z[np.abs(z) > 1e-12].astype(complex)) / dt
+    osc = s[np.abs(s.imag) > 1e-6 * np.abs(s)]
+    return float(np.min(-osc.real / np.abs(osc))) if osc.size else 1.0
 
 
 @dataclass(frozen=True)

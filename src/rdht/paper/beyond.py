@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rdht.control import analysis, robust
+from rdht.control import analysis, robust, structures
 from rdht.control import kernel as ctl_kernel
 from rdht.control.controller import TorqueController
 from rdht.control.tuning import target_model
@@ -288,19 +288,26 @@ def posture_comparison(bench: Bench, model: PlantModel, chirp_s: float = 10.0) -
 
 
 def robustness_table(model: PlantModel) -> dict:
-    """Delay range and +/-10 % frequency robustness per structure (the `rdht tune` numbers)."""
-    from rdht.control import structures
+    """Per structure, on the design model (the `rdht tune` numbers): delay range and +/-10 %
+    frequency robustness, the 1 Nm input-disturbance step's peak and 2 % settling, the least
+    damping of that response's modes, and F's phase at 1, 10 and 20 Hz."""
     from rdht.control.tuning import tune_discrete
 
     pid = tune_discrete(model, W_T_HZ, ZETA_T, 1e-3)
     out = {}
     for st in STRUCTURES:
-        r = structures.robustness(pid, structures.filter_for(st, model, pid), model, resolution_s=1e-5)
+        x = structures.summarize(model, pid, st, search_s=model.delay_s + 30e-3)
+        r = x.robustness
+        z = np.exp(2j * np.pi * np.array([1.0, 10.0, 20.0]) * pid.dt_s)
         out[st] = {
             "delay_min_ms": r.delay_min_s * 1e3,
             "delay_max_ms": r.delay_max_s * 1e3,
             "stable_freq_minus_10": r.stable_freq_minus_10,
             "stable_freq_plus_10": r.stable_freq_plus_10,
+            "disturbance_peak_nm": x.disturbance_peak,
+            "disturbance_settling_ms": x.disturbance_settling_s * 1e3,
+            "disturbance_least_damping": structures.disturbance_damping(pid, x.filter, model),
+            "filter_phase_deg_1_10_20_hz": np.angle(structures.filter_transfer(x.filter, z), deg=True).tolist(),
         }
     return out
 
@@ -636,11 +643,34 @@ def sections(model: PlantModel, bench_for, out_dir: str, progress=None) -> tuple
     )
 
     # -- disturbance rejection ----------------------------------------------------------------
+    # the issue's design target, on the design model the structures are designed from
+    rs, rf = rob["smith"], rob["filtered_smith"]
+    comps.append(
+        cmp(
+            "beyond_disturbance",
+            "design model: 1 Nm input-disturbance step, 2 % settling, filtered_smith vs smith",
+            rs["disturbance_settling_ms"],
+            rf["disturbance_settling_ms"],
+            ">= 3x faster",
+            rs["disturbance_settling_ms"] >= 3 * rf["disturbance_settling_ms"],
+            "ms",
+        )
+    )
+    comps.append(
+        cmp(
+            "beyond_disturbance",
+            "design model: least damping of the disturbance response's modes (plant poles cancelled)",
+            rs["disturbance_least_damping"],
+            rf["disturbance_least_damping"],
+            ">= 0.5 (a double pair's roots: to 1e-4)",
+            rf["disturbance_least_damping"] >= 0.5 - 1e-4,
+        )
+    )
     sm, fs = dist[("smith", "motor")], dist[("filtered_smith", "motor")]
     comps.append(
         cmp(
             "beyond_disturbance",
-            "1 Nm motor torque step: 2 % settling, filtered_smith vs smith",
+            "twin, 1 Nm motor torque step: 2 % settling, filtered_smith vs smith",
             sm["settling_s"] * 1e3,
             fs["settling_s"] * 1e3,
             ">= 3x faster",
@@ -651,12 +681,14 @@ def sections(model: PlantModel, bench_for, out_dir: str, progress=None) -> tuple
     comps.append(
         cmp(
             "beyond_disturbance",
-            f"1 Nm motor torque step: damping of the ringing (smith at "
-            f"{sm['ringing_hz']:.0f} Hz, filtered_smith at {fs['ringing_hz']:.0f} Hz)",
+            f"twin, 1 Nm motor torque step: damping of the ringing above 0.1 % of the peak (smith at "
+            f"{sm['ringing_hz']:.0f} Hz, filtered_smith "
+            + ("none" if math.isnan(fs["ringing_hz"]) else f"at {fs['ringing_hz']:.0f} Hz")
+            + ")",
             sm["ringing_zeta"],
             fs["ringing_zeta"],
-            ">= 0.5",
-            fs["ringing_zeta"] >= 0.5,
+            ">= 0.5 (none: fewer than 4 extrema above the floor)",
+            math.isnan(fs["ringing_zeta"]) or fs["ringing_zeta"] >= 0.5,
         )
     )
     for where, a, b in (("motor", sm, fs), ("link", dist[("smith", "link")], dist[("filtered_smith", "link")])):
@@ -715,7 +747,13 @@ def sections(model: PlantModel, bench_for, out_dir: str, progress=None) -> tuple
                 f"{sm['peak_nm']:.2f} Nm, filtered_smith {fs['peak_nm']:.2f} Nm; at the link smith "
                 f"{sl['peak_nm']:.2f} Nm, filtered_smith {fl['peak_nm']:.2f} Nm. The filtered predictor trades a "
                 "higher first peak for the removal of the 0.08-damped ringing: F's zeros cancel the plant poles "
-                "in the disturbance response, F's poles are the target's.",
+                f"in the disturbance response, F's poles are a double pair at {structures.FILTER_FREQ_RATIO:g} x the "
+                f"plant's frequency with damping {structures.FILTER_ZETA:g}. On the design model the step settles "
+                f"in {rf['disturbance_settling_ms']:.0f} ms against {rs['disturbance_settling_ms']:.0f} ms "
+                f"({rs['disturbance_settling_ms'] / rf['disturbance_settling_ms']:.1f}x); on the twin, which is not "
+                f"its fitted model, {fs['settling_s'] * 1e3:.0f} against {sm['settling_s'] * 1e3:.0f} ms "
+                f"({sm['settling_s'] / fs['settling_s']:.1f}x): what is left there is the twin's mismatch to the "
+                "model (a later, steeper onset through the hose line, its 82 Hz link mode), not the plant's mode.",
                 "Setpoint steps: with the exact model (y = yd) F never acts and both structures give G_t "
                 "exactly (tests/test_structures.py: overshoot within 1 point, RMS <= 0.003). On the twin the "
                 "fitted model is not exact, so even the paper's structure misses those bounds, and F, which "
@@ -790,10 +828,13 @@ def sections(model: PlantModel, bench_for, out_dir: str, progress=None) -> tuple
             "figure": "beyond_postures.png",
             "notes": [
                 "Both structures ran in the same runs, designed from the same model. Where they differ, "
-                "the filtered predictor feeds the model error back "
-                "through F, whose phase lag (about -76 deg at 10 Hz, -139 deg at 20 Hz for the 25 Hz design) "
+                "the filtered predictor feeds the model error back through F, whose phase lag (about "
+                f"{-rf['filter_phase_deg_1_10_20_hz'][1]:.0f} deg at 10 Hz, {-rf['filter_phase_deg_1_10_20_hz'][2]:.0f} "
+                "deg at 20 Hz for the 25 Hz design; it must lead at the plant's frequency and fall off above it) "
                 "corrects a wrong model later than the unfiltered predictor: a hand on the link or a "
-                "backdriving user changes the plant, and the tracking of T_sp suffers."
+                "backdriving user changes the plant, and the tracking of T_sp suffers. The range of true "
+                f"delays survived is wider: {rf['delay_min_ms']:.1f}-{rf['delay_max_ms']:.1f} ms against "
+                f"{rs['delay_min_ms']:.1f}-{rs['delay_max_ms']:.1f} ms."
             ],
         }
     )
