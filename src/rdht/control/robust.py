@@ -30,7 +30,7 @@ loop:
        index = max_w |Q(e^{jw dt}) F(e^{jw dt})| bound(w) < 1
 
    (|Q| = |T0| up to the fractional-delay sampling; for the filtered structure F is its
-   biquad). The frequency of the maximum is the tightest frequency.
+   model-error filter F = F1 F2). The frequency of the maximum is the tightest frequency.
 
 3. Predicted maximum target: the largest w_t (for the given xi_t) whose design has
    index <= 1 / safety, found by a scan and bisection over w_t. Frequencies the FRF does not
