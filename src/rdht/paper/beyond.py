@@ -473,6 +473,7 @@ def section(ctx):
     :data:`rdht.paper.reproduce.BEYOND_THE_PAPER`): every run on benches of the run's own
     noise streams, both structures designed from the run's design model; figures into
     ``ctx.out_dir``; the comparisons as tables in the notes."""
+    from rdht.paper.report import cell
     from rdht.paper.reproduce import Section
 
     metrics, comps, secs = sections(
@@ -488,7 +489,7 @@ def section(ctx):
                 "| --- | --- | --- | --- | --- |",
             ]
             table += [
-                f"| {c['quantity']} | {_cell(c['paper'])} | {_cell(c['reproduced'])} | {c['tolerance']} | "
+                f"| {cell(c['quantity'])} | {_cell(c['paper'])} | {_cell(c['reproduced'])} | {cell(c['tolerance'])} | "
                 f"{'met' if c['pass'] else '**not met**'} |"
                 for c in rows
             ]
