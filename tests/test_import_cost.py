@@ -113,11 +113,13 @@ def test_the_fft_step_response_agrees_with_lfilter(plant, structure):
     exact = _exact_step(*lt.disturbance, n)
     scale = np.max(np.abs(exact))
     # the loop's polynomials carry the design's near pole-zero cancellations next to poles of
-    # modulus ~0.98-0.996: the response of these float coefficients moves by up to ~4e-7 of its
-    # scale between two float evaluation orders (lfilter is off the exact one by up to 7e-8,
-    # the FFT by up to 4e-7 on these plants; measured), far below the report's 0.01 Nm and 1 ms
-    assert np.max(np.abs(fft - exact)) < 1e-6 * scale
-    assert np.max(np.abs(fft - ref)) < 1e-6 * scale
+    # modulus ~0.96-0.996, and filtered_smith's F adds a double pair (D^2) beside the plant's
+    # double pair: the response of these float coefficients moves by up to ~2e-5 of its scale
+    # between two float evaluation orders (measured: lfilter is off the exact one by up to 8e-6,
+    # the FFT by up to 2e-5, on the zeta 0.3 plant; 1e-7 / 5e-7 for smith), far below the
+    # report's 0.01 Nm and 1 ms
+    assert np.max(np.abs(fft - exact)) < 1e-4 * scale
+    assert np.max(np.abs(fft - ref)) < 1e-4 * scale
     # what the report prints is the same
     assert round(float(np.max(np.abs(fft))), 2) == round(float(np.max(np.abs(ref))), 2)
 

@@ -377,10 +377,11 @@ class LoopTransfer:
     def step_response(self, which: str, n: int) -> np.ndarray:
         """Response from rest of the named path to a unit step, ``n`` samples: what
         ``simulate(which, np.ones(n))`` computes, without scipy (whose import cost ``rdht tune``
-        most of its time). The two agree to ~1e-7 of the response's scale, and each is that
-        close to the exact response of the same float coefficients: the loop's polynomials carry
-        the design's near pole-zero cancellations next to poles of modulus ~0.98, so their
-        evaluation order shows at that level (tests/test_import_cost.py).
+        most of its time). The two agree to ~1e-7 of the response's scale for "smith" and ~1e-5
+        for "filtered_smith", and each is that close to the exact response of the same float
+        coefficients: the loop's polynomials carry the design's near pole-zero cancellations
+        next to poles of modulus ~0.98 (double pairs with F = N / D^2), so their evaluation
+        order shows at that level (tests/test_import_cost.py).
 
         H = num / den on N points of the unit circle (the FFT of the q polynomials,
         H_k = fft(num)_k / fft(den)_k), inverse FFT: the impulse response h aliased with period
