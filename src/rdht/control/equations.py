@@ -812,16 +812,8 @@ def coefficients(
         xs0_1=xs0[1],
         xsd_0=xsd[0],
         xsd_1=xsd[1],
-        fb0=f1.b0,
-        fb1=f1.b1,
-        fb2=f1.b2,
-        fa1=f1.a1,
-        fa2=f1.a2,
-        f2b0=f2.b0,
-        f2b1=f2.b1,
-        f2b2=f2.b2,
-        f2a1=f2.a1,
-        f2a2=f2.a2,
+        # F1's fb*/fa*, F2's f2b*/f2a*
+        **{pre + k: v for pre, sec in (("f", f1), ("f2", f2)) for k, v in sec.to_dict().items()},
         d=d,
         nb=d + 2,
     )
