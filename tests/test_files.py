@@ -129,7 +129,7 @@ def test_controller_file_version_1_still_loads(tmp_path):
     ctl.save(tmp_path / "v2.json")
     d = json.loads((tmp_path / "v2.json").read_text())
     d["version"] = 1
-    del d["filter_2"]
+    del d["filter_2"], d["structure_options"]  # both new in version 2
     for k in ("f2b0", "f2b1", "f2b2", "f2a1", "f2a2"):
         del d["coefficients"][k]
     (tmp_path / "v1.json").write_text(json.dumps(d))
@@ -158,6 +158,10 @@ def test_controller_file_explicit_gains(tmp_path):
         (lambda d: d.update(version=3), '"version" 3 is not supported'),
         (lambda d: d.update(version=True), '"version" True is not supported'),
         (lambda d: d.pop("filter_2"), '"filter_2" is missing'),
+        (lambda d: d.update(version=2.0), '"version" 2.0 is not supported'),
+        (lambda d: d["filter_2"].update(b3=0.0), '"filter_2" has unknown entries'),
+        (lambda d: d.update(structure_options={"zeta": 0.5}), '"structure_options" must be empty'),
+        (lambda d: d.update(structure_options={"zeta": "x"}), '"structure_options.zeta" must be a finite number'),
         (lambda d: d.update(format="rdht-plant"), '"format" must be "rdht-controller"'),
         (lambda d: d.update(structure="nope"), "\"structure\" 'nope' is not known"),
         (lambda d: d.update(smith="yes"), '"smith" must be true or false'),

@@ -7,6 +7,7 @@ import math
 import os
 import sys
 
+from rdht._validate import InputError
 from rdht.cli.common import UserError, check_out_path, finite, same_file
 
 _EQUATIONS = (
@@ -79,9 +80,14 @@ def _cmd_tune(args) -> int:
     from rdht.control import structures as S
 
     search_s = max(20e-3, 4 * plant.delay_s)
-    side = [S.summarize(plant, dpid, name, search_s=plant.delay_s + search_s) for name in TorqueController.structures]
+    side, unavailable = [], {}
+    for name in TorqueController.structures:
+        try:
+            side.append(S.summarize(plant, dpid, name, search_s=plant.delay_s + search_s))
+        except InputError as exc:  # a structure this plant has no design for (not the chosen one:
+            unavailable[name] = str(exc)  # the controller above was designed with it)
     robust_out, robust_warn = _robust_check(args, dt)
-    chosen = side[TorqueController.structures.index(args.structure)]
+    chosen = next(x for x in side if x.structure == args.structure)
     r = chosen.robustness
     dm = DelayMargins(plus_s=r.delay_max_s - plant.delay_s, minus_s=r.delay_min_s - plant.delay_s, search_s=search_s)
     w_ok = {"-10%": r.stable_freq_minus_10, "+10%": r.stable_freq_plus_10}
@@ -136,7 +142,9 @@ def _cmd_tune(args) -> int:
     out["structure"] = args.structure
     out["filter"] = chosen.to_dict()["filter"]
     out["filter_2"] = chosen.to_dict()["filter_2"]
-    out["structures"] = [x.to_dict() for x in side]
+    out["structures"] = [x.to_dict() for x in side] + [
+        {"structure": name, "unavailable": why} for name, why in unavailable.items()
+    ]
     out["robust"] = robust_out
     if warn:
         print(f"rdht: warning: {warn}", file=sys.stderr)
@@ -185,6 +193,8 @@ def _cmd_tune(args) -> int:
             f"  {mark} {x.structure:<16s} {delays:<22s} {w_lo:<9s} {w_hi:<9s} {peak:<10s} "
             + (f"{x.disturbance_settling_s * 1e3:.0f} ms" if math.isfinite(x.disturbance_settling_s) else "not settled")
         )
+    for name, why in unavailable.items():
+        print(f"    {name:<16s} no design for this plant: {why}")
     if args.structure != "smith":
         print("  model-error filter, e = r - (y0 + F(z) (y - yd)), F(z) = F1(z) F2(z):")
         for label, f in (("F1", chosen.filter.first), ("F2", chosen.filter.second)):

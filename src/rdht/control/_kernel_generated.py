@@ -56,6 +56,7 @@ __all__ = [
     "S_HEAD",
     "S_I",
     "S_I_OUT",
+    "S_M",
     "S_NFAULT",
     "S_PREV_FAULT",
     "S_P_OUT",
@@ -67,7 +68,7 @@ __all__ = [
 ]
 
 REAL_MAX = 1.7976931348623157e308
-RING = 57  # the delay line follows the named fields
+RING = 58  # the delay line follows the named fields
 
 P_C0 = 0  # param: direct (proportional) gain of C(z), Nm/Nm
 P_R_I = 1  # param: integrator gain per sample (k_i dt), Nm/Nm
@@ -117,15 +118,16 @@ S_FZ1 = 44  # state: F(z) state 1
 S_FZ2 = 45  # state: F(z) state 2
 S_F2Z1 = 46  # state: F2(z) state 1
 S_F2Z2 = 47  # state: F2(z) state 2
-S_FAULT = 48  # state: fault bits of the last sample
-S_PREV_FAULT = 49  # state: fault bits of the sample before
-S_NFAULT = 50  # state: samples in fault since reset (saturates at 2^31 - 1)
-S_E = 51  # state: last error, Nm
-S_U = 52  # state: last command, Nm
-S_P_OUT = 53  # state: last proportional part c0 e, Nm
-S_I_OUT = 54  # state: last integral part, Nm
-S_F_OUT = 55  # state: last filtered part, Nm
-S_HEAD = 56  # state: index of the newest command in the delay line
+S_M = 48  # state: last model error y - yd (F's input), Nm
+S_FAULT = 49  # state: fault bits of the last sample
+S_PREV_FAULT = 50  # state: fault bits of the sample before
+S_NFAULT = 51  # state: samples in fault since reset (saturates at 2^31 - 1)
+S_E = 52  # state: last error, Nm
+S_U = 53  # state: last command, Nm
+S_P_OUT = 54  # state: last proportional part c0 e, Nm
+S_I_OUT = 55  # state: last integral part, Nm
+S_F_OUT = 56  # state: last filtered part, Nm
+S_HEAD = 57  # state: index of the newest command in the delay line
 
 
 def step(s, setpoint, measurement):
@@ -187,6 +189,7 @@ def step(s, setpoint, measurement):
         s[S_FZ2] = (s[P_FB2] * mm) - (s[P_FA2] * mf1)
         s[S_F2Z1] = ((s[P_F2B1] * mf1) - (s[P_F2A1] * mf)) + s[S_F2Z2]
         s[S_F2Z2] = (s[P_F2B2] * mf1) - (s[P_F2A2] * mf)
+        s[S_M] = mm
         s[S_E] = err
     else:
         uu = s[P_SAFE]
@@ -233,6 +236,8 @@ def step(s, setpoint, measurement):
     if ok:
         ok = (s[S_F2Z2] == s[S_F2Z2]) and (s[S_F2Z2] <= REAL_MAX) and (s[S_F2Z2] >= -REAL_MAX)
     if ok:
+        ok = (s[S_M] == s[S_M]) and (s[S_M] <= REAL_MAX) and (s[S_M] >= -REAL_MAX)
+    if ok:
         ok = (s[S_U] == s[S_U]) and (s[S_U] <= REAL_MAX) and (s[S_U] >= -REAL_MAX)
     if not ok:
         uu = s[P_SAFE]
@@ -246,6 +251,7 @@ def step(s, setpoint, measurement):
         s[S_FZ2] = 0.0
         s[S_F2Z1] = 0.0
         s[S_F2Z2] = 0.0
+        s[S_M] = 0.0
         s[S_E] = 0.0
         s[S_U] = s[P_SAFE]
         s[S_P_OUT] = 0.0
@@ -274,6 +280,7 @@ def reset(s):
     s[S_FZ2] = 0.0
     s[S_F2Z1] = 0.0
     s[S_F2Z2] = 0.0
+    s[S_M] = 0.0
     s[S_E] = 0.0
     s[S_U] = 0.0
     s[S_P_OUT] = 0.0
@@ -316,6 +323,7 @@ def prime(s, command):
     s[S_FZ2] = 0.0
     s[S_F2Z1] = 0.0
     s[S_F2Z2] = 0.0
+    s[S_M] = 0.0
     s[S_E] = 0.0
     s[S_U] = cmd
     s[S_P_OUT] = 0.0

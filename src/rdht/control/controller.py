@@ -439,8 +439,7 @@ class TorqueController:
         filt = None
         if cfg.structure != "smith" and cfg.model is not None:
             # F(z) of these structures is designed from the PID too: redesign it with the new
-            # gains before touching the state (its states are kept; the model error they filter
-            # is ~0 when settled)
+            # gains before touching the state (its states are re-solved below)
             try:
                 filt = eq.STRUCTURES[cfg.structure](cfg.model, pid, self.dt, **self._structure_options)
             except ValueError as exc:
@@ -455,10 +454,18 @@ class TorqueController:
         kernel.write_gains(s, pid.c0, pid.r_i, pid.r_f, pid.a)
         changes = {"pid": pid}
         if filt is not None:
+            # F's states are re-solved to the new filter's steady state at its last input (the
+            # model error m): both designs have F(1) = 1, so a settled loop's command does not
+            # move even when the model is wrong (m != 0); in a transient F restarts from there
             filt = eq.ErrorFilter.of(filt)
+            x = s[eq.INDEX["m"]]
             for prefix, sec in zip(("f", "f2"), filt.sections, strict=True):
                 for name in ("b0", "b1", "b2", "a1", "a2"):
                     s[eq.INDEX[prefix + name]] = getattr(sec, name)
+                y = (sec.b0 + sec.b1 + sec.b2) / (1.0 + sec.a1 + sec.a2) * x
+                s[eq.INDEX[prefix + "z2"]] = sec.b2 * x - sec.a2 * y
+                s[eq.INDEX[prefix + "z1"]] = sec.b1 * x - sec.a1 * y + s[eq.INDEX[prefix + "z2"]]
+                x = y
             changes["error_filter"] = filt
         self._config = cfg.replace(**changes)
         self._gains_given = pid

@@ -4,7 +4,8 @@ the kernel uses, so the exported code computes exactly what was designed and tes
 Schema (version 2; version 1 files, from rdht 0.2, have no "filter_2" and no f2* coefficients
 and load with an identity second section)::
 
-    {"format": "rdht-controller", "version": 1, "structure": "smith", "smith": true,
+    {"format": "rdht-controller", "version": 2, "structure": "smith", "smith": true,
+     "structure_options": {name: number},                               # e.g. {"freq_ratio": 1.2}
      "plant": {"freq_hz", "zeta", "delay_s", "gain", "convention": "sampled"} | null,
      "target": {"freq_hz", "zeta"} | null,
      "dt_s", "torque_limit_nm", "safe_output_nm", "error_limit_nm", "input_limit_nm",
@@ -69,6 +70,7 @@ def controller_to_dict(ctl) -> dict:
         "format": FORMAT,
         "version": VERSION,
         "structure": cfg.structure,
+        "structure_options": dict(getattr(ctl, "_structure_options", {})),
         "smith": cfg.smith,
         "plant": None
         if m is None
@@ -126,6 +128,28 @@ def _obj(d: dict, key: str, nullable: bool = False):
     return v
 
 
+def _structure_options(d: dict, version: int, structure: str, model, pid, dt: float) -> dict:
+    """The options the structure's F(z) was designed with (what retune designs it with again);
+    version 1 files have none (the defaults)."""
+    if version < 2:
+        if "structure_options" in d:
+            raise InputError('"structure_options" is not part of version 1')
+        return {}
+    opts = _obj(d, "structure_options")
+    for k, v in opts.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise InputError(f'"structure_options.{k}" must be a finite number, got {v!r}')
+    opts = {k: float(v) for k, v in opts.items()}
+    if opts and (structure == "smith" or model is None):
+        raise InputError(f'"structure_options" must be empty for structure {structure!r}, got {sorted(opts)}')
+    if opts:
+        try:  # the options are the design's own: checked by designing with them
+            eq.STRUCTURES[structure](model, pid, dt, **opts)
+        except ValueError as exc:
+            raise InputError(f'"structure_options": {exc}') from None
+    return opts
+
+
 def controller_from_dict(d):
     from rdht.control.controller import TorqueController
     from rdht.control.tuning import DiscretePid
@@ -135,7 +159,7 @@ def controller_from_dict(d):
     if d.get("format") != FORMAT:
         raise InputError(f'"format" must be "{FORMAT}", got {d.get("format")!r}')
     version = d.get("version")
-    if isinstance(version, bool) or version not in READS_VERSIONS:
+    if type(version) is not int or version not in READS_VERSIONS:
         raise InputError(f'"version" {version!r} is not supported (this rdht reads versions {READS_VERSIONS})')
     structure = d.get("structure")
     if structure not in eq.STRUCTURES:
@@ -168,10 +192,18 @@ def controller_from_dict(d):
         method=method,
     )
     keys = ("b0", "b1", "b2", "a1", "a2")
-    first = eq.Biquad(**{k: _num(_obj(d, "filter"), k, "filter.") for k in keys})
+
+    def section(name: str) -> eq.Biquad:
+        sec = _obj(d, name)
+        extra = set(sec) - set(keys)
+        if extra:
+            raise InputError(f'"{name}" has unknown entries {sorted(extra)}')
+        return eq.Biquad(**{k: _num(sec, k, name + ".") for k in keys})
+
+    first = section("filter")
     second = eq.Biquad()
     if version >= 2:
-        second = eq.Biquad(**{k: _num(_obj(d, "filter_2"), k, "filter_2.") for k in keys})
+        second = section("filter_2")
     elif "filter_2" in d:
         raise InputError('"filter_2" is not part of version 1')
     filt = eq.ErrorFilter(first=first, second=second)
@@ -191,6 +223,7 @@ def controller_from_dict(d):
         error_filter=filt,
     )
     ctl._target = target
+    ctl._structure_options = _structure_options(d, version, structure, model, pid, dt)
     fp = _obj(d, "fault_policy")
     if _num(fp, "safe_output_nm", "fault_policy.") != ctl.config.safe_output:
         raise InputError(

@@ -282,6 +282,7 @@ LAYOUT: tuple[Field, ...] = (
     _s("fz2", "F(z) state 2"),
     _s("f2z1", "F2(z) state 1"),
     _s("f2z2", "F2(z) state 2"),
+    _s("m", "last model error y - yd (F's input), Nm"),
     _s("fault", "fault bits of the last sample", "int"),
     _s("prev_fault", "fault bits of the sample before", "int"),
     _s("nfault", "samples in fault since reset (saturates at 2^31 - 1)", "int"),
@@ -349,6 +350,7 @@ def _rest_at(cmd: Expr) -> tuple:
         Assign("fz2", R(0.0)),
         Assign("f2z1", R(0.0)),
         Assign("f2z2", R(0.0)),
+        Assign("m", R(0.0)),
         Assign("e", R(0.0)),
         Assign("u", cmd),
         Assign("p_out", R(0.0)),
@@ -363,7 +365,7 @@ def _count_fault() -> If:
     return If(V.nfault < I(NFAULT_MAX), (Assign("nfault", V.nfault + I(1)),))
 
 
-_GUARDED = ("i", "f", "x0_0", "x0_1", "xd_0", "xd_1", "fz1", "fz2", "f2z1", "f2z2", "u")
+_GUARDED = ("i", "f", "x0_0", "x0_1", "xd_0", "xd_1", "fz1", "fz2", "f2z1", "f2z2", "m", "u")
 
 STEP = Procedure(
     name="step",
@@ -422,6 +424,7 @@ STEP = Procedure(
                 Assign("fz2", V.fb2 * V.mm - V.fa2 * V.mf1),
                 Assign("f2z1", V.f2b1 * V.mf1 - V.f2a1 * V.mf + V.f2z2),
                 Assign("f2z2", V.f2b2 * V.mf1 - V.f2a2 * V.mf),
+                Assign("m", V.mm),
                 Assign("e", V.err),
             ),
             (

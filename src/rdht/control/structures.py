@@ -42,8 +42,9 @@ evaluates per structure.
 Why these poles. F(p) = 1 / Q(p) must undo the phase of the delay and of T0 at the plant
 frequency, so F leads the model error there; above it F must fall off, because that is where
 a fitted second-order model is wrong (a second mode, the hose line). A numerator of degree 2
-over a double pole pair rolls off as q^-2 / q^-4: |F| is ~0.02 at 100 Hz on the 150 cm plant
-(the earlier biquad with the target's poles: 0.6, which rang a 61 Hz mode of the twin). With
+over a double pole pair rolls off as q^-2 / q^-4: |F| is ~0.15 at 100 Hz and ~0.02 at Nyquist
+on the 150 cm plant (the earlier biquad with the target's poles: 0.6 and 0.4, which rang a
+61 Hz mode of the twin). With
 the pair at 1.2 w and zeta 0.5 the range of true delays the loop survives is the widest of
 the family on the paper's plant (0-19.5 ms, the paper's loop 0-17.0 ms) and the disturbance
 settles 4.4x faster on the model; a lower zeta_f widens the delay range further but lets F's
@@ -75,7 +76,8 @@ FILTER_ZETA = 0.5
 def filter_num_q(filt: Biquad | ErrorFilter) -> np.ndarray:
     """F's numerator in ascending powers of q = 1/z (the product of the sections')."""
     f1, f2 = ErrorFilter.of(filt).sections
-    return np.trim_zeros(P.polymul([f1.b0, f1.b1, f1.b2], [f2.b0, f2.b1, f2.b2]), "b")
+    num = np.trim_zeros(P.polymul([f1.b0, f1.b1, f1.b2], [f2.b0, f2.b1, f2.b2]), "b")
+    return num if num.size else np.zeros(1)  # F = 0 is a filter too (e = r - y0)
 
 
 def filter_den_q(filt: Biquad | ErrorFilter) -> np.ndarray:
@@ -152,6 +154,11 @@ def filter_poles(
     if freq_ratio > 10.0 or zeta > 10.0:
         raise _validate.InputError(f"freq_ratio and zeta must be <= 10, got {freq_ratio!r} and {zeta!r}")
     w = 2.0 * math.pi * plant.freq_hz * freq_ratio
+    if w * dt_s >= math.pi:
+        raise _validate.InputError(
+            f"F's pole pair at freq_ratio x {plant.freq_hz:g} Hz = {w / (2 * math.pi):g} Hz is at or above the "
+            f"Nyquist frequency {0.5 / dt_s:g} Hz of dt = {dt_s:g} s: choose a lower freq_ratio"
+        )
     if zeta < 1.0:
         s_f = complex(-zeta * w, w * math.sqrt(1.0 - zeta * zeta))
         r, th = math.exp(s_f.real * dt_s), s_f.imag * dt_s
