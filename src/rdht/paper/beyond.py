@@ -485,7 +485,7 @@ def section(ctx):
         rows = [c for c in comps if c["section"] == sec["key"]]
         if rows:
             table = [
-                "| quantity | paper's design on the twin | filtered_smith / prediction | requirement | verdict |",
+                "| quantity | smith (the paper's design) or the paper | filtered_smith or the prediction | requirement | verdict |",
                 "| --- | --- | --- | --- | --- |",
             ]
             table += [
