@@ -29,8 +29,16 @@ def _one_line_error(capsys, needle):
 
 
 def test_version_flag(capsys):
+    import pathlib
+    import tomllib
+
+    import rdht
+
     assert main(["--version"]) == 0
     assert re.fullmatch(r"rdht \d+\.\d+\S*\n", capsys.readouterr().out)
+    # one version: the package's and the distribution's (pyproject.toml)
+    pyproject = tomllib.loads((pathlib.Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
+    assert pyproject["project"]["version"] == rdht.__version__
 
 
 def test_os_error_shows_reason_and_path_not_errno(capsys):

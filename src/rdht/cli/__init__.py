@@ -23,15 +23,11 @@ SUBCOMMANDS = ("reproduce", "tune", "demo", "identify", "chirp", "bench", "expor
 
 
 def version() -> str:
-    """The installed distribution's version, else the package's own."""
-    from importlib import metadata
+    """The version of the code that runs (``rdht.__version__``; pyproject.toml carries the same,
+    tests/test_reliability_errors.py checks it), not the metadata of whatever rdht pip installed."""
+    import rdht
 
-    try:
-        return metadata.version("rdht")
-    except metadata.PackageNotFoundError:
-        import rdht
-
-        return rdht.__version__
+    return rdht.__version__
 
 
 def build_parser() -> Parser:

@@ -198,10 +198,7 @@ def _cmd_tune(args) -> int:
     if args.structure != "smith":
         print("  model-error filter, e = r - (y0 + F(z) (y - yd)), F(z) = F1(z) F2(z):")
         for label, f in (("F1", chosen.filter.first), ("F2", chosen.filter.second)):
-            print(
-                f"    {label}(z) = ({f.b0:.6g} + {f.b1:.6g} z^-1 + {f.b2:.6g} z^-2) / "
-                f"(1 + {f.a1:.6g} z^-1 + {f.a2:.6g} z^-2)"
-            )
+            print(f"    {label}(z) = ({_poly(f.b0, f.b1, f.b2)}) / ({_poly(1.0, f.a1, f.a2)})")
     if robust_out is not None:
         m = robust_out["max_target_freq_hz"]
         print(
@@ -221,6 +218,14 @@ def _cmd_tune(args) -> int:
     if args.save is not None:
         print(f"\nsaved {args.save}")
     return 0
+
+
+def _poly(c0: float, c1: float, c2: float) -> str:
+    """c0 + c1 z^-1 + c2 z^-2 with its signs (no '+ -')."""
+    out = f"{c0:.6g}"
+    for c, power in ((c1, " z^-1"), (c2, " z^-2")):
+        out += f" {'-' if c < 0 else '+'} {abs(c):.6g}{power}"
+    return out
 
 
 def _robust_check(args, dt: float):
