@@ -62,6 +62,22 @@ def test_rdht_tune_imports_neither_scipy_nor_numba(tmp_path, extra):
         assert "delay-free loop C*P_p0: phase margin" in out.stdout
 
 
+@pytest.mark.parametrize("target", ["c", "st"])
+def test_rdht_export_imports_neither_scipy_nor_numba(tmp_path, target):
+    """Export reads ctl.json and generates code from the coefficients: no compiled kernel."""
+    ctl = tmp_path / "ctl.json"
+    subprocess.run(
+        [sys.executable, "-m", "rdht", "tune", *TUNE, "--structure", "filtered_smith", "--save", str(ctl)],
+        check=True,
+        capture_output=True,
+        env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)},
+    )
+    names, _ = _imported(["-m", "rdht", "export", str(ctl), "--target", target, "--out", str(tmp_path / "out")])
+    assert "rdht" in names and "numpy" in names
+    assert not names & set(HEAVY), f"rdht export imported {sorted(names & set(HEAVY))}"
+    assert any((tmp_path / "out").iterdir())
+
+
 def test_a_controller_that_runs_still_loads_numba_and_its_kernel():
     """The lazy kernel is only lazy for design: the runtime controller compiles (or loads from
     numba's cache) before its first step, as before."""

@@ -44,7 +44,8 @@ def _cmd_export(args) -> int:
 
     if args.target == "st" and args.precision != "double":
         raise UserError("--precision applies to --target c only (the Structured Text block is LREAL)")
-    ctl = TorqueController.load(args.ctl)  # ValueError (one sentence) on a bad file
+    # ValueError (one sentence) on a bad file; the generators need the coefficients, not numba
+    ctl = TorqueController.load(args.ctl, design_only=True)
     out, created = _out_dir(args.out)
     try:
         if args.target == "c":

@@ -384,11 +384,13 @@ class TorqueController:
         return ctl
 
     @classmethod
-    def load(cls, path) -> TorqueController:
-        """Read a ctl.json (:mod:`rdht.control.ctlfile`); ValueError (one sentence) on a bad file."""
+    def load(cls, path, design_only: bool = False) -> TorqueController:
+        """Read a ctl.json (:mod:`rdht.control.ctlfile`); ValueError (one sentence) on a bad file.
+        ``design_only`` as in the constructor (True: the compiled kernel is not loaded, e.g. to
+        export the controller)."""
         from rdht.control import ctlfile
 
-        return ctlfile.load_controller(path)
+        return ctlfile.load_controller(path, design_only=_strict_bool("design_only", design_only))
 
     def save(self, path) -> None:
         """Write this controller as ctl.json, atomically."""

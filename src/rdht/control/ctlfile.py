@@ -150,7 +150,7 @@ def _structure_options(d: dict, version: int, structure: str, model, pid, dt: fl
     return opts
 
 
-def controller_from_dict(d):
+def controller_from_dict(d, design_only: bool = False):
     from rdht.control.controller import TorqueController
     from rdht.control.tuning import DiscretePid
 
@@ -221,6 +221,7 @@ def controller_from_dict(d):
         delay_handling=dh,
         structure=structure,
         error_filter=filt,
+        design_only=design_only,
     )
     ctl._target = target
     ctl._structure_options = _structure_options(d, version, structure, model, pid, dt)
@@ -269,11 +270,12 @@ def controller_from_dict(d):
     return ctl
 
 
-def load_controller(path):
-    """Read a ctl.json; any problem is one ValueError sentence naming the file and the field."""
+def load_controller(path, design_only: bool = False):
+    """Read a ctl.json; any problem is one ValueError sentence naming the file and the field.
+    ``design_only``: build the controller without loading its compiled kernel."""
     path = os.fspath(path)
     d = _files.read_json(path, "controller file", _MAX_BYTES, "a ctl.json is a few kB")
     try:
-        return controller_from_dict(d)
+        return controller_from_dict(d, design_only)
     except (ValueError, TypeError) as exc:
         raise InputError(f"controller file {path}: {exc}") from None
