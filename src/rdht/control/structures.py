@@ -45,7 +45,7 @@ a fitted second-order model is wrong (a second mode, the hose line). A numerator
 over a double pole pair rolls off as q^-2 / q^-4: |F| is ~0.15 at 100 Hz and ~0.02 at Nyquist
 on the 150 cm plant (the earlier biquad with the target's poles: 0.6 and 0.4, which rang a
 61 Hz mode of the twin). With the pair at 1.2 w and zeta 0.5 the range of true delays the loop survives is the widest of
-the double pairs swept (0.9-1.5 w, zeta 0.5-0.75) on the paper's plant (0-19.6 ms against the paper's loop's 0-17.0 ms on the fitted
+the pairs swept by ``studies/filter_poles.py`` (0.6-1.5 w, zeta 0.5-1, once or twice) on the paper's plant (0-19.6 ms against the paper's loop's 0-17.0 ms on the fitted
 150 cm model of ``rdht reproduce``; 0-17.7 against 0-17.3 ms on Table I's) and the disturbance
 settles 4.4x faster on the model; a lower zeta_f widens the delay range further but lets F's
 own poles ring below the 0.5 damping asked for. The rule was chosen on the paper's 150 cm
@@ -174,6 +174,7 @@ def design_filter(
     freq_ratio: float = FILTER_FREQ_RATIO,
     zeta: float = FILTER_ZETA,
     dp: DiscretePlant | None = None,
+    pairs: int = 2,
 ) -> ErrorFilter:
     """F(z) of the filtered Smith predictor (module docstring): numerator from F(p) Q(p) = 1
     at the sampled plant pole p and F(1) = 1, over a double pole pair.
@@ -192,12 +193,17 @@ def design_filter(
         min(zeta, xi_t): below 0.5 it rings more, above it the delay range narrows.
     dp : DiscretePlant, optional
         ``plant.discretize(pid.dt_s)`` if already at hand.
+    pairs : {2, 1}
+        How many times F has the pole pair: 2 (the structure's), or 1 (a single biquad, the
+        earlier design's family; studies/filter_poles.py compares the two).
 
     Returns
     -------
     ErrorFilter
-        F1 = (b0 + b1 q + b2 q^2) / D, F2 = 1 / D.
+        F1 = (b0 + b1 q + b2 q^2) / D, F2 = 1 / D (with ``pairs=1``: F2 = 1).
     """
+    if pairs not in (1, 2) or isinstance(pairs, bool):
+        raise _validate.InputError(f"pairs must be 1 or 2, got {pairs!r}")
     dt = pid.dt_s
     dp = plant.discretize(dt) if dp is None else dp
     a1, a2 = filter_poles(plant, dt, freq_ratio, zeta)
@@ -210,12 +216,13 @@ def design_filter(
         )
     qp = q_transfer(pid, dp, p)[()]
     d = 1.0 + a1 / p + a2 / (p * p)
-    rhs = d * d / qp  # N(p) = D(p)^2 / Q(p)
+    rhs = d**pairs / qp  # N(p) = D(p)^pairs / Q(p)
     row = np.array([1.0, 1.0 / p, 1.0 / (p * p)])
     m = np.array([row.real, row.imag, [1.0, 1.0, 1.0]])
-    b = np.array([rhs.real, rhs.imag, (1.0 + a1 + a2) ** 2])
+    b = np.array([rhs.real, rhs.imag, (1.0 + a1 + a2) ** pairs])
     n0, n1, n2 = np.linalg.solve(m, b)
-    return ErrorFilter(first=Biquad(float(n0), float(n1), float(n2), a1, a2), second=Biquad(1.0, 0.0, 0.0, a1, a2))
+    second = Biquad(1.0, 0.0, 0.0, a1, a2) if pairs == 2 else Biquad()
+    return ErrorFilter(first=Biquad(float(n0), float(n1), float(n2), a1, a2), second=second)
 
 
 def filter_for(structure: str, plant: PlantModel, pid: DiscretePid) -> ErrorFilter:
