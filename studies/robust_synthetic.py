@@ -6,8 +6,9 @@ plants whose unmodelled dynamics the SOPDT fit misses?
 or plus a second mode at 50-100 Hz sharing 5-30 % of the gain, each "measured" as an H1 FRF whose
 noise its coherence implies (tests/test_robust.py's constructors), fitted, certified per
 structure, and compared with the exact onset of the sampled loop on the true plant. Not a speed
-benchmark and not run by the test suite (about a minute); tests/test_robust.py runs five of
-these plants per structure.
+benchmark and not run by the test suite (a few seconds; needs the test extras, pip install
+'.[test]', for the tests' plant constructors); tests/test_robust.py runs five of these plants
+per structure.
 
     python studies/robust_synthetic.py
 """

@@ -195,6 +195,8 @@ def _cmd_tune(args) -> int:
         )
     for name, why in unavailable.items():
         print(f"    {name:<16s} no design for this plant: {why}")
+    if any(x.robustness.delay_max_searched for x in side):
+        print(f"    (+: stable up to the end of the search, {side[0].robustness.search_s * 1e3:.2f} ms)")
     if args.structure != "smith":
         print("  model-error filter, e = r - (y0 + F(z) (y - yd)), F(z) = F1(z) F2(z):")
         for label, f in (("F1", chosen.filter.first), ("F2", chosen.filter.second)):
@@ -302,7 +304,7 @@ def register(sub) -> None:
         "--target-freq-hz",
         type=finite("--target-freq-hz"),
         required=True,
-        help="closed-loop natural frequency, Hz (below the plant's, and below Nyquist)",
+        help="closed-loop natural frequency, Hz, below Nyquist (at or above the plant's: a warning)",
     )
     p.add_argument(
         "--target-zeta", type=finite("--target-zeta"), required=True, help="closed-loop damping ratio, in [0.1, 10]"

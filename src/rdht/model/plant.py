@@ -236,7 +236,9 @@ def _import_control(what: str):
     try:
         import control
     except ImportError as exc:  # pragma: no cover - exercised only without the extra
-        raise ImportError(f"{what} needs python-control: pip install 'rdht[control]'") from exc
+        raise ImportError(
+            f"{what} needs python-control: pip install control (or the 'control' extra: pip install '.[control]')"
+        ) from exc
     return control
 
 
