@@ -31,7 +31,6 @@ __all__ = [
     "antiwindup_gains",
     "delay_taps",  # noqa: F405  (compiled on first use: module __getattr__)
     "layout_size",
-    "pack",
     "pack_coefficients",
     "prime",
     "read_params",
@@ -128,46 +127,6 @@ def pack_coefficients(coeffs: dict) -> np.ndarray:
     # a controller that will run loads its compiled functions with :func:`warm`
     _gen.reset(s)
     return s
-
-
-def pack(
-    c0,
-    r_i,
-    r_f,
-    a,
-    torque_limit,
-    safe_output,
-    error_limit,
-    phi,
-    gamma,
-    gamma_a,
-    gamma_b,
-    c,
-    delay_samples,
-    filt: eq.Biquad | eq.ErrorFilter | None = None,
-) -> np.ndarray:
-    """Build a fresh parameter + state array (state at rest)."""
-    k_i, k_f = antiwindup_gains(c0, r_i, r_f, a)
-    return pack_coefficients(
-        eq.coefficients(
-            c0,
-            r_i,
-            r_f,
-            a,
-            k_i,
-            k_f,
-            torque_limit,
-            safe_output,
-            error_limit,
-            phi,
-            gamma,
-            gamma_a,
-            gamma_b,
-            c,
-            delay_samples,
-            eq.ErrorFilter.of(filt),
-        )
-    )
 
 
 def warm(s: np.ndarray) -> None:
