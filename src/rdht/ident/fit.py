@@ -454,15 +454,15 @@ def _fit_sopdt(frf, band_hz, *, model, free_gain, criterion, max_delay_s, leakag
                 max(g0, 1e-5),
             )
         )
-    args = (f, h, model, dt, free_gain, criterion, None)
-    best = None
-    for fn_s, z_s, t_s, g_s in starts:
-        x0 = np.array([fn_s, z_s, t_s * 1e3, g_s][:nparam])
+    data = (f, h, model, dt, free_gain, criterion)
+
+    def solve(x0, leak=None):
+        """One bounded least-squares polish from ``x0`` (clipped just inside the bounds)."""
         x0 = np.clip(x0, np.array(lower) * (1 + 1e-9) + 1e-12, np.array(upper) * (1 - 1e-9))
-        sol = least_squares(
+        return least_squares(
             _residual,
             x0,
-            args=args,
+            args=(*data, leak),
             bounds=(lower, upper),
             x_scale="jac",
             xtol=1e-12,
@@ -470,6 +470,10 @@ def _fit_sopdt(frf, band_hz, *, model, free_gain, criterion, max_delay_s, leakag
             gtol=1e-12,
             max_nfev=MAX_NFEV,
         )
+
+    best = None
+    for fn_s, z_s, t_s, g_s in starts:
+        sol = solve(np.array([fn_s, z_s, t_s * 1e3, g_s][:nparam]))
         if best is None or sol.cost < best.cost:
             best = sol
     leak = None
@@ -478,20 +482,9 @@ def _fit_sopdt(frf, band_hz, *, model, free_gain, criterion, max_delay_s, leakag
         # refine the best fit with the leakage term; numerator degree: delay in samples + 2 (+ margin)
         n_leak = int(math.floor(best.x[2] * 1e-3 / dt)) + 4
         leak = (np.exp(-2j * np.pi * f * dt), b.input_dft, n_leak - 1)
-        args = (f, h, model, dt, free_gain, criterion, leak)
-        x0 = np.clip(best.x, np.array(lower) * (1 + 1e-9) + 1e-12, np.array(upper) * (1 - 1e-9))
-        best = least_squares(
-            _residual,
-            x0,
-            args=args,
-            bounds=(lower, upper),
-            x_scale="jac",
-            xtol=1e-12,
-            ftol=1e-12,
-            gtol=1e-12,
-            max_nfev=MAX_NFEV,
-        )
+        best = solve(best.x, leak)
     x = best.x
+    args = (*data, leak)
     plant = PlantModel(freq_hz=x[0], zeta=x[1], delay_s=x[2] * 1e-3, gain=x[3] if free_gain else 1.0)
     r = best.fun
     dof = max(1, r.size - nparam - n_leak - (2 if criterion == "std" else 0))
