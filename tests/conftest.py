@@ -14,3 +14,34 @@ ZETA_T = math.sqrt(2.0) / 2.0
 @pytest.fixture(scope="session")
 def plant150():
     return PlantModel.from_table1(150)
+
+
+def tune_argv(freq_hz="32.02", zeta="0.0831", delay_ms="3.75", target_freq_hz="25", target_zeta="0.7071") -> list:
+    """``rdht tune`` with the model given as flags; by default Table I's 150 cm plant and the
+    paper's target (25 Hz, 0.7071)."""
+    return [
+        "tune",
+        "--freq-hz",
+        str(freq_hz),
+        "--zeta",
+        str(zeta),
+        "--delay-ms",
+        str(delay_ms),
+        "--target-freq-hz",
+        str(target_freq_hz),
+        "--target-zeta",
+        str(target_zeta),
+    ]
+
+
+def ctl_as_version_1(d: dict) -> dict:
+    """A version 2 ctl.json dict written as rdht 0.2 wrote it (version 1: no ``filter_2``, no
+    ``structure_options``, no f2* coefficients)."""
+    import copy
+
+    v1 = copy.deepcopy(d)
+    v1["version"] = 1
+    del v1["filter_2"], v1["structure_options"]
+    for k in ("f2b0", "f2b1", "f2b2", "f2a1", "f2a2"):
+        del v1["coefficients"][k]
+    return v1

@@ -3,23 +3,12 @@ import subprocess
 import sys
 
 import pytest
+from conftest import tune_argv
 
 from rdht.cli import main
 from rdht.model.constants import SPEC_GAINS
 
-TUNE = [
-    "tune",
-    "--freq-hz",
-    "32.02",
-    "--zeta",
-    "0.0831",
-    "--delay-ms",
-    "3.75",
-    "--target-freq-hz",
-    "25",
-    "--target-zeta",
-    "0.7071",
-]
+TUNE = tune_argv()
 
 
 def test_tune_json(capsys):
@@ -47,67 +36,19 @@ def test_tune_table(capsys):
     "argv, needle",
     [
         (
-            [
-                "tune",
-                "--freq-hz",
-                "abc",
-                "--zeta",
-                "0.1",
-                "--delay-ms",
-                "1",
-                "--target-freq-hz",
-                "1",
-                "--target-zeta",
-                "1",
-            ],
+            tune_argv("abc", "0.1", "1", "1", "1"),
             "--freq-hz must be a number",
         ),
         (
-            [
-                "tune",
-                "--freq-hz",
-                "-3",
-                "--zeta",
-                "0.1",
-                "--delay-ms",
-                "1",
-                "--target-freq-hz",
-                "1",
-                "--target-zeta",
-                "1",
-            ],
+            tune_argv("-3", "0.1", "1", "1", "1"),
             "freq_hz must be",
         ),
         (
-            [
-                "tune",
-                "--freq-hz",
-                "30",
-                "--zeta",
-                "0.1",
-                "--delay-ms",
-                "nan",
-                "--target-freq-hz",
-                "1",
-                "--target-zeta",
-                "1",
-            ],
+            tune_argv("30", "0.1", "nan", "1", "1"),
             "--delay-ms must be finite",
         ),
         (
-            [
-                "tune",
-                "--freq-hz",
-                "30",
-                "--zeta",
-                "0",
-                "--delay-ms",
-                "1",
-                "--target-freq-hz",
-                "1",
-                "--target-zeta",
-                "1",
-            ],
+            tune_argv("30", "0", "1", "1", "1"),
             "zeta must be",
         ),
         (["tune", "--zeta", "0.1"], "required"),

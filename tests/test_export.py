@@ -464,32 +464,15 @@ def test_st_blark_syntax():
 
 # --- rdht export ----------------------------------------------------------------------------------
 
+from conftest import tune_argv  # noqa: E402
+
 from rdht.cli import main  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def ctl_json(tmp_path_factory):
     d = tmp_path_factory.mktemp("ctl")
-    assert (
-        main(
-            [
-                "tune",
-                "--freq-hz",
-                "32.02",
-                "--zeta",
-                "0.0831",
-                "--delay-ms",
-                "3.75",
-                "--target-freq-hz",
-                "25",
-                "--target-zeta",
-                "0.7071",
-                "--save",
-                str(d / "ctl.json"),
-            ]
-        )
-        == 0
-    )
+    assert main([*tune_argv(), "--save", str(d / "ctl.json")]) == 0
     return d / "ctl.json"
 
 

@@ -4,6 +4,7 @@ import json
 import os
 
 import pytest
+from conftest import ctl_as_version_1, tune_argv
 from numpy.testing import assert_allclose
 
 from rdht.model.plant import PlantModel
@@ -127,11 +128,7 @@ def test_controller_file_version_1_still_loads(tmp_path):
     ctl = TorqueController.design(plant, 25.0, 0.7071, structure="filtered_smith")
     ctl = TorqueController(ctl.pid, model=plant, structure="filtered_smith", error_filter=old_f)
     ctl.save(tmp_path / "v2.json")
-    d = json.loads((tmp_path / "v2.json").read_text())
-    d["version"] = 1
-    del d["filter_2"], d["structure_options"]  # both new in version 2
-    for k in ("f2b0", "f2b1", "f2b2", "f2a1", "f2a2"):
-        del d["coefficients"][k]
+    d = ctl_as_version_1(json.loads((tmp_path / "v2.json").read_text()))
     (tmp_path / "v1.json").write_text(json.dumps(d))
     back = TorqueController.load(tmp_path / "v1.json")
     assert back.config.error_filter == structures.ErrorFilter(first=old_f)
@@ -233,51 +230,14 @@ def test_tune_plant_file_and_save(tmp_path, capsys):
 
 
 def test_tune_delay_convention_sampled(capsys):
-    assert (
-        main(
-            [
-                "tune",
-                "--freq-hz",
-                "32.02",
-                "--zeta",
-                "0.0831",
-                "--delay-ms",
-                "3.25",
-                "--delay-convention",
-                "sampled",
-                "--target-freq-hz",
-                "25",
-                "--target-zeta",
-                "0.7071",
-                "--json",
-            ]
-        )
-        == 0
-    )
+    assert main([*tune_argv(delay_ms="3.25"), "--delay-convention", "sampled", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["plant"]["delay_ms_sampled"] == pytest.approx(3.25, rel=1e-12)
     assert out["discrete"]["delay_samples_sampled"] == pytest.approx(3.25, rel=1e-9)
 
 
 def test_tune_warns_on_a_target_above_the_plant(capsys):
-    assert (
-        main(
-            [
-                "tune",
-                "--freq-hz",
-                "32.02",
-                "--zeta",
-                "0.0831",
-                "--delay-ms",
-                "3.75",
-                "--target-freq-hz",
-                "40",
-                "--target-zeta",
-                "0.7071",
-            ]
-        )
-        == 0
-    )
+    assert main(tune_argv(target_freq_hz="40")) == 0
     err = capsys.readouterr().err
     assert err.startswith("rdht: warning: the target frequency 40 Hz is at or above") and err.count("\n") == 1
 

@@ -5,12 +5,12 @@ and pin the fix; the others pin behaviour that was checked and found correct, an
 regresses.
 """
 
-import copy
 import json
 import math
 
 import numpy as np
 import pytest
+from conftest import ctl_as_version_1
 
 from rdht._validate import InputError
 from rdht.cli import main
@@ -283,19 +283,10 @@ def test_filtered_smith_ctl_json_round_trip_runs_the_same_numbers(tmp_path):
     assert np.array_equal(_stream(back), _stream(ctl))
 
 
-def _as_version_1(d):
-    v1 = copy.deepcopy(d)
-    v1["version"] = 1
-    del v1["filter_2"], v1["structure_options"]  # both new in version 2
-    for k in ("f2b0", "f2b1", "f2b2", "f2a1", "f2a2"):
-        del v1["coefficients"][k]
-    return v1
-
-
 def test_version_1_filtered_smith_file_loads_with_an_identity_second_section(tmp_path):
     old = TorqueController(_pid(), model=PLANT, structure="filtered_smith", error_filter=V1_FILTER)
     old._target = (25.0, 0.7071)
-    v1 = _as_version_1(ctlfile.controller_to_dict(old))
+    v1 = ctl_as_version_1(ctlfile.controller_to_dict(old))
     p = tmp_path / "v1.json"
     p.write_text(json.dumps(v1))
     back = TorqueController.load(p)
@@ -352,7 +343,7 @@ def test_bad_filter_2_is_a_one_line_cli_error(tmp_path, capsys, mutate, needle, 
 
 
 def test_version_1_file_with_f2_coefficients_is_refused(tmp_path):
-    v1 = _as_version_1(_ctl_dict())
+    v1 = ctl_as_version_1(_ctl_dict())
     v1["coefficients"]["f2b0"] = 1.0
     p = tmp_path / "v1.json"
     p.write_text(json.dumps(v1))

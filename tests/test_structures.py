@@ -3,7 +3,7 @@ per-sample simulation and against the issue's targets."""
 
 import numpy as np
 import pytest
-from conftest import ZETA_T
+from conftest import ZETA_T, tune_argv
 from hypothesis import given
 from hypothesis import strategies as st
 from numpy.polynomial import polynomial as P
@@ -280,19 +280,7 @@ def test_interpolation_holds_for_any_plant(f, zeta, delay_ms, ratio, zt):
 # rdht tune --structure: the structures side by side, and the robust-maximum warning
 # ---------------------------------------------------------------------------------------------
 
-TUNE = [
-    "tune",
-    "--freq-hz",
-    "32.02",
-    "--zeta",
-    "0.0831",
-    "--delay-ms",
-    "3.75",
-    "--target-freq-hz",
-    "25",
-    "--target-zeta",
-    "0.7071",
-]
+TUNE = tune_argv()
 
 
 def test_tune_reports_structures_side_by_side(capsys, tmp_path):
