@@ -140,8 +140,8 @@ def _cmd_tune(args) -> int:
         "saved": args.save,
     }
     out["structure"] = args.structure
-    out["filter"] = chosen.to_dict()["filter"]
-    out["filter_2"] = chosen.to_dict()["filter_2"]
+    chosen_dict = chosen.to_dict()
+    out["filter"], out["filter_2"] = chosen_dict["filter"], chosen_dict["filter_2"]
     out["structures"] = [x.to_dict() for x in side] + [
         {"structure": name, "unavailable": why} for name, why in unavailable.items()
     ]

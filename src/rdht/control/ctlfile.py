@@ -41,7 +41,7 @@ VERSION = 2
 #: versions this rdht reads
 READS_VERSIONS = (1, 2)
 #: the second filter section's coefficients, absent from version 1 files: an identity section
-_V1_DEFAULTS = {"f2b0": 1.0, "f2b1": 0.0, "f2b2": 0.0, "f2a1": 0.0, "f2a2": 0.0}
+_V1_DEFAULTS = {"f2" + k: v for k, v in eq.Biquad().to_dict().items()}  # named as equations.coefficients does
 #: stored coefficients must agree with the design they describe to this relative tolerance:
 #: far above rounding (1e-16) and far below any change that would matter to the loop
 COEFF_RTOL = 1e-9
