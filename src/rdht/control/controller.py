@@ -462,8 +462,8 @@ class TorqueController:
             filt = eq.ErrorFilter.of(filt)
             x = s[eq.INDEX["m"]]
             for prefix, sec in zip(("f", "f2"), filt.sections, strict=True):
-                for name in ("b0", "b1", "b2", "a1", "a2"):
-                    s[eq.INDEX[prefix + name]] = getattr(sec, name)
+                for name, v in sec.to_dict().items():
+                    s[eq.INDEX[prefix + name]] = v
                 y = (sec.b0 + sec.b1 + sec.b2) / (1.0 + sec.a1 + sec.a2) * x
                 s[eq.INDEX[prefix + "z2"]] = sec.b2 * x - sec.a2 * y
                 s[eq.INDEX[prefix + "z1"]] = sec.b1 * x - sec.a1 * y + s[eq.INDEX[prefix + "z2"]]

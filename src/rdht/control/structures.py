@@ -44,10 +44,11 @@ frequency, so F leads the model error there; above it F must fall off, because t
 a fitted second-order model is wrong (a second mode, the hose line). A numerator of degree 2
 over a double pole pair rolls off as q^-2 / q^-4: |F| is ~0.15 at 100 Hz and ~0.02 at Nyquist
 on the 150 cm plant (the earlier biquad with the target's poles: 0.6 and 0.4, which rang a
-61 Hz mode of the twin). With the pair at 1.2 w and zeta 0.5 the range of true delays the loop survives is the widest of
-the pairs swept by ``studies/filter_poles.py`` (0.6-1.5 w, zeta 0.5-1, once or twice) on the paper's plant (0-19.6 ms against the paper's loop's 0-17.0 ms on the fitted
-150 cm model of ``rdht reproduce``; 0-17.7 against 0-17.3 ms on Table I's) and the disturbance
-settles 4.4x faster on the model; a lower zeta_f widens the delay range further but lets F's
+61 Hz mode of the twin). With the pair at 1.2 w and zeta 0.5 the range of true delays the
+loop survives is the widest of the pairs swept by ``studies/filter_poles.py`` (0.6-1.5 w,
+zeta 0.5-1, once or twice) on the paper's plant (0-19.6 ms against the paper's loop's
+0-17.0 ms on the fitted 150 cm model of ``rdht reproduce``; 0-17.7 against 0-17.3 ms on
+Table I's) and the disturbance settles 4.4x faster on the model; a lower zeta_f widens the delay range further but lets F's
 own poles ring below the 0.5 damping asked for. The rule was chosen on the paper's 150 cm
 plant and its 25 Hz target; on other plants ``rdht tune`` prints both structures' delay range
 side by side: for targets well below the plant frequency (w_t < 0.7 w) the paper's loop
