@@ -196,6 +196,8 @@ def test_validators_fire():
     over = PlantModel(30.0, 1.5, 3e-3)
     with pytest.raises(ValueError, match="real sampled poles"):
         structures.design_filter(over, tune_discrete(over, 25.0, ZETA_T, DT))
+    with pytest.raises(ValueError, match="no F can make"):  # a PID of zero gain: Q = 0
+        structures.design_filter(p, DiscretePid(c0=0.0, r_i=0.0, r_f=0.0, a=0.0, dt_s=DT))
     with pytest.raises(ValueError, match="not stable even with the exact model"):
         structures.robustness(DiscretePid(c0=50.0, r_i=50.0, r_f=0.0, a=0.5, dt_s=DT), structures.Biquad(), p)
 

@@ -216,6 +216,10 @@ def design_filter(
             "lightly damped pair for the filter to remove"
         )
     qp = q_transfer(pid, dp, p)[()]
+    if not (abs(qp) > 0.0 and math.isfinite(abs(qp))):  # e.g. a PID of zero gain
+        raise _validate.InputError(
+            f"this PID gives Q(p) = {complex(qp):.3g} at the plant pole: no F can make F(p) Q(p) = 1"
+        )
     d = 1.0 + a1 / p + a2 / (p * p)
     rhs = d**pairs / qp  # N(p) = D(p)^pairs / Q(p)
     row = np.array([1.0, 1.0 / p, 1.0 / (p * p)])
