@@ -11,23 +11,13 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import tune_argv
 
 from rdht.control import structures
 from rdht.control.tuning import tune_discrete
 from rdht.model.plant import PlantModel
 
-TUNE = [
-    "--freq-hz",
-    "32.77",
-    "--zeta",
-    "0.0889",
-    "--delay-ms",
-    "3.09",
-    "--target-freq-hz",
-    "25",
-    "--target-zeta",
-    "0.7071",
-]
+TUNE = tune_argv(freq_hz="32.77", zeta="0.0889", delay_ms="3.09")[1:]  # after "rdht tune" (bench_tune's)
 HEAVY = ("scipy", "numba", "matplotlib")
 
 
