@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import importlib
 
-__version__ = "0.3.0"
+from rdht._version import __version__ as __version__
 
 # name -> module that defines it
 _EXPORTS = {

@@ -37,11 +37,11 @@ SUBCOMMANDS = (
 
 
 def version() -> str:
-    """The version of the code that runs (``rdht.__version__``; pyproject.toml carries the same,
-    tests/test_reliability_errors.py checks it), not the metadata of whatever rdht pip installed."""
-    import rdht
+    """The version of the code that runs (``rdht.__version__``), not the metadata of whatever rdht
+    pip installed."""
+    from rdht._version import __version__
 
-    return rdht.__version__
+    return __version__
 
 
 def build_parser() -> Parser:

@@ -244,7 +244,7 @@ def _units(parent: ET.Element, used: set[str]) -> None:
 
 
 def _common_attrs(ctl, ident: str) -> dict:
-    from rdht import __version__
+    from rdht._version import __version__
 
     return {
         "modelName": ident,
