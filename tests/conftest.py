@@ -46,3 +46,12 @@ def ctl_as_version_1(d: dict) -> dict:
     for k in ("f2b0", "f2b1", "f2b2", "f2a1", "f2a2"):
         del v1["coefficients"][k]
     return v1
+
+
+def one_line_error(capsys, needle: str) -> str:
+    """The captured stderr, asserted to be one ``rdht: error:`` line holding ``needle`` and no
+    traceback (how the CLI reports a user error)."""
+    err = capsys.readouterr().err
+    assert err.startswith("rdht: error:") and needle in err, err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    return err

@@ -1,12 +1,17 @@
-"""Every public argument of the main API is documented (numpydoc Parameters section)."""
+"""Docstrings: every public argument of the main API is documented (numpydoc Parameters section),
+and what module docstrings state about the code is true of it. The suite's only assertions on
+docstrings are here."""
 
 import inspect
+import math
 import re
 
+import numpy as np
 import pytest
 
+from rdht.control import ctlfile, structures
 from rdht.control.controller import TorqueController
-from rdht.control.tuning import discretize_pid, tune
+from rdht.control.tuning import discretize_pid, tune, tune_discrete
 from rdht.ident import excitation
 from rdht.ident.fit import fit_sopdt
 from rdht.ident.frf import estimate_frf
@@ -28,6 +33,9 @@ DOCUMENTED = [
 
 # Known gaps, each reported to the module's owner; the last test keeps this list honest.
 KNOWN_UNDOCUMENTED = {("estimate_frf", "warn")}
+
+#: Table I's 150 cm plant, the plant the structures docstring speaks of
+PLANT_150 = PlantModel.from_table1(150)
 
 
 def _parameters_section(doc: str) -> str:
@@ -62,3 +70,18 @@ def test_the_check_fires_and_the_known_gaps_are_real():
     for fname, arg in KNOWN_UNDOCUMENTED:
         obj = next(o for o in DOCUMENTED if o.__name__ == fname)
         assert arg in _arguments(obj) and not _documented(inspect.getdoc(obj), arg), (fname, arg)
+
+
+def test_structures_docstring_states_the_true_gain_of_F_at_100_hz():
+    """Was a bug (src/rdht/control/structures.py:45): the module docstring says '|F| is ~0.02 at
+    100 Hz on the 150 cm plant'; the designed F has |F(100 Hz)| = 0.15 (README: 0.17 on the
+    design model), about 8x more."""
+    f = structures.design_filter(PLANT_150, tune_discrete(PLANT_150, 25.0, 0.7071, 1e-3))
+    mag = abs(structures.filter_transfer(f, np.exp(2j * math.pi * 100.0 * 1e-3)))
+    assert "~0.02 at 100 Hz" not in structures.__doc__ or abs(mag - 0.02) < 0.01, mag
+
+
+def test_ctlfile_schema_shows_version_2():
+    """Was a bug (src/rdht/control/ctlfile.py:7): the schema headed 'version 2' shows "version": 1."""
+    schema = ctlfile.__doc__.split("::", 1)[1]
+    assert '"version": 2' in schema

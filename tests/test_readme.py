@@ -71,3 +71,10 @@ def test_readme_pipeline_runs_as_pasted(tmp_path):
     overshoot = (smooth[after].max() - final) / final * 100.0
     assert abs(final - 1.0) < 0.02 and sp[after].min() == 1.0
     assert 1.0 < overshoot < 7.5, overshoot
+
+
+def test_readme_does_not_state_F_is_one_biquad():
+    """Was a bug (README.md:163): the kernel section still gives F(z) as a single biquad; the
+    kernel runs F = F1 F2, two biquad sections (and filtered_smith's F has degree 4)."""
+    text = (ROOT / "README.md").read_text()
+    assert "F(z) = (b0 + b1 z^-1 + b2 z^-2)/(1 + a1 z^-1 + a2 z^-2)." not in text

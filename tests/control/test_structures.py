@@ -1,5 +1,5 @@
-"""The filtered Smith predictor (issue 10, part 2): design math checked on an independent
-per-sample simulation and against the issue's targets."""
+"""The filtered Smith predictor: design math checked on an independent per-sample simulation
+and against the design targets."""
 
 import numpy as np
 import pytest
@@ -61,7 +61,7 @@ def _per_sample(design, filt, true_plant, setpoint, disturbance):
 
 
 def _settling(y, band=0.02):
-    """Time (s) of the last exit from +/- band x peak |y| (the issue's 2 % of its peak)."""
+    """Time (s) of the last exit from +/- band x peak |y| (2 % of its peak, the settling band)."""
     peak = np.max(np.abs(y))
     out = np.nonzero(np.abs(y) > band * peak)[0]
     return (out[-1] + 1) * DT, peak
@@ -129,14 +129,14 @@ def test_setpoint_response_is_untouched(paper150):
     over = analysis.step_metrics(t, y_new).overshoot_percent
     t_fine = np.arange(0, 0.3, 1e-5)
     over_t = analysis.step_metrics(t_fine, gt.step_response(t_fine)).overshoot_percent
-    assert abs(over - over_t) <= 1.0  # the issue's "overshoot within 1 point"
-    assert np.sqrt(np.mean((y_new - gt.step_response(t)) ** 2)) <= 0.003  # the issue's RMS bound
+    assert abs(over - over_t) <= 1.0  # overshoot within 1 point of G_t's
+    assert np.sqrt(np.mean((y_new - gt.step_response(t)) ** 2)) <= 0.003  # the RMS bound of the design target
 
 
 @pytest.mark.parametrize(
     "hose,target,speedup",
     [
-        # the issue's 3x is for the paper's target on the paper's plants
+        # the 3x settling target is for the paper's target on the paper's plants
         (150, 25.0, 3.0),
         (200, 25.0, 3.0),
         # the new loop settles at the target's pace, so the gain shrinks with w_t and with a
@@ -168,7 +168,7 @@ def test_disturbance_settles_faster_and_well_damped(hose, target, speedup):
         assert (np.max(np.abs(rem)) < 1e-9 * np.max(np.abs(num))) == divisible
     red, rem = P.polydiv(lt_new.disturbance[1], a2)
     assert np.max(np.abs(rem)) < 1e-9 * np.max(np.abs(lt_new.disturbance[1]))
-    # ... and what is left (the target's and F's poles) is at least as damped as the issue's 0.5:
+    # ... and what is left (the target's and F's poles) is at least as damped as the required 0.5:
     # F's pair is exactly 0.5 and double, and the roots of a double pair are found only to
     # ~sqrt(eps) relative (1e-8), a damping off by < 1e-4
     s = np.log(structures.poles_z(red).astype(complex)) / DT
@@ -179,7 +179,7 @@ def test_disturbance_settles_faster_and_well_damped(hose, target, speedup):
 def test_delay_and_frequency_robustness(paper150):
     plant, des = paper150
     rob = structures.robustness(des.pid, des.filter, plant)
-    # the issue's +/-0.5 ms of delay error
+    # the required +/-0.5 ms of delay error
     assert rob.delay_min_s <= plant.delay_s - 0.5e-3 and rob.delay_max_s >= plant.delay_s + 0.5e-3
     assert rob.stable_freq_minus_10 and rob.stable_freq_plus_10
 
@@ -235,7 +235,7 @@ def test_structure_options():
 def test_on_the_twin_the_plant_mode_leaves_the_disturbance_response():
     """The same 1 Nm steps at the drive's command and at the link, on the noise-free twin, both
     structures designed from the twin's own chirp. The twin is not its fitted model, so the
-    issue's 3x settling (tested on the model above) is reported by rdht reproduce, not asserted
+    3x settling target (tested on the model above) is reported by rdht reproduce, not asserted
     here (2.8x at the motor on the distributed-line twin); what the design guarantees is that
     the plant's own mode is gone."""
     from rdht.paper import beyond

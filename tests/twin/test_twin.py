@@ -1,4 +1,4 @@
-"""The digital twin (issue #3): calibration, physics checks, limits, determinism."""
+"""The digital twin: calibration, physics checks, limits, determinism."""
 
 import math
 import warnings

@@ -188,7 +188,7 @@ def test_c_float_within_1e5_of_the_limit(name, c_builds):
     u_py, f_py, e_py = drive(ref, script)
     u_c, f_c, e_c = drive(c_builds[name, "float"], script)
     assert e_c == e_py
-    # single precision: the issue's bound, 1e-5 of the torque limit, per sample
+    # single precision: the required bound, 1e-5 of the torque limit, per sample
     assert np.max(np.abs(u_c - u_py)) <= 1e-5 * ref.torque_limit
     assert np.array_equal(f_c, f_py)
 
@@ -213,7 +213,7 @@ def test_c_open_loop_random_stream_bit_identical(c_builds):
 
 
 def test_c_compiles_cleanly_without_contraction_flag_too(tmp_path):
-    """-std=c99 -Wall -Wextra -Werror -pedantic, as the issue asks (and the header comment says
+    """-std=c99 -Wall -Wextra -Werror -pedantic, the flags a firmware build uses (and the header comment says
     why the tests add -ffp-contract=off)."""
     ctl = controllers()["design-smith"]
     for prec in cexport.PRECISIONS:

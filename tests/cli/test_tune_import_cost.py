@@ -1,4 +1,4 @@
-"""Issue 14: what ``rdht tune`` imports (structurally: no timing here; the wall times are
+"""What ``rdht tune`` imports (structurally: no timing here; the wall times are
 benchmarks/bench_tune.py's), and the scipy-free computations that let it import neither scipy
 nor numba agree with the scipy ones they replace on that path."""
 

@@ -27,7 +27,7 @@ from rdht.twin.live import LiveTwin
 from rdht.twin.params import paper_bench
 
 
-# -- protocol: the struct formats, byte for byte ------------------------------------------
+# -- protocol: the wire struct formats, byte for byte ---------------------------------------------
 def test_measurement_bytes_are_the_contract():
     data = protocol.pack_measurement(7, 0.007, 1.25, float("nan"))
     assert len(data) == 32

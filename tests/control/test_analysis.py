@@ -1,4 +1,4 @@
-"""The discrete loop must deliver G_t of (8): issue #2, section 5."""
+"""The discrete loop must deliver G_t of (8)."""
 
 import math
 
@@ -450,7 +450,7 @@ def test_filtered_smith_delay_margins_match_the_structures_search(filtered):
     rep = analysis.robustness(ctl, search_s=20e-3)
     assert rep.delay == dm
     assert rep.stable_with_freq_error == (rob.stable_freq_minus_10, rob.stable_freq_plus_10) == (True, True)
-    # the filtered loop survives no less delay than the paper's (the issue's "no worse"; 14.60 vs
+    # the filtered loop survives no less delay than the paper's ("no worse"; 14.60 vs
     # 14.43 ms beyond the model on this plant), and its margin is a number of its own
     smith_plus = analysis.delay_mismatch_margins(filtered["smith"], search_s=20e-3).plus_s
     assert dm.plus_s >= smith_plus and abs(dm.plus_s - smith_plus) > 1e-4

@@ -224,7 +224,7 @@ def test_prime_starts_in_steady_state(plant150):
     np.testing.assert_allclose(outs, 3.0, atol=1e-9)
 
 
-# --- issue 8, section 1: the torque command on every entry point ------------------------------
+# --- the torque command on every entry point ----------------------------------------------
 
 from hypothesis import settings  # noqa: E402
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, rule  # noqa: E402
@@ -255,7 +255,7 @@ def test_prime_beyond_limit_is_saturated():
 
 @pytest.mark.parametrize("c0", [0.1, 1e-6, -0.1])
 def test_explicit_gains_stay_finite_through_long_saturation(c0):
-    """Issue 8: NaN from sample 512 with c0=0.1, r_i=0.5 (Hanus conditioning is unstable for a
+    """Was NaN from sample 512 with c0=0.1, r_i=0.5 (Hanus conditioning is unstable for a
     controller with a zero outside the unit circle; such gains get back-calculation)."""
     c = TorqueController(DiscretePid(c0=c0, r_i=0.5, r_f=0.0, a=0.0, dt_s=1e-3), model=PAPER_PLANT)
     outs = np.array([c.step(100.0, 0.0) for _ in range(600)])
@@ -413,7 +413,7 @@ TestControllerMachine = ControllerMachine.TestCase
 TestControllerMachine.settings = settings(max_examples=40, stateful_step_count=40, deadline=None, derandomize=True)
 
 
-# --- issue 14: a design-only controller for `rdht tune`; a controller that runs stays warm -------
+# --- a design-only controller for `rdht tune`; a controller that runs stays warm -------
 
 _FRESH_PROCESS = r"""
 from rdht.control import kernel

@@ -1,4 +1,4 @@
-"""Robustness certificate and predicted maximum target (issue 10, part 1)."""
+"""Robustness certificate and predicted maximum target."""
 
 import json
 import math

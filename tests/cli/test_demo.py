@@ -27,7 +27,7 @@ def test_demo_prints_people_numbers_and_the_true_open_loop_settling(capsys):
     row = next(line for line in out.splitlines() if line.startswith("open loop"))
     settle_ms = float(row.split()[-2])
     true_ms = _true_settling_s(PlantModel.from_table1(150)) * 1e3
-    assert true_ms == pytest.approx(227.0, abs=1.0)  # the value the issue gives
+    assert true_ms == pytest.approx(227.0, abs=1.0)  # the open-loop settling time of the 150 cm plant, to 1 ms
     # the demo samples at 1 ms: its settling is the first sample after the last exit
     assert true_ms <= settle_ms <= true_ms + 1.0
 
