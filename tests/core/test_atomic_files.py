@@ -5,25 +5,18 @@ import os
 import signal
 import time
 
-import numpy as np
 import pytest
 
 from rdht import _files
 from rdht._validate import InputError
 from rdht.cli import main
 from rdht.ident import excitation
-from rdht.model.plant import PlantModel
 
 
-@pytest.fixture(scope="module")
-def log_csv(tmp_path_factory):
-    d = tmp_path_factory.mktemp("flog")
-    ex = excitation.chirp(0, 100, 20, 0.5)
-    y = PlantModel.from_table1(150).discretize(1e-3).simulate(ex.value)
-    y = y + np.random.default_rng(0).normal(size=y.size) * 0.07
-    path = d / "log.csv"
-    excitation.write_columns(path, {"t": ex.t_s, "T_d": ex.value, "T_p": y})
-    return path
+@pytest.fixture
+def log_csv(chirp_log):
+    """The path of the shared chirp log (read only)."""
+    return chirp_log[3]
 
 
 def test_writing_leaves_unrelated_part_files_alone(tmp_path, log_csv):

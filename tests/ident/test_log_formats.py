@@ -5,20 +5,8 @@ import pytest
 from scipy.io import savemat
 
 from rdht.cli import main
-from rdht.ident import excitation
 from rdht.ident.io import LogError, read_frf, read_log
 from rdht.model.plant import PlantModel
-
-
-@pytest.fixture(scope="module")
-def chirp_log(tmp_path_factory):
-    d = tmp_path_factory.mktemp("logs")
-    ex = excitation.chirp(0, 100, 20, 0.5)
-    y = PlantModel.from_table1(150).discretize(1e-3).simulate(ex.value)
-    y = y + np.random.default_rng(0).normal(size=y.size) * 0.07
-    path = d / "log.csv"
-    excitation.write_columns(path, {"t": ex.t_s, "T_d": ex.value, "T_p": y})
-    return d, ex, y, path
 
 
 def _write(path, text):
