@@ -305,7 +305,7 @@ def st_dir(tmp_path_factory):
 
 def _start_blark():
     """TwinCAT-grammar syntax check of a generated .TcPOU with blark (a test-only extra). Its
-    Earley parser takes 10-20 s, so it starts in a subprocess when this module is collected and
+    Earley parser is slow, so it starts in a subprocess when the module's first test runs and
     runs beside the other tests; the last test of the module collects it."""
     import importlib.util
     import tempfile
@@ -322,7 +322,23 @@ def _start_blark():
     ), d
 
 
-_BLARK = _start_blark()
+_BLARK = None  # (process, folder), set by _blark_beside_the_module
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _blark_beside_the_module():
+    """Starts the blark check with the module's first test, in the one process that runs this
+    module (started at import, every process that collected the module paid for a parse whose
+    result only one of them read); stops it if its test did not run."""
+    global _BLARK
+    _BLARK = _start_blark()
+    yield
+    if _BLARK is not None and _BLARK[0].poll() is None:
+        import shutil
+
+        _BLARK[0].kill()
+        _BLARK[0].communicate()
+        shutil.rmtree(_BLARK[1], ignore_errors=True)
 
 
 def test_st_files_written(st_dir):
