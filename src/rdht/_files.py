@@ -85,6 +85,7 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", **open_kwargs):
 
 
 def write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically: the old file or the new one, never half."""
     with atomic_write(path, "w", encoding="utf-8") as fh:
         fh.write(text)
 

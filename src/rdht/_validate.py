@@ -26,6 +26,7 @@ def _float(name: str, value) -> float:
 
 
 def positive(name: str, value: float) -> float:
+    """``value`` as a float if it is finite and > 0, else an :class:`InputError` naming ``name``."""
     value = _float(name, value)
     if not (value > 0.0 and math.isfinite(value)):
         raise InputError(f"{name} must be a finite number > 0, got {value!r}")
@@ -33,6 +34,7 @@ def positive(name: str, value: float) -> float:
 
 
 def non_negative(name: str, value: float) -> float:
+    """``value`` as a float if it is finite and >= 0, else an :class:`InputError` naming ``name``."""
     value = _float(name, value)
     if not (value >= 0.0 and math.isfinite(value)):
         raise InputError(f"{name} must be a finite number >= 0, got {value!r}")
@@ -40,6 +42,7 @@ def non_negative(name: str, value: float) -> float:
 
 
 def finite(name: str, value: float) -> float:
+    """``value`` as a float if it is finite, else an :class:`InputError` naming ``name``."""
     value = _float(name, value)
     if not math.isfinite(value):
         raise InputError(f"{name} must be a finite number, got {value!r}")

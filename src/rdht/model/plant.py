@@ -114,6 +114,7 @@ class PlantModel:
     # -- derived -----------------------------------------------------------------------------
     @property
     def omega_rad_s(self) -> float:
+        """Natural frequency in rad/s (``2 pi freq_hz``)."""
         return 2.0 * np.pi * self.freq_hz
 
     def delay_free(self) -> PlantModel:
@@ -338,6 +339,11 @@ class DiscretePlant:
 
     @classmethod
     def from_plant(cls, plant: PlantModel, dt_s: float, delay: str = "exact") -> DiscretePlant:
+        """Zero-order-hold sampling of ``plant`` at ``dt_s``.
+
+        ``delay="exact"`` keeps the fractional part of the delay (modified z-transform);
+        ``"round"`` rounds the delay to whole samples first, as a design on a coarser model would.
+        """
         dt_s = _validate.positive("dt_s", dt_s)
         if delay not in ("exact", "round"):
             raise InputError(f"delay must be 'exact' or 'round', got {delay!r}")
@@ -348,7 +354,7 @@ class DiscretePlant:
         frac = max(0.0, ratio - d)
         if frac < 1e-12:
             frac = 0.0
-        # closed form (rdht.model.sampling): no matrix exponential, no BLAS, ~20 us
+        # closed form (rdht.model.sampling): no matrix exponential, no BLAS
         phi, gamma, gamma_a, gamma_b = sampling.sample_delayed(
             plant.omega_rad_s, plant.zeta, plant.gain, dt_s, frac * dt_s
         )
@@ -365,6 +371,7 @@ class DiscretePlant:
 
     @property
     def delay_s(self) -> float:
+        """The sampled delay in seconds: whole samples plus the fractional part."""
         return (self.delay_samples + self.delay_fraction) * self.dt_s
 
     @functools.cached_property
@@ -400,6 +407,7 @@ class DiscretePlant:
         return (m0 + zi * (m1 + zi * m2)) * zi_d1 / den
 
     def frequency_response(self, freq_hz, delayed: bool = True) -> np.ndarray:
+        """H(e^{j 2 pi f dt}) at the frequencies ``freq_hz``; ``delayed=False`` gives the delay-free part."""
         f = np.asarray(freq_hz, dtype=float)
         theta = (2.0 * np.pi * self.dt_s) * f
         zi = np.exp(-1j * theta)

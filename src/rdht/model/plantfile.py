@@ -184,6 +184,7 @@ class MeasuredFRF:
         )
 
     def to_dict(self) -> dict:
+        """The JSON object of plant.json's ``"frf"`` section (non-finite coherence as null)."""
         return {
             "band_hz": list(self.band_hz),
             "sample_period_s": self.sample_period_s,
@@ -196,6 +197,7 @@ class MeasuredFRF:
 
     @classmethod
     def from_dict(cls, d) -> MeasuredFRF:
+        """Read plant.json's ``"frf"`` section, refusing unknown keys and malformed columns."""
         if not isinstance(d, dict):
             raise InputError('"frf" must be an object with band_hz, freq_hz, re, im, coherence, n_averages')
         unknown = sorted(set(d) - {"band_hz", "sample_period_s", "freq_hz", "re", "im", "coherence", "n_averages"})
@@ -285,6 +287,7 @@ class PlantFile:
             raise InputError(f"version must be one of {READS_VERSIONS}, got {self.version!r}")
 
     def to_dict(self) -> dict:
+        """The whole plant.json object, in the current format version."""
         p = self.plant
         return {
             "format": FORMAT,

@@ -12,7 +12,8 @@ cancellation for its regime: a power series when |x1|, |x2| <= 1 (any damping, s
 near-critical case is a smooth limit, not a division by a small difference), sums of
 non-negative terms for under- and critical damping, and for over-damping the better
 conditioned of a mode form and a cosh form (chosen by its own cancellation estimate).
-Pure ``math`` on floats: no BLAS, no allocation but the returned arrays, ~10 us per call.
+Pure ``math`` on floats: no BLAS, no allocation but the returned arrays (benchmarks/bench_sampling.py
+times it).
 """
 
 from __future__ import annotations
