@@ -6,38 +6,22 @@ import json
 import numpy as np
 import pytest
 from conftest import ctl_as_version_1
+from two_section_filter import PLANT
+from two_section_filter import filtered as _filtered
+from two_section_filter import pid as _pid
+from two_section_filter import stream as _stream
 
 from rdht._validate import InputError
 from rdht.cli import main
 from rdht.control import ctlfile
 from rdht.control import equations as eq
 from rdht.control.controller import TorqueController
-from rdht.control.tuning import tune_discrete
-from rdht.model.plant import PlantModel
-
-PLANT = PlantModel.from_table1(150)
-
 
 #: the single biquad of the version-1 'filtered_smith' design on the 150 cm plant (rdht before
 #: the two-section change, ctl.json version 1)
 V1_FILTER = eq.Biquad(
     0.20340770136646394, -0.6691149559850326, 0.4877874236911093, -1.7787214601133063, 0.800801629185847
 )
-
-
-def _pid():
-    return tune_discrete(PLANT, 25.0, 0.7071, 1e-3)
-
-
-def _filtered(**opts):
-    return TorqueController.design(PLANT, 25.0, 0.7071, structure="filtered_smith", structure_options=opts or None)
-
-
-def _stream(ctl, n=400, seed=0):
-    rng = np.random.default_rng(seed)
-    r = np.where((np.arange(n) // 100) % 2 == 1, 3.0, -1.0) + 0.05 * rng.standard_normal(n)
-    y = 0.5 * rng.standard_normal(n)
-    return np.array([ctl.step(float(a), float(b)) for a, b in zip(r, y, strict=True)])
 
 
 def _ctl_dict():

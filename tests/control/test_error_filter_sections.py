@@ -5,38 +5,17 @@ import math
 
 import numpy as np
 import pytest
+from two_section_filter import GENERAL, PLANT
+from two_section_filter import filtered as _filtered
+from two_section_filter import general as _general
+from two_section_filter import pid as _pid
+from two_section_filter import stream as _stream
 
 from rdht.control import equations as eq
 from rdht.control import structures
 from rdht.control.controller import TorqueController
 from rdht.control.tuning import tune_discrete
 from rdht.model.plant import PlantModel
-
-PLANT = PlantModel.from_table1(150)
-
-
-#: both sections non-identity in every coefficient (stable: |a2| < 1, |a1| < 1 + a2), so every
-#: f2* parameter and both f2z* states are exercised
-GENERAL = eq.ErrorFilter(eq.Biquad(0.6, 0.3, 0.1, -0.4, 0.05), eq.Biquad(0.7, -0.2, 0.5, 0.3, -0.2))
-
-
-def _pid():
-    return tune_discrete(PLANT, 25.0, 0.7071, 1e-3)
-
-
-def _general(**kw):
-    return TorqueController(_pid(), model=PLANT, error_filter=GENERAL, **kw)
-
-
-def _filtered(**opts):
-    return TorqueController.design(PLANT, 25.0, 0.7071, structure="filtered_smith", structure_options=opts or None)
-
-
-def _stream(ctl, n=400, seed=0):
-    rng = np.random.default_rng(seed)
-    r = np.where((np.arange(n) // 100) % 2 == 1, 3.0, -1.0) + 0.05 * rng.standard_normal(n)
-    y = 0.5 * rng.standard_normal(n)
-    return np.array([ctl.step(float(a), float(b)) for a, b in zip(r, y, strict=True)])
 
 
 def _walk(body):

@@ -5,18 +5,13 @@ import math
 
 import numpy as np
 import pytest
+from two_section_filter import PLANT
+from two_section_filter import pid as _pid
 
 from rdht._validate import InputError
 from rdht.control import structures
 from rdht.control.controller import TorqueController
-from rdht.control.tuning import tune_discrete
 from rdht.model.plant import PlantModel
-
-PLANT = PlantModel.from_table1(150)
-
-
-def _pid():
-    return tune_discrete(PLANT, 25.0, 0.7071, 1e-3)
 
 
 @pytest.mark.parametrize(
