@@ -56,6 +56,26 @@ def _package_copies() -> list[pathlib.Path]:
     return copies
 
 
+#: the on-disk cache index of each compiled entry point, beside its module (numba's default place)
+_NUMBA_INDEXES = (
+    "control/__pycache__/_kernel_generated.step-*.nbi",
+    "control/__pycache__/_kernel_generated.reset-*.nbi",
+    "control/__pycache__/_kernel_generated.prime-*.nbi",
+    "control/__pycache__/kernel._delay_taps-*.nbi",
+    "control/__pycache__/analysis._closed_loop-*.nbi",
+    "twin/__pycache__/physics.run-*.nbi",
+    "twin/__pycache__/physics.sense-*.nbi",
+)
+
+
+def _cache_filled(root: pathlib.Path) -> bool:
+    """Whether numba's cache beside the copy under ``root`` holds every entry point (a stale entry
+    is recompiled on demand, as without the warm-up)."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return False  # elsewhere, under a name derived from the path: warm up, cheap when filled
+    return all(any((root / "rdht").glob(pattern)) for pattern in _NUMBA_INDEXES)
+
+
 def pytest_sessionstart(session):
     """Fill numba's on-disk cache once, for each copy of the package, before any test runs.
 
@@ -63,7 +83,7 @@ def pytest_sessionstart(session):
     subprocesses, would otherwise compile the same functions at the same time. Here the
     controller process (or the only process without xdist) compiles each copy in a subprocess,
     the copies in parallel, and the workers start with a warm cache. A copy whose cache is
-    already filled loads it and exits. A failure here fails no test: the tests compile on
+    already filled is skipped. A failure here fails no test: the tests compile on
     demand as before, and report any real error themselves.
     """
     config = session.config
@@ -71,7 +91,7 @@ def pytest_sessionstart(session):
         return
     with tempfile.TemporaryDirectory() as cwd:  # a neutral folder: no src/ on the path by accident
         procs = []
-        for root in _package_copies():
+        for root in (r for r in _package_copies() if not _cache_filled(r)):
             env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
             procs.append(
                 subprocess.Popen(
