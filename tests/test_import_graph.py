@@ -57,9 +57,7 @@ KNOWN_CIRCLES: list[frozenset[str]] = [
 ]
 
 # modules that still load another rdht module by a string (hiding an edge from the graph)
-KNOWN_DYNAMIC_IMPORTS: set[str] = {
-    "rdht.paper.reproduce",
-}
+KNOWN_DYNAMIC_IMPORTS: set[str] = set()
 
 
 def _modules(src: pathlib.Path) -> dict[str, tuple[pathlib.Path, bool]]:

@@ -81,7 +81,7 @@ def section(ctx):
     """The section (hook :data:`rdht.paper.reproduce.BEYOND_THE_PAPER`)."""
     from rdht.paper.experiments import stream_seed
     from rdht.paper.plots import save
-    from rdht.paper.reproduce import Section
+    from rdht.paper.section import Section
 
     model = ctx.results.design_plant
     runs = _runs(model, lambda name: stream_seed(ctx.cfg.seed, name))

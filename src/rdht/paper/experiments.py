@@ -23,12 +23,14 @@ from rdht.control.tuning import target_model, tune
 from rdht.ident import excitation
 from rdht.ident.fit import FitResult, fit_family
 from rdht.ident.frf import FrequencyResponse, estimate_frf, log_grid, spread
+from rdht.model import constants as C
 from rdht.model.plant import PlantModel
 from rdht.twin import Bench, TwinParams, clamped, hand, imposed_motion, paper_bench
 from rdht.twin.checks import vibration_index
 
-ZETA_T = math.sqrt(2.0) / 2.0
-W_T_HZ = 25.0
+# the paper's target (sec. IV), which the paper's experiments design for
+ZETA_T = C.PAPER_TARGET_ZETA
+W_T_HZ = C.PAPER_TARGET_FREQ_HZ
 FS_HZ = 1000.0
 
 
@@ -90,6 +92,7 @@ def _same_grid(frfs) -> bool:
 
 
 def plot_grid() -> np.ndarray:
+    """The frequency grid (Hz) every figure's FRF is estimated on: 1-100 Hz, log-spaced."""
     return log_grid(1.0, 100.0, 60)
 
 
@@ -100,6 +103,9 @@ def plot_grid() -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class BandSpread:
+    """The spread of a family's |P_p| and phase over one band: the largest deviation of any record
+    from the family median (relative in magnitude, degrees in phase)."""
+
     f_lo_hz: float
     f_hi_hz: float
     max_rel_mag_dev: float
@@ -117,6 +123,10 @@ class SecondPeak:
 
 @dataclass(frozen=True, eq=False)
 class OpenLoopFamily:
+    """Fig. 3 and Table I for one hose length: the clamped chirps of the bias x amplitude family,
+    their FRFs, the joint fits in both delay conventions, each record's fit, the linearity and
+    the second resonance."""
+
     hose_cm: int
     family: tuple  # (bias, amplitude) per record, Nm
     frf_p: tuple  # FRFs on the plot grid, per record
@@ -145,6 +155,10 @@ SECOND_PEAK_RECORD = (20.0, 0.5, 0.0)
 
 
 def open_loop_family(hose_cm: int, cfg: Config, progress=None) -> OpenLoopFamily:
+    """Fig. 3 / Table I for ``hose_cm``: one clamped 0-100 Hz chirp per (bias, amplitude) of
+    ``cfg.family``, fitted jointly by the paper's criterion (continuous model) and in the sampled
+    convention the controller is designed from, and one more record for the second resonance."""
+
     native_p, grid_p, grid_o, lin_records = [], [], [], []
     grid = plot_grid()
     for bias, amp in cfg.family:
@@ -236,6 +250,9 @@ def dead_time_s(t_s, y, model: PlantModel, level: float = 0.05) -> float:
 
 @dataclass(frozen=True, eq=False)
 class CaseMetrics:
+    """The numbers of one closed-loop (or open-loop) case: its averaged step's metrics, its FRF's
+    resonance peak and bandwidth, and, with a target, the same of G_t and the deviation from it."""
+
     overshoot_percent: float
     settling_time_s: float  # 2 % band of the ensemble-averaged step
     rise_time_s: float
@@ -251,6 +268,9 @@ class CaseMetrics:
 
 @dataclass(frozen=True, eq=False)
 class ClosedLoopCase:
+    """One case of figs. 5-6: its FRF, its ensemble-averaged step, their metrics, and whether the
+    loop is stable on the design model."""
+
     label: str
     target: PlantModel | None
     frf: FrequencyResponse
@@ -320,6 +340,9 @@ def _case(label, ctl, design_plant, target, frf, t, y) -> ClosedLoopCase:
 
 
 def design_controller(plant: PlantModel, target_freq_hz=W_T_HZ, target_zeta=ZETA_T, smith=True) -> TorqueController:
+    """The paper's controller for ``plant``: the gains of (7) for the target, with or without the
+    Smith predictor."""
+
     return TorqueController.design(plant, target_freq_hz=target_freq_hz, target_zeta=target_zeta, smith=smith)
 
 
@@ -333,6 +356,9 @@ class SmithComparison:
 
 
 def smith_comparison(design_plant: PlantModel, cfg: Config, progress=None) -> SmithComparison:
+    """Fig. 5: closed-loop chirp FRF and averaged 1 Nm step of the open loop, the PID without and
+    the PID with the predictor, all designed from ``design_plant``."""
+
     target = target_model(design_plant, W_T_HZ, ZETA_T)
     cases = {}
     for key, label, ctl in (
@@ -386,6 +412,8 @@ def _settling(y: np.ndarray, band: float) -> float:
 
 
 def settling_study(design_plant: PlantModel, cfg: Config, progress=None) -> SettlingStudy:
+    """Fig. 5's settling as the bench measures it: one noisy 1 Nm step per seed, open loop and
+    with the predictor, in the assumed band and in a 2 % band, and one noise-free step each."""
     n = int(SETTLING_RECORD_S * FS_HZ)
     sp = np.concatenate([np.zeros(STEP_PRE), np.ones(n)])
     ctl = design_controller(design_plant)
@@ -425,6 +453,9 @@ def settling_study(design_plant: PlantModel, cfg: Config, progress=None) -> Sett
 
 @dataclass(frozen=True, eq=False)
 class TargetSweeps:
+    """Fig. 6: one closed-loop case per target frequency and per target damping, and the vibration
+    of a steady hold per target frequency."""
+
     freq: dict  # w_t (Hz) -> ClosedLoopCase, xi_t = 0.707
     zeta: dict  # xi_t -> ClosedLoopCase, w_t = 25 Hz
     vibration: dict  # w_t (Hz) -> HoldVibration of a steady 1 Nm hold
@@ -469,6 +500,7 @@ def target_sweeps(design_plant: PlantModel, cfg: Config, progress=None) -> Targe
 
 @dataclass(frozen=True, eq=False)
 class PostureResult:
+    """Fig. 7 for one posture: the pressure and load-cell tracking FRFs and their two numbers."""
     frf_p: FrequencyResponse
     frf_o: FrequencyResponse
     p_o_low_freq_abs: float  # mean |T_o / T_sp| over 1-5 Hz
@@ -477,6 +509,7 @@ class PostureResult:
 
 @dataclass(frozen=True, eq=False)
 class Postures:
+    """Fig. 7: every posture's result, the target, and the clamped loop they are compared with."""
     postures: dict  # 1 | 2 | 3 -> PostureResult
     target: PlantModel
     clamped: FrequencyResponse  # the same loop on the clamped bench (fig. 5, with predictor)
@@ -507,6 +540,7 @@ def postures(design_plant: PlantModel, cfg: Config, clamped_frf: FrequencyRespon
 
 @dataclass(frozen=True, eq=False)
 class BackdriveRun:
+    """Fig. 8, one loop: the imposed angle and the torque error over the kept cycles, and its bound."""
     angle_deg: np.ndarray
     error_nm: np.ndarray  # T_o - T_sp
     error_display_nm: np.ndarray  # low-passed at 20 Hz for the figure
@@ -544,6 +578,7 @@ def backdrive(design_plant: PlantModel, cfg: Config, progress=None) -> dict:
 
 @dataclass(frozen=True, eq=False)
 class SineRun:
+    """Fig. 9, one loop: the load-cell torque and its fitted amplitude ratio and phase."""
     t_o: np.ndarray
     amplitude_ratio: float  # fitted amplitude of T_o / A over the window
     phase_deg: float
@@ -551,6 +586,7 @@ class SineRun:
 
 @dataclass(frozen=True, eq=False)
 class SineCase:
+    """Fig. 9, one setpoint: the desired torque, the fitted window, the open and the closed loop."""
     t_s: np.ndarray
     desired: np.ndarray
     window: tuple  # (start, stop) sample of the fitted and drawn window
@@ -583,6 +619,7 @@ def sine_tracking(design_plant: PlantModel, cfg: Config, progress=None) -> dict:
 
 
 def gains_table(fits: dict[int, FitResult]) -> list[dict]:
+    """The gains of (7) for the paper's target, per hose length of ``fits`` (kb form and parallel form)."""
     rows = []
     for cm, fit in fits.items():
         kb = tune(fit.plant, W_T_HZ, ZETA_T)

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
+from rdht.model import constants as C
+from rdht.paper import experiments as X
 from rdht.paper import plots
-from rdht.paper.plots import new_figure, phase_deg
+from rdht.paper.plots import new_figure, phase_deg, save
 
 # one colour per hose length, in every figure that shows them
 L_COLORS = {100: "tab:purple", 150: "tab:red", 200: "tab:green"}
@@ -22,6 +26,17 @@ def _bode_axes(ax_mag, ax_ph):
     ax_mag.set_ylabel("Magnitude (abs)")
     ax_ph.set_ylabel("Phase (deg)")
     ax_ph.set_xlabel("Frequency (Hz)")
+
+
+def _finish_bode_pair(fig, ax, titles, suptitle: str, legend_loc: str):
+    """Axes, legends and titles of a 2 x 2 Bode grid (magnitude over phase, two columns)."""
+    for j in range(2):
+        _bode_axes(ax[0, j], ax[1, j])
+        ax[0, j].legend(fontsize=8, loc=legend_loc)
+        ax[0, j].set_title(titles[j])
+    fig.suptitle(suptitle)
+    fig.tight_layout()
+    return fig
 
 
 def _bode_line(ax_mag, ax_ph, f, h, **style):
@@ -42,6 +57,8 @@ def _bode_band(ax_mag, ax_ph, frfs, color, label):
 
 
 def fig3(results: dict):
+    """Fig. 3: |P_p| and |P_o| with phase per hose length, each family as a band around its
+    median, with the identified models (2)."""
     fig = new_figure((11, 7))
     ax = fig.subplots(2, 2, sharex=True)
     for cm in sorted(results):
@@ -63,14 +80,13 @@ def fig3(results: dict):
                 lw=1.0,
                 label="Identified model (2)" if cm == min(results) else None,
             )
-    for j in range(2):
-        _bode_axes(ax[0, j], ax[1, j])
-        ax[0, j].legend(fontsize=8, loc="upper left")
-    ax[0, 0].set_title("P_p: T_d -> T_p (pressure)")
-    ax[0, 1].set_title("P_o: T_d -> T_o (load cell)")
-    fig.suptitle("Fig. 3 (twin): open-loop frequency responses, families of bias x amplitude")
-    fig.tight_layout()
-    return fig
+    return _finish_bode_pair(
+        fig,
+        ax,
+        ("P_p: T_d -> T_p (pressure)", "P_o: T_d -> T_o (load cell)"),
+        "Fig. 3 (twin): open-loop frequency responses, families of bias x amplitude",
+        "upper left",
+    )
 
 
 def linearity(results: dict):
@@ -81,6 +97,8 @@ def linearity(results: dict):
 
 
 def fig5(data):
+    """Fig. 5: closed-loop FRF and averaged 1 Nm step of the open loop and the PID without and
+    with the Smith predictor, against the target G_t."""
     cases = data.cases
     target = data.target
     fig = new_figure((12, 6))
@@ -104,12 +122,17 @@ def fig5(data):
     st.grid(True, alpha=0.3)
     st.legend(fontsize=7)
     st.set_title("1 Nm step, T_p (circles: first 30 samples)")
-    fig.suptitle("Fig. 5 (twin): effect of the Smith predictor, L = 150 cm, w_t = 25 Hz, xi_t = 0.707")
+    fig.suptitle(
+        "Fig. 5 (twin): effect of the Smith predictor, L = 150 cm, "
+        f"w_t = {C.PAPER_TARGET_FREQ_HZ:g} Hz, xi_t = {C.PAPER_TARGET_ZETA:.3f}"
+    )
     fig.tight_layout()
     return fig
 
 
 def fig6(data):
+    """Fig. 6: closed-loop FRF and step per target frequency and per target damping, each against
+    its own G_t (dash-dot)."""
     fig = new_figure((12, 7))
     ax = fig.subplots(2, 2)
     for row, (cases, colors) in enumerate(((data.freq, FREQ_COLORS), (data.zeta, ZETA_COLORS))):
@@ -131,8 +154,8 @@ def fig6(data):
             a.grid(True, which="both", alpha=0.3)
         ax[row, 0].legend(fontsize=7, loc="lower left")
         ax[row, 1].legend(fontsize=7, loc="lower right")
-    ax[0, 0].set_title("w_t sweep, xi_t = 0.707 (dash-dot: each target G_t)")
-    ax[1, 0].set_title("xi_t sweep, w_t = 25 Hz")
+    ax[0, 0].set_title(f"w_t sweep, xi_t = {C.PAPER_TARGET_ZETA:.3f} (dash-dot: each target G_t)")
+    ax[1, 0].set_title(f"xi_t sweep, w_t = {C.PAPER_TARGET_FREQ_HZ:g} Hz")
     fig.suptitle("Fig. 6 (twin): closed-loop responses for several targets")
     fig.tight_layout()
     return fig
@@ -171,6 +194,8 @@ def vibration(vib: dict, plant_freq_hz: float, band_hz):
 
 
 def fig7(data):
+    """Fig. 7: pressure and load-cell tracking with a hand in each posture, against the clamped
+    loop and the target."""
     fig = new_figure((11, 7))
     ax = fig.subplots(2, 2, sharex=True)
     colors = {1: "tab:green", 2: "tab:red", 3: "tab:blue"}
@@ -184,16 +209,18 @@ def fig7(data):
     )
     for j in range(2):
         _bode_line(ax[0, j], ax[1, j], f, target.frequency_response(f), ls="-.", color="k", label="Desired response")
-        _bode_axes(ax[0, j], ax[1, j])
-        ax[0, j].legend(fontsize=8, loc="lower left")
-    ax[0, 0].set_title("T_sp -> T_p (pressure tracking)")
-    ax[0, 1].set_title("T_sp -> T_o (load cell)")
-    fig.suptitle("Fig. 7 (twin): closed loop with a human holding the handle")
-    fig.tight_layout()
-    return fig
+    return _finish_bode_pair(
+        fig,
+        ax,
+        ("T_sp -> T_p (pressure tracking)", "T_sp -> T_o (load cell)"),
+        "Fig. 7 (twin): closed loop with a human holding the handle",
+        "lower left",
+    )
 
 
 def fig8(data: dict, lever_m: float | None = None):
+    """Fig. 8: torque error against the imposed angle, open and closed loop, by backdriving
+    frequency (left) and by setpoint (right)."""
     fig = new_figure((12, 5.6))
     ax = fig.subplots(1, 2, sharey=True)
     left = [(0.0, 0.25), (0.0, 0.5), (0.0, 1.0)]
@@ -241,6 +268,7 @@ def fig8(data: dict, lever_m: float | None = None):
 
 
 def fig9(data: dict):
+    """Fig. 9: the load-cell torque tracking a sine setpoint, open and closed loop, per case."""
     fig = new_figure((14, 4.2))
     ax = fig.subplots(1, 3)
     for a, (key, c) in zip(ax, data.items(), strict=True):
@@ -259,3 +287,21 @@ def fig9(data: dict):
     fig.suptitle("Fig. 9 (twin): sinusoidal setpoint tracking, link held at 0 deg by the user")
     fig.tight_layout(rect=(0, 0.07, 1, 1))
     return fig
+
+
+def write_all(res, out_dir: str) -> tuple[str, ...]:
+    """Draw every figure of the paper's experiments from the run ``res`` (a
+    :class:`rdht.paper.results.Results`) into ``out_dir``; returns their file names."""
+    figs = {
+        "fig3.png": lambda: fig3(res.table1),
+        "linearity.png": lambda: linearity(res.table1),
+        "fig5.png": lambda: fig5(res.fig5),
+        "fig6.png": lambda: fig6(res.fig6),
+        "vibration.png": lambda: vibration(res.fig6.vibration, res.design_plant.freq_hz, X.VIBRATION_BAND_HZ),
+        "fig7.png": lambda: fig7(res.fig7),
+        "fig8.png": lambda: fig8(res.fig8, C.LOAD_CELL_LEVER_M),
+        "fig9.png": lambda: fig9(res.fig9),
+    }
+    for name, draw in figs.items():
+        save(draw(), os.path.join(out_dir, name))
+    return tuple(figs)

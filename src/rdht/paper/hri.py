@@ -206,7 +206,7 @@ def _region_sentence(region) -> str:
 def section(ctx):
     """The "Beyond the paper: coupled stability" section (hook of
     :data:`rdht.paper.reproduce.BEYOND_THE_PAPER`)."""
-    from rdht.paper.reproduce import Section
+    from rdht.paper.section import Section
 
     quick = bool(getattr(ctx.cfg, "quick", False))
     res = compute(ctx.results.design_plant, lambda name, noise=True: ctx.cfg.bench(name, noise=noise), quick=quick)

@@ -36,6 +36,7 @@ def save(fig: Figure, path: str | os.PathLike) -> None:
 
 
 def phase_deg(h: np.ndarray) -> np.ndarray:
+    """The unwrapped phase of a complex response, in degrees."""
     return np.degrees(np.unwrap(np.angle(h)))
 
 

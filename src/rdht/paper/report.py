@@ -16,6 +16,7 @@ HEADER = (
 
 
 def fmt(v) -> str:
+    """A value as the report prints it: four significant digits, yes/no, n/a for NaN, - for none."""
     if isinstance(v, bool):
         return "yes" if v else "no"
     if isinstance(v, float):
