@@ -501,6 +501,7 @@ def target_sweeps(design_plant: PlantModel, cfg: Config, progress=None) -> Targe
 @dataclass(frozen=True, eq=False)
 class PostureResult:
     """Fig. 7 for one posture: the pressure and load-cell tracking FRFs and their two numbers."""
+
     frf_p: FrequencyResponse
     frf_o: FrequencyResponse
     p_o_low_freq_abs: float  # mean |T_o / T_sp| over 1-5 Hz
@@ -510,6 +511,7 @@ class PostureResult:
 @dataclass(frozen=True, eq=False)
 class Postures:
     """Fig. 7: every posture's result, the target, and the clamped loop they are compared with."""
+
     postures: dict  # 1 | 2 | 3 -> PostureResult
     target: PlantModel
     clamped: FrequencyResponse  # the same loop on the clamped bench (fig. 5, with predictor)
@@ -541,6 +543,7 @@ def postures(design_plant: PlantModel, cfg: Config, clamped_frf: FrequencyRespon
 @dataclass(frozen=True, eq=False)
 class BackdriveRun:
     """Fig. 8, one loop: the imposed angle and the torque error over the kept cycles, and its bound."""
+
     angle_deg: np.ndarray
     error_nm: np.ndarray  # T_o - T_sp
     error_display_nm: np.ndarray  # low-passed at 20 Hz for the figure
@@ -579,6 +582,7 @@ def backdrive(design_plant: PlantModel, cfg: Config, progress=None) -> dict:
 @dataclass(frozen=True, eq=False)
 class SineRun:
     """Fig. 9, one loop: the load-cell torque and its fitted amplitude ratio and phase."""
+
     t_o: np.ndarray
     amplitude_ratio: float  # fitted amplitude of T_o / A over the window
     phase_deg: float
@@ -587,6 +591,7 @@ class SineRun:
 @dataclass(frozen=True, eq=False)
 class SineCase:
     """Fig. 9, one setpoint: the desired torque, the fitted window, the open and the closed loop."""
+
     t_s: np.ndarray
     desired: np.ndarray
     window: tuple  # (start, stop) sample of the fitted and drawn window
