@@ -166,7 +166,21 @@ def _fig6(res: Results) -> Section:
                 for wt, v in res.fig6.vibration.items()
             )
             + ".",
+            *_fig6_against_fig5(res),
         ),
+    )
+
+
+def _fig6_against_fig5(res: Results) -> tuple[str, ...]:
+    """Which run each overshoot of the paper's own target is: fig. 6 measures that design again."""
+    again = res.fig6.freq.get(C.PAPER_TARGET_FREQ_HZ)
+    if again is None:
+        return ()
+    return (
+        f"Each case of the sweeps is its own run, with its own noise streams: the w_t = "
+        f"{C.PAPER_TARGET_FREQ_HZ:g} Hz case is fig. 5's design measured again, so its overshoot "
+        f"({again.metrics.overshoot_percent:.3g} %) differs from fig. 5's "
+        f"({res.fig5.cases['smith'].metrics.overshoot_percent:.3g} %) by the scatter of the averaged noisy steps.",
     )
 
 
@@ -253,4 +267,22 @@ def _backdrive_note(res: Results) -> str:
         f"Closed-loop error bounds at T_sp = 0: {rows}. The link's own inertia after the sensing point "
         f"({link_j:.3g} kg m^2, rdht/twin/params.py) needs J A (2 pi f)^2 = {inertial} to follow the "
         f"+/- {C.PAPER_BACKDRIVE_AMPLITUDE_DEG:g} deg motion, torque no pressure-fed loop can remove."
+        + _largest_over_setpoints(res)
     )
+
+
+def _largest_over_setpoints(res: Results) -> str:
+    """Which run the table's per-frequency bounds come from, where a frequency has several
+    setpoints (the table takes the largest, the sentence before it the T_sp = 0 run)."""
+    parts = []
+    for f in sorted({f for _, f in res.fig8}):
+        runs = {tsp: r for (tsp, ff), r in res.fig8.items() if ff == f}
+        if len(runs) < 2:
+            continue
+        tsp = max(runs, key=lambda k: runs[k]["closed"].bound_nm)
+        setpoints = ", ".join(f"{k:g}" for k in sorted(runs))
+        parts.append(
+            f" The table's bounds at {f:g} Hz are the largest over T_sp = {setpoints} Nm: closed loop "
+            f"{runs[tsp]['closed'].bound_nm:.2f} Nm, at T_sp = {tsp:g} Nm."
+        )
+    return "".join(parts)

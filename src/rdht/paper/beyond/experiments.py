@@ -40,6 +40,8 @@ HF_FLOOR_NM = 0.05
 #: the targets of the twin's sweep (Hz), and the length (s) of every identification chirp
 SWEEP_FREQS_HZ = np.arange(10.0, 90.1, 2.5)
 CHIRP_S = 20.0
+#: the backdrive runs' cycles kept after the first (dropped) one
+BACKDRIVE_CYCLES = 2
 
 
 # ---------------------------------------------------------------------------------------------
@@ -402,7 +404,7 @@ def run_all(model: PlantModel, bench_for, progress=None) -> Runs:
     dist = disturbance_comparison(quiet, model)
     step = setpoint_comparison(quiet, model)
     tick()
-    back = backdrive_comparison(bench_for("beyond: backdrive"), model, cycles=2)
+    back = backdrive_comparison(bench_for("beyond: backdrive"), model, cycles=BACKDRIVE_CYCLES)
     post = posture_comparison(bench_for("beyond: postures"), model, 10.0)
     rob = robustness_table(model)
     tick()

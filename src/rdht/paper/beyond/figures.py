@@ -30,7 +30,7 @@ def write_all(runs: Runs, out_dir: str) -> None:
 
 def robust_figure(cert: robust.Certificate):
     """Model error with its bound, and 1 / |T0 F| of each structure at its predicted maximum."""
-    fig = new_figure((7.5, 4.5))
+    fig = new_figure((10.5, 4.5))
     ax = fig.subplots()
     err = cert.error
     ax.loglog(err.freq_hz, np.abs(err.error), color="k", label="|dM| measured")
@@ -58,8 +58,10 @@ def robust_figure(cert: robust.Certificate):
     ax.set_ylabel("magnitude")
     ax.set_ylim(1e-3, 1e2)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left")
+    # the legend beside the axes: inside, it covers the curves near the targets
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     ax.set_title("Robustness certificate: robustly stable while the bound stays below each curve", fontsize=9)
+    fig.tight_layout()
     return fig
 
 

@@ -25,7 +25,7 @@ SUBSECTIONS = (
     ),
     (
         "beyond_sweep",
-        "W_t sweep on the twin against the prediction",
+        "The sweep of w_t on the twin against the prediction",
         "beyond_sweep.png",
         "high-frequency RMS of the settled command per target w_t on the twin, both structures, "
         "with the predicted maximum safe w_t of each",

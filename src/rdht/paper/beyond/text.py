@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 from rdht.control import robust, structures
-from rdht.paper.beyond.experiments import CHIRP_S, HF_CUT_HZ, HF_FLOOR_NM, SWEEP_FREQS_HZ, W_T_HZ
+from rdht.paper.beyond.experiments import BACKDRIVE_CYCLES, CHIRP_S, HF_CUT_HZ, HF_FLOOR_NM, SWEEP_FREQS_HZ, W_T_HZ
 
 
 def hz_or_none(x: float) -> str:
@@ -105,5 +105,8 @@ def cost_notes(runs) -> list[str]:
         "corrects a wrong model later than the unfiltered predictor: a hand on the link or a "
         "backdriving user changes the plant, and the tracking of T_sp suffers. The range of true "
         f"delays survived is wider: {rf['delay_min_ms']:.1f}-{rf['delay_max_ms']:.1f} ms against "
-        f"{rs['delay_min_ms']:.1f}-{rs['delay_max_ms']:.1f} ms."
+        f"{rs['delay_min_ms']:.1f}-{rs['delay_max_ms']:.1f} ms.",
+        f"The backdrive rows are this section's own runs ({BACKDRIVE_CYCLES} cycles after a dropped first, "
+        "T_sp = 0, their own noise streams), not fig. 8's: smith's bounds here and fig. 8's closed-loop bounds "
+        "at T_sp = 0 are two measurements of the same loop.",
     ]
