@@ -98,45 +98,59 @@ class Near:
     relative: bool = False
 
     def check(self, v, ref, res) -> bool:
+        """Whether the reproduced ``v`` is within the tolerance of the reference ``ref``."""
         tol = _value(self.tol, res)
         return abs(v - ref) <= (tol * abs(ref) if self.relative else tol)
 
     def describe(self, res, unit="") -> str:
+        """The tolerance in words, for the report's tolerance column."""
         tol = _value(self.tol, res)
         return f"+/- {100 * tol:.3g} %" if self.relative else f"+/- {_g(tol)}{(' ' + unit) if unit else ''}"
 
 
 @dataclass(frozen=True)
 class AtMost:
+    """reproduced <= bound (a number, or Results -> number)."""
+
     bound: float | Callable
 
     def check(self, v, ref, res) -> bool:
+        """Whether ``v`` is at most the bound."""
         return v <= _value(self.bound, res)
 
     def describe(self, res, unit="") -> str:
+        """The requirement in words, for the report's tolerance column."""
         return f"<= {_g(_value(self.bound, res))}{(' ' + unit) if unit else ''}"
 
 
 @dataclass(frozen=True)
 class AtLeast:
+    """reproduced >= bound (a number, or Results -> number)."""
+
     bound: float | Callable
 
     def check(self, v, ref, res) -> bool:
+        """Whether ``v`` is at least the bound."""
         return v >= _value(self.bound, res)
 
     def describe(self, res, unit="") -> str:
+        """The requirement in words, for the report's tolerance column."""
         return f">= {_g(_value(self.bound, res))}{(' ' + unit) if unit else ''}"
 
 
 @dataclass(frozen=True)
 class Between:
+    """lo <= reproduced <= hi."""
+
     lo: float
     hi: float
 
     def check(self, v, ref, res) -> bool:
+        """Whether ``v`` lies in the interval."""
         return self.lo <= v <= self.hi
 
     def describe(self, res, unit="") -> str:
+        """The requirement in words, for the report's tolerance column."""
         return f"{_g(self.lo)} to {_g(self.hi)}{(' ' + unit) if unit else ''}"
 
 
@@ -149,10 +163,12 @@ class CoveredBySpread:
     margin: float
 
     def check(self, v, ref, res) -> bool:
+        """Whether the paper's ``ref`` lies in the seeds' range widened by the margin."""
         vals = [x for x in self.values(res) if math.isfinite(x)]
         return bool(vals) and min(vals) - self.margin <= ref <= max(vals) + self.margin
 
     def describe(self, res, unit="") -> str:
+        """The requirement in words, for the report's tolerance column."""
         vals = [x for x in self.values(res) if math.isfinite(x)]
         rng = f"{_g(min(vals))}-{_g(max(vals))}" if vals else "n/a"
         return f"paper inside the twin's {len(self.values(res))}-seed range {rng} +/- {_g(self.margin)}"
@@ -165,6 +181,10 @@ class CoveredBySpread:
 
 @dataclass(frozen=True)
 class Comparison:
+    """One comparison with the paper: what is compared (``extract`` reads it from the run's
+    Results), the paper's number or words, the rule with its reason, and the physical cause
+    where the twin differs."""
+
     section: str
     quantity: str
     unit: str
@@ -179,9 +199,12 @@ class Comparison:
     cause: str | Callable = field(default="", repr=False)
 
     def cause_text(self, res) -> str:
+        """The cause as text for the run ``res`` (a callable cause reads the run's numbers)."""
         return str(self.cause(res)) if callable(self.cause) else self.cause
 
     def reference(self, res) -> float:
+        """What the reproduced value is held against: G_t's value (theory), else the paper's
+        number, else the number its words stand for (NaN when none)."""
         if self.theory is not None:
             return float(self.theory(res))
         if isinstance(self.paper, (int, float)):
@@ -191,6 +214,9 @@ class Comparison:
 
 @dataclass(frozen=True)
 class Verdict:
+    """A comparison evaluated on one run: the reproduced value, its reference, whether it passed,
+    the tolerance in words and, when it did not, the cause."""
+
     comparison: Comparison
     reproduced: float
     reference: float
@@ -208,6 +234,7 @@ class Verdict:
         return p
 
     def as_dict(self) -> dict:
+        """The verdict as metrics.json stores it."""
         c = self.comparison
         return {
             "section": c.section,
@@ -545,28 +572,16 @@ TABLE: tuple[Comparison, ...] = (
     *(
         Comparison(
             "fig6",
-            f"step overshoot, w_t = {v:g} Hz",
+            f"step overshoot, {name.format(v)}",
             "%",
             "close to G_t",
-            lambda r, v=v: r.fig6.freq[v].metrics.overshoot_percent,
+            lambda r, kind=kind, v=v: getattr(r.fig6, kind)[v].metrics.overshoot_percent,
             Near(100 * read("fig6 torque")),
             R_FIG6,
-            theory=lambda r, v=v: r.fig6.freq[v].metrics.target_overshoot_percent,
+            theory=lambda r, kind=kind, v=v: getattr(r.fig6, kind)[v].metrics.target_overshoot_percent,
         )
-        for v in X.FREQ_SWEEP_HZ
-    ),
-    *(
-        Comparison(
-            "fig6",
-            f"step overshoot, xi_t = {v:.2f}",
-            "%",
-            "close to G_t",
-            lambda r, v=v: r.fig6.zeta[v].metrics.overshoot_percent,
-            Near(100 * read("fig6 torque")),
-            R_FIG6,
-            theory=lambda r, v=v: r.fig6.zeta[v].metrics.target_overshoot_percent,
-        )
-        for v in X.ZETA_SWEEP
+        for kind, name, values in (("freq", "w_t = {:g} Hz", X.FREQ_SWEEP_HZ), ("zeta", "xi_t = {:.2f}", X.ZETA_SWEEP))
+        for v in values
     ),
     *(
         Comparison(

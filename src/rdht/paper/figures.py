@@ -233,23 +233,12 @@ def fig8(data: dict, lever_m: float | None = None):
             # the last cycle only (retraced cycles would fill the dashes in), every 10th sample of the
             # 20 Hz low-passed error: enough to draw it, sparse enough for the open loop's dashes to show
             last = slice(-round(1000.0 / key[1]) - 10, None, 10)  # one point more: the loop closes
-            a.plot(
-                r["closed"].angle_deg[last],
-                r["closed"].error_display_nm[last],
-                "-",
-                color=c,
-                lw=1.3,
-                label=lab + " (closed)",
-            )
-            a.plot(
-                r["open"].angle_deg[last],
-                r["open"].error_display_nm[last],
-                "--",
-                color=c,
-                lw=1.0,
-                dashes=(4, 3),
-                label=lab + " (open)",
-            )
+            for mode, style in (
+                ("closed", {"ls": "-", "lw": 1.3}),
+                ("open", {"ls": "--", "lw": 1.0, "dashes": (4, 3)}),
+            ):
+                run = r[mode]
+                a.plot(run.angle_deg[last], run.error_display_nm[last], color=c, label=f"{lab} ({mode})", **style)
         a.set_xlabel("Displacement (deg)")
         a.grid(True, alpha=0.3)
         # below the axes, so the legend never covers a curve

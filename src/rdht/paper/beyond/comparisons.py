@@ -6,6 +6,7 @@ every value is read from the runs of :mod:`rdht.paper.beyond.experiments`."""
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 
 from rdht.paper.beyond.experiments import STRUCTURES, SWEEP_FREQS_HZ, Runs
@@ -202,25 +203,21 @@ def _costs(runs: Runs) -> list[Row]:
     rob, back, post = runs.robustness, runs.backdrive, runs.postures
     key = "beyond_robustness"
     model_ms = runs.model.delay_s * 1e3
+    # the filtered structure is no worse when it survives a delay at least as long, and as short
     rows = [
         _row(
             key,
-            f"largest true delay survived, smith vs filtered_smith (model {model_ms:.2f} ms)",
-            rob["smith"]["delay_max_ms"],
-            rob["filtered_smith"]["delay_max_ms"],
+            f"{label}, smith vs filtered_smith (model {model_ms:.2f} ms)",
+            rob["smith"][k],
+            rob["filtered_smith"][k],
             "no worse",
-            rob["filtered_smith"]["delay_max_ms"] >= rob["smith"]["delay_max_ms"],
+            no_worse(rob["filtered_smith"][k], rob["smith"][k]),
             "ms",
-        ),
-        _row(
-            key,
-            f"smallest true delay survived, smith vs filtered_smith (model {model_ms:.2f} ms)",
-            rob["smith"]["delay_min_ms"],
-            rob["filtered_smith"]["delay_min_ms"],
-            "no worse",
-            rob["filtered_smith"]["delay_min_ms"] <= rob["smith"]["delay_min_ms"],
-            "ms",
-        ),
+        )
+        for k, label, no_worse in (
+            ("delay_max_ms", "largest true delay survived", operator.ge),
+            ("delay_min_ms", "smallest true delay survived", operator.le),
+        )
     ]
     for sgn, sign in (("minus", "-"), ("plus", "+")):
         k = f"stable_freq_{sgn}_10"

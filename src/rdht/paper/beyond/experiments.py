@@ -80,6 +80,7 @@ class _Anchor(OutputCondition):
     at_s: float = 0.0
 
     def reference(self, n_samples: int, dt: float) -> np.ndarray:
+        """The anchor's position (rad) at each of ``n_samples + 1`` ticks of ``dt``: the step's ramp."""
         t = np.arange(n_samples + 1) * dt
         return self.step_rad * np.clip((t - self.at_s) / 2e-3, 0.0, 1.0)
 
