@@ -21,4 +21,5 @@ def test_the_backdrive_note_names_the_setpoint_of_the_tables_bound():
     text = notes._largest_over_setpoints(SimpleNamespace(fig8=fig8))
     # 0.25 Hz has three setpoints: the largest closed-loop bound is the T_sp = 4 Nm run's
     assert "at 0.25 Hz are the largest over T_sp = 0, 2, 4 Nm: closed loop 0.22 Nm, at T_sp = 4 Nm" in text
+    assert "open loop 0.62 Nm, at T_sp = 2 Nm." in text  # each loop's own largest
     assert "1 Hz" not in text  # one setpoint there: the T_sp = 0 sentence is already its bound

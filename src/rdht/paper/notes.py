@@ -279,10 +279,12 @@ def _largest_over_setpoints(res: Results) -> str:
         runs = {tsp: r for (tsp, ff), r in res.fig8.items() if ff == f}
         if len(runs) < 2:
             continue
-        tsp = max(runs, key=lambda k: runs[k]["closed"].bound_nm)
         setpoints = ", ".join(f"{k:g}" for k in sorted(runs))
+        largest = []
+        for mode in ("closed", "open"):
+            tsp = max(runs, key=lambda k, mode=mode: runs[k][mode].bound_nm)
+            largest.append(f"{mode} loop {runs[tsp][mode].bound_nm:.2f} Nm, at T_sp = {tsp:g} Nm")
         parts.append(
-            f" The table's bounds at {f:g} Hz are the largest over T_sp = {setpoints} Nm: closed loop "
-            f"{runs[tsp]['closed'].bound_nm:.2f} Nm, at T_sp = {tsp:g} Nm."
+            f" The table's bounds at {f:g} Hz are the largest over T_sp = {setpoints} Nm: {'; '.join(largest)}."
         )
     return "".join(parts)
