@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 from rdht.paper.beyond.comparisons import AGAINST_TARGET, SIDE_BY_SIDE, Row
-from rdht.paper.beyond.section import tables
+from rdht.paper.beyond.report import tables
 
 
 def _row(quantity, a, b, ok, columns=SIDE_BY_SIDE):

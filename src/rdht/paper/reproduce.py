@@ -24,7 +24,7 @@ from rdht.model import constants as C
 from rdht.paper import adaptive_report, comparisons, figure_data, figures, hri, notes, report
 from rdht.paper import experiments as X
 from rdht.paper import metrics as metrics_file
-from rdht.paper.beyond import section as beyond_section
+from rdht.paper.beyond.report import section as beyond_section
 from rdht.paper.progress import bar as progress_bar
 from rdht.paper.results import Results
 from rdht.paper.section import BeyondContext, Section

@@ -2,7 +2,7 @@
 the twin's own stability onset, and the filtered Smith predictor against the paper's design in
 the same runs. Split by role as :mod:`rdht.paper` is for the paper itself: the runs
 (:mod:`.experiments`), their figures (:mod:`.figures`), the comparisons (:mod:`.comparisons`),
-the words (:mod:`.text`) and the report section that puts them together (:mod:`.section`)."""
+the words (:mod:`.text`) and the report section that puts them together (:mod:`.report`)."""
 
 from rdht.paper.beyond.comparisons import SIDE_BY_SIDE, Row
 from rdht.paper.beyond.experiments import (
@@ -27,7 +27,7 @@ from rdht.paper.beyond.experiments import (
     twin_sweep,
 )
 from rdht.paper.beyond.figures import disturbance_figure, posture_figure, robust_figure, sweep_figure
-from rdht.paper.beyond.section import section
+from rdht.paper.beyond.report import section
 
 __all__ = [
     "HF_CUT_HZ",
