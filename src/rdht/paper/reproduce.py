@@ -52,7 +52,10 @@ def _beyond_function(entry) -> Callable[[BeyondContext], Section]:
 
 
 def run_experiments(cfg: X.Config, progress: bool = False) -> Results:
-    """Every experiment of the paper on the twin, in the paper's order."""
+    """Every experiment of the paper on the twin, in the paper's order, each stage timed.
+
+    The controller of figs. 5-9 is designed from the 150 cm family fitted in the sampled
+    convention (never from Table I); ``progress`` shows a bar per stage."""
     from rdht.twin.checks import delay_budget, static_checks
 
     stage = {}
@@ -91,8 +94,28 @@ def run_experiments(cfg: X.Config, progress: bool = False) -> Results:
 def run(
     out_dir: str = "results", quick: bool = False, seed: int = 0, progress: bool = True, twin: TwinParams | None = None
 ) -> dict:
-    """Run everything and write the outputs; returns the metrics. ``twin``: the bench's
-    parameters (a twin file's; default the paper's bench), at the paper's hose lengths."""
+    """Run every experiment of the paper and every section beyond it, and write the outputs.
+
+    Parameters
+    ----------
+    out_dir : str
+        The output folder; its parent must exist. Replaced whole at the end of a run that
+        succeeds, left as it was by one that fails.
+    quick : bool
+        Shorten the open-loop identification (see :class:`rdht.paper.experiments.Config`).
+    seed : int
+        Seed of the twin's sensor noise; each run draws its own stream from it.
+    progress : bool
+        Show progress bars (on a terminal only).
+    twin : TwinParams, optional
+        The bench's physical parameters (a twin file's); default the paper's bench, at the
+        paper's hose lengths.
+
+    Returns
+    -------
+    dict
+        The content of metrics.json.
+    """
     out_dir = os.path.abspath(out_dir)
     parent = os.path.dirname(out_dir)
     if not os.path.isdir(parent):
