@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import operator
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from rdht.paper.beyond.experiments import STRUCTURES, SWEEP_FREQS_HZ, Runs
 from rdht.paper.beyond.text import hz_or_none
@@ -49,15 +49,9 @@ class Row:
 
     def as_dict(self) -> dict:
         """The row as metrics.json stores it (``pass`` for ``passed``, columns as a list)."""
-        return {
-            "section": self.section,
-            "quantity": self.quantity,
-            "paper": self.paper,
-            "reproduced": self.reproduced,
-            "tolerance": self.tolerance,
-            "pass": bool(self.passed),
-            "columns": list(self.columns),
-        }
+        out = {("pass" if f.name == "passed" else f.name): getattr(self, f.name) for f in fields(self)}
+        out["pass"], out["columns"] = bool(self.passed), list(self.columns)
+        return out
 
 
 def _row(section, quantity, a, b, tolerance, ok, unit="", columns=SIDE_BY_SIDE) -> Row:
