@@ -15,17 +15,19 @@ from rdht.paper.beyond.experiments import HF_CUT_HZ, STRUCTURES, W_T_HZ, ZETA_T,
 from rdht.paper.beyond.text import hz_or_none
 from rdht.paper.plots import new_figure, save
 
-#: the figures' file names, in the order they are drawn
-FILES = ("beyond_robust.png", "beyond_sweep.png", "beyond_disturbance.png", "beyond_postures.png")
+#: the figures' file names
+ROBUST_PNG = "beyond_robust.png"
+SWEEP_PNG = "beyond_sweep.png"
+DISTURBANCE_PNG = "beyond_disturbance.png"
+POSTURES_PNG = "beyond_postures.png"
 
 
 def write_all(runs: Runs, out_dir: str) -> None:
-    """Draw the four figures of ``runs`` into ``out_dir`` (names: :data:`FILES`)."""
-    robust_png, sweep_png, disturbance_png, postures_png = FILES
-    save(robust_figure(runs.certificate), os.path.join(out_dir, robust_png))
-    save(sweep_figure(runs.sweeps, runs.certificate), os.path.join(out_dir, sweep_png))
-    save(disturbance_figure(runs.disturbance), os.path.join(out_dir, disturbance_png))
-    save(posture_figure(runs.postures, runs.model), os.path.join(out_dir, postures_png))
+    """Draw the four figures of ``runs`` into ``out_dir``."""
+    save(robust_figure(runs.certificate), os.path.join(out_dir, ROBUST_PNG))
+    save(sweep_figure(runs.sweeps, runs.certificate), os.path.join(out_dir, SWEEP_PNG))
+    save(disturbance_figure(runs.disturbance), os.path.join(out_dir, DISTURBANCE_PNG))
+    save(posture_figure(runs.postures, runs.model), os.path.join(out_dir, POSTURES_PNG))
 
 
 def robust_figure(cert: robust.Certificate):

@@ -18,7 +18,7 @@ SUBSECTIONS = (
     (
         "beyond_robust",
         "The fastest safe target, predicted from the chirp",
-        "beyond_robust.png",
+        figures.ROBUST_PNG,
         "the design model's multiplicative error on the twin's chirp, with its H1 band, "
         "against the bound the small-gain certificate allows at each target w_t",
         text.prediction_notes,
@@ -26,7 +26,7 @@ SUBSECTIONS = (
     (
         "beyond_sweep",
         "The sweep of w_t on the twin against the prediction",
-        "beyond_sweep.png",
+        figures.SWEEP_PNG,
         "high-frequency RMS of the settled command per target w_t on the twin, both structures, "
         "with the predicted maximum safe w_t of each",
         text.sweep_notes,
@@ -34,7 +34,7 @@ SUBSECTIONS = (
     (
         "beyond_disturbance",
         "A disturbance-rejecting filtered Smith predictor",
-        "beyond_disturbance.png",
+        figures.DISTURBANCE_PNG,
         "T_p after a 1 Nm torque step at the motor and at the link (noise-free twin, T_sp = 0), "
         "smith against filtered_smith",
         text.disturbance_notes,
@@ -42,7 +42,7 @@ SUBSECTIONS = (
     (
         "beyond_robustness",
         "What the filtered predictor costs",
-        "beyond_postures.png",
+        figures.POSTURES_PNG,
         "closed-loop |T_p / T_sp| with a hand in postures 1-3, smith against filtered_smith, with the target G_t",
         text.cost_notes,
     ),
