@@ -11,7 +11,7 @@ from rdht import PlantModel, TorqueController
 from rdht._validate import InputError
 from rdht.control import interaction as I
 from rdht.twin import Bench, hand
-from rdht.twin.hri import check_arms, hri_chirp, output_side
+from rdht.twin.hri import check_arms, dahl_describing_function, hri_chirp, output_side
 from rdht.twin.human import DOCUMENTED, ArmImpedance, arm
 from rdht.twin.params import paper_bench
 
@@ -105,9 +105,56 @@ def test_twin_agrees_with_the_predicted_verdict(params, smith):
 
 
 def test_output_side_describing_function(params):
+    # at an infinite angle amplitude the Dahl friction is Coulomb's: a damper 4 F_c / (pi V) in
+    # motion, on the link and on the motor side, and no spring; the viscous parts (the identified
+    # motor side, the link's damping) do not move
     viscous = output_side(params)
     moving = output_side(params, 1.0)
-    f_c = params.transmission.output_coulomb_friction_nm + params.output.bearing_coulomb_friction_nm
-    assert_allclose(moving.damping_nms_per_rad - viscous.damping_nms_per_rad, 4 * f_c / math.pi, rtol=1e-12)
+    t, o, m = params.transmission, params.output, params.motor
+    f_c = t.output_coulomb_friction_nm + o.bearing_coulomb_friction_nm
+    f_m = m.coulomb_friction_nm + t.input_coulomb_friction_nm
+    assert moving.damping_nms_per_rad == viscous.damping_nms_per_rad
+    assert moving.motor_damping_nms_per_rad == viscous.motor_damping_nms_per_rad
+    assert viscous.friction_damping_nms_per_rad == 0.0 and viscous.motor_friction_damping_nms_per_rad == 0.0
+    assert_allclose(moving.friction_damping_nms_per_rad, 4 * f_c / math.pi, rtol=1e-12)
+    assert_allclose(moving.motor_friction_damping_nms_per_rad, 4 * f_m / math.pi, rtol=1e-12)
+    assert moving.friction_stiffness_nm_per_rad == 0.0 and moving.motor_friction_stiffness_nm_per_rad == 0.0
     with pytest.raises(InputError, match="velocity_amplitude_rad_s must be > 0"):
         output_side(params, 0.0)
+    with pytest.raises(InputError, match="angle_amplitude_rad must be > 0"):
+        output_side(params, 1.0, -0.1)
+
+
+@pytest.mark.parametrize("ratio", [0.3, 1.0, 3.1, 30.0])
+def test_dahl_describing_function_is_the_twins_friction_fundamental(ratio):
+    # an independent route: the twin's own Dahl update (physics._dahl, exact per step) driven
+    # through sinusoidal cycles in 10000 steps each until its memory of the start is gone (a
+    # travel of 40 theta_c: e^-40), the last cycle's fundamental by the FFT; the closed-form
+    # cycle integrated by Simpson agrees to 1e-4 of Coulomb's 4 F_c / pi
+    from rdht.twin import physics
+
+    f_c, th_c = 0.27, 0.05
+    amp = ratio * th_c
+    n, cycles = 10000, max(2, math.ceil(40.0 / (4.0 * ratio)) + 1)
+    phase = 2 * np.pi * np.arange(n * cycles + 1) / n
+    theta = amp * np.sin(phase)
+    f = np.empty_like(theta)
+    f[0] = 0.0
+    for i in range(1, theta.size):
+        f[i] = physics._dahl(f[i - 1], theta[i] - theta[i - 1], f_c, th_c)
+    last = f[-n - 1 : -1]
+    c = np.fft.rfft(last)[1] * 2 / n  # a cos + b sin -> c = a - j b
+    in_phase, quadrature = -c.imag, c.real
+    k, q = dahl_describing_function(f_c, th_c, amp)
+    scale = 4 * f_c / math.pi
+    assert_allclose(k * amp, in_phase, atol=1e-4 * scale)
+    assert_allclose(q, quadrature, atol=1e-4 * scale)
+    # and its limits: elastic (F_c / theta_c, no loss) for small motions, Coulomb's for large
+    k_small, q_small = dahl_describing_function(f_c, th_c, 1e-4 * th_c)
+    assert_allclose(k_small, f_c / th_c, rtol=1e-3)
+    assert q_small < 1e-3 * scale
+    k_big, q_big = dahl_describing_function(f_c, th_c, 1e4 * th_c)
+    assert_allclose(q_big, scale, rtol=1e-3)
+    # what is left in phase is the turning points' transition, of phase width sqrt(2 theta_c / A):
+    # (4 F_c / pi) sqrt(pi theta_c / (2 A)) to leading order (1 % at A = 1e4 theta_c)
+    assert_allclose(k_big * 1e4 * th_c, scale * math.sqrt(math.pi / 2e4), rtol=1e-2)

@@ -49,10 +49,19 @@ N_ALIASES = 200
 class OutputSide:
     """The transmission's output side and what couples it to a hand.
 
+    Two ways to fix the joint with the plant's pole pair (:class:`JointModel`): give the
+    transmission's stiffness, and the motor side (inertia, damping to ground) is solved, the
+    transmission lossless; or give the motor side (everything before the sensing point as one
+    inertia and its damping to ground, known from the parts), and the transmission's stiffness
+    and its loss (a damper parallel to the stiffness, the material loss of cylinders, belts and
+    hose) are solved. The second puts the mode's damping where the parts have it: an arm's slow
+    mode moves the motor side against its damping to ground but barely strains the transmission.
+
     Parameters
     ----------
-    stiffness_nm_per_rad : float
-        Transmission stiffness, motor shaft to output shaft, Nm/rad, > 0.
+    stiffness_nm_per_rad : float or None
+        Transmission stiffness, motor shaft to output shaft, Nm/rad, > 0; None when the motor
+        side is given.
     link_inertia_kgm2 : float
         Output pulley and link, kg m^2, > 0.
     damping_nms_per_rad : float
@@ -65,17 +74,51 @@ class OutputSide:
         Its damping, Nm s/rad, >= 0.
     handle_inertia_kgm2 : float
         The handle between the interface and the hand, kg m^2, >= 0.
+    motor_inertia_kgm2 : float or None
+        Everything before the sensing point as one inertia (rotor, pulley and the lines' fluid
+        reflected to the pulley), kg m^2, > 0; None when the stiffness is given.
+    motor_damping_nms_per_rad : float or None
+        Its damping to ground (motor bearings, the lines' flow resistance), Nm s/rad, >= 0;
+        given together with ``motor_inertia_kgm2``.
+    friction_damping_nms_per_rad, friction_stiffness_nm_per_rad : float
+        The friction after the sensing point in motion, as the quadrature and in-phase parts
+        of its describing function (a damper and a spring to ground at the link), >= 0; added
+        to ``damping_nms_per_rad`` in motion, not in the plant's pole (the identification's
+        small motions leave a friction in its elastic regime, storing rather than
+        dissipating).
+    motor_friction_damping_nms_per_rad, motor_friction_stiffness_nm_per_rad : float
+        The same for the friction before the sensing point (at the motor side), >= 0.
     """
 
-    stiffness_nm_per_rad: float
+    stiffness_nm_per_rad: float | None
     link_inertia_kgm2: float
     damping_nms_per_rad: float
     interface_stiffness_nm_per_rad: float = math.inf
     interface_damping_nms_per_rad: float = 0.0
     handle_inertia_kgm2: float = 0.0
+    motor_inertia_kgm2: float | None = None
+    motor_damping_nms_per_rad: float | None = None
+    friction_damping_nms_per_rad: float = 0.0
+    friction_stiffness_nm_per_rad: float = 0.0
+    motor_friction_damping_nms_per_rad: float = 0.0
+    motor_friction_stiffness_nm_per_rad: float = 0.0
 
     def __post_init__(self) -> None:
-        _validate.positive("stiffness_nm_per_rad", self.stiffness_nm_per_rad)
+        motor = (self.motor_inertia_kgm2, self.motor_damping_nms_per_rad)
+        if (motor[0] is None) != (motor[1] is None):
+            raise InputError(
+                f"motor_inertia_kgm2 and motor_damping_nms_per_rad go together, got {motor[0]!r} and {motor[1]!r}"
+            )
+        if (self.stiffness_nm_per_rad is None) == (motor[0] is None):
+            raise InputError(
+                "give either stiffness_nm_per_rad or the motor side (motor_inertia_kgm2, motor_damping_nms_per_rad), "
+                f"not {'both' if motor[0] is not None else 'neither'}: the plant's pole fixes the other"
+            )
+        if self.motor_side_given:
+            _validate.positive("motor_inertia_kgm2", self.motor_inertia_kgm2)
+            _validate.non_negative("motor_damping_nms_per_rad", self.motor_damping_nms_per_rad)
+        else:
+            _validate.positive("stiffness_nm_per_rad", self.stiffness_nm_per_rad)
         _validate.positive("link_inertia_kgm2", self.link_inertia_kgm2)
         _validate.positive("damping_nms_per_rad", self.damping_nms_per_rad)
         k = _validate._float("interface_stiffness_nm_per_rad", self.interface_stiffness_nm_per_rad)
@@ -83,10 +126,23 @@ class OutputSide:
             raise InputError(f"interface_stiffness_nm_per_rad must be > 0 (inf for a rigid grip), got {k!r}")
         _validate.non_negative("interface_damping_nms_per_rad", self.interface_damping_nms_per_rad)
         _validate.non_negative("handle_inertia_kgm2", self.handle_inertia_kgm2)
+        for name in (
+            "friction_damping_nms_per_rad",
+            "friction_stiffness_nm_per_rad",
+            "motor_friction_damping_nms_per_rad",
+            "motor_friction_stiffness_nm_per_rad",
+        ):
+            _validate.non_negative(name, getattr(self, name))
 
     @property
     def rigid_interface(self) -> bool:
+        """Whether the link is held rigidly (no interface compliance)."""
         return math.isinf(self.interface_stiffness_nm_per_rad)
+
+    @property
+    def motor_side_given(self) -> bool:
+        """Whether the motor side is given (the transmission's stiffness and loss then solved)."""
+        return self.motor_inertia_kgm2 is not None
 
 
 @dataclass(frozen=True)
@@ -282,8 +338,28 @@ def passive_at(port: SampledPort, freq_hz, wall: VirtualWall | None = None, piec
 
 
 @dataclass(frozen=True)
+class _Joint:
+    """The joint's lumped parameters in motion: motor side J_m, d and its spring to ground
+    k_m, the transmission's k and c, the link's damping b_o and spring to ground k_o."""
+
+    jm: float
+    dm: float
+    km: float
+    k: float
+    c: float
+    bo: float
+    ko: float
+
+
+@dataclass(frozen=True)
 class JointModel:
     """The torque-controlled joint's linear model (module docstring).
+
+    The transmission between the motor side and the link is a stiffness k with a parallel loss
+    c (K(s) = k + c s; the measured torque is K (theta_m - theta_o)). Of the motor side's inertia
+    J_m and damping d and the transmission's k and c, the output side gives two (J_m and d, or k
+    with c = 0) and the plant's pole pair, one complex equation, fixes the other two. The
+    friction's describing-function parts act in motion only (:class:`OutputSide`).
 
     Parameters
     ----------
@@ -296,75 +372,149 @@ class JointModel:
     output: OutputSide
 
     def __post_init__(self) -> None:
-        jm, dm = self._motor_side()
-        if not (jm > 0 and dm >= 0):
+        jm, dm, k, c = self._sides()
+        if not (jm > 0 and dm >= 0 and k > 0 and c >= 0):
+            given = (
+                f"a motor side of {self.output.motor_inertia_kgm2:g} kg m^2, {self.output.motor_damping_nms_per_rad:g} "
+                "Nm s/rad"
+                if self.output.motor_side_given
+                else f"a transmission of {self.output.stiffness_nm_per_rad:g} Nm/rad"
+            )
+            why = (
+                "the motor side does not fit the plant's pole"
+                if self.output.motor_side_given
+                else "the output side is too soft for the plant's frequency"
+            )
             raise InputError(
-                f"no motor-side inertia and damping >= 0 give the plant's poles ({self.plant.freq_hz:g} Hz, "
-                f"zeta {self.plant.zeta:g}) on a transmission of {self.output.stiffness_nm_per_rad:g} Nm/rad "
-                f"with this output side (got J_m = {jm:.3g} kg m^2, d = {dm:.3g} Nm s/rad): the output side is too "
-                f"soft for the plant's frequency"
+                f"no physical joint gives the plant's poles ({self.plant.freq_hz:g} Hz, zeta {self.plant.zeta:g}) with "
+                f"{given} and this output side (got J_m = {jm:.3g} kg m^2, d = {dm:.3g} Nm s/rad, k = {k:.3g} Nm/rad, "
+                f"c = {c:.3g} Nm s/rad; all must be >= 0): {why}"
             )
 
-    def _motor_side(self) -> tuple[float, float]:
-        """(J_m, d) for which the held output has the plant's pole pair s_p: from the motor's
-        equation, (J_m s_p^2 + d s_p + k) = k^2 / (Z_o(s_p) + k) with Z_o the held output's
-        dynamic stiffness, a complex equation linear in the two unknowns."""
-        o, pl = self.output, self.plant
-        k = o.stiffness_nm_per_rad
-        w, z = pl.omega_rad_s, pl.zeta
-        sp = (
-            complex(-z * w, w * math.sqrt(max(1.0 - z * z, 0.0)))
-            if z < 1
-            else complex(-z * w + w * math.sqrt(z * z - 1), 0)
-        )
+    def _pole(self) -> complex:
+        """The plant's pole pair's upper member (the larger real pole when overdamped), rad/s."""
+        w, z = self.plant.omega_rad_s, self.plant.zeta
+        if z < 1:
+            return complex(-z * w, w * math.sqrt(1.0 - z * z))
+        return complex(-z * w + w * math.sqrt(z * z - 1), 0)
+
+    def _held_output(self, sp: complex) -> complex:
+        """The held output's dynamic stiffness at ``sp`` (inf for a rigid grip): the link with its
+        viscous damping on the interface to ground, as in the identification."""
+        o = self.output
         if o.rigid_interface:
-            rhs = -k + 0j  # theta_o = 0: J_m s^2 + d s + k = 0
-        else:
-            zo = o.link_inertia_kgm2 * sp**2 + o.damping_nms_per_rad * sp
-            zo += o.interface_stiffness_nm_per_rad + o.interface_damping_nms_per_rad * sp
-            rhs = k * k / (zo + k) - k
-        # J s^2 + d s = rhs: two real equations
-        m = np.array([[(sp**2).real, sp.real], [(sp**2).imag, sp.imag]])
+            return complex(math.inf)
+        zo = o.link_inertia_kgm2 * sp**2 + o.damping_nms_per_rad * sp
+        return zo + o.interface_stiffness_nm_per_rad + o.interface_damping_nms_per_rad * sp
+
+    def _sides(self) -> tuple[float, float, float, float]:
+        """(J_m, d, k, c) for which the held output has the plant's pole pair s_p. The motor's
+        equation J_m s_p^2 + d s_p + K = K^2 / (Z_o(s_p) + K), with Z_o the held output's
+        dynamic stiffness: for a given K linear in (J_m, d); for a given motor side
+        M = -(J_m s_p^2 + d s_p) it gives K = M Z_o / (Z_o - M) in closed form."""
+        o, sp = self.output, self._pole()
+        zo = self._held_output(sp)
+        if o.motor_side_given:
+            jm, dm = float(o.motor_inertia_kgm2), float(o.motor_damping_nms_per_rad)
+            m = -(jm * sp**2 + dm * sp)
+            kk = m if math.isinf(zo.real) else m * zo / (zo - m)
+            if sp.imag == 0:  # overdamped: one real equation, the loss taken as zero
+                return jm, dm, float(kk.real), 0.0
+            c = kk.imag / sp.imag
+            return jm, dm, float(kk.real - c * sp.real), float(c)
+        k = float(o.stiffness_nm_per_rad)
+        w, z = self.plant.omega_rad_s, self.plant.zeta
         if sp.imag == 0:
-            return k / w**2, 2 * z * w * k / w**2
-        jm, dm = np.linalg.solve(m, [rhs.real, rhs.imag])
-        return float(jm), float(dm)
+            return k / w**2, 2 * z * w * k / w**2, k, 0.0
+        rhs = -k + 0j if math.isinf(zo.real) else k * k / (zo + k) - k
+        # J s^2 + d s = rhs: two real equations
+        mat = np.array([[(sp**2).real, sp.real], [(sp**2).imag, sp.imag]])
+        jm, dm = np.linalg.solve(mat, [rhs.real, rhs.imag])
+        return float(jm), float(dm), k, 0.0
+
+    def _joint(self) -> _Joint:
+        """The lumped parameters in motion: :meth:`_sides` plus the friction's describing-function
+        parts."""
+        jm, dm, k, c = self._sides()
+        o = self.output
+        return _Joint(
+            jm=jm,
+            dm=dm + o.motor_friction_damping_nms_per_rad,
+            km=o.motor_friction_stiffness_nm_per_rad,
+            k=k,
+            c=c,
+            bo=o.damping_nms_per_rad + o.friction_damping_nms_per_rad,
+            ko=o.friction_stiffness_nm_per_rad,
+        )
 
     @property
     def motor_inertia_kgm2(self) -> float:
-        return self._motor_side()[0]
+        """The motor side's inertia J_m, kg m^2 (given or solved from the plant's pole)."""
+        return self._sides()[0]
 
     @property
     def motor_damping_nms_per_rad(self) -> float:
-        return self._motor_side()[1]
+        """The motor side's damping to ground d as identified, Nm s/rad (given or solved)."""
+        return self._sides()[1]
+
+    @property
+    def transmission_stiffness_nm_per_rad(self) -> float:
+        """The transmission's stiffness k, Nm/rad (given or solved)."""
+        return self._sides()[2]
+
+    @property
+    def transmission_damping_nms_per_rad(self) -> float:
+        """The transmission's loss c parallel to its stiffness, Nm s/rad (0 when k is given)."""
+        return self._sides()[3]
 
     @property
     def held_plant(self) -> PlantModel:
-        """T_d -> T_p with theta_o = 0 exactly (an SOPDT: the motor side on the stiffness)."""
-        jm, dm = self._motor_side()
-        k = self.output.stiffness_nm_per_rad
-        w0 = math.sqrt(k / jm)
-        return PlantModel(w0 / (2 * math.pi), dm / (2 * math.sqrt(k * jm)), self.plant.delay_s, self.plant.gain)
+        """T_d -> T_p with theta_o = 0 exactly, as an SOPDT (the motor side on the stiffness);
+        a lossy transmission or a motor-side friction spring make it no SOPDT, and then it is
+        refused (:meth:`held_transfer` is exact either way)."""
+        j = self._joint()
+        if j.c != 0.0 or j.km != 0.0:
+            raise InputError(
+                f"the held plant with a transmission loss of {j.c:.3g} Nm s/rad and a motor-side friction spring of "
+                f"{j.km:.3g} Nm/rad is no SOPDT: use held_transfer"
+            )
+        w0 = math.sqrt(j.k / j.jm)
+        return PlantModel(w0 / (2 * math.pi), j.dm / (2 * math.sqrt(j.k * j.jm)), self.plant.delay_s, self.plant.gain)
+
+    def held_transfer(self, z, dt_s: float) -> np.ndarray:
+        """The sampled T_d -> T_p with theta_o = 0 exactly at ``z`` (exact ZOH at ``dt_s``, the
+        plant's fractional delay), friction in motion: what the controller's loop sees while the
+        port is held."""
+        j = self._joint()
+        a = np.array([[[0.0, 1.0], [-(j.k + j.km) / j.jm, -(j.dm + j.c) / j.jm]]])
+        b = np.array([[0.0, self.plant.gain / j.jm]])
+        phi, ga, gb, d = _zoh_delayed(a, b, dt_s, self.plant.delay_s)
+        z = np.atleast_1d(np.asarray(z, dtype=complex))
+        eye = np.eye(2)
+        x = np.linalg.solve(z[:, None, None] * eye - phi[0], (gb[0][None, :] + ga[0][None, :] / z[:, None])[..., None])
+        return (x[..., 0] @ np.array([j.k, j.c])) * z ** (-d)
 
     def port(self, controller: TorqueController | None) -> SampledPort:
         """The port at the link with ``controller`` running (None: the command held at zero,
         the transmission backdriven open loop)."""
-        jm, dm = self._motor_side()
-        o = self.output
-        k, jo, bo = o.stiffness_nm_per_rad, o.link_inertia_kgm2, o.damping_nms_per_rad
+        j = self._joint()
+        jo = self.output.link_inertia_kgm2
         g, tau = self.plant.gain, self.plant.delay_s
 
+        def motor(s):  # the motor side's dynamic stiffness to ground, over s
+            return j.jm * s + j.dm + j.km / s
+
         def dm_(s):
-            return jm * s * s + dm * s + k
+            return j.jm * s * s + (j.dm + j.c) * s + j.k + j.km
 
         def z_c(s):
-            return jo * s + bo + k * (jm * s + dm) / dm_(s)
+            return jo * s + j.bo + j.ko / s + (j.k + j.c * s) * motor(s) / dm_(s)
 
         def command_path(s):
-            return -g * k / dm_(s) * np.exp(-s * tau)
+            return -g * (j.k + j.c * s) / dm_(s) * np.exp(-s * tau)
 
         def g_y(s):
-            return -k * (jm * s + dm) / dm_(s)
+            return -(j.k + j.c * s) * motor(s) / dm_(s)
 
         if controller is None:
 
@@ -373,7 +523,6 @@ class JointModel:
 
             return SampledPort(0.001, z_c, command_path, g_y, off, meta={"controller": None})
         dt = controller.dt
-        held = self.held_plant.discretize(dt)
         a_c, b_c, c_c, d_c = controller.linear_state_space()
 
         def k_of(z):
@@ -386,59 +535,65 @@ class JointModel:
 
         def loop(z):
             kr, ky = k_of(z)
-            den = 1.0 - ky * held.transfer(z)
+            den = 1.0 - ky * self.held_transfer(z, dt)
             return ky / den, kr / den
 
         return SampledPort(dt, z_c, command_path, g_y, loop, meta={"controller": controller.structure})
 
     # -- coupled with an arm -----------------------------------------------------------------
-    def _continuous(self, arm_k, arm_b, arm_j):
-        """(A, B, C) batched over arms: states theta_m, theta_o, [theta_h,] and their rates;
-        input the motor torque command (gain included), output T_p."""
-        jm, dm = self._motor_side()
+    def _chain(self, n: int, arm_k, arm_b, arm_j):
+        """Mass, stiffness and damping matrices batched over ``n`` arms: degrees of freedom
+        theta_m, theta_o and, behind a compliant interface, theta_h (handle and arm)."""
+        j = self._joint()
         o = self.output
-        k, jo, bo = o.stiffness_nm_per_rad, o.link_inertia_kgm2, o.damping_nms_per_rad
-        g = self.plant.gain
-        arm_k, arm_b, arm_j = (np.atleast_1d(np.asarray(x, dtype=float)) for x in (arm_k, arm_b, arm_j))
-        n = arm_k.size
-        rigid = o.rigid_interface
-        nq = 2 if rigid else 3
+        nq = 2 if o.rigid_interface else 3
         mass = np.zeros((n, nq))
         stiff = np.zeros((n, nq, nq))
         damp = np.zeros((n, nq, nq))
-        mass[:, 0] = jm
-        stiff[:, 0, 0] += k
-        stiff[:, 0, 1] -= k
-        stiff[:, 1, 0] -= k
-        stiff[:, 1, 1] += k
-        damp[:, 0, 0] += dm
-        damp[:, 1, 1] += bo
-        if rigid:
-            mass[:, 1] = jo + o.handle_inertia_kgm2 + arm_j
-            stiff[:, 1, 1] += arm_k
-            damp[:, 1, 1] += arm_b
+
+        def couple(mat, i, k, v):
+            mat[:, i, i] += v
+            mat[:, i, k] -= v
+            mat[:, k, i] -= v
+            mat[:, k, k] += v
+
+        mass[:, 0] = j.jm
+        couple(stiff, 0, 1, j.k)
+        couple(damp, 0, 1, j.c)
+        stiff[:, 0, 0] += j.km
+        damp[:, 0, 0] += j.dm
+        stiff[:, 1, 1] += j.ko
+        damp[:, 1, 1] += j.bo
+        if o.rigid_interface:
+            mass[:, 1] = o.link_inertia_kgm2 + o.handle_inertia_kgm2 + arm_j
         else:
-            ki, ci = o.interface_stiffness_nm_per_rad, o.interface_damping_nms_per_rad
-            mass[:, 1] = jo
+            mass[:, 1] = o.link_inertia_kgm2
             mass[:, 2] = o.handle_inertia_kgm2 + arm_j
-            for mat, c in ((stiff, ki), (damp, ci)):
-                mat[:, 1, 1] += c
-                mat[:, 1, 2] -= c
-                mat[:, 2, 1] -= c
-                mat[:, 2, 2] += c
-            stiff[:, 2, 2] += arm_k
-            damp[:, 2, 2] += arm_b
+            couple(stiff, 1, 2, o.interface_stiffness_nm_per_rad)
+            couple(damp, 1, 2, o.interface_damping_nms_per_rad)
+        stiff[:, nq - 1, nq - 1] += arm_k
+        damp[:, nq - 1, nq - 1] += arm_b
         if np.any(mass <= 0):
             raise InputError("the hand side needs an inertia > 0 (handle or arm) behind a compliant interface")
+        return mass, stiff, damp
+
+    def _continuous(self, arm_k, arm_b, arm_j):
+        """(A, B, C) batched over arms: states the degrees of freedom of :meth:`_chain` and their
+        rates; input the motor torque command (gain included), output T_p."""
+        arm_k, arm_b, arm_j = (np.atleast_1d(np.asarray(x, dtype=float)) for x in (arm_k, arm_b, arm_j))
+        n = arm_k.size
+        mass, stiff, damp = self._chain(n, arm_k, arm_b, arm_j)
+        nq = mass.shape[1]
+        j = self._joint()
         a = np.zeros((n, 2 * nq, 2 * nq))
         a[:, :nq, nq:] = np.eye(nq)
         a[:, nq:, :nq] = -stiff / mass[:, :, None]
         a[:, nq:, nq:] = -damp / mass[:, :, None]
         b = np.zeros((n, 2 * nq))
-        b[:, nq] = g / jm
-        c = np.zeros(2 * nq)
-        c[0], c[1] = k, -k
-        return a, b, c
+        b[:, nq] = self.plant.gain / j.jm
+        out = np.zeros(2 * nq)
+        out[0], out[1], out[nq], out[nq + 1] = j.k, -j.k, j.c, -j.c
+        return a, b, out
 
     def coupled_poles(self, controller: TorqueController, arms) -> np.ndarray:
         """Largest pole magnitude of the sampled closed loop with each arm held at the output

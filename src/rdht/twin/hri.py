@@ -26,33 +26,92 @@ from .params import TwinParams
 LOG_UNITS = {"t": "s", "setpoint": "Nm", "T_d": "Nm", "T_p": "Nm", "T_o": "Nm", "theta_o": "rad"}
 
 
-def output_side(params: TwinParams, velocity_amplitude_rad_s: float = math.inf) -> OutputSide:
-    """The twin's output side as the interaction model sees it.
+def dahl_describing_function(f_c_nm: float, break_away_rad: float, amplitude_rad: float) -> tuple[float, float]:
+    """The fundamental of the twin's Dahl friction under a sinusoidal motion of amplitude A:
+    (in-phase part over A, the equivalent stiffness in Nm/rad; quadrature part in Nm, the
+    equivalent damping times the velocity amplitude).
 
-    The stiffness is the one between the fluid column that carries the plant's first mode and
-    the output (the output-side cylinders and belts in series with half the hose), not the
-    static motor-to-output stiffness: the calibration puts the mode's mass there
-    (:mod:`rdht.twin.physics`). The friction after the sensing point enters as viscous damping
-    plus the Coulomb part's describing function 4 F_c / (pi V) at a velocity amplitude V
-    (rad/s); V = inf (default) keeps the viscous part alone, the least damping the friction
-    gives (large motions, and the pre-sliding regime of the Dahl model, where it stores rather
-    than dissipates). The load cell and the handle are the interface to the hand.
+    In the steady cycle the friction on the rising half is F_c - (F_c + F_t) exp(-(theta + A) /
+    theta_c) with F_t = F_c tanh(A / theta_c) its value at the turning points, the falling half
+    its mirror image; the two Fourier coefficients are integrated over the rising half. For
+    A >> theta_c it is Coulomb's (0, 4 F_c / pi); for A << theta_c the elastic F_c / theta_c with
+    no dissipation.
+    """
+    f_c = _validate.non_negative("f_c_nm", f_c_nm)
+    th_c = _validate.positive("break_away_rad", break_away_rad)
+    a = _validate._float("amplitude_rad", amplitude_rad)
+    if not a > 0:
+        raise InputError(f"amplitude_rad must be > 0 (inf: Coulomb's limit), got {a!r}")
+    if math.isinf(a) or f_c == 0.0:
+        return 0.0, 4.0 * f_c / math.pi
+    # the transition after a turning point spans ~sqrt(2 theta_c / A) of phase: resolve it
+    n = int(min(2_000_001, max(4001, 400 * math.sqrt(a / th_c)))) | 1
+    phi = np.linspace(-0.5 * math.pi, 0.5 * math.pi, n)
+    theta = a * np.sin(phi)
+    f_top = f_c * math.tanh(a / th_c)
+    f = f_c - (f_c + f_top) * np.exp(-(theta + a) / th_c)
+    w = np.full(n, 2.0)
+    w[1:-1:2], w[0], w[-1] = 4.0, 1.0, 1.0  # Simpson
+    h = phi[1] - phi[0]
+    in_phase = 2.0 / math.pi * h / 3.0 * float(np.sum(w * f * np.sin(phi)))
+    quadrature = 2.0 / math.pi * h / 3.0 * float(np.sum(w * f * np.cos(phi)))
+    return in_phase / a, quadrature
+
+
+def output_side(
+    params: TwinParams, velocity_amplitude_rad_s: float = math.inf, angle_amplitude_rad: float = math.inf
+) -> OutputSide:
+    """The twin's joint as the interaction model sees it.
+
+    The motor side is everything before the sensing point (the distal pressure sensors) as one
+    inertia: rotor, pulley and both lines' fluid reflected to the pulley, 2 rho L (A_e r)^2 / A_h
+    (below the line's own modes the column moves as a whole); its damping to ground is the
+    motor's viscous friction and the lines' flow resistance reflected the same way,
+    2 (A_e r)^2 R_hose. The transmission's stiffness and loss are then what the plant's pole
+    pair asks (:class:`rdht.control.interaction.JointModel`): the mode's damping that is not
+    the motor side's is the cylinders', belts' and hose's material loss, which strains only
+    with the transmission.
+
+    The friction on either side of the sensing point enters in motion as its viscous part plus
+    the describing function of its Dahl model (:func:`dahl_describing_function`) at the angle
+    amplitude A and velocity amplitude V of the motion, the same on both sides (at an arm's
+    mode the motor side follows the link): a spring to ground and a damper (quadrature / V).
+    A = inf is Coulomb's limit (a damper 4 F_c / (pi V)); V = inf (default) keeps the viscous
+    parts alone, the least damping the friction gives. The load cell and the handle are the
+    interface to the hand.
     """
     v = _validate._float("velocity_amplitude_rad_s", velocity_amplitude_rad_s)
     if not v > 0:
         raise InputError(f"velocity_amplitude_rad_s must be > 0 (inf: viscous only), got {v!r}")
-    t, o = params.transmission, params.output
-    k2 = 2.0 * t.torque_per_pa_m3**2
-    k_out = k2 / (t.output_side_compliance_m3_pa + 0.5 * t.hose_compliance_m3_pa)
-    f_c = t.output_coulomb_friction_nm + o.bearing_coulomb_friction_nm
+    a = _validate._float("angle_amplitude_rad", angle_amplitude_rad)
+    if not a > 0:
+        raise InputError(f"angle_amplitude_rad must be > 0 (inf: Coulomb's limit), got {a!r}")
+    t, o, m = params.transmission, params.output, params.motor
     b2 = o.lever_m**2
+
+    def friction(f_c, break_away):
+        if math.isinf(v):
+            return 0.0, 0.0
+        k, q = dahl_describing_function(f_c, break_away, a)
+        return q / v, k
+
+    out_d, out_k = friction(
+        t.output_coulomb_friction_nm + o.bearing_coulomb_friction_nm, t.output_friction_break_away_rad
+    )
+    mot_d, mot_k = friction(m.coulomb_friction_nm + t.input_coulomb_friction_nm, m.friction_break_away_rad)
     return OutputSide(
-        stiffness_nm_per_rad=k_out,
+        stiffness_nm_per_rad=None,
         link_inertia_kgm2=o.link_inertia_kg_m2,
-        damping_nms_per_rad=t.output_viscous_friction_nm_s_rad + (0.0 if math.isinf(v) else 4.0 * f_c / (math.pi * v)),
+        damping_nms_per_rad=t.output_viscous_friction_nm_s_rad,
         interface_stiffness_nm_per_rad=o.load_cell_stiffness_n_m * b2,
         interface_damping_nms_per_rad=o.load_cell_damping_n_s_m * b2,
         handle_inertia_kgm2=o.handle_mass_kg * b2,
+        motor_inertia_kgm2=params.motor_side_inertia_kg_m2 + t.fluid_inertia_kg_m2,
+        motor_damping_nms_per_rad=m.viscous_friction_nm_s_rad + 2.0 * t.torque_per_pa_m3**2 * t.hose_resistance_pa_s_m3,
+        friction_damping_nms_per_rad=out_d,
+        friction_stiffness_nm_per_rad=out_k,
+        motor_friction_damping_nms_per_rad=mot_d,
+        motor_friction_stiffness_nm_per_rad=mot_k,
     )
 
 
@@ -150,11 +209,13 @@ def write_hri_log(log: BenchLog, path: str | os.PathLike) -> None:
 @dataclass(frozen=True)
 class ArmRun:
     """One kicked run with an arm: the envelope's growth rate (1/s, > 0 growing) of the output
-    angle over the fit window and the mean velocity amplitude there (rad/s)."""
+    angle over the fit window, the mean velocity amplitude there (rad/s), the largest command
+    (Nm) and the mean angle amplitude over the fit window (rad)."""
 
     growth_rate_per_s: float
     velocity_amplitude_rad_s: float
     peak_command_nm: float
+    angle_amplitude_rad: float
 
 
 KICK_NM, KICK_S, FIT_S = 8.0, 0.05, (0.15, 1.4)
@@ -162,8 +223,8 @@ KICK_NM, KICK_S, FIT_S = 8.0, 0.05, (0.15, 1.4)
 
 def kicked_run(bench: Bench, controller, arm: JointArm, duration_s: float = 1.5) -> ArmRun:
     """The arm on the output, the controller holding 0 Nm after a setpoint pulse of
-    :data:`KICK_NM` for :data:`KICK_S` (large enough that the Coulomb friction's describing
-    function is small beside the arm's damping); the growth rate is the slope of the log of
+    :data:`KICK_NM` for :data:`KICK_S` (large enough that the friction's describing function is
+    small beside the arm's damping); the growth rate is the slope of the log of
     the output angle's Hilbert envelope over :data:`FIT_S`."""
     dt = bench.dt
     n = int(round(duration_s / dt))
@@ -176,13 +237,13 @@ def kicked_run(bench: Bench, controller, arm: JointArm, duration_s: float = 1.5)
     env = np.abs(hilbert(x))
     venv = np.abs(hilbert(np.gradient(x, dt)))
     slope = np.polyfit(t[m], np.log(env[m] + 1e-15), 1)[0]
-    return ArmRun(float(slope), float(np.mean(venv[m])), float(np.max(np.abs(log["T_d"]))))
+    return ArmRun(float(slope), float(np.mean(venv[m])), float(np.max(np.abs(log["T_d"]))), float(np.mean(env[m])))
 
 
 @dataclass(frozen=True)
 class CheckPoint:
     """One (stiffness, damping) point of the twin check: the model's verdict and growth rate
-    (ln of the largest pole radius / dt) beside the twin's."""
+    (ln of the largest pole radius / dt) beside the twin's, and the run's amplitudes."""
 
     stiffness_nm_per_rad: float
     damping_nms_per_rad: float
@@ -192,6 +253,7 @@ class CheckPoint:
     twin_stable: bool
     twin_growth_per_s: float
     velocity_amplitude_rad_s: float
+    angle_amplitude_rad: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -205,18 +267,20 @@ class Onset:
 
     @property
     def relative_difference(self) -> float:
+        """|twin - model| / model."""
         return abs(self.twin_nm_per_rad - self.model_nm_per_rad) / self.model_nm_per_rad
 
 
 @dataclass(frozen=True)
 class TwinCheck:
-    """The check's points and onsets, the velocity amplitude of its runs and the output side the
-    model used."""
+    """The check's points and onsets, the amplitudes of its runs (median over them) and the
+    output side the model used at those."""
 
     points: tuple
     onsets: tuple
     velocity_amplitude_rad_s: float
     output: OutputSide
+    angle_amplitude_rad: float = math.inf
 
     def near_onset(self, p: CheckPoint, band: float = 0.1) -> bool:
         """Whether ``p`` lies within ``band`` (relative) of the model's onset stiffness at its
@@ -253,8 +317,8 @@ def check_arms(
     """The model's coupled-stability verdict against the twin's kicked runs
     (:func:`kicked_run`) at every (stiffness, damping) of the grid, and, per damping, the onset
     stiffness found both ways. The model's output side is the twin's with the friction's
-    describing function at the velocity amplitude of the twin's run it is compared with (at a
-    point, that run's; at an onset, the mean of the runs of the twin's bisection).
+    describing function at the amplitudes of the twin's run it is compared with (at a point,
+    that run's; at an onset, the mean of the runs of the twin's bisection).
 
     Parameters
     ----------
@@ -275,49 +339,45 @@ def check_arms(
     """
     from rdht.control.interaction import JointModel
 
-    from .human import JointArm
-
     ks = [float(k) for k in stiffnesses_nm_per_rad]
     bs = [float(b) for b in dampings_nms_per_rad]
-    dt = controller.dt
 
-    def radius(k, b, v):
-        model = JointModel(plant, output_side(bench.params, v))
+    def radius(k, b, v, a):
+        model = JointModel(plant, output_side(bench.params, v, a))
         return float(model.coupled_poles(controller, (np.array([k]), np.array([b]), np.array([inertia_kgm2])))[0])
 
+    runs = {(k, b): kicked_run(bench, controller, JointArm(k, b, inertia_kgm2)) for k in ks for b in bs}
     points = []
-    for k in ks:
-        for b in bs:
-            run = kicked_run(bench, controller, JointArm(k, b, inertia_kgm2))
-            r = radius(k, b, run.velocity_amplitude_rad_s)
-            points.append(
-                CheckPoint(
-                    k,
-                    b,
-                    inertia_kgm2,
-                    r < 1.0,
-                    math.log(r) / dt,
-                    run.growth_rate_per_s < 0.0,
-                    run.growth_rate_per_s,
-                    run.velocity_amplitude_rad_s,
-                )
+    for (k, b), run in runs.items():
+        r = radius(k, b, run.velocity_amplitude_rad_s, run.angle_amplitude_rad)
+        points.append(
+            CheckPoint(
+                k,
+                b,
+                inertia_kgm2,
+                r < 1.0,
+                math.log(r) / controller.dt,
+                run.growth_rate_per_s < 0.0,
+                run.growth_rate_per_s,
+                run.velocity_amplitude_rad_s,
+                run.angle_amplitude_rad,
             )
-    v_all = float(
-        np.median([kicked_run(bench, controller, JointArm(ks[0], bs[0], inertia_kgm2)).velocity_amplitude_rad_s])
-    )
+        )
+    v_all = float(np.median([r.velocity_amplitude_rad_s for r in runs.values()]))
+    a_all = float(np.median([r.angle_amplitude_rad for r in runs.values()]))
     lo, hi = onset_range_nm_per_rad or (min(ks), max(ks))
     onsets = []
     for b in bs:
-        speeds = []
+        seen = []
 
-        def twin_unstable(k, b=b, speeds=speeds):
+        def twin_unstable(k, b=b, seen=seen):
             run = kicked_run(bench, controller, JointArm(k, b, inertia_kgm2))
-            speeds.append(run.velocity_amplitude_rad_s)
+            seen.append((run.velocity_amplitude_rad_s, run.angle_amplitude_rad))
             return run.growth_rate_per_s >= 0.0
 
         kt = _bisect(twin_unstable, lo, hi, halvings)
-        v = float(np.mean(speeds)) if speeds else v_all
+        v, a = np.mean(seen, axis=0) if seen else (v_all, a_all)
         # the model's onset searched beyond the grid (the model takes any arm)
-        km = _bisect(lambda k, b=b, v=v: radius(k, b, v) >= 1.0, 0.5 * lo, 2.0 * hi, 30)
+        km = _bisect(lambda k, b=b, v=v, a=a: radius(k, b, v, a) >= 1.0, 0.5 * lo, 2.0 * hi, 30)
         onsets.append(Onset(b, km, kt if lo <= km <= hi else math.nan))
-    return TwinCheck(tuple(points), tuple(onsets), v_all, output_side(bench.params, v_all))
+    return TwinCheck(tuple(points), tuple(onsets), v_all, output_side(bench.params, v_all, a_all), a_all)
