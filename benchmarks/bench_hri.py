@@ -9,8 +9,9 @@ with two busy background processes:
   verdict per point and the onset bisections of four damping lines, smith (target <= 30 s);
 - the sampled port's passivity scan (400 frequencies, 401 aliases each).
 
-The check's agreement is printed too (verdicts outside +/-10 % of the onset; onsets within 10 %),
-for both structures: this is the full check that the test suite runs a smaller part of.
+The check's agreement is printed too (verdicts outside +/-10 % of the onset; each onset, model /
+twin), for both structures and the paper's printed gains, model and designs on Table I's 150 cm
+plant: this is the full check that the test suite runs a smaller part of.
 
     python benchmarks/bench_hri.py
 """
@@ -25,7 +26,7 @@ from _load import Row, check, cpu_load, paired, print_rows, timings
 from rdht import PlantModel, TorqueController
 from rdht.control import analysis
 from rdht.control import interaction as I
-from rdht.paper.hri import CHECK_DAMPING, CHECK_INERTIA, CHECK_STIFFNESS
+from rdht.paper.hri import CHECK_DAMPING, CHECK_INERTIA, CHECK_STIFFNESS, designs
 from rdht.twin import Bench
 from rdht.twin.hri import check_arms, output_side
 from rdht.twin.human import ELBOW
@@ -48,6 +49,8 @@ def _setup():
 
 
 def main(repeat: int = 5, n_load: int = 2) -> list[Row]:
+    """The timings (idle and beside ``n_load`` busy processes, ``repeat`` runs each) and the
+    twin check's agreement, as rows."""
     params, ctls, model, env = _setup()
     smith = ctls["smith"]
 
@@ -91,19 +94,21 @@ def main(repeat: int = 5, n_load: int = 2) -> list[Row]:
         ),
         Row("passivity scan (400 frequencies x 401 aliases)", "s", p_i, p_l),
     ]
-    for name, ctl in ctls.items():
+    for name, ctl in designs(PLANT).items():
         c = check_arms(Bench(params, seed=0, noise=False), ctl, PLANT, CHECK_STIFFNESS, CHECK_DAMPING, CHECK_INERTIA)
         far = [p for p in c.points if not c.near_onset(p)]
         agree = sum(p.predicted_stable == p.twin_stable for p in far)
         ons = [o for o in c.onsets if math.isfinite(o.twin_nm_per_rad)]
         worst = max((o.relative_difference for o in ons), default=math.nan)
+        each = ", ".join(f"{o.model_nm_per_rad:.3g}/{o.twin_nm_per_rad:.3g} at {o.damping_nms_per_rad:g}" for o in ons)
         rows.append(
             Row(
                 f"twin check {name}: verdicts agree / far from onset",
                 "",
                 np.array([agree]),
                 np.array([]),
-                note=f"{agree} of {len(far)} ({len(c.points)} points); onsets within {worst:.1%} (worst of {len(ons)}; 10 % asked)",
+                note=f"{agree} of {len(far)} ({len(c.points)} points); onsets model/twin {each}: within "
+                f"{worst:.1%} (worst of {len(ons)}; 10 % asked)",
             )
         )
     return rows

@@ -229,7 +229,7 @@ def test_given_motor_side_solves_the_transmission_for_the_identified_poles():
         None, 0.015, 0.02, 4563.0, 0.456, 0.0152, motor_inertia_kgm2=0.0164, motor_damping_nms_per_rad=0.26
     )
     jm = I.JointModel(PLANT, out)
-    k, c = jm.transmission_stiffness_nm_per_rad, jm.transmission_damping_nms_per_rad
+    k, c = jm.identified.transmission_stiffness_nm_per_rad, jm.identified.transmission_damping_nms_per_rad
     assert k > 0 and c > 0
     p = np.polysub(
         np.polymul(np.polyadd([0.0164, 0.26, 0.0], [c, k]), np.polyadd([0.015, 0.02 + 0.456, 4563.0], [c, k])),
@@ -239,14 +239,30 @@ def test_given_motor_side_solves_the_transmission_for_the_identified_poles():
     sp = complex(-PLANT.zeta * w, w * math.sqrt(1 - PLANT.zeta**2))
     assert abs(np.polyval(p, sp)) < 1e-9 * abs(np.polyval(np.abs(p), abs(sp)))
     moving = I.OutputSide(**{**out.__dict__, "motor_friction_damping_nms_per_rad": 0.05})
-    assert I.JointModel(PLANT, moving).transmission_damping_nms_per_rad == c
+    assert I.JointModel(PLANT, moving).identified.transmission_damping_nms_per_rad == c
 
 
-def test_held_transfer_is_the_sampled_held_plant(smith):
-    # two routes to the sampled held plant of a lossless transmission: the state space's exact
-    # ZOH with the fractional delay (held_transfer) and the SOPDT's own sampling; both exact, so
-    # they agree to rounding
-    jm = I.JointModel(PLANT, I.OutputSide(769.0, 0.015, 0.02, 4563.0, 0.456, 0.0152))
+@pytest.mark.parametrize("lossy", [False, True])
+def test_held_transfer_is_the_sampled_held_plant(lossy):
+    # two routes to the sampled held plant: the state space's exact ZOH with the fractional delay
+    # (held_transfer) and the SOPDT's own sampling (held_plant); both exact, so they agree to
+    # rounding, lossless or with the transmission's loss and the friction's spring in motion
+    if lossy:
+        out = I.OutputSide(
+            None,
+            0.015,
+            0.02,
+            4563.0,
+            0.456,
+            0.0152,
+            motor_inertia_kgm2=0.0164,
+            motor_damping_nms_per_rad=0.26,
+            motor_friction_damping_nms_per_rad=0.05,
+            motor_friction_stiffness_nm_per_rad=1.4,
+        )
+    else:
+        out = I.OutputSide(769.0, 0.015, 0.02, 4563.0, 0.456, 0.0152)
+    jm = I.JointModel(PLANT, out)
     z = np.exp(1j * 2 * np.pi * np.array([0.5, 10.0, 32.0, 200.0, 499.0]) * DT)
     assert_allclose(jm.held_transfer(z, DT), jm.held_plant.discretize(DT).transfer(z), rtol=1e-9)
 
@@ -264,11 +280,3 @@ def test_output_side_motor_side_refusals(kwargs, match):
     base = {"stiffness_nm_per_rad": 769.0, "link_inertia_kgm2": 0.015, "damping_nms_per_rad": 0.02}
     with pytest.raises(InputError, match=match):
         I.OutputSide(**{**base, **kwargs})
-
-
-def test_lossy_joint_refuses_an_sopdt_held_plant():
-    out = I.OutputSide(
-        None, 0.015, 0.02, 4563.0, 0.456, 0.0152, motor_inertia_kgm2=0.0164, motor_damping_nms_per_rad=0.26
-    )
-    with pytest.raises(InputError, match="is no SOPDT"):
-        _ = I.JointModel(PLANT, out).held_plant

@@ -16,6 +16,12 @@ OUTPUT_SIDE_KEYS = (
     "interface_stiffness_nm_per_rad",
     "interface_damping_nms_per_rad",
     "handle_inertia_kgm2",
+    "motor_inertia_kgm2",
+    "motor_damping_nms_per_rad",
+    "friction_damping_nms_per_rad",
+    "friction_stiffness_nm_per_rad",
+    "motor_friction_damping_nms_per_rad",
+    "motor_friction_stiffness_nm_per_rad",
 )
 
 
@@ -51,7 +57,7 @@ def _output_side(args):
     from rdht.twin.params import paper_bench
 
     if args.output_side is not None:
-        given = _files.read_json(args.output_side, "output-side file", 100_000, "it holds six numbers")
+        given = _files.read_json(args.output_side, "output-side file", 100_000, "it holds the output side's numbers")
         if not isinstance(given, dict):
             raise UserError(f"output-side file {args.output_side}: the top level must be a JSON object")
         unknown = sorted(set(given) - set(OUTPUT_SIDE_KEYS))
@@ -59,9 +65,12 @@ def _output_side(args):
             raise UserError(
                 f"output-side file {args.output_side}: unknown key {unknown[0]!r} (known: {', '.join(OUTPUT_SIDE_KEYS)})"
             )
-        missing = [k for k in OUTPUT_SIDE_KEYS[:3] if k not in given]
+        missing = [k for k in OUTPUT_SIDE_KEYS[1:3] if k not in given]
+        if "stiffness_nm_per_rad" not in given and "motor_inertia_kgm2" not in given:
+            missing.insert(0, "stiffness_nm_per_rad")  # or the motor side, which OutputSide explains
         if missing:
             raise UserError(f"output-side file {args.output_side}: {missing[0]!r} is missing")
+        given.setdefault("stiffness_nm_per_rad", None)
         # a rigid grip: interface stiffness null (JSON has no inf)
         vals = {k: math.inf if (v is None and k == "interface_stiffness_nm_per_rad") else v for k, v in given.items()}
         return OutputSide(**vals), f"output side from {args.output_side}"
@@ -145,13 +154,15 @@ def _cmd_hri(args) -> int:
 
 
 def register(sub) -> None:
+    """Register ``rdht hri`` and its flags on the CLI's subparsers ``sub``."""
     p = sub.add_parser("hri", help="coupled stability with a human: port impedance, stable region, Z-width")
     p.add_argument("ctl", help="ctl.json (rdht tune --save)")
     p.add_argument("--plant", help="plant.json (the SOPDT), default the ctl's model")
     p.add_argument(
         "--output-side",
-        help="JSON of the output side (stiffness_nm_per_rad, link_inertia_kgm2, damping_nms_per_rad, interface_*, "
-        "handle_inertia_kgm2), default the twin's",
+        help="JSON of the output side (stiffness_nm_per_rad or motor_inertia_kgm2 and motor_damping_nms_per_rad, "
+        "link_inertia_kgm2, damping_nms_per_rad, interface_*, handle_inertia_kgm2, friction_* and motor_friction_*), "
+        "default the twin's",
     )
     p.add_argument(
         "--port-frf",
@@ -165,7 +176,8 @@ def register(sub) -> None:
         "--velocity-amplitude",
         type=finite("--velocity-amplitude"),
         default=None,
-        help="output velocity amplitude (rad/s) for the friction's describing function (default: viscous only)",
+        help="output velocity amplitude (rad/s) for the friction's describing function, at Coulomb's limit "
+        "(default: viscous only)",
     )
     p.add_argument("--grid", type=non_negative_int("--grid"), default=40, help="region points per axis (default 40)")
     p.add_argument("--allow-poor-fit", action="store_true", help="analyse a port FRF graded poor")

@@ -338,6 +338,28 @@ def passive_at(port: SampledPort, freq_hz, wall: VirtualWall | None = None, piec
 
 
 @dataclass(frozen=True)
+class JointParameters:
+    """The joint's lumped parameters with the output held as in the identification.
+
+    Attributes
+    ----------
+    motor_inertia_kgm2 : float
+        J_m, kg m^2.
+    motor_damping_nms_per_rad : float
+        d, the motor side's damping to ground, Nm s/rad.
+    transmission_stiffness_nm_per_rad : float
+        k, Nm/rad.
+    transmission_damping_nms_per_rad : float
+        c, the loss parallel to k, Nm s/rad (0 when k is given).
+    """
+
+    motor_inertia_kgm2: float
+    motor_damping_nms_per_rad: float
+    transmission_stiffness_nm_per_rad: float
+    transmission_damping_nms_per_rad: float
+
+
+@dataclass(frozen=True)
 class _Joint:
     """The joint's lumped parameters in motion: motor side J_m, d and its spring to ground
     k_m, the transmission's k and c, the link's damping b_o and spring to ground k_o."""
@@ -356,7 +378,11 @@ class JointModel:
     """The torque-controlled joint's linear model (module docstring).
 
     The transmission between the motor side and the link is a stiffness k with a parallel loss
-    c (K(s) = k + c s; the measured torque is K (theta_m - theta_o)). Of the motor side's inertia
+    c (K(s) = k + c s carries the torque); the measured torque is the stiffness's,
+    k (theta_m - theta_o): the loss is the transmission's beside the sensed part (most of it is
+    the input side's, before the sensing point), and a measured torque with a share
+    proportional to the port's velocity would alias every velocity ripple at full strength
+    into the sampled loop, whose harmonic passivity then has no bound. Of the motor side's inertia
     J_m and damping d and the transmission's k and c, the output side gives two (J_m and d, or k
     with c = 0) and the plant's pole pair, one complex equation, fixes the other two. The
     friction's describing-function parts act in motion only (:class:`OutputSide`).
@@ -448,6 +474,12 @@ class JointModel:
         )
 
     @property
+    def identified(self) -> JointParameters:
+        """The joint's parameters as the identification held it: given, or solved from the
+        plant's pole."""
+        return JointParameters(*self._sides())
+
+    @property
     def motor_inertia_kgm2(self) -> float:
         """The motor side's inertia J_m, kg m^2 (given or solved from the plant's pole)."""
         return self._sides()[0]
@@ -458,28 +490,14 @@ class JointModel:
         return self._sides()[1]
 
     @property
-    def transmission_stiffness_nm_per_rad(self) -> float:
-        """The transmission's stiffness k, Nm/rad (given or solved)."""
-        return self._sides()[2]
-
-    @property
-    def transmission_damping_nms_per_rad(self) -> float:
-        """The transmission's loss c parallel to its stiffness, Nm s/rad (0 when k is given)."""
-        return self._sides()[3]
-
-    @property
     def held_plant(self) -> PlantModel:
-        """T_d -> T_p with theta_o = 0 exactly, as an SOPDT (the motor side on the stiffness);
-        a lossy transmission or a motor-side friction spring make it no SOPDT, and then it is
-        refused (:meth:`held_transfer` is exact either way)."""
+        """T_d -> T_p with theta_o = 0 exactly, friction in motion: an SOPDT (the motor side on
+        the transmission and its friction spring, the sensed stiffness's share of the torque)."""
         j = self._joint()
-        if j.c != 0.0 or j.km != 0.0:
-            raise InputError(
-                f"the held plant with a transmission loss of {j.c:.3g} Nm s/rad and a motor-side friction spring of "
-                f"{j.km:.3g} Nm/rad is no SOPDT: use held_transfer"
-            )
-        w0 = math.sqrt(j.k / j.jm)
-        return PlantModel(w0 / (2 * math.pi), j.dm / (2 * math.sqrt(j.k * j.jm)), self.plant.delay_s, self.plant.gain)
+        k_all = j.k + j.km
+        w0 = math.sqrt(k_all / j.jm)
+        zeta = (j.dm + j.c) / (2 * math.sqrt(k_all * j.jm))
+        return PlantModel(w0 / (2 * math.pi), zeta, self.plant.delay_s, self.plant.gain * j.k / k_all)
 
     def held_transfer(self, z, dt_s: float) -> np.ndarray:
         """The sampled T_d -> T_p with theta_o = 0 exactly at ``z`` (exact ZOH at ``dt_s``, the
@@ -492,7 +510,7 @@ class JointModel:
         z = np.atleast_1d(np.asarray(z, dtype=complex))
         eye = np.eye(2)
         x = np.linalg.solve(z[:, None, None] * eye - phi[0], (gb[0][None, :] + ga[0][None, :] / z[:, None])[..., None])
-        return (x[..., 0] @ np.array([j.k, j.c])) * z ** (-d)
+        return (x[..., 0] @ np.array([j.k, 0.0])) * z ** (-d)
 
     def port(self, controller: TorqueController | None) -> SampledPort:
         """The port at the link with ``controller`` running (None: the command held at zero,
@@ -513,8 +531,8 @@ class JointModel:
         def command_path(s):
             return -g * (j.k + j.c * s) / dm_(s) * np.exp(-s * tau)
 
-        def g_y(s):
-            return -(j.k + j.c * s) * motor(s) / dm_(s)
+        def g_y(s):  # the sensed torque, the stiffness's
+            return -j.k * motor(s) / dm_(s)
 
         if controller is None:
 
@@ -592,7 +610,7 @@ class JointModel:
         b = np.zeros((n, 2 * nq))
         b[:, nq] = self.plant.gain / j.jm
         out = np.zeros(2 * nq)
-        out[0], out[1], out[nq], out[nq + 1] = j.k, -j.k, j.c, -j.c
+        out[0], out[1] = j.k, -j.k
         return a, b, out
 
     def coupled_poles(self, controller: TorqueController, arms) -> np.ndarray:
@@ -782,7 +800,11 @@ def passivity(port: SampledPort, wall: VirtualWall | None = None, freq_hz=None) 
     0.8
     """
     f = port_grid_hz(port.dt_s) if freq_hz is None else np.asarray(freq_hz, dtype=float)
-    r = port.effective_damping(f, wall)
+    return _verdict(f, port.effective_damping(f, wall))
+
+
+def _verdict(f, r) -> Passivity:
+    """The verdict on an effective damping ``r`` known at the frequencies ``f``."""
     i = int(np.argmin(r))
     return Passivity(
         passive=bool(np.all(r >= 0.0)),
@@ -822,6 +844,7 @@ class ArmEnvelope:
             object.__setattr__(self, nm, (lo, hi))
 
     def contains(self, other: ArmEnvelope) -> bool:
+        """Whether every range of ``other`` lies within this envelope's."""
         return all(
             getattr(self, nm)[0] <= getattr(other, nm)[0] and getattr(other, nm)[1] <= getattr(self, nm)[1]
             for nm in ("stiffness_nm_per_rad", "damping_nms_per_rad", "inertia_kgm2")
@@ -830,6 +853,9 @@ class ArmEnvelope:
 
 @dataclass(frozen=True)
 class RegionPoint:
+    """One arm of the stable region: its stiffness (Nm/rad), damping (Nm s/rad) and inertia
+    (kg m^2), the verdict and the sampled loop's largest pole radius (NaN from a measured port)."""
+
     stiffness_nm_per_rad: float
     damping_nms_per_rad: float
     inertia_kgm2: float
@@ -885,6 +911,9 @@ def _axis(rng, n):
 
 @dataclass(frozen=True)
 class ZWidthPoint:
+    """One virtual damping (Nm s/rad) of the Z-width and the largest virtual stiffness that
+    stays passive with it (Nm/rad; None when not even K = 0 is)."""
+
     damping_nms_per_rad: float
     max_stiffness_nm_per_rad: float | None  # None: not passive even without a spring
 
@@ -1000,17 +1029,7 @@ def grade_port_frf(frf, band_hz=(1.0, 150.0)) -> tuple[str, tuple]:
 def measured_passivity(frf) -> Passivity:
     """Passivity read off a measured port FRF: Re Z of the fundamental (a chirp measures no
     aliases, so this is an upper bound on the sampled port's effective damping)."""
-    f = frf.freq_hz
-    r = frf.response.real
-    i = int(np.argmin(r))
-    return Passivity(
-        passive=bool(np.all(r >= 0)),
-        min_real_part=float(r[i]),
-        freq_hz_at_min=float(f[i]),
-        non_passive_band_hz=_bands(f, r < 0),
-        freq_hz=f,
-        effective_damping=r,
-    )
+    return _verdict(frf.freq_hz, frf.response.real)
 
 
 def _hand_impedance(output: OutputSide, k, b, j, s):
@@ -1067,6 +1086,7 @@ class InteractionReport:
     zwidth_added: tuple = ()
 
     def to_dict(self) -> dict:
+        """The report as ``rdht hri --json`` prints it."""
         d = {
             "passive": self.passivity.passive,
             "min_real_part": self.passivity.min_real_part,

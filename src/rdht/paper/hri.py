@@ -26,7 +26,7 @@ CHECK_STIFFNESS = (40.0, 60.0, 80.0, 100.0, 115.0, 130.0)
 CHECK_DAMPING = (0.05, 0.1, 0.15, 0.2)
 CHECK_INERTIA = 0.04
 # the onset's tolerance (relative, in stiffness) and the port FRF's (median relative difference
-# of model and measurement over the coherent band): the two-mass model lumps a distributed line
+# of model and measurement over the coherent band): the model lumps the distributed line
 ONSET_RTOL = 0.10
 PORT_MATCH_RTOL = 0.25
 
@@ -39,6 +39,8 @@ def plot_report(report: interaction.InteractionReport, path) -> None:
 
 
 def region_figure(region, name: str, pas: interaction.Passivity | None = None):
+    """The stable (green) and unstable (red) arms of ``region``, one panel per inertia, and the
+    port's effective damping over frequency beside them when ``pas`` is given."""
     js = sorted({p.inertia_kgm2 for p in region})
     n = len(js) + (1 if pas is not None else 0)
     fig = new_figure((4.2 * n, 3.6))
@@ -70,7 +72,7 @@ def region_figure(region, name: str, pas: interaction.Passivity | None = None):
 PAPER = "paper's printed gains"
 
 
-def _designs(model):
+def designs(model) -> dict:
     """Both structures designed by (7) on the sampled ``model``, and the paper's own design: its
     printed 150 cm gains (kb-form (6), Tustin) with Table I's plant as the predictor's model."""
     out = {
@@ -115,11 +117,8 @@ def _fig_zwidth(zw, path):
         b = [p.damping_nms_per_rad for p in pts if p.max_stiffness_nm_per_rad is not None]
         k = [p.max_stiffness_nm_per_rad for p in pts if p.max_stiffness_nm_per_rad is not None]
         ax.plot(b, k, "o-", label=name)
-    ax.set_xlabel("virtual damping B (Nm s/rad)")
-    ax.set_ylabel("largest passive K (Nm/rad)")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    save(fig, path)
+    _finish(fig, ax, "virtual damping B (Nm s/rad)", "largest passive K (Nm/rad)", path)
 
 
 def _fig_check(check, path):
@@ -139,26 +138,32 @@ def _fig_check(check, path):
             ax.plot(o.model_nm_per_rad, o.damping_nms_per_rad, "k|", ms=12)
         if math.isfinite(o.twin_nm_per_rad):
             ax.plot(o.twin_nm_per_rad, o.damping_nms_per_rad, "m|", ms=12)
-    ax.set_xlabel("arm stiffness (Nm/rad)")
-    ax.set_ylabel("arm damping (Nm s/rad)")
     ax.set_title("o/x: model stable/unstable; green/red: twin; | onsets (black model, magenta twin)", fontsize=6)
+    _finish(fig, ax, "arm stiffness (Nm/rad)", "arm damping (Nm s/rad)", path)
+
+
+def _finish(fig, ax, xlabel: str, ylabel: str, path) -> None:
+    """Label a one-axes figure's axes, lay it out and save it."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     fig.tight_layout()
     save(fig, path)
 
 
 def compute(model, bench_for, quick: bool = False) -> dict:
-    """Every number of the section, for the design ``model`` (a sampled-convention plant)."""
+    """Every number of the section, for the design ``model`` (a sampled-convention plant):
+    ``bench_for(name, noise=True)`` gives the twin's bench of each experiment."""
     bench = bench_for("hri-chirp")
     params = bench.params
-    ctls = _designs(model)
+    ctls = designs(model)
     f = interaction.port_grid_hz(1e-3, n=300)
-    # the chirp's friction: above ~5 Hz its 0.3 rad/s move the link less than the Dahl break-away
-    # (pre-sliding, little dissipation), so the viscous part alone, as for the safe verdict
-    out_chirp = output_side(params)
-    out_safe = output_side(params)
+    # the friction's viscous part alone: the safe verdict's (the least damping), and the chirp's
+    # (above ~5 Hz its 0.3 rad/s move the link less than the Dahl break-away: pre-sliding, little
+    # dissipation)
+    out = output_side(params)
     res = {"designs": {}, "envelopes": {}}
     for name, ctl in ctls.items():
-        jm = interaction.JointModel(model, out_safe)
+        jm = interaction.JointModel(model, out)
         port = jm.port(ctl)
         pas = interaction.passivity(port, freq_hz=f)
         env_res = {}
@@ -168,12 +173,12 @@ def compute(model, bench_for, quick: bool = False) -> dict:
         added = 1.25 * max(0.0, -pas.min_real_part)
         zw = interaction.zwidth(port.with_damping(added), interaction.ZWIDTH_DAMPINGS)
         res["designs"][name] = {"passivity": pas, "region": env_res, "zwidth": zw, "added": added, "port": port}
-    res["open_loop"] = interaction.passivity(interaction.JointModel(model, out_safe).port(None), freq_hz=f)
+    res["open_loop"] = interaction.passivity(interaction.JointModel(model, out).port(None), freq_hz=f)
     log = hri_chirp(bench, ctls["smith"], duration_s=10.0 if quick else 20.0)
     frf = interaction.port_frf(log["theta_o_enc"], log["T_o"], 1.0 / bench.dt)
     quality, reasons = interaction.grade_port_frf(frf)
     m = (frf.freq_hz >= 2.0) & (frf.freq_hz <= 150.0) & (frf.coherence >= 0.9)
-    zm = interaction.JointModel(model, out_chirp).port(ctls["smith"]).impedance(frf.freq_hz[m])
+    zm = interaction.JointModel(model, out).port(ctls["smith"]).impedance(frf.freq_hz[m])
     rel = np.abs(zm - frf.response[m]) / np.maximum(np.abs(frf.response[m]), np.abs(zm))
     band = (frf.freq_hz[m] > 8.0) & (frf.freq_hz[m] < 25.0)
     res["chirp"] = {
@@ -214,6 +219,20 @@ def section(ctx):
 
 
 def build_section(res, out_dir, section_type):
+    """The section from :func:`compute`'s numbers: its figures written into ``out_dir``, its
+    notes and metrics in a ``section_type`` (the report's Section)."""
+    _figures(res, out_dir)
+    check_notes, metrics = _check_notes(res)
+    notes = [*_port_notes(res), *_region_notes(res), *_zwidth_notes(res), *check_notes]
+    metrics.update(
+        {n: {**metrics.get(n, {}), "min_real_part": d["passivity"].min_real_part} for n, d in res["designs"].items()}
+    )
+    metrics["port_median_rel"] = res["chirp"]["median_rel"]
+    return section_type(key="hri", title="Beyond the paper: coupled stability", notes=tuple(notes), metrics=metrics)
+
+
+def _figures(res, out_dir) -> None:
+    """The section's four figures."""
     f = res["f"]
     models = {n: (d["port"].impedance(f), d["passivity"].effective_damping) for n, d in res["designs"].items()}
     ch = res["chirp"]
@@ -229,12 +248,18 @@ def build_section(res, out_dir, section_type):
     save(env_fig, os.path.join(out_dir, "beyond_hri_region.png"))
     _fig_zwidth({n: d["zwidth"] for n, d in res["designs"].items()}, os.path.join(out_dir, "beyond_hri_zwidth.png"))
     _fig_check(res["check"]["smith"], os.path.join(out_dir, "beyond_hri_check.png"))
+
+
+def _port_notes(res) -> list:
+    """The port's model and measurement, and the passivity table."""
+    ch = res["chirp"]
     notes = [
         "The torque-controlled joint as a person holding the link feels it: the driving-point impedance "
         "Z = torque / output velocity with the controller holding 0 Nm, from the model (the designed sampled "
-        "loop with its exact fractional delay, the SOPDT design plant, the twin's output side: the stiffness "
-        "between the fluid column of the first mode and the output, the link inertia, friction as viscous "
-        "damping) and measured on the twin by `rdht bench hri-chirp`. A sampled port is passive when the "
+        "loop with its exact fractional delay, the SOPDT design plant, the twin's parts: the motor side as one "
+        "inertia, rotor, pulley and the lines' fluid, on its viscous friction and the lines' flow resistance; the "
+        "transmission's stiffness and loss from the plant's pole; the link inertia; friction as its viscous part) "
+        "and measured on the twin by `rdht bench hri-chirp`. A sampled port is passive when the "
         "Hermitian part of its harmonic transfer function is positive semi-definite; its effective damping "
         "(half the smallest eigenvalue) is Re Z for a continuous port.",
         "![Port impedance and effective damping of the torque-controlled joint](beyond_hri_port.png)",
@@ -242,10 +267,10 @@ def build_section(res, out_dir, section_type):
         f"the effective damping; solid: the model's sampled port for smith, "
         f"filtered_smith and the paper's printed gains, friction as its viscous part (the least damping; the "
         f"effective damping includes the aliases); dots: the twin's port chirp with smith, its Re Z; dashed: "
-        f"the model's fundamental Z, the curve the dots are compared with (the twin's real part dips lower: "
-        f"{ch['twin_min_re']:.3g} against the model's {ch['model_min_re']:.3g} Nm s/rad in 8-25 Hz). "
+        f"the model's fundamental Z, the curve the dots are compared with (lowest real part in 8-25 Hz: twin "
+        f"{ch['twin_min_re']:.3g}, model {ch['model_min_re']:.3g} Nm s/rad). "
         f"Median relative difference model/twin over the coherent 2-150 Hz band: {ch['median_rel']:.1%} "
-        f"(port FRF graded {ch['quality']}; the model lumps the distributed line into two masses).*",
+        f"(port FRF graded {ch['quality']}; the model lumps the distributed line).*",
     ]
     rows = [
         "| design | passive | min effective damping (Nm s/rad) | at (Hz) | non-passive bands (Hz) |",
@@ -258,21 +283,28 @@ def build_section(res, out_dir, section_type):
             f"| {n} | {'yes' if p.passive else 'no'} | {p.min_real_part:.3g} | {p.freq_hz_at_min:.3g} | {bands} |"
         )
     notes.append("\n".join(rows))
+    return notes
+
+
+def _region_notes(res) -> list:
+    """The stable region over the human envelopes."""
     rows = ["| design | elbow envelope | wrist envelope |", "| --- | --- | --- |"]
     for n, d in res["designs"].items():
         rows.append(f"| {n} | {_region_sentence(d['region']['elbow'])} | {_region_sentence(d['region']['wrist'])} |")
-    notes.append(
+    return [
         "**Coupled stability over the human envelopes** (arm as inertia-damper-spring at the joint, "
         "behind the load cell and handle; ranges and sources in docs/hri.md; each envelope at its "
-        "lowest and highest inertia):"
-    )
-    notes.append("\n".join(rows))
-    notes += [
+        "lowest and highest inertia):",
+        "\n".join(rows),
         "![Coupled-stability map of the paper's design over the elbow envelope](beyond_hri_region.png)",
         "*Figure: Coupled-stability map of the paper's design over the elbow envelope. Stable (green) and "
         "unstable (red) arms, smith, at the envelope's two inertias: "
         "the stiff, lightly damped corner is where the loop's negative effective damping meets the arm's resonance.*",
     ]
+
+
+def _zwidth_notes(res) -> list:
+    """The Z-width with the missing damping added."""
     zrows = [
         "| virtual damping B (Nm s/rad) | " + " | ".join(res["designs"]) + " |",
         "| --- |" + " --- |" * len(res["designs"]),
@@ -284,20 +316,24 @@ def build_section(res, out_dir, section_type):
             cells.append("none" if k is None else f"{k:.4g}")
         zrows.append(f"| {b:g} | " + " | ".join(cells) + " |")
     added = ", ".join(f"{n} {d['added']:.3g}" for n, d in res["designs"].items())
-    notes += [
+    return [
         f"**Z-width.** No design's port is passive on its own, so no virtual spring-damper on top renders "
         f"passively; with 1.25 x the physical damping each lacks added at the output ({added} Nm s/rad), the "
         f"largest passive virtual stiffness per virtual damping (Nm/rad):",
         "\n".join(zrows),
         "![Z-width of the designs with the missing damping added](beyond_hri_zwidth.png)",
-        "*Figure: Z-width of the designs with the missing damping added: the largest virtual stiffness that stays passive for each virtual damping, each design, with "
-        "the physical damping each lacks added at the output.*",
+        "*Figure: Z-width of the designs with the missing damping added: the largest virtual stiffness that stays "
+        "passive for each virtual damping, each design, with the physical damping each lacks added at the output.*",
     ]
+
+
+def _check_notes(res) -> tuple[list, dict]:
+    """The twin's check of the coupled verdict: its table and prose, and its metrics."""
     crow = [
         "| design | points | verdicts agree (outside +/-10 % of the onset) | onsets: model / twin (Nm/rad) at B (Nm s/rad) | within 10 % |",
         "| --- | --- | --- | --- | --- |",
     ]
-    metrics = {}
+    metrics, diffs = {}, []
     for n, c in res["check"].items():
         far = [p for p in c.points if not c.near_onset(p)]
         agree = sum(p.predicted_stable == p.twin_stable for p in far)
@@ -313,31 +349,22 @@ def build_section(res, out_dir, section_type):
             "far": len(far),
             "onsets": [(o.damping_nms_per_rad, o.model_nm_per_rad, o.twin_nm_per_rad) for o in ons],
         }
-    diffs = [
-        (o.model_nm_per_rad - o.twin_nm_per_rad) / o.model_nm_per_rad
-        for c in res["check"].values()
-        for o in c.onsets
-        if math.isfinite(o.model_nm_per_rad) and math.isfinite(o.twin_nm_per_rad)
-    ]
+        diffs += [(o.twin_nm_per_rad - o.model_nm_per_rad) / o.model_nm_per_rad for o in ons]
     if diffs and max(abs(x) for x in diffs) > ONSET_RTOL:
         crow.append(
-            f"\nWhere the onsets differ by more than 10 %, the model is on the optimistic side: the twin turns unstable "
-            f"{min(diffs):.0%}-{max(diffs):.0%} of the model's onset stiffness earlier (its distributed line "
-            f"adds phase the two-mass model does not have). How far apart depends on the model's plant: with Table "
-            f"I's 150 cm plant (0.16 ms more delay than this run's identified one) as model and design the onsets "
-            f"are closer (python benchmarks/bench_hri.py; tests/twin/test_arm.py checks one within 10 %)."
+            f"\nThe twin's onsets lie {min(diffs):+.0%} to {max(diffs):+.0%} from the model's (negative: the twin turns "
+            f"unstable at a lower arm stiffness, the model optimistic), more than the 10 % asked where the model's "
+            f"approximations tell: the line lumped into one motor-side inertia and one transmission, the friction by "
+            f"its describing function at the runs' mean amplitudes, the plant's SOPDT."
         )
-    notes += [
+    notes = [
         f"**The twin's check** (elbow, J = {CHECK_INERTIA:g} kg m^2): each arm on the twin's handle, the loop "
         f"kicked by an 8 Nm, 50 ms setpoint pulse, the growth rate of the output's envelope against the model's "
-        f"largest pole; the model's friction is the describing function at the runs' velocity amplitude.",
+        f"largest pole; the model's friction is its Dahl model's describing function (a spring and a damper) at "
+        f"the runs' angle and velocity amplitudes.",
         "\n".join(crow),
         "![Twin check points](beyond_hri_check.png)",
         "*Figure: Twin check points. Marker o/x the model's stable/unstable verdict, colour the twin's (green stable, red "
         "unstable); ticks: onset stiffness per damping, black model, magenta twin.*",
     ]
-    metrics.update(
-        {n: {**metrics.get(n, {}), "min_real_part": d["passivity"].min_real_part} for n, d in res["designs"].items()}
-    )
-    metrics["port_median_rel"] = ch["median_rel"]
-    return section_type(key="hri", title="Beyond the paper: coupled stability", notes=tuple(notes), metrics=metrics)
+    return notes, metrics

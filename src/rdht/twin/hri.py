@@ -123,6 +123,7 @@ class _MovedOutput(OutputCondition):
     trajectory_rad: np.ndarray = None
 
     def reference(self, n_samples: int, dt: float) -> np.ndarray:
+        """The grip's angle at the ``n_samples + 1`` tick edges (rad)."""
         return self.trajectory_rad[: n_samples + 1]
 
 

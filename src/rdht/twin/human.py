@@ -110,6 +110,7 @@ class JointArm:
             object.__setattr__(self, nm, check_documented(nm, getattr(self, nm)))
 
     def at_lever(self, lever_m: float) -> ArmImpedance:
+        """The arm reflected to the handle at the lever ``lever_m`` (m): J / b^2, B / b^2, K / b^2."""
         b2 = _validate.positive("lever_m", lever_m) ** 2
         return ArmImpedance(
             self.name, self.inertia_kgm2 / b2, self.damping_nms_per_rad / b2, self.stiffness_nm_per_rad / b2
