@@ -693,7 +693,12 @@ def _zoh_delayed(a, b, dt, delay_s):
 
 
 def _closed_loop_radius(a, b, c, controller: TorqueController, delay_s: float) -> np.ndarray:
-    """Spectral radius of the sampled loop: plant x+ = Phi x + Ga u[k-d-1] + Gb u[k-d],
+    """Spectral radius of the sampled loop of :func:`_closed_loop_matrix`."""
+    return np.max(np.abs(np.linalg.eigvals(_closed_loop_matrix(a, b, c, controller, delay_s))), axis=-1)
+
+
+def _closed_loop_matrix(a, b, c, controller: TorqueController, delay_s: float) -> np.ndarray:
+    """The sampled loop's state matrix, batched: plant x+ = Phi x + Ga u[k-d-1] + Gb u[k-d],
     y = C x, the controller's linear state space on (setpoint 0, y), a shift register of the
     last d + 1 commands."""
     dt = controller.dt
@@ -725,7 +730,7 @@ def _closed_loop_radius(a, b, c, controller: TorqueController, delay_s: float) -
         big[:, m + j, m + j - 1] = 1.0
     big[:, ic, ic] = ac[None]
     big[:, ic, ip] = bcy[None, :, None] * c[None, None, :]
-    return np.max(np.abs(np.linalg.eigvals(big)), axis=-1)
+    return big
 
 
 # ---------------------------------------------------------------------------------------------

@@ -352,10 +352,11 @@ def _check_notes(res) -> tuple[list, dict]:
         diffs += [(o.twin_nm_per_rad - o.model_nm_per_rad) / o.model_nm_per_rad for o in ons]
     if diffs and max(abs(x) for x in diffs) > ONSET_RTOL:
         crow.append(
-            f"\nThe twin's onsets lie {min(diffs):+.0%} to {max(diffs):+.0%} from the model's (negative: the twin turns "
-            f"unstable at a lower arm stiffness, the model optimistic), more than the 10 % asked where the model's "
-            f"approximations tell: the line lumped into one motor-side inertia and one transmission, the friction by "
-            f"its describing function at the runs' mean amplitudes, the plant's SOPDT."
+            f"\nThe twin's onsets lie {min(diffs):+.1%} to {max(diffs):+.1%} from the model's (positive: the twin turns "
+            f"unstable at a higher arm stiffness, the model on the safe side), more than the 10 % asked somewhere. "
+            f"The model is within about 1 % of the twin linearised with its friction's describing function "
+            f"(python studies/hri_model.py); what is left is the twin's friction itself beside its describing "
+            f"function at the runs' mean amplitudes."
         )
     notes = [
         f"**The twin's check** (elbow, J = {CHECK_INERTIA:g} kg m^2): each arm on the twin's handle, the loop "

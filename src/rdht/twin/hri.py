@@ -318,8 +318,9 @@ def check_arms(
     """The model's coupled-stability verdict against the twin's kicked runs
     (:func:`kicked_run`) at every (stiffness, damping) of the grid, and, per damping, the onset
     stiffness found both ways. The model's output side is the twin's with the friction's
-    describing function at the amplitudes of the twin's run it is compared with (at a point,
-    that run's; at an onset, the mean of the runs of the twin's bisection).
+    describing function at the amplitudes of the twin's motion it is compared with (at a point,
+    that run's; at an onset, the mean of the two runs of the twin's bisection nearest its
+    onset, the motion at the onset).
 
     Parameters
     ----------
@@ -377,7 +378,7 @@ def check_arms(
             return run.growth_rate_per_s >= 0.0
 
         kt = _bisect(twin_unstable, lo, hi, halvings)
-        v, a = np.mean(seen, axis=0) if seen else (v_all, a_all)
+        v, a = np.mean(seen[-2:], axis=0) if seen else (v_all, a_all)
         # the model's onset searched beyond the grid (the model takes any arm)
         km = _bisect(lambda k, b=b, v=v, a=a: radius(k, b, v, a) >= 1.0, 0.5 * lo, 2.0 * hi, 30)
         onsets.append(Onset(b, km, kt if lo <= km <= hi else math.nan))
