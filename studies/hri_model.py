@@ -165,7 +165,11 @@ def structure_report(structure: str) -> None:
 
 
 def main() -> None:
-    """Both structures' reports."""
+    """The joint model's parameters for Table I's plant, then both structures' reports."""
+    ident = I.JointModel(PLANT, output_side(PARAMS)).identified
+    lumped = I.JointModel(PLANT, lumped_spring_side(math.inf)).identified
+    print(f"joint model on Table I's 150 cm plant: {ident}")
+    print(f"lumped-spring model: {lumped}")
     for structure in ("smith", "filtered_smith"):
         structure_report(structure)
 

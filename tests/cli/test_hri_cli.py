@@ -142,3 +142,30 @@ def test_hri_chirp_refuses_bad_flags(ctl, tmp_path, capsys, flags, match):
     assert main(["bench", "hri-chirp", ctl, "--out", str(out), *flags]) == 2
     assert match in _error(capsys)
     assert not out.exists()
+
+
+def test_output_side_file_with_the_motor_side_is_the_twins(ctl, tmp_path, capsys):
+    # the twin's own output side written as a file (the motor side given, the transmission
+    # solved) reproduces the default report exactly; without a stiffness or a motor side it is
+    # refused in one sentence
+    import dataclasses
+
+    from rdht.twin.hri import output_side
+    from rdht.twin.params import paper_bench
+
+    side = tmp_path / "side.json"
+    d = {k: v for k, v in dataclasses.asdict(output_side(paper_bench(1.5))).items() if v is not None}
+    side.write_text(json.dumps(d))
+    assert main(["hri", ctl, "--output-side", str(side), "--json", "--grid", "3"]) == 0
+    from_file = json.loads(capsys.readouterr().out)
+    assert main(["hri", ctl, "--json", "--grid", "3"]) == 0
+    default = json.loads(capsys.readouterr().out)
+    assert from_file["min_real_part"] == default["min_real_part"]
+    assert from_file["stable_region"] == default["stable_region"]
+    del d["motor_inertia_kgm2"]
+    side.write_text(json.dumps(d))
+    assert main(["hri", ctl, "--output-side", str(side)]) == 2
+    assert "'stiffness_nm_per_rad' is missing" in _error(capsys)
+    side.write_text(json.dumps({**d, "stiffness_nm_per_rad": 769.0, "motor_inertia_kgm2": 0.0164}))
+    assert main(["hri", ctl, "--output-side", str(side)]) == 2
+    assert "not both" in _error(capsys)

@@ -67,9 +67,9 @@ def test_port_chirp_measures_the_models_port(params, smith):
     # the same curve both ways on the twin: the model's fundamental impedance against the chirp's
     # H1 estimate over the coherent 2-150 Hz. The model's friction is its viscous part: above
     # ~5 Hz the chirp's 0.3 rad/s move the link less than the Dahl break-away (pre-sliding). The
-    # median relative difference is bounded at 20 %: the model lumps the distributed hose into
-    # two masses and leaves the Kelvin-Voigt losses out of the stiffness, so the port's resonance
-    # (35-40 Hz) is sharper in the model (measured: 12 %)
+    # median relative difference is bounded at 15 %: the model lumps the distributed line into
+    # one motor-side inertia and one lossy transmission, and the chirp's estimate is noisy
+    # (measured: 8 %)
     log = hri_chirp(Bench(params, seed=0), smith, duration_s=10.0)
     frf = I.port_frf(log["theta_o_enc"], log["T_o"], 1000.0)
     assert I.grade_port_frf(frf)[0] == "good"
@@ -78,30 +78,30 @@ def test_port_chirp_measures_the_models_port(params, smith):
     zm = I.JointModel(PLANT, output_side(params)).port(smith).impedance(frf.freq_hz[m])
     zt = frf.response[m]
     rel = np.abs(zm - zt) / np.maximum(np.abs(zm), np.abs(zt))
-    assert np.median(rel) < 0.20
+    assert np.median(rel) < 0.15
     # the port's resonance (the peak of |Z|) within 10 % in frequency
     f = frf.freq_hz[m]
     assert_allclose(f[np.argmax(np.abs(zm))], f[np.argmax(np.abs(zt))], rtol=0.10)
-    # both say the port is not passive between 8 and 25 Hz; the twin's real part dips lower (about
-    # -1.4 against -0.9 Nm s/rad: the model is the optimistic one, as in the stability check), so
-    # the bound on its minimum is a factor of 2
+    # both say the port is not passive between 8 and 25 Hz, with the same least real part within
+    # 20 % (measured: 1.5 %; the bound leaves room for the chirp's noise, which the minimum of a
+    # noisy estimate picks up)
     band = (f > 8.0) & (f < 25.0)
     assert zm[band].real.min() < 0 and zt[band].real.min() < 0
-    assert 0.5 < zt[band].real.min() / zm[band].real.min() < 2.0
+    assert_allclose(zt[band].real.min(), zm[band].real.min(), rtol=0.2)
 
 
 def test_twin_agrees_with_the_predicted_verdict(params, smith):
     # a small real check in the suite (the full 24-point grid of both structures is in
     # benchmarks/bench_hri.py and rdht reproduce): away from the onset the verdicts agree, and
-    # the onset stiffness at B = 0.1 Nm s/rad lies within 10 % on the twin
+    # the onset stiffness at B = 0.1 and 0.2 Nm s/rad lies within 10 % on the twin
     check = check_arms(Bench(params, seed=0, noise=False), smith, PLANT, [40.0, 80.0, 130.0], [0.1, 0.2], 0.04)
     far = [p for p in check.points if not check.near_onset(p)]
     assert len(far) >= 4
     assert all(p.predicted_stable == p.twin_stable for p in far)
     assert {p.predicted_stable for p in far} == {True, False}  # the check crosses the boundary
-    on = check.onsets[0]
-    assert math.isfinite(on.twin_nm_per_rad)
-    assert on.relative_difference <= 0.10
+    for on in check.onsets:
+        assert math.isfinite(on.twin_nm_per_rad)
+        assert on.relative_difference <= 0.10
 
 
 def test_output_side_describing_function(params):
