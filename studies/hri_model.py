@@ -114,8 +114,8 @@ def onset(fn, *args) -> float:
 
 
 def twin_onset(bench, ctl, b: float) -> tuple[float, float, float]:
-    """The twin's onset at damping ``b`` by kicked runs, and the runs' mean velocity and angle
-    amplitudes."""
+    """The twin's onset at damping ``b`` by kicked runs, and the velocity and angle amplitudes
+    of the motion there."""
     seen = []
 
     def unstable(k):
@@ -124,7 +124,7 @@ def twin_onset(bench, ctl, b: float) -> tuple[float, float, float]:
         return run.growth_rate_per_s >= 0.0
 
     kt = _bisect(unstable, 30.0, 130.0, 7)
-    v, a = np.mean(seen, axis=0)
+    v, a = np.mean(seen[-2:], axis=0)  # the two runs nearest the onset: the motion there
     return kt, float(v), float(a)
 
 
