@@ -811,14 +811,8 @@ def passivity(port: SampledPort, wall: VirtualWall | None = None, freq_hz=None) 
 def _verdict(f, r) -> Passivity:
     """The verdict on an effective damping ``r`` known at the frequencies ``f``."""
     i = int(np.argmin(r))
-    return Passivity(
-        passive=bool(np.all(r >= 0.0)),
-        min_real_part=float(r[i]),
-        freq_hz_at_min=float(f[i]),
-        non_passive_band_hz=_bands(f, r < 0.0),
-        freq_hz=f,
-        effective_damping=r,
-    )
+    # fields in order: passive, min_real_part, freq_hz_at_min, non_passive_band_hz, the scan
+    return Passivity(bool(np.all(r >= 0.0)), float(r[i]), float(f[i]), _bands(f, r < 0.0), f, r)
 
 
 @dataclass(frozen=True)
