@@ -4,13 +4,15 @@ coupled system is stable, and the Z-width of a virtual spring-damper rendered on
 
 The joint, linear: a motor-side inertia J_m with damping d to ground drives the output link
 J_o (damping b_o, the friction after the sensing point as equivalent viscous damping) through
-the transmission stiffness k; T_p = k (theta_m - theta_o) is the measured torque and the motor
-torque is the held command, delayed by tau (exact, fractional). J_m and d are the ones for
-which the output held as in the identification (rigidly, or on the interface, e.g. the load
-cell, to ground) has the identified plant's poles, so the SOPDT plant of (2) and the output
-side's stiffness, inertia and damping fix the model. The port is the link: its angle theta_o
-against the torque the environment applies to it (-T_o on the bench, whose load cell reads the
-link pushing on what holds it).
+the transmission, a stiffness k with a parallel loss c; T_p = k (theta_m - theta_o) is the
+measured torque and the motor torque is the held command, delayed by tau (exact, fractional).
+The output held as in the identification (rigidly, or on the interface, e.g. the load cell, to
+ground) has the identified plant's poles: with the output side's stiffness that fixes J_m and d
+(and c = 0), with its motor side (J_m, d from the parts) it fixes k and c, so the SOPDT plant of
+(2) and the output side fix the model (:class:`JointModel`). The friction's describing-function
+parts (springs and dampers to ground) act in motion only. The port is the link: its angle
+theta_o against the torque the environment applies to it (-T_o on the bench, whose load cell
+reads the link pushing on what holds it).
 
 A sampled controller makes the port periodically time-varying: a velocity at w excites torques
 at every alias w + k w_s. Its harmonic transfer function is diag(Z_c(j w_k)) + p g^T (Z_c the
