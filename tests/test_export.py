@@ -2,6 +2,7 @@
 
 import os
 
+from rdht.codegen import python as pygen
 from rdht.control import equations
 
 
@@ -9,7 +10,7 @@ def test_generated_kernel_is_current():
     """The numba kernel module is exactly what the description generates (no hand edits, no drift)."""
     path = os.path.join(os.path.dirname(equations.__file__), "_kernel_generated.py")
     with open(path, encoding="utf-8") as f:
-        assert f.read() == equations.python_source(), "run: python -m rdht.control.equations"
+        assert f.read() == pygen.python_source(), "run: python -m rdht.codegen.python"
 
 
 # --- shared harness: one scripted closed-loop stream for every back end -------------------------

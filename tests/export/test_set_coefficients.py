@@ -112,9 +112,10 @@ def test_the_float_build_installs_too():
 
 
 def _st(ctl):
+    from st_interpreter import InterpretedController
+
     from rdht.export import st as stexport
     from rdht.export.c import meta_of
-    from rdht.export.st_interpreter import InterpretedController
 
     text = stexport.generate(ctl.coefficients, meta_of(ctl))[stexport.ST_FILE]
     return InterpretedController(text, ctl.torque_limit, fp_exceptions=True)
@@ -179,14 +180,14 @@ def test_a_refused_bupdate_changes_nothing_in_structured_text():
     ],
 )
 def test_the_interpreter_keeps_structures_in_the_subset(text, match):
-    from rdht.export.st_interpreter import STError, STFunctionBlock
+    from st_interpreter import STError, STFunctionBlock
 
     with pytest.raises(STError, match=match):
         STFunctionBlock(text)
 
 
 def test_a_structure_input_must_have_every_field():
-    from rdht.export.st_interpreter import STError, STFunctionBlock
+    from st_interpreter import STError, STFunctionBlock
 
     fb = STFunctionBlock(
         "TYPE T : STRUCT a : LREAL; n : DINT; END_STRUCT END_TYPE FUNCTION_BLOCK F VAR_INPUT s : T; END_VAR "

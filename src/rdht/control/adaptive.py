@@ -382,9 +382,7 @@ def _generated_set_coefficients():
     back end as the kernel's procedures (plain Python: it runs once per update, not per sample)."""
     from rdht.control import _kernel_generated as gen
 
-    ns = {name: getattr(gen, name) for name in gen.__all__}
-    exec(eq._PyGen(eq.SET_COEFFICIENTS).function(), ns)  # our own generated source, as the kernel
-    return ns["set_coefficients"]
+    return gen.set_coefficients
 
 
 _SET_COEFFICIENTS = _generated_set_coefficients()

@@ -1,7 +1,7 @@
 """The one description of the controller's per-sample difference equations.
 
 Everything that runs the controller is generated from this module: the numba kernel
-(:mod:`rdht.control._kernel_generated`, written by ``python -m rdht.control.equations`` and
+(:mod:`rdht.control._kernel_generated`, written by ``python -m rdht.codegen.python`` and
 checked against this description by the tests), the C99 of ``rdht export --target c`` and
 the IEC 61131-3 Structured Text of ``--target st``. The description is a small explicit IR:
 named parameters and states (:data:`LAYOUT`), a fixed-size ring for the delay line, and
@@ -46,7 +46,6 @@ and raises bit 4.
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass, field
 
 from rdht._validate import InputError
@@ -629,129 +628,6 @@ register_structure("filtered_smith", _filtered_smith_filter)
 
 
 # ---------------------------------------------------------------------------------------------
-# Python (numba) back end
-# ---------------------------------------------------------------------------------------------
-
-_PY_OPS = {"+": "+", "-": "-", "*": "*"}
-
-
-def const_name(name: str) -> str:
-    """Index constant of a field in the flat array: P_<NAME> for parameters, S_<NAME> for states."""
-    return ("P_" if FIELDS[name].kind == "param" else "S_") + name.upper()
-
-
-class _PyGen:
-    def __init__(self, proc: Procedure):
-        self.proc = proc
-        self.lines: list[str] = []
-
-    def ref(self, name: str) -> str:
-        if name in self.proc.inputs or name in self.proc.locals:
-            return name
-        f = FIELDS[name]
-        if f.type == "int":
-            return f"int(s[{const_name(name)}])"
-        return f"s[{const_name(name)}]"
-
-    def expr(self, x) -> str:
-        if isinstance(x, Num):
-            return repr(int(x.value)) if x.type == "int" else repr(float(x.value))
-        if isinstance(x, Ref):
-            return self.ref(x.name)
-        if isinstance(x, RingRef):
-            return f"s[RING + {self.expr(x.index)}]"
-        if isinstance(x, RealMax):
-            return "REAL_MAX"
-        if isinstance(x, Bin):
-            return f"({self.expr(x.a)} {_PY_OPS[x.op]} {self.expr(x.b)})"
-        if isinstance(x, Neg):
-            return f"(-{self.expr(x.a)})"
-        raise TypeError(x)
-
-    def cond(self, c) -> str:
-        if isinstance(c, BoolRef):
-            return c.name
-        if isinstance(c, NotB):
-            return f"not {c.a.name}"
-        return f"{self.expr(c.a)} {c.op} {self.expr(c.b)}"
-
-    def top(self, x) -> str:
-        """An expression on the right of ``=``: the outermost parentheses dropped (the
-        evaluation order is the same; the text is what ``ruff format`` writes)."""
-        text = self.expr(x)
-        return text[1:-1] if isinstance(x, (Bin, Neg)) else text
-
-    def stmt(self, st, ind: str) -> None:
-        out = self.lines.append
-        if isinstance(st, Assign):
-            if st.target in self.proc.locals or st.target in self.proc.inputs:
-                out(f"{ind}{st.target} = {self.top(st.value)}")
-            else:
-                out(f"{ind}s[{const_name(st.target)}] = {self.top(st.value)}")
-        elif isinstance(st, CheckRange):
-            x, b = self.ref(st.x), self.expr(st.bound)
-            out(f"{ind}{st.target} = ({x} == {x}) and ({x} <= {b}) and ({x} >= -{b})")
-        elif isinstance(st, StoreRing):
-            out(f"{ind}s[RING + {self.expr(st.index)}] = {self.top(st.value)}")
-        elif isinstance(st, FillRing):
-            out(f"{ind}for _j in range(int(s[P_NB])):")
-            out(f"{ind}    s[RING + _j] = {self.top(st.value)}")
-        elif isinstance(st, If):
-            out(f"{ind}if {self.cond(st.cond)}:")
-            for t in st.then:
-                self.stmt(t, ind + "    ")
-            if st.orelse:
-                out(f"{ind}else:")
-                for t in st.orelse:
-                    self.stmt(t, ind + "    ")
-        else:
-            raise TypeError(st)
-
-    def function(self) -> str:
-        p = self.proc
-        args = ", ".join(("s", *p.inputs))
-        self.lines = [
-            "",
-            "",
-            f"def {p.name}({args}):",
-            f'    """Generated from rdht.control.equations.{p.name.upper()}."""',
-        ]
-        for name, t in p.locals.items():
-            init = {"real": "0.0", "int": "0", "bool": "False"}[t]
-            self.lines.append(f"    {name} = {init}")
-        for st in p.body:
-            self.stmt(st, "    ")
-        if p.returns:
-            self.lines.append(f"    return {p.returns}")
-        return "\n".join(self.lines)
-
-
-def python_source() -> str:
-    """The kernel module generated from :data:`PROCEDURES` and :data:`LAYOUT`: plain Python
-    functions, which :mod:`rdht.control.kernel` compiles with numba on first use (so that
-    importing the layout does not import numba)."""
-    consts = sorted(["REAL_MAX", "RING", *(const_name(f.name) for f in LAYOUT)])
-    head = [
-        '"""GENERATED by ``python -m rdht.control.equations`` from rdht/control/equations.py:',
-        "do not edit. The layout of the flat float64 array and the step / reset / prime of the",
-        "controller as plain Python; rdht.control.kernel compiles them with numba on first use",
-        '(tests/test_export.py checks that this file is current)."""',
-        "",
-        "#: the layout constants (``from ... import *``); the procedures are taken by name",
-        "__all__ = [",
-        *(f'    "{c}",' for c in consts),
-        "]",
-        "",
-        "REAL_MAX = " + repr(sys.float_info.max).replace("e+", "e"),
-        f"RING = {RING_START}  # the delay line follows the named fields",
-        "",
-    ]
-    for f in LAYOUT:
-        head.append(f"{const_name(f.name)} = {INDEX[f.name]}  # {f.kind}: {f.doc}")
-    return "\n".join(head) + "\n" + "\n".join(_PyGen(p).function() for p in PROCEDURES) + "\n"
-
-
-# ---------------------------------------------------------------------------------------------
 # coefficients of a configuration
 # ---------------------------------------------------------------------------------------------
 
@@ -826,15 +702,6 @@ def coefficients(
     return out
 
 
-def write_generated(path=None) -> str:
-    import os
-
-    path = path or os.path.join(os.path.dirname(__file__), "_kernel_generated.py")
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write(python_source())
-    return path
-
-
 # ---------------------------------------------------------------------------------------------
 # adaptive predictor: new coefficients installed while running, between two samples (the
 # Python of rdht.control.adaptive, rdht_ctl_set_coefficients of the C export). Bumpless as
@@ -874,7 +741,3 @@ SET_COEFFICIENTS = Procedure(
     body=_set_coefficients_body(),
     returns="rc",
 )
-
-
-if __name__ == "__main__":
-    print(write_generated())

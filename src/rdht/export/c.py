@@ -22,28 +22,13 @@ import tempfile
 import numpy as np
 
 from rdht._validate import InputError
+from rdht.codegen.c import PRECISIONS, CEmitter, c_literal
 from rdht.control import equations as eq
 
-PRECISIONS = ("double", "float")
 HEADER = "rdht_ctl.h"
 SOURCE = "rdht_ctl.c"
 #: the flags the tests build with; -ffp-contract=off keeps a*b + c two roundings, as in Python
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-ffp-contract=off")
-
-_REAL_MAX = {"double": "1.7976931348623157e+308", "float": "3.40282347e+38f"}
-
-
-def _lit(value: float, precision: str) -> str:
-    if precision == "float":
-        s = f"{float(np.float32(value)):.9g}"  # 9 significant digits round-trip a float exactly
-        if "e" not in s and "." not in s and "inf" not in s:
-            s += ".0"
-        return s + "f"
-    s = f"{float(value):.17g}"
-    if "e" not in s and "." not in s:
-        s += ".0"
-    return s
-
 
 #: magnitudes a C float holds at full precision (FLT_MIN, FLT_MAX); 0 is exact
 _FLOAT_RANGE = (1.1754943508222875e-38, 3.4028234663852886e38)
@@ -66,92 +51,6 @@ def _check_float_range(coefficients: dict) -> None:
 
 def _cname(name: str) -> str:
     return "RDHT_" + name.upper()
-
-
-class _CGen:
-    def __init__(self, proc: eq.Procedure, precision: str):
-        self.p = proc
-        self.real = precision
-        self.lines: list[str] = []
-
-    def ref(self, name: str) -> str:
-        if name in self.p.inputs or name in self.p.locals:
-            return name
-        f = eq.FIELDS[name]
-        # the coefficients live in the instance (c->k), so that rdht_ctl_set_coefficients can
-        # install a new design between two steps; rdht_ctl_init loads the designed ones
-        return f"c->k.{name}" if f.kind == "param" else f"c->{name}"
-
-    def expr(self, x) -> str:
-        if isinstance(x, eq.Num):
-            return str(int(x.value)) if x.type == "int" else _lit(x.value, self.real)
-        if isinstance(x, eq.Ref):
-            return self.ref(x.name)
-        if isinstance(x, eq.RingRef):
-            return f"c->ring[{self.expr(x.index)}]"
-        if isinstance(x, eq.RealMax):
-            return _REAL_MAX[self.real]
-        if isinstance(x, eq.Bin):
-            return f"({self.expr(x.a)} {x.op} {self.expr(x.b)})"
-        if isinstance(x, eq.Neg):
-            return f"(-{self.expr(x.a)})"
-        raise TypeError(x)
-
-    def cond(self, c) -> str:
-        if isinstance(c, eq.BoolRef):
-            return c.name
-        if isinstance(c, eq.NotB):
-            return f"!{c.a.name}"
-        return f"{self.expr(c.a)} {c.op} {self.expr(c.b)}"
-
-    def stmt(self, st, ind: str) -> None:
-        out = self.lines.append
-        if isinstance(st, eq.Assign):
-            out(f"{ind}{self.ref(st.target)} = {self.expr(st.value)};")
-        elif isinstance(st, eq.CheckRange):
-            x, b = self.ref(st.x), self.expr(st.bound)
-            out(f"{ind}{st.target} = ({x} == {x}) && ({x} <= {b}) && ({x} >= -{b});")
-        elif isinstance(st, eq.StoreRing):
-            out(f"{ind}c->ring[{self.expr(st.index)}] = {self.expr(st.value)};")
-        elif isinstance(st, eq.FillRing):
-            out(f"{ind}for (j = 0; j < RDHT_CTL_NB; ++j) {{")
-            out(f"{ind}    c->ring[j] = {self.expr(st.value)};")
-            out(f"{ind}}}")
-        elif isinstance(st, eq.If):
-            out(f"{ind}if ({self.cond(st.cond)}) {{")
-            for t in st.then:
-                self.stmt(t, ind + "    ")
-            if st.orelse:
-                out(f"{ind}}} else {{")
-                for t in st.orelse:
-                    self.stmt(t, ind + "    ")
-            out(f"{ind}}}")
-        else:
-            raise TypeError(st)
-
-    def body(self) -> list[str]:
-        real = self.real
-        ctype = {"real": real, "int": "long", "bool": "int"}
-        init = {"real": _lit(0.0, real), "int": "0", "bool": "0"}
-        lines = [f"    {ctype[t]} {n} = {init[t]};" for n, t in self.p.locals.items()]
-        if _uses_fill(self.p.body):
-            lines.append("    long j;")
-        self.lines = []
-        for st in self.p.body:
-            self.stmt(st, "    ")
-        lines += self.lines
-        if self.p.returns:
-            lines.append(f"    return {self.p.returns};")
-        return lines
-
-
-def _uses_fill(body) -> bool:
-    for st in body:
-        if isinstance(st, eq.FillRing):
-            return True
-        if isinstance(st, eq.If) and (_uses_fill(st.then) or _uses_fill(st.orelse)):
-            return True
-    return False
 
 
 def _banner(meta: dict, precision: str) -> str:
@@ -242,7 +141,7 @@ def generate(coefficients: dict, meta: dict, precision: str = "double") -> dict[
         if f.type == "int":
             src.append(f"static const long {_cname(name)} = {int(v)};  /* {f.doc} */")
         else:
-            src.append(f"static const {real} {_cname(name)} = {_lit(v, real)};  /* {f.doc} */")
+            src.append(f"static const {real} {_cname(name)} = {c_literal(v, real)};  /* {f.doc} */")
     src.append("")
     procs = {p.name: p for p in eq.PROCEDURES}
     sigs = {
@@ -253,7 +152,7 @@ def generate(coefficients: dict, meta: dict, precision: str = "double") -> dict[
     for name in ("reset", "prime", "step"):
         src.append(sigs[name])
         src.append("{")
-        src += _CGen(procs[name], real).body()
+        src += CEmitter(procs[name], real).body()
         src.append("}")
         src.append("")
     src += [
@@ -282,7 +181,7 @@ def _set_coefficients_c(real: str) -> list[str]:
     for name in eq.PARAMS:
         ctype = "long" if eq.FIELDS[name].type == "int" else real
         lines.append(f"    const {ctype} k_{name} = k->{name};")
-    lines += _CGen(proc, real).body()
+    lines += CEmitter(proc, real).body()
     return [*lines, "}", ""]
 
 

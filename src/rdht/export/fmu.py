@@ -32,6 +32,7 @@ import zipfile
 from dataclasses import dataclass
 
 from rdht._validate import InputError
+from rdht.codegen.c import c_literal
 from rdht.control import equations as eq
 from rdht.export import _fmu_c
 from rdht.export import c as cexport
@@ -187,7 +188,7 @@ def variables(ctl) -> tuple[Variable, ...]:
     ]
     for k, (name, typ, value, unit, doc) in enumerate(_design(ctl)):
         if typ == "real":
-            lit = cexport._lit(value, "double")
+            lit = c_literal(value, "double")
         elif typ == "bool":
             lit = "1" if value else "0"
         else:
@@ -389,7 +390,7 @@ def wrapper_source(ctl, fmi: str, token: str) -> str:
     text = _fmu_c.FMI3 if fmi == "3" else _fmu_c.FMI2
     subs = {
         "FMI": "3.0" if fmi == "3" else "2.0",
-        "DT": cexport._lit(ctl.dt, "double"),
+        "DT": c_literal(ctl.dt, "double"),
         "TOKEN": token,
         "GET_REAL": cases("real"),
         "GET_INT": cases("int"),
@@ -397,9 +398,9 @@ def wrapper_source(ctl, fmi: str, token: str) -> str:
         "GET_STRING": cases("string"),
         "NOT_SETTABLE_REAL": not_settable("real"),
         "NOT_SETTABLE_BOOL": not_settable("bool"),
-        "START_SETPOINT": cexport._lit(by["setpoint"].start, "double"),
-        "START_MEASUREMENT": cexport._lit(by["measurement"].start, "double"),
-        "START_INITIAL_COMMAND": cexport._lit(by["initial_command"].start, "double"),
+        "START_SETPOINT": c_literal(by["setpoint"].start, "double"),
+        "START_MEASUREMENT": c_literal(by["measurement"].start, "double"),
+        "START_INITIAL_COMMAND": c_literal(by["initial_command"].start, "double"),
     }
     for name in ("time", "setpoint", "measurement", "reset", "command", "fault", "initial_command"):
         subs[f"VR_{name.upper()}"] = str(by[name].vr)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import uuid
 
+from rdht.codegen.st import TYPES, STEmitter, local_name, lreal, param_name, state_name
 from rdht.control import equations as eq
 
 FB_NAME = "FB_RdhtTorqueController"
@@ -33,109 +34,6 @@ ST_FILE = FB_NAME + ".st"
 TCPOU_FILE = FB_NAME + ".TcPOU"
 COEFFS_TYPE = "ST_RdhtCoefficients"
 TCDUT_FILE = COEFFS_TYPE + ".TcDUT"
-LREAL_MAX = "1.7976931348623157E308"
-
-_INPUTS = {"setpoint": "fSetpoint", "measurement": "fMeasurement", "command": "fPrimeCommand"}
-_TYPES = {"real": "LREAL", "int": "DINT", "bool": "BOOL"}
-
-
-def lreal(x: float) -> str:
-    """An LREAL literal that reads back as exactly ``x`` (shortest round-trip digits)."""
-    s = repr(float(x))
-    if s in ("nan", "inf", "-inf"):
-        raise ValueError(f"a coefficient is not finite: {x!r}")
-    mant, _, exp = s.partition("e")
-    if "." not in mant:
-        mant += ".0"
-    return mant + (f"E{int(exp)}" if exp else "")
-
-
-def _param(name: str) -> str:
-    return "K_" + name.upper()
-
-
-def _state(name: str) -> str:
-    return "s_" + name
-
-
-def _local(name: str) -> str:
-    return "t_" + name
-
-
-class _STGen:
-    def __init__(self, proc: eq.Procedure):
-        self.p = proc
-        self.lines: list[str] = []
-
-    def ref(self, name: str) -> str:
-        if name in self.p.inputs:
-            if self.p is eq.SET_COEFFICIENTS:  # k_<name>: the field of the structure input
-                return "stCoefficients." + name[2:]
-            return _INPUTS[name]
-        if name in self.p.locals:
-            return _local(name)
-        return _param(name) if eq.FIELDS[name].kind == "param" else _state(name)
-
-    def expr(self, x) -> str:
-        if isinstance(x, eq.Num):
-            return str(int(x.value)) if x.type == "int" else lreal(x.value)
-        if isinstance(x, eq.Ref):
-            return self.ref(x.name)
-        if isinstance(x, eq.RingRef):
-            return f"s_ring[{self.expr(x.index)}]"
-        if isinstance(x, eq.RealMax):
-            return LREAL_MAX
-        if isinstance(x, eq.Bin):
-            return f"({self.expr(x.a)} {x.op} {self.expr(x.b)})"
-        if isinstance(x, eq.Neg):
-            return f"(-{self.expr(x.a)})"
-        raise TypeError(x)
-
-    def cond(self, c) -> str:
-        if isinstance(c, eq.BoolRef):
-            return _local(c.name)
-        if isinstance(c, eq.NotB):
-            return f"NOT {_local(c.a.name)}"
-        op = {"==": "=", "!=": "<>"}.get(c.op, c.op)
-        return f"{self.expr(c.a)} {op} {self.expr(c.b)}"
-
-    def stmt(self, st, ind: str) -> None:
-        out = self.lines.append
-        if isinstance(st, eq.Assign):
-            out(f"{ind}{self.ref(st.target)} := {self.expr(st.value)};")
-        elif isinstance(st, eq.CheckRange):
-            # the NaN test first (an equality: quiet), then ordered comparisons on a number
-            x, b, t = self.ref(st.x), self.expr(st.bound), _local(st.target)
-            out(f"{ind}{t} := FALSE;")
-            out(f"{ind}IF {x} = {x} THEN")
-            out(f"{ind}    IF ({x} <= {b}) AND ({x} >= (-{b})) THEN")
-            out(f"{ind}        {t} := TRUE;")
-            out(f"{ind}    END_IF;")
-            out(f"{ind}END_IF;")
-        elif isinstance(st, eq.StoreRing):
-            out(f"{ind}s_ring[{self.expr(st.index)}] := {self.expr(st.value)};")
-        elif isinstance(st, eq.FillRing):
-            out(f"{ind}FOR t_j := 0 TO (K_NB - 1) DO")
-            out(f"{ind}    s_ring[t_j] := {self.expr(st.value)};")
-            out(f"{ind}END_FOR;")
-        elif isinstance(st, eq.If):
-            out(f"{ind}IF {self.cond(st.cond)} THEN")
-            for t in st.then:
-                self.stmt(t, ind + "    ")
-            if st.orelse:
-                out(f"{ind}ELSE")
-                for t in st.orelse:
-                    self.stmt(t, ind + "    ")
-            out(f"{ind}END_IF;")
-        else:
-            raise TypeError(st)
-
-    def body(self) -> list[str]:
-        init = {"real": "0.0", "int": "0", "bool": "FALSE"}
-        self.lines = [f"{_local(n)} := {init[t]};" for n, t in self.p.locals.items()]
-        for st in self.p.body:
-            self.stmt(st, "")
-        return self.lines
 
 
 def _banner(meta: dict) -> list[str]:
@@ -178,7 +76,7 @@ def declaration(coefficients: dict, meta: dict) -> list[str]:
     ]
     for f in eq.LAYOUT:
         if f.kind == "state":
-            d.append(f"    {_state(f.name)} : {_TYPES[f.type]};  (* {f.doc} *)")
+            d.append(f"    {state_name(f.name)} : {TYPES[f.type]};  (* {f.doc} *)")
     d.append(f"    s_ring : ARRAY[0..{nb - 1}] OF LREAL;  (* commands of the last d + 2 cycles *)")
     seen = {}
     for p in (*eq.PROCEDURES, eq.SET_COEFFICIENTS):
@@ -186,7 +84,7 @@ def declaration(coefficients: dict, meta: dict) -> list[str]:
             if seen.setdefault(n, t) != t:
                 raise ValueError(f"local {n} has two types")
     for n, t in seen.items():
-        d.append(f"    {_local(n)} : {_TYPES[t]};")
+        d.append(f"    {local_name(n)} : {TYPES[t]};")
     d.append("    t_j : DINT;")
     d.append("END_VAR")
     d.append("VAR  (* the coefficients in use: the designed ones, changed only by bUpdate *)")
@@ -194,7 +92,7 @@ def declaration(coefficients: dict, meta: dict) -> list[str]:
         f = eq.FIELDS[name]
         v = coefficients[name]
         lit = str(int(v)) if f.type == "int" else lreal(v)
-        d.append(f"    {_param(name)} : {_TYPES[f.type]} := {lit};  (* {f.doc} *)")
+        d.append(f"    {param_name(name)} : {TYPES[f.type]} := {lit};  (* {f.doc} *)")
     d.append("END_VAR")
     return d
 
@@ -202,13 +100,13 @@ def declaration(coefficients: dict, meta: dict) -> list[str]:
 def implementation() -> list[str]:
     procs = {p.name: p for p in eq.PROCEDURES}
     lines = ["IF bReset THEN"]
-    lines += ["    " + s for s in _STGen(procs["reset"]).body()]
+    lines += ["    " + s for s in STEmitter(procs["reset"]).body()]
     lines += ["END_IF;", "IF bPrime THEN"]
-    lines += ["    " + s for s in _STGen(procs["prime"]).body()]
+    lines += ["    " + s for s in STEmitter(procs["prime"]).body()]
     lines += ["END_IF;", "IF bUpdate THEN"]
-    lines += ["    " + s for s in _STGen(eq.SET_COEFFICIENTS).body()]
+    lines += ["    " + s for s in STEmitter(eq.SET_COEFFICIENTS).body()]
     lines += ["    nUpdateResult := t_rc;", "END_IF;"]
-    lines += _STGen(procs["step"]).body()
+    lines += STEmitter(procs["step"]).body()
     lines += ["fCommand := t_uu;", "nFault := s_fault;"]
     return lines
 
@@ -218,7 +116,7 @@ def coefficients_type() -> list[str]:
     lines = [f"TYPE {COEFFS_TYPE} :", "STRUCT"]
     for name in eq.PARAMS:
         f = eq.FIELDS[name]
-        lines.append(f"    {name} : {_TYPES[f.type]};  (* {f.doc} *)")
+        lines.append(f"    {name} : {TYPES[f.type]};  (* {f.doc} *)")
     return [*lines, "END_STRUCT", "END_TYPE"]
 
 

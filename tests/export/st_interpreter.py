@@ -1,0 +1,589 @@
+"""A strict interpreter of exactly the Structured Text subset :mod:`rdht.export.st` emits, for
+testing the generated function block against the Python kernel (no ST compiler installs from
+the registries here).
+
+Strict means: anything outside the subset is an error, never skipped, so the generator cannot
+start emitting something this interpreter does not check. The subset: one FUNCTION_BLOCK with
+VAR_INPUT / VAR_OUTPUT / VAR / VAR CONSTANT sections of LREAL, DINT, BOOL and
+``ARRAY[0..N] OF LREAL``; statements ``x := e;``, ``a[i] := e;``, IF/ELSE/END_IF, FOR/TO/DO/END_FOR;
+expressions of literals, variables, array elements, unary minus, ``+ - *`` and parentheses;
+conditions ``b``, ``NOT b``, comparisons, and ``AND`` of parenthesized comparisons. Types are
+checked (no implicit DINT/LREAL conversion), DINT overflow and array bounds are errors.
+
+With ``fp_exceptions=True`` (a PLC with floating-point exceptions enabled) any arithmetic on a
+non-finite operand, any non-finite result and any ordered comparison with a NaN raise
+:class:`STFloatingPointError`; ``=`` and ``<>`` are quiet, as in IEEE 754.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+KEYWORDS = {
+    "FUNCTION_BLOCK",
+    "END_FUNCTION_BLOCK",
+    "VAR_INPUT",
+    "VAR_OUTPUT",
+    "VAR",
+    "CONSTANT",
+    "END_VAR",
+    "ARRAY",
+    "OF",
+    "LREAL",
+    "DINT",
+    "BOOL",
+    "IF",
+    "THEN",
+    "ELSE",
+    "END_IF",
+    "FOR",
+    "TO",
+    "DO",
+    "END_FOR",
+    "AND",
+    "NOT",
+    "TRUE",
+    "FALSE",
+    "TYPE",
+    "END_TYPE",
+    "STRUCT",
+    "END_STRUCT",
+}
+_TOKEN = re.compile(
+    r"""
+    (?P<ws>\s+)
+  | (?P<comment>\(\*.*?\*\))
+  | (?P<real>\d+\.\d+(?:[eE][+-]?\d+)?)
+  | (?P<int>\d+(?!\w|\.\d))
+  | (?P<ident>[A-Za-z_][A-Za-z0-9_]*)
+  | (?P<op>:=|<=|>=|<>|\.\.|[=<>+\-*()\[\];:.])
+""",
+    re.VERBOSE | re.DOTALL,
+)
+DINT_RANGE = (-(2**31), 2**31 - 1)
+
+
+class STError(ValueError):
+    """The text is outside the subset, or a type or run-time rule is broken."""
+
+
+class STFloatingPointError(ArithmeticError):
+    """An operation that would raise a floating-point exception on the PLC."""
+
+
+def tokenize(text: str) -> list[tuple[str, str, int]]:
+    out, pos, line = [], 0, 1
+    while pos < len(text):
+        m = _TOKEN.match(text, pos)
+        if not m:
+            raise STError(f"line {line}: unexpected character {text[pos]!r}")
+        kind, val = m.lastgroup, m.group()
+        if kind == "comment" and "(*" in val[2:]:
+            raise STError(f"line {line}: nested comments are outside the subset")
+        if kind == "ident" and val.upper() in KEYWORDS:
+            kind, val = "kw", val.upper()
+        if kind not in ("ws", "comment"):
+            out.append((kind, val, line))
+        line += val.count("\n")
+        pos = m.end()
+    out.append(("eof", "", line))
+    return out
+
+
+# --- AST nodes (tuples, tagged) ------------------------------------------------------------------
+
+
+class _Parser:
+    def __init__(self, tokens):
+        self.t = tokens
+        self.k = 0
+        self.vars: dict[str, dict] = {}  # NAME -> {type, section, size, init}
+        self.types: dict[str, dict] = {}  # STRUCT NAME -> {FIELD: "LREAL" | "DINT"}
+
+    def peek(self, off=0):
+        return self.t[self.k + off]
+
+    def next(self):
+        tok = self.t[self.k]
+        self.k += 1
+        return tok
+
+    def expect(self, kind, val=None):
+        tok = self.next()
+        if tok[0] != kind or (val is not None and tok[1] != val):
+            want = val or kind
+            raise STError(f"line {tok[2]}: expected {want!r}, got {tok[1]!r}")
+        return tok
+
+    def at(self, kind, val=None):
+        tok = self.peek()
+        return tok[0] == kind and (val is None or tok[1] == val)
+
+    # declarations
+    def parse(self):
+        while self.at("kw", "TYPE"):
+            self.type_decl()
+        self.expect("kw", "FUNCTION_BLOCK")
+        name = self.expect("ident")[1]
+        while self.at("kw", "VAR_INPUT") or self.at("kw", "VAR_OUTPUT") or self.at("kw", "VAR"):
+            self.section()
+        body = self.stmts(("END_FUNCTION_BLOCK",))
+        self.expect("kw", "END_FUNCTION_BLOCK")
+        self.expect("eof")
+        return name, body
+
+    def type_decl(self):
+        """``TYPE Name : STRUCT (field : LREAL | DINT;)* END_STRUCT END_TYPE``: read-only
+        structures of numbers, for a function block's inputs."""
+        self.expect("kw", "TYPE")
+        tok = self.expect("ident")
+        name = tok[1].upper()
+        if name in self.types:
+            raise STError(f"line {tok[2]}: type {tok[1]} declared twice")
+        self.expect("op", ":")
+        self.expect("kw", "STRUCT")
+        fields: dict[str, str] = {}
+        while not self.at("kw", "END_STRUCT"):
+            f = self.expect("ident")
+            self.expect("op", ":")
+            t = self.next()
+            if not (t[0] == "kw" and t[1] in ("LREAL", "DINT")):
+                raise STError(f"line {t[2]}: structure fields are LREAL or DINT in the subset, got {t[1]!r}")
+            if f[1].upper() in fields:
+                raise STError(f"line {f[2]}: field {f[1]} declared twice")
+            fields[f[1].upper()] = t[1]
+            self.expect("op", ";")
+        self.expect("kw", "END_STRUCT")
+        if self.at("op", ";"):
+            self.next()
+        self.expect("kw", "END_TYPE")
+        self.types[name] = fields
+
+    def section(self):
+        kind = self.next()[1]
+        if kind == "VAR" and self.at("kw", "CONSTANT"):
+            self.next()
+            kind = "CONSTANT"
+        while not self.at("kw", "END_VAR"):
+            tok = self.expect("ident")
+            name = tok[1].upper()
+            if name in self.vars:
+                raise STError(f"line {tok[2]}: {tok[1]} declared twice (identifiers are case-insensitive)")
+            self.expect("op", ":")
+            typ, size = self.type_()
+            init = None
+            if self.at("op", ":="):
+                self.next()
+                init = self.constant(typ, tok[2])
+            if kind == "CONSTANT" and init is None:
+                raise STError(f"line {tok[2]}: constant {tok[1]} has no value")
+            if size is not None and init is not None:
+                raise STError(f"line {tok[2]}: array initializers are outside the subset")
+            if typ in self.types and (kind != "VAR_INPUT" or init is not None):
+                raise STError(f"line {tok[2]}: a structure is a VAR_INPUT without initializer in the subset")
+            self.expect("op", ";")
+            self.vars[name] = {"type": typ, "section": kind, "size": size, "init": init}
+        self.expect("kw", "END_VAR")
+
+    def type_(self):
+        tok = self.next()
+        if tok[0] == "kw" and tok[1] in ("LREAL", "DINT", "BOOL"):
+            return tok[1], None
+        if tok[0] == "ident" and tok[1].upper() in self.types:
+            return tok[1].upper(), None
+        if tok == ("kw", "ARRAY", tok[2]):
+            self.expect("op", "[")
+            lo = int(self.expect("int")[1])
+            self.expect("op", "..")
+            hi = int(self.expect("int")[1])
+            self.expect("op", "]")
+            self.expect("kw", "OF")
+            self.expect("kw", "LREAL")
+            if lo != 0 or hi < 0:
+                raise STError(f"line {tok[2]}: arrays must be ARRAY[0..N]")
+            return "LREAL", hi + 1
+        raise STError(f"line {tok[2]}: type {tok[1]!r} is outside the subset")
+
+    def constant(self, typ, line):
+        neg = False
+        if self.at("op", "-"):
+            self.next()
+            neg = True
+        tok = self.next()
+        if typ == "LREAL" and tok[0] == "real":
+            v = float(tok[1])
+        elif typ == "DINT" and tok[0] == "int":
+            v = int(tok[1])
+        elif typ == "BOOL" and tok[0] == "kw" and tok[1] in ("TRUE", "FALSE") and not neg:
+            return tok[1] == "TRUE"
+        else:
+            raise STError(f"line {line}: initial value {tok[1]!r} does not fit type {typ}")
+        return -v if neg else v
+
+    # statements
+    def stmts(self, enders):
+        out = []
+        while not (self.peek()[0] == "kw" and self.peek()[1] in enders):
+            out.append(self.stmt())
+        return out
+
+    def var(self, tok):
+        name = tok[1].upper()
+        if name not in self.vars:
+            raise STError(f"line {tok[2]}: unknown identifier {tok[1]}")
+        return name, self.vars[name]
+
+    def stmt(self):
+        tok = self.peek()
+        if tok[0] == "kw" and tok[1] == "IF":
+            self.next()
+            cond = self.cond()
+            self.expect("kw", "THEN")
+            then = self.stmts(("ELSE", "END_IF"))
+            orelse = []
+            if self.at("kw", "ELSE"):
+                self.next()
+                orelse = self.stmts(("END_IF",))
+            self.expect("kw", "END_IF")
+            self.expect("op", ";")
+            return ("if", cond, then, orelse)
+        if tok[0] == "kw" and tok[1] == "FOR":
+            self.next()
+            name, v = self.var(self.expect("ident"))
+            if v["type"] != "DINT" or v["size"] is not None or v["section"] not in ("VAR",):
+                raise STError(f"line {tok[2]}: FOR needs a DINT variable of the VAR section")
+            self.expect("op", ":=")
+            lo = self.expr_typed("DINT", tok[2])
+            self.expect("kw", "TO")
+            hi = self.expr_typed("DINT", tok[2])
+            self.expect("kw", "DO")
+            body = self.stmts(("END_FOR",))
+            self.expect("kw", "END_FOR")
+            self.expect("op", ";")
+            return ("for", name, lo, hi, body)
+        if tok[0] == "ident":
+            self.next()
+            name, v = self.var(tok)
+            if v["section"] in ("VAR_INPUT", "CONSTANT"):
+                raise STError(f"line {tok[2]}: {tok[1]} cannot be assigned ({v['section']})")
+            index = None
+            if v["size"] is not None:
+                self.expect("op", "[")
+                index = self.expr_typed("DINT", tok[2])
+                self.expect("op", "]")
+            self.expect("op", ":=")
+            if v["type"] == "BOOL":
+                b = self.next()
+                if not (b[0] == "kw" and b[1] in ("TRUE", "FALSE")):
+                    raise STError(f"line {tok[2]}: a BOOL is assigned TRUE or FALSE only in the subset")
+                value = ("lit", b[1] == "TRUE", "BOOL")
+            else:
+                value = self.expr_typed(v["type"], tok[2])
+            self.expect("op", ";")
+            return ("assign", name, index, value)
+        raise STError(f"line {tok[2]}: unexpected {tok[1]!r} (outside the subset)")
+
+    # conditions
+    def cond(self):
+        terms = [self.cterm()]
+        while self.at("kw", "AND"):
+            self.next()
+            terms.append(self.cterm())
+        return ("and", terms) if len(terms) > 1 else terms[0]
+
+    def cterm(self):
+        tok = self.peek()
+        if tok[0] == "kw" and tok[1] == "NOT":
+            self.next()
+            name, v = self.var(self.expect("ident"))
+            if v["type"] != "BOOL":
+                raise STError(f"line {tok[2]}: NOT needs a BOOL")
+            return ("not", name)
+        if tok[0] == "op" and tok[1] == "(":
+            self.next()
+            c = self.comparison()
+            self.expect("op", ")")
+            return c
+        if tok[0] == "ident" and self.peek(1)[0] == "kw" and self.peek(1)[1] in ("THEN", "AND"):
+            name, v = self.var(self.next())
+            if v["type"] != "BOOL" or v["size"] is not None:
+                raise STError(f"line {tok[2]}: {tok[1]} is not a BOOL")
+            return ("bool", name)
+        return self.comparison()
+
+    def comparison(self):
+        line = self.peek()[2]
+        a, ta = self.expr()
+        tok = self.next()
+        if not (tok[0] == "op" and tok[1] in ("=", "<>", "<", "<=", ">", ">=")):
+            raise STError(f"line {line}: expected a comparison, got {tok[1]!r}")
+        b, tb = self.expr()
+        if ta != tb:
+            raise STError(f"line {line}: comparison of {ta} with {tb}")
+        return ("cmp", tok[1], a, b)
+
+    # expressions: (node, type)
+    def expr_typed(self, typ, line):
+        node, t = self.expr()
+        if t != typ:
+            raise STError(f"line {line}: expression of type {t} where {typ} is needed")
+        return node
+
+    def expr(self):
+        a, ta = self.term()
+        while self.at("op", "+") or self.at("op", "-"):
+            op = self.next()
+            b, tb = self.term()
+            if ta != tb:
+                raise STError(f"line {op[2]}: {ta} {op[1]} {tb} (no implicit conversion)")
+            a = ("bin", op[1], a, b, ta)
+        return a, ta
+
+    def term(self):
+        a, ta = self.unary()
+        while self.at("op", "*"):
+            op = self.next()
+            b, tb = self.unary()
+            if ta != tb:
+                raise STError(f"line {op[2]}: {ta} * {tb} (no implicit conversion)")
+            a = ("bin", "*", a, b, ta)
+        return a, ta
+
+    def unary(self):
+        if self.at("op", "-"):
+            self.next()
+            a, t = self.unary()
+            return ("neg", a, t), t
+        return self.primary()
+
+    def primary(self):
+        tok = self.next()
+        if tok[0] == "real":
+            return ("lit", float(tok[1]), "LREAL"), "LREAL"
+        if tok[0] == "int":
+            return ("lit", int(tok[1]), "DINT"), "DINT"
+        if tok[0] == "op" and tok[1] == "(":
+            node = self.expr()
+            self.expect("op", ")")
+            return node
+        if tok[0] == "ident":
+            name, v = self.var(tok)
+            if v["type"] == "BOOL":
+                raise STError(f"line {tok[2]}: BOOL {tok[1]} in arithmetic")
+            if v["size"] is not None:
+                self.expect("op", "[")
+                index = self.expr_typed("DINT", tok[2])
+                self.expect("op", "]")
+                return ("elem", name, index), v["type"]
+            if v["type"] in self.types:
+                self.expect("op", ".")
+                f = self.expect("ident")
+                fields = self.types[v["type"]]
+                if f[1].upper() not in fields:
+                    raise STError(f"line {f[2]}: {tok[1]} has no field {f[1]}")
+                return ("member", name, f[1].upper()), fields[f[1].upper()]
+            return ("var", name), v["type"]
+        raise STError(f"line {tok[2]}: unexpected {tok[1]!r} in an expression (outside the subset)")
+
+
+class STFunctionBlock:
+    """One instance of a parsed function block: inputs set per call, state kept between calls."""
+
+    def __init__(self, text: str, fp_exceptions: bool = True) -> None:
+        p = _Parser(tokenize(text))
+        self.name, self._body = p.parse()
+        self._decl = p.vars
+        self.types = p.types
+        self.fp_exceptions = fp_exceptions
+        self._mem: dict = {}
+        for name, v in p.vars.items():
+            if v["type"] in p.types:
+                self._mem[name] = {f: (0.0 if t == "LREAL" else 0) for f, t in p.types[v["type"]].items()}
+                continue
+            default = {"LREAL": 0.0, "DINT": 0, "BOOL": False}[v["type"]]
+            if v["size"] is not None:
+                self._mem[name] = [0.0] * v["size"]
+            else:
+                self._mem[name] = default if v["init"] is None else v["init"]
+        self.inputs = tuple(n for n, v in p.vars.items() if v["section"] == "VAR_INPUT")
+        self.outputs = tuple(n for n, v in p.vars.items() if v["section"] == "VAR_OUTPUT")
+
+    def __call__(self, **inputs) -> dict:
+        for k, val in inputs.items():
+            name = k.upper()
+            if name not in self.inputs:
+                raise STError(f"{k} is not an input of {self.name}")
+            typ = self._decl[name]["type"]
+            if typ in self.types:
+                val = self._struct(k, typ, val)
+            elif typ == "BOOL":
+                if not isinstance(val, bool):
+                    raise STError(f"{k} must be a BOOL")
+            elif typ == "LREAL":
+                val = float(val)
+            self._mem[name] = val
+        self._run(self._body)
+        return {n: self._mem[n] for n in self.outputs}
+
+    def _struct(self, k: str, typ: str, val) -> dict:
+        fields = self.types[typ]
+        if not isinstance(val, dict) or {f.upper() for f in val} != set(fields):
+            raise STError(f"{k} must be a {typ} with exactly the fields {sorted(fields)}")
+        out = {}
+        for f, x in val.items():
+            if fields[f.upper()] == "DINT":
+                if isinstance(x, bool) or int(x) != x:
+                    raise STError(f"{k}.{f} must be an integer (DINT), got {x!r}")
+                out[f.upper()] = self._int(int(x))
+            else:
+                out[f.upper()] = float(x)
+        return out
+
+    def get(self, name: str):
+        return self._mem[name.upper()]
+
+    def poke(self, name: str, value) -> None:
+        """Overwrite a variable (tests: a corrupted state)."""
+        self._mem[name.upper()] = value
+
+    # evaluation
+    def _run(self, stmts) -> None:
+        mem = self._mem
+        for st in stmts:
+            kind = st[0]
+            if kind == "assign":
+                _, name, index, value = st
+                v = self._eval(value)
+                if index is None:
+                    mem[name] = v
+                else:
+                    i = self._eval(index)
+                    arr = mem[name]
+                    if not 0 <= i < len(arr):
+                        raise STError(f"index {i} outside {name}[0..{len(arr) - 1}]")
+                    arr[i] = v
+            elif kind == "if":
+                self._run(st[2] if self._cond(st[1]) else st[3])
+            elif kind == "for":
+                _, name, lo, hi, body = st
+                i, end = self._eval(lo), self._eval(hi)
+                mem[name] = i
+                while mem[name] <= end:
+                    self._run(body)
+                    mem[name] = self._int(mem[name] + 1)
+            else:  # pragma: no cover - the parser builds no other node
+                raise STError(f"unknown statement {kind}")
+
+    def _int(self, v: int) -> int:
+        if not DINT_RANGE[0] <= v <= DINT_RANGE[1]:
+            raise STError(f"DINT overflow: {v}")
+        return v
+
+    def _real(self, *vals) -> None:
+        if self.fp_exceptions:
+            for v in vals:
+                if not math.isfinite(v):
+                    raise STFloatingPointError(f"arithmetic on or producing a non-finite value ({v!r})")
+
+    def _eval(self, n):
+        kind = n[0]
+        if kind == "var":
+            return self._mem[n[1]]
+        if kind == "lit":
+            return n[1]
+        if kind == "bin":
+            _, op, a, b, typ = n
+            x, y = self._eval(a), self._eval(b)
+            if typ == "LREAL":
+                self._real(x, y)
+            r = x + y if op == "+" else (x - y if op == "-" else x * y)
+            if typ == "LREAL":
+                self._real(r)
+                return r
+            return self._int(r)
+        if kind == "neg":
+            x = self._eval(n[1])
+            if n[2] == "LREAL":
+                self._real(x)
+                return -x
+            return self._int(-x)
+        if kind == "member":
+            return self._mem[n[1]][n[2]]
+        if kind == "elem":
+            arr = self._mem[n[1]]
+            i = self._eval(n[2])
+            if not 0 <= i < len(arr):
+                raise STError(f"index {i} outside {n[1]}[0..{len(arr) - 1}]")
+            return arr[i]
+        raise STError(f"unknown expression {kind}")  # pragma: no cover
+
+    def _cond(self, c) -> bool:
+        kind = c[0]
+        if kind == "bool":
+            return self._mem[c[1]]
+        if kind == "not":
+            return not self._mem[c[1]]
+        if kind == "and":
+            return all([self._cond(t) for t in c[1]])  # both sides evaluated, as on a PLC
+        _, op, a, b = c
+        x, y = self._eval(a), self._eval(b)
+        if op == "=":
+            return x == y
+        if op == "<>":
+            return x != y
+        if self.fp_exceptions and isinstance(x, float) and (x != x or y != y):
+            raise STFloatingPointError(f"ordered comparison {op} with a NaN")
+        return {"<": x < y, "<=": x <= y, ">": x > y, ">=": x >= y}[op]
+
+
+class InterpretedController:
+    """The generated function block run by :class:`STFunctionBlock`, with the runtime
+    interface of :class:`~rdht.control.controller.TorqueController` (``reset``/``prime`` set
+    ``bReset``/``bPrime`` for the next cycle, as a PLC program would)."""
+
+    def __init__(self, st_text: str, torque_limit: float, fp_exceptions: bool = True) -> None:
+        self.fb = STFunctionBlock(st_text, fp_exceptions=fp_exceptions)
+        self.torque_limit = torque_limit
+        self._pending = {"bReset": False, "bPrime": False}
+        self._fault = 0
+
+    def step(self, setpoint: float, measurement: float) -> float:
+        out = self.fb(fSetpoint=setpoint, fMeasurement=measurement, **self._pending)
+        self._pending = {"bReset": False, "bPrime": False}
+        if "BUPDATE" in self.fb.inputs:
+            self._pending["bUpdate"] = False
+        self._fault = out["NFAULT"]
+        self.update_result = out.get("NUPDATERESULT")
+        return out["FCOMMAND"]
+
+    def set_coefficients(self, coefficients: dict) -> None:
+        """``bUpdate`` with ``stCoefficients`` = ``coefficients`` (every parameter by name) for
+        the next cycle, as a PC-side adapter writes them; ``update_result`` after that cycle
+        is the block's ``nUpdateResult`` (0 installed, 1 refused)."""
+        from rdht.control import equations as eq
+
+        self._pending["bUpdate"] = True
+        self._pending["stCoefficients"] = {n: coefficients[n] for n in eq.PARAMS}
+
+    def reset(self) -> None:
+        self._pending["bReset"] = True
+
+    def prime(self, command: float) -> None:
+        self._pending["bPrime"] = True
+        self.fb.poke("fPrimeCommand", float(command))
+
+    @property
+    def fault(self) -> int:
+        return self._fault
+
+    def poke(self, state: str, value) -> None:
+        self.fb.poke("s_" + state, value)
+
+    @property
+    def named_state(self) -> dict:
+        from rdht.control import equations as eq
+
+        out = {n: self.fb.get("s_" + n) for n in eq.STATES}
+        out["ring"] = list(self.fb.get("s_ring"))
+        return out
