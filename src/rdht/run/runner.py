@@ -48,6 +48,7 @@ import numpy as np
 from rdht import _files
 from rdht._validate import InputError
 from rdht.control.controller import MAX_TORQUE_NM
+from rdht.control.equations import FAULT_MEASUREMENT
 
 from . import realtime
 from .bookkeeping import SequenceTracker
@@ -79,7 +80,6 @@ _SIGNAL_REASON = {
     signal.SIGHUP: ("sighup", EXIT_SIGHUP),
 }
 
-_FAULT_MEASUREMENT = 2
 _POLL_MAX_MS = 100.0  # longest blind wait: how fast a signal is noticed while waiting
 #: longest watchdog or connect timeout, s (about 31 years: "forever" on a bench), so that the
 #: loop's deadlines in integer nanoseconds are always computable
@@ -121,7 +121,7 @@ class OpenLoop:
         self._fault = 0
 
     def step(self, setpoint: float, measurement: float) -> float:
-        self._fault = 0 if math.isfinite(measurement) else _FAULT_MEASUREMENT
+        self._fault = 0 if math.isfinite(measurement) else FAULT_MEASUREMENT
         return setpoint
 
     def fault(self) -> int:
@@ -230,6 +230,93 @@ class UdpLink:
 
 
 # -- the runner ----------------------------------------------------------------------------------
+class _SampleBody:
+    """The per-sample path both I/O back ends share: step the law, guard the command, keep the
+    saturation supervision, log the sample and time it. Plain attributes, nothing allocated
+    per sample; :meth:`close` adds its counts to the runner's."""
+
+    def __init__(self, runner: Runner) -> None:
+        law = runner.law
+        self.runner = runner
+        self.step, self.law_fault, self.guard = law.step, law.fault, runner._guard
+        self.lim = law.torque_limit
+        self.sp = runner.setpoint.values.tolist()  # Python floats: no numpy scalar per sample
+        self.row = runner.log.row
+        self.lat, self.comp = runner.latency.add, runner.compute.add
+        self.dt = runner.dt
+        self.sat_max = runner.max_saturated
+        self.clock = time.perf_counter_ns
+        self.faults = self.saturated = self.sat_run = self.sat_gap = 0
+        self.held_at_lim = False  # the last command sent is at the limit (the device holds it)
+        self.status_every = max(1, round(0.25 / runner.dt))
+        self.win_max = 0.0
+        self.latency = 0.0
+
+    def _within_limit(self) -> None:
+        """One more sample within the limit: as long within it as at it ends the saturation."""
+        self.sat_gap += 1
+        if self.sat_gap >= self.sat_max:
+            self.sat_run = self.sat_gap = 0
+
+    def command(self, k: int, measurement: float) -> tuple[float, int]:
+        """The command of sample ``k`` (guarded) and its fault bits; the step is timed."""
+        clock, lim = self.clock, self.lim
+        t0 = clock()
+        u = self.step(self.sp[k], measurement)
+        t1 = clock()
+        fault = self.law_fault()
+        self.held_at_lim = False
+        if not (-lim < u < lim):  # at or beyond the limit, or NaN
+            if not (-lim <= u <= lim):
+                u, fault = self.guard(u, fault)
+            if u == lim or u == -lim:
+                self.saturated += 1
+                self.sat_run += 1
+                self.sat_gap = 0
+                self.held_at_lim = True
+        elif self.sat_run:
+            self._within_limit()
+        self.comp((t1 - t0) * 1e-3)
+        return u, fault
+
+    def lost(self, k: int, seq: int, y_held: float) -> None:
+        """Sample ``k`` was lost: the law steps on the held measurement, nothing is sent."""
+        self.step(self.sp[k], y_held)
+        nan = math.nan
+        self.row(k * self.dt, seq, self.sp[k], nan, nan, nan, self.law_fault() | FLAG_LOST, nan)
+        if self.held_at_lim:  # the device holds the last command: time at the limit
+            self.sat_run += 1
+        elif self.sat_run:
+            self._within_limit()
+
+    def answered(self, k: int, seq: int, tp: float, to: float, u: float, fault: int, latency_ns: int) -> dict | None:
+        """Sample ``k`` was answered ``latency_ns`` after its measurement: log it; the
+        saturation stop when the command has been at the limit for too long."""
+        if fault:
+            self.faults += 1
+        latency = self.latency = latency_ns * 1e-3
+        self.lat(latency)
+        self.row(k * self.dt, seq, self.sp[k], tp, to, u, fault, latency)
+        if self.sat_run >= self.sat_max > 0:
+            return self.runner._saturation_stop(self.sat_run)
+        return None
+
+    def status(self, k: int, malformed: int, late: int) -> None:
+        """The live status line every quarter second, with the largest latency since the last."""
+        if self.latency > self.win_max:
+            self.win_max = self.latency
+        if k % self.status_every == 0:
+            self.runner._status_line(k, malformed, late, self.faults, self.win_max)
+            self.win_max = 0.0
+
+    def close(self) -> None:
+        """Add the fault and saturation counts to the runner's."""
+        counts = self.runner.counts
+        counts["fault_samples"] += self.faults
+        counts["saturated"] += self.saturated
+        self.faults = self.saturated = 0
+
+
 class Runner:
     """One run of a control law against a device.
 
@@ -452,13 +539,37 @@ class Runner:
                 continue
             n += 1
 
+    def _wait_udp(self, k: int, deadline: int, connect_deadline: int) -> dict | None:
+        """Nothing to read: a stop when the deadline in force has passed, else poll for at
+        most the time left (bounded, so that a signal is noticed)."""
+        now = time.perf_counter_ns()
+        if k < 0:  # before the first measurement: the watchdog is not armed
+            if now >= connect_deadline:
+                return self._connect_timeout_stop()
+            self.link.poll.poll(min((connect_deadline - now) / 1e6, _POLL_MAX_MS))
+            return None
+        if now >= deadline:
+            return self._watchdog_stop(now - deadline + int(self.watchdog_s * 1e9))
+        self.link.poll.poll(min((deadline - now) / 1e6, _POLL_MAX_MS))
+        return None
+
+    def _deadline_stop(self, k: int, t_rx: int, deadline: int, connect_deadline: int) -> dict | None:
+        """A datagram that is ignored does not hold the deadline in force off."""
+        if k < 0:
+            return self._connect_timeout_stop() if t_rx >= connect_deadline else None
+        return self._watchdog_stop(t_rx - deadline + int(self.watchdog_s * 1e9)) if t_rx >= deadline else None
+
+    def _signal_stop(self) -> dict:
+        reason, code = _SIGNAL_REASON[self._signal]
+        return {"reason": reason, "exit_code": code, "message": f"stopped by {reason.upper()}"}
+
     def _loop_udp(self) -> dict:
+        """Device-clocked: answer every new measurement from the device, step the lost ones."""
         link = self.link
-        sock, poll = link.sock, link.poll
+        sock = link.sock
         rx = bytearray(MEASUREMENT_SIZE + 64)
         tx = bytearray(COMMAND.size)
-        counts = self.counts
-        counts["discarded_at_start"] += self._drain(sock, rx)
+        self.counts["discarded_at_start"] += self._drain(sock, rx)
         print(
             f"rdht run: listening on udp:{_format_address(link.address)}, waiting for the first measurement"
             + (f" from {_format_address(link.device)}" if link.device is not None else ""),
@@ -468,46 +579,29 @@ class Runner:
         unpack, pack_into = MEASUREMENT.unpack_from, COMMAND.pack_into
         recv, sendto = sock.recvfrom_into, sock.sendto
         clock = time.perf_counter_ns
-        step, law_fault, guard = self.law.step, self.law.fault, self._guard
-        lim = self.law.torque_limit
-        sp = self.setpoint.values.tolist()  # Python floats: no numpy scalar per sample
+        body = _SampleBody(self)
+        command, lost, answered = body.command, body.lost, body.answered
         advance = self.tracker.advance
-        row = self.log.row
-        lat, comp = self.latency.add, self.compute.add
-        dt = self.dt
         wd_ns = int(self.watchdog_s * 1e9)
         connect_deadline = clock() + int(self.connect_timeout_s * 1e9)
-        sat_max = self.max_saturated
         n = self.n
-        nan = math.nan
         dev = self.device = link.device  # None until the first measurement when no device was given
         k = -1  # index of the last sample the controller stepped
         y_held = 0.0
         deadline = 0
         waited = True
-        malformed = late = faults = send_errors = foreign = 0
-        saturated = sat_run = sat_gap = 0
-        held_at_lim = False  # the last command sent is at the limit (the device holds it)
+        malformed = late = send_errors = foreign = 0
         last_seq = 0
-        status_every = max(1, round(0.25 / dt))
-        win_max = 0.0
         try:
             while True:
                 if self._signal:
-                    reason, code = _SIGNAL_REASON[self._signal]
-                    return {"reason": reason, "exit_code": code, "message": f"stopped by {reason.upper()}"}
+                    return self._signal_stop()
                 try:
                     nbytes, src = recv(rx)
                 except BlockingIOError:
-                    now = clock()
-                    if k < 0:  # before the first measurement: the watchdog is not armed
-                        if now >= connect_deadline:
-                            return self._connect_timeout_stop()
-                        poll.poll(min((connect_deadline - now) / 1e6, _POLL_MAX_MS))
-                        continue
-                    if now >= deadline:
-                        return self._watchdog_stop(now - deadline + wd_ns)
-                    poll.poll(min((deadline - now) / 1e6, _POLL_MAX_MS))
+                    stop = self._wait_udp(k, deadline, connect_deadline)
+                    if stop is not None:
+                        return stop
                     waited = True
                     continue
                 except ConnectionRefusedError:  # an ICMP report of an earlier send, not a datagram
@@ -521,12 +615,9 @@ class Runner:
                             malformed += 1
                         else:  # another sender: never answered, never the device
                             foreign += 1
-                        # a stream of datagrams to ignore does not hold the deadlines off
-                        if k < 0:
-                            if t_rx >= connect_deadline:
-                                return self._connect_timeout_stop()
-                        elif t_rx >= deadline:
-                            return self._watchdog_stop(t_rx - deadline + wd_ns)
+                        stop = self._deadline_stop(k, t_rx, deadline, connect_deadline)
+                        if stop is not None:
+                            return stop
                         continue
                 _, seq, _, tp, to = unpack(rx)
                 d = advance(seq)
@@ -540,34 +631,11 @@ class Runner:
                 while d > 1 and k < n - 1:
                     k += 1
                     d -= 1
-                    step(sp[k], y_held)
-                    row(k * dt, (seq - d) % SEQ_MODULUS, sp[k], nan, nan, nan, law_fault() | FLAG_LOST, nan)
-                    if held_at_lim:  # the device holds the last command: time at the limit
-                        sat_run += 1
-                    elif sat_run:
-                        sat_gap += 1
-                        if sat_gap >= sat_max:
-                            sat_run = sat_gap = 0
+                    lost(k, (seq - d) % SEQ_MODULUS, y_held)
                 if k >= n - 1:  # the run ended within the gap
                     break
                 k += 1
-                t0 = clock()
-                u = step(sp[k], tp)
-                t1 = clock()
-                fault = law_fault()
-                held_at_lim = False
-                if not (-lim < u < lim):  # at or beyond the limit, or NaN
-                    if not (-lim <= u <= lim):
-                        u, fault = guard(u, fault)
-                    if u == lim or u == -lim:
-                        saturated += 1
-                        sat_run += 1
-                        sat_gap = 0
-                        held_at_lim = True
-                elif sat_run:
-                    sat_gap += 1
-                    if sat_gap >= sat_max:  # as long within the limit: the saturation is over
-                        sat_run = sat_gap = 0
+                u, fault = command(k, tp)
                 pack_into(tx, 0, COMMAND_MAGIC, seq, u, fault)
                 try:
                     sendto(tx, dev)
@@ -578,60 +646,42 @@ class Runner:
                 deadline = t_rx + wd_ns
                 waited = False
                 y_held = tp
-                if fault:
-                    faults += 1
-                latency = (t_tx - t_rx) * 1e-3
-                lat(latency)
-                comp((t1 - t0) * 1e-3)
-                row(k * dt, seq, sp[k], tp, to, u, fault, latency)
-                if sat_run >= sat_max > 0:
-                    return self._saturation_stop(sat_run)
+                stop = answered(k, seq, tp, to, u, fault, t_tx - t_rx)
+                if stop is not None:
+                    return stop
                 if k >= n - 1:
                     break
                 if self.status:
-                    if latency > win_max:
-                        win_max = latency
-                    if k % status_every == 0:
-                        self._status_line(k, malformed, late, faults, win_max)
-                        win_max = 0.0
+                    body.status(k, malformed, late)
             return {"reason": "completed", "exit_code": EXIT_COMPLETED, "message": ""}
         finally:
-            counts["malformed"] += malformed
-            counts["late_answers"] += late
-            counts["fault_samples"] += faults
-            counts["send_errors"] += send_errors
-            counts["foreign"] += foreign
-            counts["saturated"] += saturated
+            self.counts["malformed"] += malformed
+            self.counts["late_answers"] += late
+            self.counts["send_errors"] += send_errors
+            self.counts["foreign"] += foreign
+            body.close()
             if k >= 0:
                 self._last = (dev, last_seq)
 
     def _loop_twin(self) -> dict:
+        """Runner-clocked: tick the twin once per period, in real time."""
         twin = self.link
         print(f"rdht run: running on {self.io_text or 'the twin'} in real time", file=sys.stderr, flush=True)
         clock = time.perf_counter_ns
         sleep = time.sleep
-        step, law_fault, guard = self.law.step, self.law.fault, self._guard
-        lim = self.law.torque_limit
-        sp = self.setpoint.values.tolist()
-        row = self.log.row
-        lat, comp, jit = self.latency.add, self.compute.add, self.jitter.add
-        dt = self.dt
-        period = round(dt * 1e9)
-        n = self.n
+        body = _SampleBody(self)
+        command, answered = body.command, body.answered
+        jit = self.jitter.add
+        period = round(self.dt * 1e9)
         u_prev = self.law.safe_output  # what the device holds before the first command
-        late = faults = 0
-        saturated = sat_run = sat_gap = 0
-        sat_max = self.max_saturated
+        late = 0
         k = -1
-        status_every = max(1, round(0.25 / dt))
-        win_max = 0.0
         t_sched = clock() + period
         try:
-            for k in range(n):
+            for k in range(self.n):
                 if self._signal:
-                    reason, code = _SIGNAL_REASON[self._signal]
                     k -= 1
-                    return {"reason": reason, "exit_code": code, "message": f"stopped by {reason.upper()}"}
+                    return self._signal_stop()
                 wait = t_sched - clock()
                 if wait > 0:
                     sleep(wait * 1e-9)
@@ -639,44 +689,21 @@ class Runner:
                 jit((t_wake - t_sched) * 1e-3)
                 tp, to = twin.tick(u_prev)  # the tick: measure, then hold the last command
                 t_rx = clock()
-                u = step(sp[k], tp)
-                t1 = clock()
-                fault = law_fault()
-                if not (-lim < u < lim):  # at or beyond the limit, or NaN
-                    if not (-lim <= u <= lim):
-                        u, fault = guard(u, fault)
-                    if u == lim or u == -lim:
-                        saturated += 1
-                        sat_run += 1
-                        sat_gap = 0
-                elif sat_run:
-                    sat_gap += 1
-                    if sat_gap >= sat_max:
-                        sat_run = sat_gap = 0
+                u, fault = command(k, tp)
                 u_prev = u
                 t_tx = clock()
-                if fault:
-                    faults += 1
                 t_sched += period
                 if t_tx > t_sched:  # answered after the next tick was due
                     late += 1
-                latency = (t_tx - t_rx) * 1e-3
-                lat(latency)
-                comp((t1 - t_rx) * 1e-3)
-                row(k * dt, k, sp[k], tp, to, u, fault, latency)
-                if sat_run >= sat_max > 0:
-                    return self._saturation_stop(sat_run)
+                stop = answered(k, k, tp, to, u, fault, t_tx - t_rx)
+                if stop is not None:
+                    return stop
                 if self.status:
-                    if latency > win_max:
-                        win_max = latency
-                    if k % status_every == 0:
-                        self._status_line(k, 0, late, faults, win_max)
-                        win_max = 0.0
+                    body.status(k, 0, late)
             return {"reason": "completed", "exit_code": EXIT_COMPLETED, "message": ""}
         finally:
             self.counts["late_answers"] += late
-            self.counts["fault_samples"] += faults
-            self.counts["saturated"] += saturated
+            body.close()
             if k >= 0:
                 self._last = (None, k)
 
