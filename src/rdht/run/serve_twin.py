@@ -107,7 +107,7 @@ class Emulator:
         self._stop = 0
 
     def _on_signal(self, signum, frame) -> None:
-        self._stop = signum
+        self._stop = signum  # the loop stops before its next tick
 
     def serve(self, duration_s: float | None = None, rt_priority: int = 0, progress_every: int = 0) -> dict:
         """Run until SIGINT/SIGTERM/SIGHUP (or ``duration_s``); returns the record.
@@ -118,28 +118,21 @@ class Emulator:
             print(f"rdht serve-twin: warning: {rt.warning()}", file=sys.stderr)
         self.record["realtime"] = rt.as_dict()
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
-        rec = self.record
+        self._gate = CommandGate(self.window)
+        self._ages = {}  # ticks between sending a measurement and receiving its command (solicited ones)
+        self._first_age = None
+        self._max_applied = 0.0
+        self._command = 0.0
+        self._last = None
         rx = bytearray(256)
         tx = bytearray(MEASUREMENT.size)
-        recv = self.sock.recvfrom_into
-        unpack_c, pack_m = COMMAND.unpack_from, MEASUREMENT.pack_into
-        rnd = self.rng.random
-        drop = self.drop
-        lim = self.torque_limit
         period = round(self.dt * 1e9)
         n_max = None if duration_s is None else round(duration_s / self.dt)
-        gate = CommandGate(self.window)
-        accept = gate.accept
-        ages = {}  # ticks between sending a measurement and receiving its command (solicited ones)
-        first_age = None
-        max_applied = 0.0
-        command = 0.0
         clock = time.perf_counter_ns
         t_next = clock()
         k = 0
         half = period // 2
         late_ticks = max_late = 0
-        last = None
         try:
             while not self._stop and (n_max is None or k < n_max):
                 wait = t_next - clock()
@@ -154,51 +147,9 @@ class Emulator:
                     # go on from here, rather than catch up in a burst no real device would send
                     late_ticks += 1
                     t_next = now
-                # every command that arrived since the last tick; the newest valid one wins
-                while True:
-                    try:
-                        nbytes, _ = recv(rx)
-                    except (BlockingIOError, InterruptedError):
-                        break
-                    except OSError:  # e.g. an ICMP port-unreachable from a runner not yet up
-                        continue
-                    if nbytes != COMMAND_SIZE or not rx.startswith(COMMAND_MAGIC):
-                        rec["malformed"] += 1
-                        continue
-                    if drop and rnd() < drop:
-                        rec["commands_dropped"] += 1
-                        continue
-                    _, seq, u, fault = unpack_c(rx)
-                    rec["commands_received"] += 1
-                    last = (seq, u, fault)
-                    if not (-lim <= u <= lim):
-                        rec["commands_invalid"] += 1
-                        continue
-                    verdict = accept(seq, (k - 1) % SEQ_MODULUS if k else None, fault & FAULT_STOP)
-                    if verdict == "unsolicited":
-                        rec["commands_unsolicited"] += 1
-                        continue
-                    age = (k - seq) % SEQ_MODULUS
-                    ages[age] = ages.get(age, 0) + 1
-                    if first_age is None:
-                        first_age = age
-                    if verdict == "stale":
-                        rec["commands_stale"] += 1
-                        continue
-                    command = u
-                    if abs(u) > max_applied:
-                        max_applied = abs(u)
-                    rec["commands_applied"] += 1
-                tp, to = self.twin.tick(command)
-                if drop and rnd() < drop:
-                    rec["measurements_dropped"] += 1
-                else:
-                    pack_m(tx, 0, MEASUREMENT_MAGIC, k % SEQ_MODULUS, k * self.dt, tp, to)
-                    try:
-                        self.sock.sendto(tx, self.target)
-                        rec["measurements_sent"] += 1
-                    except OSError:
-                        pass
+                self._take_commands(k, rx)
+                tp, to = self.twin.tick(self._command)
+                self._send_measurement(k, tp, to, tx)
                 k += 1
                 t_next += period
                 if progress_every and k % progress_every == 0:
@@ -208,16 +159,75 @@ class Emulator:
             for s, h in old.items():
                 signal.signal(s, h)
             self.sock.close()
-        rec["ticks"] = k
+        return self._finish_record(k, late_ticks, max_late)
+
+    def _take_commands(self, k: int, rx: bytearray) -> None:
+        """Every command that arrived since the last tick, before tick ``k``: the newest valid
+        one the device-side rule accepts becomes the command applied."""
+        rec = self.record
+        lim = self.torque_limit
+        while True:
+            try:
+                nbytes, _ = self.sock.recvfrom_into(rx)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # e.g. an ICMP port-unreachable from a runner not yet up
+                continue
+            if nbytes != COMMAND_SIZE or not rx.startswith(COMMAND_MAGIC):
+                rec["malformed"] += 1
+                continue
+            if self.drop and self.rng.random() < self.drop:
+                rec["commands_dropped"] += 1
+                continue
+            _, seq, u, fault = COMMAND.unpack_from(rx)
+            rec["commands_received"] += 1
+            self._last = (seq, u, fault)
+            if not (-lim <= u <= lim):
+                rec["commands_invalid"] += 1
+                continue
+            verdict = self._gate.accept(seq, (k - 1) % SEQ_MODULUS if k else None, fault & FAULT_STOP)
+            if verdict == "unsolicited":
+                rec["commands_unsolicited"] += 1
+                continue
+            age = (k - seq) % SEQ_MODULUS
+            self._ages[age] = self._ages.get(age, 0) + 1
+            if self._first_age is None:
+                self._first_age = age
+            if verdict == "stale":
+                rec["commands_stale"] += 1
+                continue
+            self._command = u
+            if abs(u) > self._max_applied:
+                self._max_applied = abs(u)
+            rec["commands_applied"] += 1
+
+    def _send_measurement(self, k: int, tp: float, to: float, tx: bytearray) -> None:
+        """Tick ``k``'s measurement to the runner, unless the drop draw takes it."""
+        rec = self.record
+        if self.drop and self.rng.random() < self.drop:
+            rec["measurements_dropped"] += 1
+            return
+        MEASUREMENT.pack_into(tx, 0, MEASUREMENT_MAGIC, k % SEQ_MODULUS, k * self.dt, tp, to)
+        try:
+            self.sock.sendto(tx, self.target)
+            rec["measurements_sent"] += 1
+        except OSError:
+            pass
+
+    def _finish_record(self, ticks: int, late_ticks: int, max_late_ns: int) -> dict:
+        """The record once the device has stopped."""
+        rec = self.record
+        rec["ticks"] = ticks
         rec["late_ticks"] = late_ticks  # clock slips of half a period or more (then resynchronised)
-        rec["max_late_us"] = max_late * 1e-3
+        rec["max_late_us"] = max_late_ns * 1e-3
+        last = self._last
         if last is not None:
             rec["last_command"] = {"seq": last[0], "command_nm": last[1], "fault": last[2]}
-        if gate.applied is not None:
-            rec["last_applied"] = {"seq": gate.applied, "command_nm": command}
-        rec["max_abs_applied_nm"] = max_applied
-        rec["first_command_age_ticks"] = first_age
-        rec["command_age_ticks"] = {str(a): c for a, c in sorted(ages.items())}
+        if self._gate.applied is not None:
+            rec["last_applied"] = {"seq": self._gate.applied, "command_nm": self._command}
+        rec["max_abs_applied_nm"] = self._max_applied
+        rec["first_command_age_ticks"] = self._first_age
+        rec["command_age_ticks"] = {str(a): c for a, c in sorted(self._ages.items())}
         names = {signal.SIGINT: "sigint", signal.SIGTERM: "sigterm", signal.SIGHUP: "sighup"}
         rec["stopped_by"] = names.get(self._stop, "duration")
         return rec
