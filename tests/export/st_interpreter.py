@@ -73,6 +73,7 @@ class STFloatingPointError(ArithmeticError):
 
 
 def tokenize(text: str) -> list[tuple[str, str, int]]:
+    """The tokens of ``text`` as (kind, text, line); anything outside the subset is an :class:`STError`."""
     out, pos, line = [], 0, 1
     while pos < len(text):
         m = _TOKEN.match(text, pos)
@@ -441,6 +442,7 @@ class STFunctionBlock:
         return out
 
     def get(self, name: str):
+        """The current value of a variable of the block, by name."""
         return self._mem[name.upper()]
 
     def poke(self, name: str, value) -> None:
@@ -549,6 +551,7 @@ class InterpretedController:
         self._fault = 0
 
     def step(self, setpoint: float, measurement: float) -> float:
+        """One cycle with ``setpoint`` and ``measurement`` (Nm); the command (Nm)."""
         out = self.fb(fSetpoint=setpoint, fMeasurement=measurement, **self._pending)
         self._pending = {"bReset": False, "bPrime": False}
         if "BUPDATE" in self.fb.inputs:
@@ -567,21 +570,26 @@ class InterpretedController:
         self._pending["stCoefficients"] = {n: coefficients[n] for n in eq.PARAMS}
 
     def reset(self) -> None:
+        """The next cycle runs with ``bReset`` TRUE (the state at rest before its sample)."""
         self._pending["bReset"] = True
 
     def prime(self, command: float) -> None:
+        """The next cycle runs with ``bPrime`` TRUE: the state at rest at ``command`` (Nm) before its sample."""
         self._pending["bPrime"] = True
         self.fb.poke("fPrimeCommand", float(command))
 
     @property
     def fault(self) -> int:
+        """Fault bits of the last cycle (``nFault``)."""
         return self._fault
 
     def poke(self, state: str, value) -> None:
+        """Overwrite the block's state ``s_<state>`` (tests: a corrupted state)."""
         self.fb.poke("s_" + state, value)
 
     @property
     def named_state(self) -> dict:
+        """Every state of the block by the kernel's names, the delay line as a list."""
         from rdht.control import equations as eq
 
         out = {n: self.fb.get("s_" + n) for n in eq.STATES}

@@ -2,9 +2,18 @@
 communication step = one controller sample) and the FMI 3.0 or FMI 2.0 co-simulation API over
 it. The texts are templates; :mod:`rdht.export.fmu` fills in the variable table of one
 controller (``@@NAME@@`` placeholders) so the C and modelDescription.xml come from one list.
+
+The API is written once where the two versions agree: a piece of :data:`_SHARED` names the
+version-dependent tokens as ``$fmi$`` (the prefix), ``$Handle$`` (the instance type), ``$h$``
+(the instance argument) and ``$FMUState$``, which :data:`_TOKENS` spells for each version. What
+differs is data: each version's own pieces, the functions it declares but this FMU does not
+support (given by their signature; the body that ignores the arguments and reports the call is
+generated), and the order of the pieces in each version's file (:data:`_LAYOUT`).
 """
 
 from __future__ import annotations
+
+import re
 
 # ---------------------------------------------------------------------------------------------
 # the core: state, start values, initialization, one step, the variables by value reference
@@ -225,32 +234,139 @@ _BANNER = """/*
 """
 
 # ---------------------------------------------------------------------------------------------
-# FMI 3.0
+# the API: pieces both versions share, each version's own, the unsupported functions
 # ---------------------------------------------------------------------------------------------
 
-FMI3 = (
-    _BANNER
-    + r"""
+#: the text of each placeholder in a shared piece, by FMI version
+_TOKENS = {
+    "3": {"$Handle$": "fmi3Instance", "$FMUState$": "FMUState", "$fmi$": "fmi3", "$h$": "instance"},
+    "2": {"$Handle$": "fmi2Component", "$FMUState$": "FMUstate", "$fmi$": "fmi2", "$h$": "c"},
+}
+
+#: the includes of each version's file, after the banner
+_HEADS = {
+    "3": r"""
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi3Functions.h"
-"""
-    + CORE
-    + r"""
-typedef enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP, MODE_TERMINATED } rdht_mode_t;
+""",
+    "2": r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
 
-typedef struct {
+#include "fmi2Functions.h"
+""",
+}
+
+#: the pieces both versions share (placeholders: :data:`_TOKENS`)
+_SHARED = {
+    "mode_enum": r"""typedef enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP, MODE_TERMINATED } rdht_mode_t;""",
+    "settable_mode": r"""static int settable_mode(const rdht_fmu_t *m)
+{
+    return m->mode == MODE_INSTANTIATED || m->mode == MODE_INITIALIZATION || m->mode == MODE_STEP;
+}""",
+    "GetVersion": r"""const char *$fmi$GetVersion(void)
+{
+    return $fmi$Version;
+}""",
+    "SetDebugLogging": r"""$fmi$Status $fmi$SetDebugLogging($Handle$ $h$, $fmi$Boolean loggingOn, size_t nCategories, const $fmi$String categories[])
+{
+    (void)loggingOn;
+    (void)nCategories;
+    (void)categories;
+    return $h$ ? $fmi$OK : $fmi$Error;
+}""",
+    "ExitInitializationMode": r"""$fmi$Status $fmi$ExitInitializationMode($Handle$ $h$)
+{
+    rdht_fmu_t *m = (rdht_fmu_t *)$h$;
+    if (!m) {
+        return $fmi$Error;
+    }
+    if (m->mode != MODE_INITIALIZATION) {
+        return fail($h$, "$fmi$ExitInitializationMode", "called outside Initialization Mode");
+    }
+    core_initialize(&m->s);
+    m->mode = MODE_STEP;
+    return $fmi$OK;
+}""",
+    "EnterEventMode": r"""$fmi$Status $fmi$EnterEventMode($Handle$ $h$)
+{
+    return unsupported($h$, "$fmi$EnterEventMode");
+}""",
+    "Terminate": r"""$fmi$Status $fmi$Terminate($Handle$ $h$)
+{
+    rdht_fmu_t *m = (rdht_fmu_t *)$h$;
+    if (!m) {
+        return $fmi$Error;
+    }
+    if (m->mode != MODE_STEP && m->mode != MODE_INITIALIZATION) {
+        return fail($h$, "$fmi$Terminate", "called before initialization or twice");
+    }
+    m->mode = MODE_TERMINATED;
+    return $fmi$OK;
+}""",
+    "Reset": r"""$fmi$Status $fmi$Reset($Handle$ $h$)
+{
+    rdht_fmu_t *m = (rdht_fmu_t *)$h$;
+    if (!m) {
+        return $fmi$Error;
+    }
+    core_start(&m->s);
+    m->mode = MODE_INSTANTIATED;
+    return $fmi$OK;
+}""",
+    "SetFMUState": r"""$fmi$Status $fmi$Set$FMUState$($Handle$ $h$, $fmi$$FMUState$ $FMUState$)
+{
+    rdht_fmu_t *m = (rdht_fmu_t *)$h$;
+    if (!m) {
+        return $fmi$Error;
+    }
+    if (!$FMUState$) {
+        return fail($h$, "$fmi$Set$FMUState$", "$FMUState$ is NULL");
+    }
+    memcpy(&m->s, $FMUState$, sizeof(rdht_fmu_state_t));
+    return $fmi$OK;
+}""",
+    "SerializedFMUStateSize": r"""$fmi$Status $fmi$Serialized$FMUState$Size($Handle$ $h$, $fmi$$FMUState$ $FMUState$, size_t *size)
+{
+    (void)$FMUState$;
+    if (!$h$ || !size) {
+        return $fmi$Error;
+    }
+    *size = RDHT_STATE_BYTES;
+    return $fmi$OK;
+}""",
+    "SerializeFMUState": r"""$fmi$Status $fmi$Serialize$FMUState$($Handle$ $h$, $fmi$$FMUState$ $FMUState$, $fmi$Byte serializedState[], size_t size)
+{
+    if (!$h$ || !$FMUState$ || !serializedState) {
+        return $fmi$Error;
+    }
+    if (size < RDHT_STATE_BYTES) {
+        return fail($h$, "$fmi$Serialize$FMUState$", "the buffer is smaller than $fmi$Serialized$FMUState$Size says");
+    }
+    core_serialize($FMUState$, (unsigned char *)serializedState);
+    return $fmi$OK;
+}""",
+    "EnterContinuousTimeMode": r"""$fmi$Status $fmi$EnterContinuousTimeMode($Handle$ $h$)
+{
+    return unsupported($h$, "$fmi$EnterContinuousTimeMode");
+}""",
+}
+
+#: the pieces of FMI 3.0 alone
+_FMI3_OWN = {
+    "instance_struct": r"""typedef struct {
     rdht_fmu_state_t s;
     rdht_mode_t mode;
     char *name;
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
-} rdht_fmu_t;
-
-static void say(fmi3LogMessageCallback log, fmi3InstanceEnvironment env, fmi3Status status, const char *fmt, ...)
+} rdht_fmu_t;""",
+    "say": r"""static void say(fmi3LogMessageCallback log, fmi3InstanceEnvironment env, fmi3Status status, const char *fmt, ...)
 {
     char msg[400];
     va_list ap;
@@ -261,41 +377,20 @@ static void say(fmi3LogMessageCallback log, fmi3InstanceEnvironment env, fmi3Sta
     vsnprintf(msg, sizeof msg, fmt, ap);
     va_end(ap);
     log(env, status, status == fmi3OK ? "logEvents" : "logStatusError", msg);
-}
-
-static fmi3Status fail(fmi3Instance instance, const char *fn, const char *why)
+}""",
+    "fail": r"""static fmi3Status fail(fmi3Instance instance, const char *fn, const char *why)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)instance;
     if (m) {
         say(m->log, m->env, fmi3Error, "%s: %s", fn, why);
     }
     return fmi3Error;
-}
-
-static fmi3Status unsupported(fmi3Instance instance, const char *fn)
+}""",
+    "unsupported": r"""static fmi3Status unsupported(fmi3Instance instance, const char *fn)
 {
     return fail(instance, fn, "not supported by this co-simulation FMU (a sampled controller without event mode)");
-}
-
-static int settable_mode(const rdht_fmu_t *m)
-{
-    return m->mode == MODE_INSTANTIATED || m->mode == MODE_INITIALIZATION || m->mode == MODE_STEP;
-}
-
-const char *fmi3GetVersion(void)
-{
-    return fmi3Version;
-}
-
-fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories, const fmi3String categories[])
-{
-    (void)loggingOn;
-    (void)nCategories;
-    (void)categories;
-    return instance ? fmi3OK : fmi3Error;
-}
-
-fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+}""",
+    "InstantiateModelExchange": r"""fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
                                           fmi3Boolean visible, fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage)
 {
@@ -306,9 +401,8 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
     (void)loggingOn;
     say(logMessage, instanceEnvironment, fmi3Error, "fmi3InstantiateModelExchange: this FMU is co-simulation only");
     return NULL;
-}
-
-fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+}""",
+    "InstantiateScheduledExecution": r"""fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
                                                fmi3Boolean visible, fmi3Boolean loggingOn,
                                                fmi3InstanceEnvironment instanceEnvironment, fmi3LogMessageCallback logMessage,
                                                fmi3ClockUpdateCallback clockUpdate, fmi3LockPreemptionCallback lockPreemption,
@@ -324,9 +418,8 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
     (void)unlockPreemption;
     say(logMessage, instanceEnvironment, fmi3Error, "fmi3InstantiateScheduledExecution: this FMU is co-simulation only");
     return NULL;
-}
-
-fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+}""",
+    "InstantiateCoSimulation": r"""fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
                                          fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
                                          fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
                                          size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
@@ -367,18 +460,16 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     m->mode = MODE_INSTANTIATED;
     core_start(&m->s);
     return m;
-}
-
-void fmi3FreeInstance(fmi3Instance instance)
+}""",
+    "FreeInstance": r"""void fmi3FreeInstance(fmi3Instance instance)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)instance;
     if (m) {
         free(m->name);
         free(m);
     }
-}
-
-fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
+}""",
+    "EnterInitializationMode": r"""fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)instance;
@@ -395,52 +486,8 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     m->s.time = startTime;
     m->mode = MODE_INITIALIZATION;
     return fmi3OK;
-}
-
-fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)instance;
-    if (!m) {
-        return fmi3Error;
-    }
-    if (m->mode != MODE_INITIALIZATION) {
-        return fail(instance, "fmi3ExitInitializationMode", "called outside Initialization Mode");
-    }
-    core_initialize(&m->s);
-    m->mode = MODE_STEP;
-    return fmi3OK;
-}
-
-fmi3Status fmi3EnterEventMode(fmi3Instance instance)
-{
-    return unsupported(instance, "fmi3EnterEventMode");
-}
-
-fmi3Status fmi3Terminate(fmi3Instance instance)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)instance;
-    if (!m) {
-        return fmi3Error;
-    }
-    if (m->mode != MODE_STEP && m->mode != MODE_INITIALIZATION) {
-        return fail(instance, "fmi3Terminate", "called before initialization or twice");
-    }
-    m->mode = MODE_TERMINATED;
-    return fmi3OK;
-}
-
-fmi3Status fmi3Reset(fmi3Instance instance)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)instance;
-    if (!m) {
-        return fmi3Error;
-    }
-    core_start(&m->s);
-    m->mode = MODE_INSTANTIATED;
-    return fmi3OK;
-}
-
-fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+}""",
+    "GetFloat64": r"""fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           fmi3Float64 values[], size_t nValues)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)instance;
@@ -459,9 +506,8 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
         }
     }
     return fmi3OK;
-}
-
-fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+}""",
+    "SetFloat64": r"""fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           const fmi3Float64 values[], size_t nValues)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)instance;
@@ -483,9 +529,8 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
         }
     }
     return fmi3OK;
-}
-
-fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+}""",
+    "GetInt32": r"""fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                         fmi3Int32 values[], size_t nValues)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)instance;
@@ -505,9 +550,8 @@ fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueRef
         values[k] = (fmi3Int32)v;
     }
     return fmi3OK;
-}
-
-fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+}""",
+    "SetInt32": r"""fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                         const fmi3Int32 values[], size_t nValues)
 {
     (void)valueReferences;
@@ -517,9 +561,8 @@ fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueRef
         return instance ? fmi3OK : fmi3Error;
     }
     return fail(instance, "fmi3SetInt32", core_why(CORE_NOT_SETTABLE));
-}
-
-fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+}""",
+    "GetBoolean": r"""fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           fmi3Boolean values[], size_t nValues)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)instance;
@@ -539,9 +582,8 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
         values[k] = v ? fmi3True : fmi3False;
     }
     return fmi3OK;
-}
-
-fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+}""",
+    "SetBoolean": r"""fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           const fmi3Boolean values[], size_t nValues)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)instance;
@@ -563,9 +605,8 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
         }
     }
     return fmi3OK;
-}
-
-fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+}""",
+    "GetString": r"""fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          fmi3String values[], size_t nValues)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)instance;
@@ -584,9 +625,8 @@ fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueRe
         }
     }
     return fmi3OK;
-}
-
-fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+}""",
+    "SetString": r"""fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          const fmi3String values[], size_t nValues)
 {
     (void)valueReferences;
@@ -596,9 +636,8 @@ fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueRe
         return instance ? fmi3OK : fmi3Error;
     }
     return fail(instance, "fmi3SetString", core_why(CORE_NOT_SETTABLE));
-}
-
-/* the types this FMU has no variable of: an empty call is fine, any value reference an error */
+}""",
+    "no_variables_macro": r"""/* the types this FMU has no variable of: an empty call is fine, any value reference an error */
 #define RDHT_NO_VARIABLES(fn, T)                                                                                 \
     fmi3Status fn(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, \
                   T values[], size_t nValues)                                                                  \
@@ -610,9 +649,8 @@ fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueRe
             return instance ? fmi3OK : fmi3Error;                                                              \
         }                                                                                                      \
         return fail(instance, #fn, core_why(CORE_UNKNOWN));                                                    \
-    }
-
-RDHT_NO_VARIABLES(fmi3GetFloat32, fmi3Float32)
+    }""",
+    "no_variables": r"""RDHT_NO_VARIABLES(fmi3GetFloat32, fmi3Float32)
 RDHT_NO_VARIABLES(fmi3GetInt8, fmi3Int8)
 RDHT_NO_VARIABLES(fmi3GetUInt8, fmi3UInt8)
 RDHT_NO_VARIABLES(fmi3GetInt16, fmi3Int16)
@@ -627,9 +665,8 @@ RDHT_NO_VARIABLES(fmi3SetInt16, const fmi3Int16)
 RDHT_NO_VARIABLES(fmi3SetUInt16, const fmi3UInt16)
 RDHT_NO_VARIABLES(fmi3SetUInt32, const fmi3UInt32)
 RDHT_NO_VARIABLES(fmi3SetInt64, const fmi3Int64)
-RDHT_NO_VARIABLES(fmi3SetUInt64, const fmi3UInt64)
-
-fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+RDHT_NO_VARIABLES(fmi3SetUInt64, const fmi3UInt64)""",
+    "GetBinary": r"""fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          size_t valueSizes[], fmi3Binary values[], size_t nValues)
 {
     (void)valueReferences;
@@ -637,9 +674,8 @@ fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueRe
     (void)values;
     (void)nValues;
     return nValueReferences == 0 && instance ? fmi3OK : fail(instance, "fmi3GetBinary", core_why(CORE_UNKNOWN));
-}
-
-fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+}""",
+    "SetBinary": r"""fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          const size_t valueSizes[], const fmi3Binary values[], size_t nValues)
 {
     (void)valueReferences;
@@ -647,45 +683,22 @@ fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueRe
     (void)values;
     (void)nValues;
     return nValueReferences == 0 && instance ? fmi3OK : fail(instance, "fmi3SetBinary", core_why(CORE_UNKNOWN));
-}
-
-fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+}""",
+    "GetClock": r"""fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                         fmi3Clock values[])
 {
     (void)valueReferences;
     (void)values;
     return nValueReferences == 0 && instance ? fmi3OK : fail(instance, "fmi3GetClock", core_why(CORE_UNKNOWN));
-}
-
-fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+}""",
+    "SetClock": r"""fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                         const fmi3Clock values[])
 {
     (void)valueReferences;
     (void)values;
     return nValueReferences == 0 && instance ? fmi3OK : fail(instance, "fmi3SetClock", core_why(CORE_UNKNOWN));
-}
-
-fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference, size_t *nDependencies)
-{
-    (void)valueReference;
-    (void)nDependencies;
-    return unsupported(instance, "fmi3GetNumberOfVariableDependencies");
-}
-
-fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent, size_t elementIndicesOfDependent[],
-                                       fmi3ValueReference independents[], size_t elementIndicesOfIndependents[],
-                                       fmi3DependencyKind dependencyKinds[], size_t nDependencies)
-{
-    (void)dependent;
-    (void)elementIndicesOfDependent;
-    (void)independents;
-    (void)elementIndicesOfIndependents;
-    (void)dependencyKinds;
-    (void)nDependencies;
-    return unsupported(instance, "fmi3GetVariableDependencies");
-}
-
-fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
+}""",
+    "GetFMUState": r"""fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)instance;
     if (!m || !FMUState) {
@@ -699,22 +712,8 @@ fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
     }
     memcpy(*FMUState, &m->s, sizeof(rdht_fmu_state_t));
     return fmi3OK;
-}
-
-fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)instance;
-    if (!m) {
-        return fmi3Error;
-    }
-    if (!FMUState) {
-        return fail(instance, "fmi3SetFMUState", "FMUState is NULL");
-    }
-    memcpy(&m->s, FMUState, sizeof(rdht_fmu_state_t));
-    return fmi3OK;
-}
-
-fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
+}""",
+    "FreeFMUState": r"""fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
     if (!instance) {
         return fmi3Error;
@@ -724,31 +723,8 @@ fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
         *FMUState = NULL;
     }
     return fmi3OK;
-}
-
-fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size)
-{
-    (void)FMUState;
-    if (!instance || !size) {
-        return fmi3Error;
-    }
-    *size = RDHT_STATE_BYTES;
-    return fmi3OK;
-}
-
-fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[], size_t size)
-{
-    if (!instance || !FMUState || !serializedState) {
-        return fmi3Error;
-    }
-    if (size < RDHT_STATE_BYTES) {
-        return fail(instance, "fmi3SerializeFMUState", "the buffer is smaller than fmi3SerializedFMUStateSize says");
-    }
-    core_serialize(FMUState, (unsigned char *)serializedState);
-    return fmi3OK;
-}
-
-fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size, fmi3FMUState *FMUState)
+}""",
+    "DeserializeFMUState": r"""fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size, fmi3FMUState *FMUState)
 {
     if (!instance || !serializedState || !FMUState) {
         return fmi3Error;
@@ -764,228 +740,8 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
     }
     memcpy(*FMUState, serializedState + RDHT_STATE_HEADER, sizeof(rdht_fmu_state_t));
     return fmi3OK;
-}
-
-fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
-                                        const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
-                                        fmi3Float64 sensitivity[], size_t nSensitivity)
-{
-    (void)unknowns;
-    (void)nUnknowns;
-    (void)knowns;
-    (void)nKnowns;
-    (void)seed;
-    (void)nSeed;
-    (void)sensitivity;
-    (void)nSensitivity;
-    return unsupported(instance, "fmi3GetDirectionalDerivative");
-}
-
-fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
-                                    const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
-                                    fmi3Float64 sensitivity[], size_t nSensitivity)
-{
-    (void)unknowns;
-    (void)nUnknowns;
-    (void)knowns;
-    (void)nKnowns;
-    (void)seed;
-    (void)nSeed;
-    (void)sensitivity;
-    (void)nSensitivity;
-    return unsupported(instance, "fmi3GetAdjointDerivative");
-}
-
-fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance)
-{
-    return unsupported(instance, "fmi3EnterConfigurationMode");
-}
-
-fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance)
-{
-    return unsupported(instance, "fmi3ExitConfigurationMode");
-}
-
-fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                                  fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)intervals;
-    (void)qualifiers;
-    return unsupported(instance, "fmi3GetIntervalDecimal");
-}
-
-fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                                   fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[])
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)counters;
-    (void)resolutions;
-    (void)qualifiers;
-    return unsupported(instance, "fmi3GetIntervalFraction");
-}
-
-fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                               fmi3Float64 shifts[])
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)shifts;
-    return unsupported(instance, "fmi3GetShiftDecimal");
-}
-
-fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                                fmi3UInt64 counters[], fmi3UInt64 resolutions[])
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)counters;
-    (void)resolutions;
-    return unsupported(instance, "fmi3GetShiftFraction");
-}
-
-fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                                  const fmi3Float64 intervals[])
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)intervals;
-    return unsupported(instance, "fmi3SetIntervalDecimal");
-}
-
-fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                                   const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)counters;
-    (void)resolutions;
-    return unsupported(instance, "fmi3SetIntervalFraction");
-}
-
-fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                               const fmi3Float64 shifts[])
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)shifts;
-    return unsupported(instance, "fmi3SetShiftDecimal");
-}
-
-fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                                const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)counters;
-    (void)resolutions;
-    return unsupported(instance, "fmi3SetShiftFraction");
-}
-
-fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)
-{
-    return unsupported(instance, "fmi3EvaluateDiscreteStates");
-}
-
-fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate, fmi3Boolean *terminateSimulation,
-                                    fmi3Boolean *nominalsOfContinuousStatesChanged, fmi3Boolean *valuesOfContinuousStatesChanged,
-                                    fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime)
-{
-    (void)discreteStatesNeedUpdate;
-    (void)terminateSimulation;
-    (void)nominalsOfContinuousStatesChanged;
-    (void)valuesOfContinuousStatesChanged;
-    (void)nextEventTimeDefined;
-    (void)nextEventTime;
-    return unsupported(instance, "fmi3UpdateDiscreteStates");
-}
-
-fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
-{
-    return unsupported(instance, "fmi3EnterContinuousTimeMode");
-}
-
-fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
-                                       fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation)
-{
-    (void)noSetFMUStatePriorToCurrentPoint;
-    (void)enterEventMode;
-    (void)terminateSimulation;
-    return unsupported(instance, "fmi3CompletedIntegratorStep");
-}
-
-fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
-{
-    (void)time;
-    return unsupported(instance, "fmi3SetTime");
-}
-
-fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[], size_t nContinuousStates)
-{
-    (void)continuousStates;
-    (void)nContinuousStates;
-    return unsupported(instance, "fmi3SetContinuousStates");
-}
-
-fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[], size_t nContinuousStates)
-{
-    (void)derivatives;
-    (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetContinuousStateDerivatives");
-}
-
-fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators)
-{
-    (void)eventIndicators;
-    (void)nEventIndicators;
-    return unsupported(instance, "fmi3GetEventIndicators");
-}
-
-fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates)
-{
-    (void)continuousStates;
-    (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetContinuousStates");
-}
-
-fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[], size_t nContinuousStates)
-{
-    (void)nominals;
-    (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetNominalsOfContinuousStates");
-}
-
-fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
-{
-    (void)nEventIndicators;
-    return unsupported(instance, "fmi3GetNumberOfEventIndicators");
-}
-
-fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)
-{
-    (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetNumberOfContinuousStates");
-}
-
-fmi3Status fmi3EnterStepMode(fmi3Instance instance)
-{
-    return unsupported(instance, "fmi3EnterStepMode");
-}
-
-fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                                    const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)orders;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3GetOutputDerivatives");
-}
-
-fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint, fmi3Float64 communicationStepSize,
+}""",
+    "DoStep": r"""fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint, fmi3Float64 communicationStepSize,
                       fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *eventHandlingNeeded,
                       fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime)
 {
@@ -1017,79 +773,34 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         *lastSuccessfulTime = m->s.time;
     }
     return fmi3OK;
+}""",
 }
 
-fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference, fmi3Float64 activationTime)
-{
-    (void)clockReference;
-    (void)activationTime;
-    return unsupported(instance, "fmi3ActivateModelPartition");
-}
-"""
-)
-
-# ---------------------------------------------------------------------------------------------
-# FMI 2.0
-# ---------------------------------------------------------------------------------------------
-
-FMI2 = (
-    _BANNER
-    + r"""
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-
-#include "fmi2Functions.h"
-"""
-    + CORE
-    + r"""
-typedef enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP, MODE_TERMINATED } rdht_mode_t;
-
-typedef struct {
+#: the pieces of FMI 2.0 alone
+_FMI2_OWN = {
+    "instance_struct": r"""typedef struct {
     rdht_fmu_state_t s;
     rdht_mode_t mode;
     char *name;
     fmi2CallbackFunctions cb;
-} rdht_fmu_t;
-
-static fmi2Status fail(fmi2Component c, const char *fn, const char *why)
+} rdht_fmu_t;""",
+    "fail": r"""static fmi2Status fail(fmi2Component c, const char *fn, const char *why)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
     if (m && m->cb.logger) {
         m->cb.logger(m->cb.componentEnvironment, m->name, fmi2Error, "logStatusError", "%s: %s", fn, why);
     }
     return fmi2Error;
-}
-
-static fmi2Status unsupported(fmi2Component c, const char *fn)
+}""",
+    "unsupported": r"""static fmi2Status unsupported(fmi2Component c, const char *fn)
 {
     return fail(c, fn, "not supported by this co-simulation FMU (a sampled controller)");
-}
-
-static int settable_mode(const rdht_fmu_t *m)
-{
-    return m->mode == MODE_INSTANTIATED || m->mode == MODE_INITIALIZATION || m->mode == MODE_STEP;
-}
-
-const char *fmi2GetTypesPlatform(void)
+}""",
+    "GetTypesPlatform": r"""const char *fmi2GetTypesPlatform(void)
 {
     return fmi2TypesPlatform;
-}
-
-const char *fmi2GetVersion(void)
-{
-    return fmi2Version;
-}
-
-fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories, const fmi2String categories[])
-{
-    (void)loggingOn;
-    (void)nCategories;
-    (void)categories;
-    return c ? fmi2OK : fmi2Error;
-}
-
-fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID, fmi2String fmuResourceLocation,
+}""",
+    "Instantiate": r"""fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID, fmi2String fmuResourceLocation,
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible, fmi2Boolean loggingOn)
 {
     rdht_fmu_t *m;
@@ -1135,9 +846,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     m->mode = MODE_INSTANTIATED;
     core_start(&m->s);
     return m;
-}
-
-void fmi2FreeInstance(fmi2Component c)
+}""",
+    "FreeInstance": r"""void fmi2FreeInstance(fmi2Component c)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
     if (m) {
@@ -1145,9 +855,8 @@ void fmi2FreeInstance(fmi2Component c)
         release(m->name);
         release(m);
     }
-}
-
-fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime,
+}""",
+    "SetupExperiment": r"""fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
@@ -1163,9 +872,8 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     }
     m->s.time = startTime;
     return fmi2OK;
-}
-
-fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+}""",
+    "EnterInitializationMode": r"""fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
     if (!m) {
@@ -1176,47 +884,8 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c)
     }
     m->mode = MODE_INITIALIZATION;
     return fmi2OK;
-}
-
-fmi2Status fmi2ExitInitializationMode(fmi2Component c)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)c;
-    if (!m) {
-        return fmi2Error;
-    }
-    if (m->mode != MODE_INITIALIZATION) {
-        return fail(c, "fmi2ExitInitializationMode", "called outside Initialization Mode");
-    }
-    core_initialize(&m->s);
-    m->mode = MODE_STEP;
-    return fmi2OK;
-}
-
-fmi2Status fmi2Terminate(fmi2Component c)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)c;
-    if (!m) {
-        return fmi2Error;
-    }
-    if (m->mode != MODE_STEP && m->mode != MODE_INITIALIZATION) {
-        return fail(c, "fmi2Terminate", "called before initialization or twice");
-    }
-    m->mode = MODE_TERMINATED;
-    return fmi2OK;
-}
-
-fmi2Status fmi2Reset(fmi2Component c)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)c;
-    if (!m) {
-        return fmi2Error;
-    }
-    core_start(&m->s);
-    m->mode = MODE_INSTANTIATED;
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
+}""",
+    "GetReal": r"""fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
     size_t k;
@@ -1231,9 +900,8 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         }
     }
     return fmi2OK;
-}
-
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
+}""",
+    "GetInteger": r"""fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
     size_t k;
@@ -1248,9 +916,8 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
         }
     }
     return fmi2OK;
-}
-
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
+}""",
+    "GetBoolean": r"""fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
     size_t k;
@@ -1266,9 +933,8 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
         value[k] = value[k] ? fmi2True : fmi2False;
     }
     return fmi2OK;
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
+}""",
+    "GetString": r"""fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
     size_t k;
@@ -1283,9 +949,8 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
         }
     }
     return fmi2OK;
-}
-
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
+}""",
+    "SetReal": r"""fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
     size_t k;
@@ -1303,9 +968,8 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         }
     }
     return fmi2OK;
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
+}""",
+    "SetInteger": r"""fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
 {
     (void)vr;
     (void)value;
@@ -1313,9 +977,8 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
         return c ? fmi2OK : fmi2Error;
     }
     return fail(c, "fmi2SetInteger", core_why(CORE_NOT_SETTABLE));
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])
+}""",
+    "SetBoolean": r"""fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
     size_t k;
@@ -1333,9 +996,8 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
         }
     }
     return fmi2OK;
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
+}""",
+    "SetString": r"""fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
 {
     (void)vr;
     (void)value;
@@ -1343,9 +1005,8 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
         return c ? fmi2OK : fmi2Error;
     }
     return fail(c, "fmi2SetString", core_why(CORE_NOT_SETTABLE));
-}
-
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+}""",
+    "GetFMUstate": r"""fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
     if (!m || !FMUstate) {
@@ -1359,22 +1020,8 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
     }
     memcpy(*FMUstate, &m->s, sizeof(rdht_fmu_state_t));
     return fmi2OK;
-}
-
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)c;
-    if (!m) {
-        return fmi2Error;
-    }
-    if (!FMUstate) {
-        return fail(c, "fmi2SetFMUstate", "FMUstate is NULL");
-    }
-    memcpy(&m->s, FMUstate, sizeof(rdht_fmu_state_t));
-    return fmi2OK;
-}
-
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+}""",
+    "FreeFMUstate": r"""fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
     if (!m) {
@@ -1385,31 +1032,8 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
         *FMUstate = NULL;
     }
     return fmi2OK;
-}
-
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
-{
-    (void)FMUstate;
-    if (!c || !size) {
-        return fmi2Error;
-    }
-    *size = RDHT_STATE_BYTES;
-    return fmi2OK;
-}
-
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size)
-{
-    if (!c || !FMUstate || !serializedState) {
-        return fmi2Error;
-    }
-    if (size < RDHT_STATE_BYTES) {
-        return fail(c, "fmi2SerializeFMUstate", "the buffer is smaller than fmi2SerializedFMUstateSize says");
-    }
-    core_serialize(FMUstate, (unsigned char *)serializedState);
-    return fmi2OK;
-}
-
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size, fmi2FMUstate *FMUstate)
+}""",
+    "DeSerializeFMUstate": r"""fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size, fmi2FMUstate *FMUstate)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
     if (!m || !serializedState || !FMUstate) {
@@ -1426,108 +1050,8 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     }
     memcpy(*FMUstate, serializedState + RDHT_STATE_HEADER, sizeof(rdht_fmu_state_t));
     return fmi2OK;
-}
-
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
-                                        const fmi2ValueReference vKnown_ref[], size_t nKnown, const fmi2Real dvKnown[],
-                                        fmi2Real dvUnknown[])
-{
-    (void)vUnknown_ref;
-    (void)nUnknown;
-    (void)vKnown_ref;
-    (void)nKnown;
-    (void)dvKnown;
-    (void)dvUnknown;
-    return unsupported(c, "fmi2GetDirectionalDerivative");
-}
-
-fmi2Status fmi2EnterEventMode(fmi2Component c)
-{
-    return unsupported(c, "fmi2EnterEventMode");
-}
-
-fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *fmi2eventInfo)
-{
-    (void)fmi2eventInfo;
-    return unsupported(c, "fmi2NewDiscreteStates");
-}
-
-fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
-{
-    return unsupported(c, "fmi2EnterContinuousTimeMode");
-}
-
-fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint, fmi2Boolean *enterEventMode,
-                                       fmi2Boolean *terminateSimulation)
-{
-    (void)noSetFMUStatePriorToCurrentPoint;
-    (void)enterEventMode;
-    (void)terminateSimulation;
-    return unsupported(c, "fmi2CompletedIntegratorStep");
-}
-
-fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
-{
-    (void)time;
-    return unsupported(c, "fmi2SetTime");
-}
-
-fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
-{
-    (void)x;
-    (void)nx;
-    return unsupported(c, "fmi2SetContinuousStates");
-}
-
-fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
-{
-    (void)derivatives;
-    (void)nx;
-    return unsupported(c, "fmi2GetDerivatives");
-}
-
-fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
-{
-    (void)eventIndicators;
-    (void)ni;
-    return unsupported(c, "fmi2GetEventIndicators");
-}
-
-fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
-{
-    (void)x;
-    (void)nx;
-    return unsupported(c, "fmi2GetContinuousStates");
-}
-
-fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
-{
-    (void)x_nominal;
-    (void)nx;
-    return unsupported(c, "fmi2GetNominalsOfContinuousStates");
-}
-
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
-                                       const fmi2Real value[])
-{
-    (void)vr;
-    (void)nvr;
-    (void)order;
-    (void)value;
-    return unsupported(c, "fmi2SetRealInputDerivatives");
-}
-
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
-                                        fmi2Real value[])
-{
-    (void)vr;
-    (void)nvr;
-    (void)order;
-    (void)value;
-    return unsupported(c, "fmi2GetRealOutputDerivatives");
-}
-
-fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+}""",
+    "DoStep": r"""fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
@@ -1548,21 +1072,14 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     }
     core_step(&m->s, currentCommunicationPoint, communicationStepSize);
     return fmi2OK;
-}
-
-fmi2Status fmi2CancelStep(fmi2Component c)
-{
-    return unsupported(c, "fmi2CancelStep");
-}
-
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
+}""",
+    "GetStatus": r"""fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
     (void)s;
     (void)value;
     return c ? fmi2Discard : fmi2Error; /* doStep never returns fmi2Pending */
-}
-
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
+}""",
+    "GetRealStatus": r"""fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
     if (!m || !value) {
@@ -1573,16 +1090,14 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     }
     *value = m->s.time;
     return fmi2OK;
-}
-
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
+}""",
+    "GetIntegerStatus": r"""fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
 {
     (void)s;
     (void)value;
     return c ? fmi2Discard : fmi2Error;
-}
-
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
+}""",
+    "GetBooleanStatus": r"""fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
     if (!c || !value) {
         return fmi2Error;
@@ -1592,13 +1107,222 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
     }
     *value = fmi2False;
     return fmi2OK;
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
+}""",
+    "GetStringStatus": r"""fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
 {
     (void)s;
     (void)value;
     return c ? fmi2Discard : fmi2Error;
+}""",
 }
-"""
-)
+
+
+class _Unsupported(str):
+    """The signature of an API function this FMU does not support; :func:`_unsupported_body`
+    writes the function."""
+
+
+def _arguments(signature: str) -> list[str]:
+    """The argument names of a C function signature, in order."""
+    inner = signature[signature.index("(") + 1 : signature.rindex(")")]
+    return [re.sub(r"\[\]$", "", p.strip()).split()[-1].lstrip("*") for p in inner.split(",") if p.strip()]
+
+
+def _unsupported_body(signature: str) -> str:
+    """The function of ``signature``: every argument but the instance ignored, the call reported
+    through ``unsupported`` (an error status and a log message naming the function)."""
+    instance, *rest = _arguments(signature)
+    name = re.search(r"(\w+)\(", signature).group(1)
+    ignored = "".join(f"    (void){a};\n" for a in rest)
+    return f'{signature}\n{{\n{ignored}    return unsupported({instance}, "{name}");\n}}'
+
+
+def _api(fmi: str) -> str:
+    """The text of version ``fmi``'s file: banner, includes, the core, then its pieces."""
+    own = _FMI3_OWN if fmi == "3" else _FMI2_OWN
+    pieces = []
+    for item in _LAYOUT[fmi]:
+        if isinstance(item, _Unsupported):
+            pieces.append(_unsupported_body(item))
+        elif item in _SHARED:
+            pieces.append(re.sub(r"\$\w+\$", lambda m: _TOKENS[fmi][m.group(0)], _SHARED[item]))
+        else:
+            pieces.append(own[item])
+    return _BANNER + _HEADS[fmi] + CORE + "\n" + "\n\n".join(pieces) + "\n"
+
+
+#: each version's file after the core, in order: a piece by name (shared, else the version's
+#: own), or an :class:`_Unsupported` function by its signature
+_LAYOUT = {
+    "3": (
+        "mode_enum",
+        "instance_struct",
+        "say",
+        "fail",
+        "unsupported",
+        "settable_mode",
+        "GetVersion",
+        "SetDebugLogging",
+        "InstantiateModelExchange",
+        "InstantiateScheduledExecution",
+        "InstantiateCoSimulation",
+        "FreeInstance",
+        "EnterInitializationMode",
+        "ExitInitializationMode",
+        "EnterEventMode",
+        "Terminate",
+        "Reset",
+        "GetFloat64",
+        "SetFloat64",
+        "GetInt32",
+        "SetInt32",
+        "GetBoolean",
+        "SetBoolean",
+        "GetString",
+        "SetString",
+        "no_variables_macro",
+        "no_variables",
+        "GetBinary",
+        "SetBinary",
+        "GetClock",
+        "SetClock",
+        _Unsupported(
+            r"""fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference, size_t *nDependencies)"""
+        ),
+        _Unsupported(r"""fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent, size_t elementIndicesOfDependent[],
+                                       fmi3ValueReference independents[], size_t elementIndicesOfIndependents[],
+                                       fmi3DependencyKind dependencyKinds[], size_t nDependencies)"""),
+        "GetFMUState",
+        "SetFMUState",
+        "FreeFMUState",
+        "SerializedFMUStateSize",
+        "SerializeFMUState",
+        "DeserializeFMUState",
+        _Unsupported(r"""fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
+                                        const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
+                                        fmi3Float64 sensitivity[], size_t nSensitivity)"""),
+        _Unsupported(r"""fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
+                                    const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
+                                    fmi3Float64 sensitivity[], size_t nSensitivity)"""),
+        _Unsupported(r"""fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance)"""),
+        _Unsupported(r"""fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance)"""),
+        _Unsupported(r"""fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                                  fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])"""),
+        _Unsupported(r"""fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                                   fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[])"""),
+        _Unsupported(r"""fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                               fmi3Float64 shifts[])"""),
+        _Unsupported(r"""fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                                fmi3UInt64 counters[], fmi3UInt64 resolutions[])"""),
+        _Unsupported(r"""fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                                  const fmi3Float64 intervals[])"""),
+        _Unsupported(r"""fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                                   const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])"""),
+        _Unsupported(r"""fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                               const fmi3Float64 shifts[])"""),
+        _Unsupported(r"""fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                                const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])"""),
+        _Unsupported(r"""fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)"""),
+        _Unsupported(r"""fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate, fmi3Boolean *terminateSimulation,
+                                    fmi3Boolean *nominalsOfContinuousStatesChanged, fmi3Boolean *valuesOfContinuousStatesChanged,
+                                    fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime)"""),
+        "EnterContinuousTimeMode",
+        _Unsupported(r"""fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation)"""),
+        _Unsupported(r"""fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)"""),
+        _Unsupported(
+            r"""fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[], size_t nContinuousStates)"""
+        ),
+        _Unsupported(
+            r"""fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[], size_t nContinuousStates)"""
+        ),
+        _Unsupported(
+            r"""fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators)"""
+        ),
+        _Unsupported(
+            r"""fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates)"""
+        ),
+        _Unsupported(
+            r"""fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[], size_t nContinuousStates)"""
+        ),
+        _Unsupported(r"""fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)"""),
+        _Unsupported(
+            r"""fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)"""
+        ),
+        _Unsupported(r"""fmi3Status fmi3EnterStepMode(fmi3Instance instance)"""),
+        _Unsupported(r"""fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                                    const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues)"""),
+        "DoStep",
+        _Unsupported(
+            r"""fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference, fmi3Float64 activationTime)"""
+        ),
+    ),
+    "2": (
+        "mode_enum",
+        "instance_struct",
+        "fail",
+        "unsupported",
+        "settable_mode",
+        "GetTypesPlatform",
+        "GetVersion",
+        "SetDebugLogging",
+        "Instantiate",
+        "FreeInstance",
+        "SetupExperiment",
+        "EnterInitializationMode",
+        "ExitInitializationMode",
+        "Terminate",
+        "Reset",
+        "GetReal",
+        "GetInteger",
+        "GetBoolean",
+        "GetString",
+        "SetReal",
+        "SetInteger",
+        "SetBoolean",
+        "SetString",
+        "GetFMUstate",
+        "SetFMUState",
+        "FreeFMUstate",
+        "SerializedFMUStateSize",
+        "SerializeFMUState",
+        "DeSerializeFMUstate",
+        _Unsupported(r"""fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
+                                        const fmi2ValueReference vKnown_ref[], size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[])"""),
+        "EnterEventMode",
+        _Unsupported(r"""fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *fmi2eventInfo)"""),
+        "EnterContinuousTimeMode",
+        _Unsupported(r"""fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint, fmi2Boolean *enterEventMode,
+                                       fmi2Boolean *terminateSimulation)"""),
+        _Unsupported(r"""fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)"""),
+        _Unsupported(r"""fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)"""),
+        _Unsupported(r"""fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)"""),
+        _Unsupported(r"""fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)"""),
+        _Unsupported(r"""fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)"""),
+        _Unsupported(
+            r"""fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)"""
+        ),
+        _Unsupported(r"""fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[])"""),
+        _Unsupported(r"""fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
+                                        fmi2Real value[])"""),
+        "DoStep",
+        _Unsupported(r"""fmi2Status fmi2CancelStep(fmi2Component c)"""),
+        "GetStatus",
+        "GetRealStatus",
+        "GetIntegerStatus",
+        "GetBooleanStatus",
+        "GetStringStatus",
+    ),
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# the two files
+# ---------------------------------------------------------------------------------------------
+
+#: the FMI 3.0 co-simulation wrapper (template)
+FMI3 = _api("3")
+#: the FMI 2.0 co-simulation wrapper (template)
+FMI2 = _api("2")

@@ -186,6 +186,7 @@ def _set_coefficients_c(real: str) -> list[str]:
 
 
 def meta_of(ctl) -> dict:
+    """What the banners of the generated files say about a controller: structure, predictor, period and limits."""
     cfg = ctl.config
     return {
         "structure": cfg.structure,
@@ -294,13 +295,16 @@ class CompiledController:
         return self._lib.rdht_ctl_step(self._ref, setpoint, measurement)
 
     def reset(self) -> None:
+        """``rdht_ctl_reset``: the state at rest, fault counters cleared."""
         self._lib.rdht_ctl_reset(self._ref)
 
     def prime(self, command: float) -> None:
+        """``rdht_ctl_prime``: the state at rest at a constant ``command`` (Nm)."""
         self._lib.rdht_ctl_prime(self._ref, float(command))
 
     @property
     def fault(self) -> int:
+        """Fault bits of the last sample (0: none)."""
         return int(self._lib.rdht_ctl_fault(self._ref))
 
     @property
@@ -315,16 +319,19 @@ class CompiledController:
 
     @property
     def fault_samples(self) -> int:
+        """Samples on the fault path so far (the instance's ``nfault``)."""
         return int(self._c.nfault)
 
     @property
     def named_state(self) -> dict:
+        """Every state of the instance by name, the delay line as an array."""
         out = {name: getattr(self._c, name) for name, _ in self._type._fields_ if name not in ("ring", "k")}
         out["ring"] = np.array(self._c.ring[:], dtype=float)
         return out
 
     @property
     def build_dir(self) -> str:
+        """The folder that holds the generated sources and the library."""
         return self._build_dir
 
     def copy(self) -> CompiledController:

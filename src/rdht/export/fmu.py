@@ -80,6 +80,7 @@ class Variable:
 
     @property
     def initial(self) -> str | None:
+        """The ``initial`` attribute modelDescription.xml gives this variable (None: the default for its causality)."""
         if self.causality == "independent":
             return None
         if self.causality == "output":
@@ -244,6 +245,20 @@ def _units(parent: ET.Element, used: set[str]) -> None:
         ET.SubElement(u, "BaseUnit", _UNITS[name])
 
 
+def _variable_attrs(v: Variable) -> dict:
+    """The attributes a variable has in both FMI versions' modelDescription.xml."""
+    attrs = {
+        "name": v.name,
+        "valueReference": str(v.vr),
+        "description": v.description,
+        "causality": v.causality,
+        "variability": v.variability,
+    }
+    if v.initial and v.causality != "input":
+        attrs["initial"] = v.initial
+    return attrs
+
+
 def _common_attrs(ctl, ident: str) -> dict:
     from rdht._version import __version__
 
@@ -283,15 +298,7 @@ def model_description(ctl, ident: str, fmi: str, token: str, source_files=()) ->
         mv = ET.SubElement(root, "ModelVariables")
         tag = {"real": "Float64", "int": "Int32", "bool": "Boolean", "string": "String"}
         for v in vs:
-            attrs = {
-                "name": v.name,
-                "valueReference": str(v.vr),
-                "description": v.description,
-                "causality": v.causality,
-                "variability": v.variability,
-            }
-            if v.initial and v.causality != "input":
-                attrs["initial"] = v.initial
+            attrs = _variable_attrs(v)
             if v.unit:
                 attrs["unit"] = v.unit
             el = ET.SubElement(mv, tag[v.type], attrs)
@@ -328,16 +335,7 @@ def model_description(ctl, ident: str, fmi: str, token: str, source_files=()) ->
     index = {}
     for k, v in enumerate(vs, start=1):
         index[v.name] = k
-        attrs = {
-            "name": v.name,
-            "valueReference": str(v.vr),
-            "description": v.description,
-            "causality": v.causality,
-            "variability": v.variability,
-        }
-        if v.initial and v.causality != "input":
-            attrs["initial"] = v.initial
-        sv = ET.SubElement(mv, "ScalarVariable", attrs)
+        sv = ET.SubElement(mv, "ScalarVariable", _variable_attrs(v))
         t = {}
         if v.unit:
             t["unit"] = v.unit

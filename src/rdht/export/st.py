@@ -54,6 +54,7 @@ def _banner(meta: dict) -> list[str]:
 
 
 def declaration(coefficients: dict, meta: dict) -> list[str]:
+    """The declaration part of the function block: banner, inputs, outputs, states, locals and the coefficients as initialised variables."""
     nb = int(coefficients["nb"])
     d = [
         *_banner(meta),
@@ -98,6 +99,7 @@ def declaration(coefficients: dict, meta: dict) -> list[str]:
 
 
 def implementation() -> list[str]:
+    """The statements of the function block: reset, prime and coefficient update when asked, then the sample."""
     procs = {p.name: p for p in eq.PROCEDURES}
     lines = ["IF bReset THEN"]
     lines += ["    " + s for s in STEmitter(procs["reset"]).body()]
@@ -157,12 +159,14 @@ def generate(coefficients: dict, meta: dict) -> dict[str, str]:
 
 
 def generate_for(ctl) -> dict[str, str]:
+    """The Structured Text files for a :class:`~rdht.control.controller.TorqueController`."""
     from rdht.export.c import meta_of
 
     return generate(ctl.coefficients, meta_of(ctl))
 
 
 def write(ctl, out_dir) -> list[str]:
+    """Write the Structured Text files into ``out_dir``, all or nothing; returns the paths."""
     from rdht.export.files import write_all
 
     return write_all(out_dir, generate_for(ctl))

@@ -51,6 +51,7 @@ class RunLog:
             raise type(exc)(exc.errno, exc.strerror, self.path) from None
 
     def row(self, t, seq, setpoint, tp, to, command, fault, latency_us) -> None:
+        """Append one sample's row (the columns of the log, in order)."""
         b, i = self._buf, self._i
         b[i] = t
         b[i + 1] = seq

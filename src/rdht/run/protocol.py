@@ -35,6 +35,8 @@ COMMAND_WINDOW_S = 0.1
 
 
 class Measurement(NamedTuple):
+    """One decoded measurement datagram (device to runner)."""
+
     seq: int
     t_device_s: float
     T_p_nm: float
@@ -42,6 +44,8 @@ class Measurement(NamedTuple):
 
 
 class Command(NamedTuple):
+    """One decoded command datagram (runner to device)."""
+
     seq: int
     command_nm: float
     fault: int

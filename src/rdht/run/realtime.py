@@ -26,6 +26,7 @@ class Realtime:
     _old_policy: tuple | None = None
 
     def as_dict(self) -> dict:
+        """What was asked for and obtained, for the run's statistics."""
         return {
             "sched_fifo": self.sched_fifo,
             "priority": self.priority,

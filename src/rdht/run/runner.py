@@ -100,6 +100,7 @@ class ClosedLoop:
         self.safe_output = controller.config.safe_output
 
     def fault(self) -> int:
+        """Fault bits of the controller's last sample."""
         return self.controller.fault
 
 
@@ -121,16 +122,20 @@ class OpenLoop:
         self._fault = 0
 
     def step(self, setpoint: float, measurement: float) -> float:
+        """The setpoint is the command; a measurement that is not finite raises the measurement fault bit."""
         self._fault = 0 if math.isfinite(measurement) else FAULT_MEASUREMENT
         return setpoint
 
     def fault(self) -> int:
+        """Fault bits of the last sample."""
         return self._fault
 
 
 # -- I/O back ends -------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class IoSpec:
+    """The I/O back end of a run: ``kind`` ``udp`` (host, port) or ``twin`` (hose length)."""
+
     kind: str  # "udp" or "twin"
     host: str = ""
     port: int = 0
@@ -144,15 +149,7 @@ def parse_io(text: str) -> IoSpec:
     """``udp:HOST:PORT`` or ``twin[:HOSE_CM]``."""
     kind, _, rest = str(text).partition(":")
     if kind == "udp":
-        host, sep, port = rest.rpartition(":")
-        if not sep or not host:
-            raise InputError(f"io {text!r}: the form is udp:HOST:PORT")
-        try:
-            p = int(port)
-        except ValueError:
-            raise InputError(f"io {text!r}: PORT must be an integer, got {port!r}") from None
-        if not 0 <= p <= 65535:
-            raise InputError(f"io {text!r}: PORT must lie in 0-65535, got {p}")
+        host, p = _host_port(rest, f"io {text!r}", "udp:HOST:PORT", 0)
         return IoSpec("udp", host.strip("[]"), p)
     if kind == "twin":
         hose = 150.0
@@ -167,17 +164,24 @@ def parse_io(text: str) -> IoSpec:
     raise InputError(f"io {text!r} is not udp:HOST:PORT or twin[:HOSE_CM]")
 
 
-def parse_device(text: str) -> tuple[str, int]:
-    """``HOST:PORT`` of the device (the address its measurements come from)."""
-    host, sep, port = str(text).rpartition(":")
+def _host_port(text: str, what: str, form: str, lowest_port: int) -> tuple[str, int]:
+    """``HOST:PORT`` split at its last colon, the port checked to lie in ``lowest_port``-65535;
+    ``what`` and ``form`` name the flag's value and its form in the message."""
+    host, sep, port = text.rpartition(":")
     if not sep or not host:
-        raise InputError(f"device {text!r}: the form is HOST:PORT")
+        raise InputError(f"{what}: the form is {form}")
     try:
         p = int(port)
     except ValueError:
-        raise InputError(f"device {text!r}: PORT must be an integer, got {port!r}") from None
-    if not 1 <= p <= 65535:
-        raise InputError(f"device {text!r}: PORT must lie in 1-65535, got {p}")
+        raise InputError(f"{what}: PORT must be an integer, got {port!r}") from None
+    if not lowest_port <= p <= 65535:
+        raise InputError(f"{what}: PORT must lie in {lowest_port}-65535, got {p}")
+    return host, p
+
+
+def parse_device(text: str) -> tuple[str, int]:
+    """``HOST:PORT`` of the device (the address its measurements come from)."""
+    host, p = _host_port(str(text), f"device {text!r}", "HOST:PORT", 1)
     return host.strip("[]"), p
 
 
@@ -226,6 +230,7 @@ class UdpLink:
         self.address = self.sock.getsockname()[:2]
 
     def close(self) -> None:
+        """Close the socket and its poller."""
         self.sock.close()
 
 

@@ -26,6 +26,7 @@ class Setpoint:
 
     @property
     def duration_s(self) -> float:
+        """The run's length: samples times the sample period, s."""
         return self.values.size * self.dt_s
 
 

@@ -34,6 +34,7 @@ class Histogram:
         self.n = 0
 
     def add(self, x: float) -> None:
+        """Count one value."""
         i = int(x * self.scale) if x > 0.0 else 0
         if i >= self.nbins:
             i = self.nbins - 1
