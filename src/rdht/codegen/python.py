@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import sys
 
+from rdht import _files
 from rdht.codegen.emitter import INDENT, Emitter
 from rdht.control import equations as eq
 
@@ -134,8 +135,7 @@ def write_generated(path=None) -> str:
     """Write :func:`python_source` to ``path`` (default: the kernel module in
     :mod:`rdht.control`); returns the path."""
     path = path or GENERATED_PATH
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write(python_source())
+    _files.write_text(path, python_source())  # atomically: an importer never sees half a kernel
     return path
 
 

@@ -1,6 +1,10 @@
 """Code generation for deployment: C99 (:mod:`rdht.export.c`) and IEC 61131-3 Structured Text
 (:mod:`rdht.export.st`), both generated from the one description of the difference equations
-in :mod:`rdht.control.equations`, with the exact coefficients of a designed controller; and
+in :mod:`rdht.control.equations` (through :mod:`rdht.codegen`), with the exact coefficients of a
+designed controller; and
 the C as an FMI co-simulation FMU (:mod:`rdht.export.fmu`)."""
 
+__all__ = ["TARGETS"]
+
+#: the targets of ``rdht export --target``
 TARGETS = ("c", "st", "fmu")

@@ -1,5 +1,5 @@
-"""C99 back end of :mod:`rdht.control.equations`: ``rdht_ctl.h`` and ``rdht_ctl.c`` for one
-designed controller, plus a ctypes wrapper (:class:`CompiledController`) that runs the
+"""C99 export of :mod:`rdht.control.equations`: ``rdht_ctl.h`` and ``rdht_ctl.c`` for one
+designed controller (the function bodies written by :mod:`rdht.codegen.c`), plus a ctypes wrapper (:class:`CompiledController`) that runs the
 compiled code with the interface of :class:`rdht.control.controller.TorqueController`.
 
 The C has no heap, no I/O and no globals other than ``static const`` coefficients; it

@@ -1,5 +1,6 @@
-"""IEC 61131-3 Structured Text back end of :mod:`rdht.control.equations`: the function block
-``FB_RdhtTorqueController`` (LREAL) as plain ``.st`` and as a TwinCAT 3 ``.TcPOU``.
+"""IEC 61131-3 Structured Text export of :mod:`rdht.control.equations`: the function block
+``FB_RdhtTorqueController`` (LREAL) as plain ``.st`` and as a TwinCAT 3 ``.TcPOU`` (its
+statements written by :mod:`rdht.codegen.st`).
 
 Call it once per task cycle (1 ms for the paper's controller)::
 
