@@ -259,6 +259,16 @@ def _variable_attrs(v: Variable) -> dict:
     return attrs
 
 
+def _model_variables(root: ET.Element, used: set[str], dt: str) -> ET.Element:
+    """What both versions put between the co-simulation element and the variables (unit
+    definitions, the log category, the default experiment); returns the new ModelVariables."""
+    _units(root, used)
+    logs = ET.SubElement(root, "LogCategories")
+    ET.SubElement(logs, "Category", name="logStatusError", description="errors of a call")
+    ET.SubElement(root, "DefaultExperiment", startTime="0", stepSize=dt)
+    return ET.SubElement(root, "ModelVariables")
+
+
 def _common_attrs(ctl, ident: str) -> dict:
     from rdht._version import __version__
 
@@ -291,11 +301,7 @@ def model_description(ctl, ident: str, fmi: str, token: str, source_files=()) ->
             canSerializeFMUState="true",
             hasEventMode="false",
         )
-        _units(root, used)
-        logs = ET.SubElement(root, "LogCategories")
-        ET.SubElement(logs, "Category", name="logStatusError", description="errors of a call")
-        ET.SubElement(root, "DefaultExperiment", startTime="0", stepSize=dt)
-        mv = ET.SubElement(root, "ModelVariables")
+        mv = _model_variables(root, used, dt)
         tag = {"real": "Float64", "int": "Int32", "bool": "Boolean", "string": "String"}
         for v in vs:
             attrs = _variable_attrs(v)
@@ -326,11 +332,7 @@ def model_description(ctl, ident: str, fmi: str, token: str, source_files=()) ->
         sf = ET.SubElement(cs, "SourceFiles")
         for name in source_files:
             ET.SubElement(sf, "File", name=name)
-    _units(root, used)
-    logs = ET.SubElement(root, "LogCategories")
-    ET.SubElement(logs, "Category", name="logStatusError", description="errors of a call")
-    ET.SubElement(root, "DefaultExperiment", startTime="0", stepSize=dt)
-    mv = ET.SubElement(root, "ModelVariables")
+    mv = _model_variables(root, used, dt)
     tag = {"real": "Real", "int": "Integer", "bool": "Boolean", "string": "String"}
     index = {}
     for k, v in enumerate(vs, start=1):
