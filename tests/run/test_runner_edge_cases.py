@@ -85,23 +85,28 @@ def _device_thread(port, out):
         sock.close()
 
 
+def _run_against(device, device_args, law, sp, link, **runner_kwargs):
+    """Run ``law`` over ``link`` against ``device(port, *device_args, out)`` in a thread (it
+    appends what it receives to ``out["got"]``); the statistics and ``out``. The link is
+    closed afterwards, and the thread is given a bounded time to end."""
+    out = {"got": []}
+    th = threading.Thread(target=device, args=(link.address[1], *device_args, out), daemon=True)
+    try:
+        th.start()
+        stats = Runner(law, sp, link, rt_priority=0, status=False, connect_timeout_s=30.0, **runner_kwargs).run()
+    finally:
+        link.close()
+    th.join(30.0)
+    return stats, out
+
+
 def test_the_safe_stop_survives_the_loss_of_one_datagram():
     # one datagram lost (UDP: serve-twin --drop models it) left the device holding the last
     # command for good: the stop is sent more than once, all copies the same (the device
     # applies a command for the seq it already applied again, so a copy changes nothing)
-    link = UdpLink("127.0.0.1", 0)
-    out = {"got": []}
     n = 20
-    th = threading.Thread(target=_device_thread, args=(link.address[1], out), daemon=True)
     sp = parse_setpoint("step:3", n * 1e-3, 1e-3)
-    try:
-        th.start()
-        stats = Runner(
-            OpenLoop(5.0, 1e-3), sp, link, rt_priority=0, status=False, watchdog_s=5.0, connect_timeout_s=30.0
-        ).run()
-    finally:
-        link.close()
-    th.join(30.0)
+    stats, out = _run_against(_device_thread, (), OpenLoop(5.0, 1e-3), sp, UdpLink("127.0.0.1", 0), watchdog_s=5.0)
     assert stats["stop"]["reason"] == "completed" and stats["counts"]["samples"] == n
     answers = [g for g in out["got"] if g[3] != FLAG_STOP]
     stops = [g for g in out["got"] if g[3] == FLAG_STOP]
@@ -181,17 +186,8 @@ def test_a_safe_stop_that_could_not_be_sent_is_not_a_completed_run(capsys):
     link = UdpLink("127.0.0.1", 0)
     link.sock = _NoSend(link.sock)
     n = 20
-    out = {"got": []}
-    th = threading.Thread(target=_blind_device, args=(link.address[1], n + 10, out), daemon=True)
     sp = parse_setpoint("step:1", n * 1e-3, 1e-3)
-    try:
-        th.start()
-        stats = Runner(
-            OpenLoop(5.0, 1e-3), sp, link, rt_priority=0, status=False, watchdog_s=5.0, connect_timeout_s=30.0
-        ).run()
-    finally:
-        link.sock._sock.close()
-    th.join(30.0)
+    stats, _ = _run_against(_blind_device, (n + 10,), OpenLoop(5.0, 1e-3), sp, link, watchdog_s=5.0)
     assert stats["counts"]["samples"] == n
     assert stats["counts"]["send_errors"] == n + STOP_COPIES
     assert stats["stop"]["reason"] == "completed" and stats["stop"]["exit_code"] == 4
@@ -290,16 +286,8 @@ def test_a_lost_sample_after_a_command_at_the_limit_is_time_at_the_limit():
     # the device holds the last command while samples are lost: at the limit, that is time at
     # the limit. Only the answered samples counted, so with every other sample lost the device
     # sat at the limit for twice --max-saturation-ms before the stop
-    link = UdpLink("127.0.0.1", 0)
-    out = {"got": []}
-    th = threading.Thread(target=_lossy_device, args=(link.address[1], out), daemon=True)
     sp = parse_setpoint("step:0", 0.5, 1e-3)
-    try:
-        th.start()
-        stats = Runner(_AtTheLimit(), sp, link, rt_priority=0, status=False, connect_timeout_s=30.0).run()
-    finally:
-        link.close()
-    th.join(30.0)
+    stats, _ = _run_against(_lossy_device, (), _AtTheLimit(), sp, UdpLink("127.0.0.1", 0))
     c = stats["counts"]
     assert stats["stop"]["reason"] == "saturation"
     assert c["lost"] == c["answered"] - 1  # every other sample, from the first answered on
