@@ -5,7 +5,8 @@ controller (``@@NAME@@`` placeholders) so the C and modelDescription.xml come fr
 
 The API is written once where the two versions agree: a piece of :data:`_SHARED` names the
 version-dependent tokens as ``$fmi$`` (the prefix), ``$Handle$`` (the instance type), ``$h$``
-(the instance argument) and ``$FMUState$``, which :data:`_TOKENS` spells for each version. What
+(the instance argument), ``$FMUState$`` and ``$new_state$`` (FMI 2 allocates through the
+importer's callbacks), which :data:`_TOKENS` spells for each version. What
 differs is data: each version's own pieces, the functions it declares but this FMU does not
 support (given by their signature; the body that ignores the arguments and reports the call is
 generated), and the order of the pieces in each version's file (:data:`_LAYOUT`).
@@ -239,8 +240,20 @@ _BANNER = """/*
 
 #: the text of each placeholder in a shared piece, by FMI version
 _TOKENS = {
-    "3": {"$Handle$": "fmi3Instance", "$FMUState$": "FMUState", "$fmi$": "fmi3", "$h$": "instance"},
-    "2": {"$Handle$": "fmi2Component", "$FMUState$": "FMUstate", "$fmi$": "fmi2", "$h$": "c"},
+    "3": {
+        "$Handle$": "fmi3Instance",
+        "$FMUState$": "FMUState",
+        "$fmi$": "fmi3",
+        "$h$": "instance",
+        "$new_state$": "malloc(sizeof(rdht_fmu_state_t))",
+    },
+    "2": {
+        "$Handle$": "fmi2Component",
+        "$FMUState$": "FMUstate",
+        "$fmi$": "fmi2",
+        "$h$": "c",
+        "$new_state$": "m->cb.allocateMemory(1, sizeof(rdht_fmu_state_t))",
+    },
 }
 
 #: the includes of each version's file, after the banner
@@ -317,6 +330,21 @@ _SHARED = {
     }
     core_start(&m->s);
     m->mode = MODE_INSTANTIATED;
+    return $fmi$OK;
+}""",
+    "GetFMUState": r"""$fmi$Status $fmi$Get$FMUState$($Handle$ $h$, $fmi$$FMUState$ *$FMUState$)
+{
+    rdht_fmu_t *m = (rdht_fmu_t *)$h$;
+    if (!m || !$FMUState$) {
+        return $fmi$Error;
+    }
+    if (!*$FMUState$) {
+        *$FMUState$ = $new_state$;
+        if (!*$FMUState$) {
+            return fail($h$, "$fmi$Get$FMUState$", "out of memory");
+        }
+    }
+    memcpy(*$FMUState$, &m->s, sizeof(rdht_fmu_state_t));
     return $fmi$OK;
 }""",
     "SetFMUState": r"""$fmi$Status $fmi$Set$FMUState$($Handle$ $h$, $fmi$$FMUState$ $FMUState$)
@@ -698,21 +726,6 @@ RDHT_NO_VARIABLES(fmi3SetUInt64, const fmi3UInt64)""",
     (void)values;
     return nValueReferences == 0 && instance ? fmi3OK : fail(instance, "fmi3SetClock", core_why(CORE_UNKNOWN));
 }""",
-    "GetFMUState": r"""fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)instance;
-    if (!m || !FMUState) {
-        return fmi3Error;
-    }
-    if (!*FMUState) {
-        *FMUState = malloc(sizeof(rdht_fmu_state_t));
-        if (!*FMUState) {
-            return fail(instance, "fmi3GetFMUState", "out of memory");
-        }
-    }
-    memcpy(*FMUState, &m->s, sizeof(rdht_fmu_state_t));
-    return fmi3OK;
-}""",
     "FreeFMUState": r"""fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
     if (!instance) {
@@ -1006,21 +1019,6 @@ _FMI2_OWN = {
     }
     return fail(c, "fmi2SetString", core_why(CORE_NOT_SETTABLE));
 }""",
-    "GetFMUstate": r"""fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)c;
-    if (!m || !FMUstate) {
-        return fmi2Error;
-    }
-    if (!*FMUstate) {
-        *FMUstate = m->cb.allocateMemory(1, sizeof(rdht_fmu_state_t));
-        if (!*FMUstate) {
-            return fail(c, "fmi2GetFMUstate", "out of memory");
-        }
-    }
-    memcpy(*FMUstate, &m->s, sizeof(rdht_fmu_state_t));
-    return fmi2OK;
-}""",
     "FreeFMUstate": r"""fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
@@ -1281,7 +1279,7 @@ _LAYOUT = {
         "SetInteger",
         "SetBoolean",
         "SetString",
-        "GetFMUstate",
+        "GetFMUState",
         "SetFMUState",
         "FreeFMUstate",
         "SerializedFMUStateSize",
