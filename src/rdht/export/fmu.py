@@ -32,6 +32,7 @@ import zipfile
 from dataclasses import dataclass
 
 from rdht._validate import InputError
+from rdht.codegen.c import c_literal
 from rdht.control import equations as eq
 from rdht.export import _fmu_c
 from rdht.export import c as cexport
@@ -79,6 +80,7 @@ class Variable:
 
     @property
     def initial(self) -> str | None:
+        """The ``initial`` attribute modelDescription.xml gives this variable (None: the default for its causality)."""
         if self.causality == "independent":
             return None
         if self.causality == "output":
@@ -187,7 +189,7 @@ def variables(ctl) -> tuple[Variable, ...]:
     ]
     for k, (name, typ, value, unit, doc) in enumerate(_design(ctl)):
         if typ == "real":
-            lit = cexport._lit(value, "double")
+            lit = c_literal(value, "double")
         elif typ == "bool":
             lit = "1" if value else "0"
         else:
@@ -243,6 +245,30 @@ def _units(parent: ET.Element, used: set[str]) -> None:
         ET.SubElement(u, "BaseUnit", _UNITS[name])
 
 
+def _variable_attrs(v: Variable) -> dict:
+    """The attributes a variable has in both FMI versions' modelDescription.xml."""
+    attrs = {
+        "name": v.name,
+        "valueReference": str(v.vr),
+        "description": v.description,
+        "causality": v.causality,
+        "variability": v.variability,
+    }
+    if v.initial and v.causality != "input":
+        attrs["initial"] = v.initial
+    return attrs
+
+
+def _model_variables(root: ET.Element, used: set[str], dt: str) -> ET.Element:
+    """What both versions put between the co-simulation element and the variables (unit
+    definitions, the log category, the default experiment); returns the new ModelVariables."""
+    _units(root, used)
+    logs = ET.SubElement(root, "LogCategories")
+    ET.SubElement(logs, "Category", name="logStatusError", description="errors of a call")
+    ET.SubElement(root, "DefaultExperiment", startTime="0", stepSize=dt)
+    return ET.SubElement(root, "ModelVariables")
+
+
 def _common_attrs(ctl, ident: str) -> dict:
     from rdht._version import __version__
 
@@ -275,22 +301,10 @@ def model_description(ctl, ident: str, fmi: str, token: str, source_files=()) ->
             canSerializeFMUState="true",
             hasEventMode="false",
         )
-        _units(root, used)
-        logs = ET.SubElement(root, "LogCategories")
-        ET.SubElement(logs, "Category", name="logStatusError", description="errors of a call")
-        ET.SubElement(root, "DefaultExperiment", startTime="0", stepSize=dt)
-        mv = ET.SubElement(root, "ModelVariables")
+        mv = _model_variables(root, used, dt)
         tag = {"real": "Float64", "int": "Int32", "bool": "Boolean", "string": "String"}
         for v in vs:
-            attrs = {
-                "name": v.name,
-                "valueReference": str(v.vr),
-                "description": v.description,
-                "causality": v.causality,
-                "variability": v.variability,
-            }
-            if v.initial and v.causality != "input":
-                attrs["initial"] = v.initial
+            attrs = _variable_attrs(v)
             if v.unit:
                 attrs["unit"] = v.unit
             el = ET.SubElement(mv, tag[v.type], attrs)
@@ -318,25 +332,12 @@ def model_description(ctl, ident: str, fmi: str, token: str, source_files=()) ->
         sf = ET.SubElement(cs, "SourceFiles")
         for name in source_files:
             ET.SubElement(sf, "File", name=name)
-    _units(root, used)
-    logs = ET.SubElement(root, "LogCategories")
-    ET.SubElement(logs, "Category", name="logStatusError", description="errors of a call")
-    ET.SubElement(root, "DefaultExperiment", startTime="0", stepSize=dt)
-    mv = ET.SubElement(root, "ModelVariables")
+    mv = _model_variables(root, used, dt)
     tag = {"real": "Real", "int": "Integer", "bool": "Boolean", "string": "String"}
     index = {}
     for k, v in enumerate(vs, start=1):
         index[v.name] = k
-        attrs = {
-            "name": v.name,
-            "valueReference": str(v.vr),
-            "description": v.description,
-            "causality": v.causality,
-            "variability": v.variability,
-        }
-        if v.initial and v.causality != "input":
-            attrs["initial"] = v.initial
-        sv = ET.SubElement(mv, "ScalarVariable", attrs)
+        sv = ET.SubElement(mv, "ScalarVariable", _variable_attrs(v))
         t = {}
         if v.unit:
             t["unit"] = v.unit
@@ -389,7 +390,7 @@ def wrapper_source(ctl, fmi: str, token: str) -> str:
     text = _fmu_c.FMI3 if fmi == "3" else _fmu_c.FMI2
     subs = {
         "FMI": "3.0" if fmi == "3" else "2.0",
-        "DT": cexport._lit(ctl.dt, "double"),
+        "DT": c_literal(ctl.dt, "double"),
         "TOKEN": token,
         "GET_REAL": cases("real"),
         "GET_INT": cases("int"),
@@ -397,9 +398,9 @@ def wrapper_source(ctl, fmi: str, token: str) -> str:
         "GET_STRING": cases("string"),
         "NOT_SETTABLE_REAL": not_settable("real"),
         "NOT_SETTABLE_BOOL": not_settable("bool"),
-        "START_SETPOINT": cexport._lit(by["setpoint"].start, "double"),
-        "START_MEASUREMENT": cexport._lit(by["measurement"].start, "double"),
-        "START_INITIAL_COMMAND": cexport._lit(by["initial_command"].start, "double"),
+        "START_SETPOINT": c_literal(by["setpoint"].start, "double"),
+        "START_MEASUREMENT": c_literal(by["measurement"].start, "double"),
+        "START_INITIAL_COMMAND": c_literal(by["initial_command"].start, "double"),
     }
     for name in ("time", "setpoint", "measurement", "reset", "command", "fault", "initial_command"):
         subs[f"VR_{name.upper()}"] = str(by[name].vr)
