@@ -286,8 +286,9 @@ def test_c_compile_errors_are_reported(tmp_path):
 
 import sys  # noqa: E402
 
+from st_interpreter import InterpretedController, STError, STFloatingPointError, STFunctionBlock  # noqa: E402
+
 from rdht.export import st as stexport  # noqa: E402
-from rdht.export.st_interpreter import InterpretedController, STError, STFloatingPointError, STFunctionBlock  # noqa: E402
 
 N_ST = 2_000  # the interpreter walks a tree per statement: fewer samples, every path still covered
 _BLARK_SCRIPT = """

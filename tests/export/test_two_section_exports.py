@@ -87,8 +87,9 @@ def test_c_double_is_bit_identical_with_two_general_sections(tmp_path):
 
 
 def test_st_is_bit_identical_with_two_general_sections():
+    from st_interpreter import InterpretedController
+
     from rdht.export import st as stexport
-    from rdht.export.st_interpreter import InterpretedController
 
     ref = _general(safe_output=0.3)
     ic = InterpretedController(stexport.generate_for(ref)[stexport.ST_FILE], ref.torque_limit, fp_exceptions=False)
