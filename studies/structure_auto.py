@@ -31,6 +31,7 @@ import warnings
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests", "control"))  # test_robust.py
 
 from conftest import ZETA_T
 from test_robust import DT, measured
