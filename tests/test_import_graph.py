@@ -42,19 +42,7 @@ RANK = {
 }
 
 # sets of modules that still import each other (each must be broken up, then removed from here)
-KNOWN_CIRCLES: list[frozenset[str]] = [
-    frozenset(
-        {
-            "rdht.control.analysis",
-            "rdht.control.controller",
-            "rdht.control.ctlfile",
-            "rdht.control.equations",
-            "rdht.control.kernel",
-            "rdht.control.robust",
-            "rdht.control.structures",
-        }
-    ),
-]
+KNOWN_CIRCLES: list[frozenset[str]] = []
 
 # modules that still load another rdht module by a string (hiding an edge from the graph)
 KNOWN_DYNAMIC_IMPORTS: set[str] = {

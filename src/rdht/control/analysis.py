@@ -7,7 +7,7 @@ the sample values are those of the continuous plant, not of an approximation). P
 stability, frequency responses and margins are those of the controller's structure: its
 model-error filter F(z) (``config.error_filter``, F = 1 for the paper's "smith") included,
 through the one description of the loop's polynomials,
-:class:`rdht.control.structures.LoopPolynomials`.
+:class:`rdht.control.loop.LoopPolynomials`, and the robustness of :mod:`rdht.control.margins`.
 """
 
 from __future__ import annotations
@@ -19,10 +19,38 @@ from dataclasses import dataclass
 import numpy as np
 
 from rdht._validate import InputError
-from rdht.control import kernel, structures
+from rdht.control import kernel, loop, margins
 from rdht.control.controller import TorqueController
+from rdht.control.margins import DelayMargins, Robustness, default_delay_search_s
 from rdht.control.tuning import KbPid, ParallelPid
 from rdht.model.plant import DiscretePlant, PlantModel
+
+#: the delay scan's and the robustness report's names, importable from here as before
+__all__ = [
+    "DelayMargins",
+    "LoopResult",
+    "Margins",
+    "Robustness",
+    "StepMetrics",
+    "bandwidth_hz",
+    "closed_loop_poles",
+    "closed_loop_response",
+    "default_delay_search_s",
+    "delay_free_margins",
+    "delay_mismatch_margins",
+    "disturbance_response",
+    "frequency_margins",
+    "is_stable",
+    "peak_prominence",
+    "ringing",
+    "robustness",
+    "sampled_delay_free_margins",
+    "schur_stable",
+    "simulate_loop",
+    "sine_fit",
+    "step_metrics",
+    "zero_phase_lowpass",
+]
 
 # ---------------------------------------------------------------------------------------------
 # simulation
@@ -172,15 +200,15 @@ def step_metrics(t_s, y, final: float = 1.0, band: float = 0.02) -> StepMetrics:
 def _plant_q(dp: DiscretePlant) -> tuple[np.ndarray, np.ndarray]:
     """(num, den) of the sampled (delayed) plant in ascending powers of q = 1/z (2x2 algebra
     written out: no LAPACK in the stability checks)."""
-    den, _, num = structures.model_polynomials(dp)
+    den, _, num = loop.model_polynomials(dp)
     return num, den
 
 
-def _loop(controller: TorqueController) -> structures.LoopPolynomials:
+def _loop(controller: TorqueController) -> loop.LoopPolynomials:
     """The controller's loop polynomials: its PID, its predictor model (none without
     predictor) and its model-error filter F(z) (``config.error_filter``; F = 1 for "smith")."""
     cfg = controller.config
-    return structures.loop_polynomials(cfg.pid, cfg.error_filter, cfg.predictor())
+    return loop.loop_polynomials(cfg.pid, cfg.error_filter, cfg.predictor())
 
 
 def _characteristic_q(controller: TorqueController, plant: PlantModel) -> np.ndarray:
@@ -189,11 +217,11 @@ def _characteristic_q(controller: TorqueController, plant: PlantModel) -> np.nda
 
 def closed_loop_poles(controller: TorqueController, plant: PlantModel) -> np.ndarray:
     """Poles (in z) of the sampled loop with ``plant`` as the true plant, no saturation: the
-    roots of each factor of :meth:`rdht.control.structures.LoopPolynomials.factors` (the
-    plant's cancelled pair and the target's taken out exactly, not found again as roots of
-    their product), by :func:`rdht.control.structures.poles_z`."""
+    roots of each factor of :meth:`rdht.control.loop.LoopPolynomials.factors` (the plant's
+    cancelled pair and the target's taken out exactly, not found again as roots of their
+    product), by :func:`rdht.control.loop.poles_z`."""
     known, rest = _loop(controller).factors(*_plant_q(plant.discretize(controller.dt)))
-    return np.concatenate([structures.poles_z(c).astype(complex) for c in (*known, rest)])
+    return np.concatenate([loop.poles_z(c).astype(complex) for c in (*known, rest)])
 
 
 def schur_stable(char_z) -> np.ndarray:
@@ -204,23 +232,23 @@ def schur_stable(char_z) -> np.ndarray:
     Schur stable iff |r| < 1 and (c_i - r c_(k-i)), i < k, is; no roots are computed, and a
     batch of polynomials is tested in one vectorized pass.
     """
-    return structures._schur_cohn(np.array(char_z, dtype=float, ndmin=2))
+    return loop._schur_cohn(np.array(char_z, dtype=float, ndmin=2))
 
 
 def is_stable(controller: TorqueController, plant: PlantModel) -> bool:
-    """Whether the sampled loop with ``plant`` as the true plant is stable: every factor of its
-    characteristic polynomial (:meth:`rdht.control.structures.LoopPolynomials.is_stable`)."""
-    return _loop(controller).is_stable(*_plant_q(plant.discretize(controller.dt)))
+    """Whether the sampled loop with ``plant`` as the true plant is stable
+    (:func:`rdht.control.margins.is_stable`, the loop's one stability test)."""
+    return margins.is_stable(_loop(controller), plant, controller.dt)
 
 
 def _responses(controller: TorqueController, plant: PlantModel, freq_hz):
     """(setpoint -> y, input disturbance -> y) of the sampled loop at ``freq_hz``
-    (:func:`rdht.control.structures.loop_responses`, the controller's F(z) included)."""
+    (:func:`rdht.control.loop.loop_responses`, the controller's F(z) included)."""
     f = np.asarray(freq_hz, dtype=float)
     z = np.exp(2j * np.pi * f * controller.dt)
     p = plant.discretize(controller.dt).transfer(z, delayed=True)
     cfg = controller.config
-    ys, yd = structures.loop_responses(cfg.pid, cfg.error_filter, cfg.predictor(), p, z)
+    ys, yd = loop.loop_responses(cfg.pid, cfg.error_filter, cfg.predictor(), p, z)
     return ys.reshape(f.shape), yd.reshape(f.shape)
 
 
@@ -338,174 +366,46 @@ def sampled_delay_free_margins(controller: TorqueController) -> Margins:
     )
 
 
-@dataclass(frozen=True)
-class DelayMargins:
-    """How much the true delay may exceed (``plus_s``) or fall short of (``minus_s``, <= 0) the
-    model's before the sampled loop goes unstable (searched up to +/- ``search_s``; an edge
-    equal to the search's end means none was found before it)."""
-
-    plus_s: float
-    minus_s: float
-    search_s: float
-
-
-_DELAY_CHUNK = 64  # delay offsets per batch of delay_mismatch_margins (each batch stops at its first unstable)
-#: the delay scan's grid: steps of _FINE_STEP_S up to _FINE_SPAN_S, then growing by _GROWTH
-_FINE_STEP_S = 0.1e-3
-_FINE_SPAN_S = 20e-3
-_GROWTH = 1.02
-
-
-def default_delay_search_s(model: PlantModel, target_freq_hz: float | None) -> float:
-    """How far from the model's delay :func:`delay_mismatch_margins` looks by default, s:
-    max(20 ms, 4 tau, 4 / f_t). The loop's delay margin scales with the target's period
-    (about 0.3-0.5 / f_t for both structures: the delay error turns the phase of Q F Delta
-    at the target's bandwidth), so 4 / f_t reaches the real edge of any design, and 4 tau
-    the whole range of a delay that is itself the uncertain part."""
-    span = max(20e-3, 4.0 * model.delay_s)
-    if target_freq_hz is not None and target_freq_hz > 0:
-        span = max(span, 4.0 / float(target_freq_hz))
-    return span
-
-
-def _offset_grid(limit_s: float) -> np.ndarray:
-    """Delay offsets (s, > 0) scanned outwards: 0.1 ms steps up to 20 ms, then 2 % of the
-    offset (a phase step of 2 pi f 0.02 delta, < 0.1 rad at the loop's bandwidth near its
-    margin), ending at ``limit_s``: a few hundred points to any limit."""
-    fine = _FINE_STEP_S * np.arange(1, math.floor(min(limit_s, _FINE_SPAN_S) / _FINE_STEP_S + 1e-9) + 1)
-    if limit_s <= _FINE_SPAN_S:
-        return fine if fine.size and fine[-1] >= limit_s - 1e-12 else np.append(fine, limit_s)
-    n = math.ceil(math.log(limit_s / _FINE_SPAN_S) / math.log(_GROWTH))
-    coarse = _FINE_SPAN_S * _GROWTH ** np.arange(1, n + 1)
-    return np.append(fine, np.minimum(coarse, limit_s))
-
-
 def delay_mismatch_margins(
     controller: TorqueController, search_s: float | None = None, resolution_s: float = 1e-6
 ) -> DelayMargins:
-    """Delay margins of the predictor loop against a wrong plant delay (plant = model but tau).
-
-    From the model's delay outwards, the first true delay on the grid of :func:`_offset_grid`
-    for which the loop is unstable, refined on finer grids between it and the last stable one
-    down to ``resolution_s``; the margin is the last stable offset. ``search_s`` (default
-    :func:`default_delay_search_s`) bounds the scan. Each grid is one vectorized stability test
-    (:func:`rdht.control.structures.stable_q`) of the reduced characteristic polynomials
-    Fd Tc + K Fn (Np - Nd) (the true plant's sampled poles do not depend on its delay: the
-    model's pair, twice a factor, is taken out exactly).
-    """
+    """Delay margins of the predictor loop against a wrong plant delay (plant = model but tau):
+    :func:`rdht.control.margins.delay_margins` of the controller's loop, searched to
+    ``search_s`` (default :func:`rdht.control.margins.default_delay_search_s` for the
+    controller's target)."""
     model = controller.model
-    dt = controller.dt
     if search_s is None:
-        target = getattr(controller, "_target", None)
+        target = controller.target
         search_s = default_delay_search_s(model, None if target is None else target[0])
-    search_s = float(search_s)
-    loop = _loop(controller)
-    a_q = loop.a
-
-    def stable(dtaus: np.ndarray, first_unstable: bool = True) -> np.ndarray:
-        taus = model.delay_s + dtaus
-        ok = taus >= 0.0
-        dps = [
-            PlantModel(freq_hz=model.freq_hz, zeta=model.zeta, delay_s=float(t), gain=model.gain).discretize(dt)
-            for t in np.where(ok, taus, 0.0)
-        ]
-        cores = [np.asarray(_delay_core(dp)) for dp in dps]
-        shifts = [dp.delay_samples + 1 for dp in dps]
-        return ok & loop._stable_rows(shifts, cores, a_q, first_unstable)
-
-    def edge(sign: float) -> float:
-        limit = search_s if sign > 0 else min(search_s, model.delay_s)
-        xs = _offset_grid(limit) if limit > 0 else np.zeros(0)
-        if xs.size == 0:
-            return sign * limit
-        # outwards in chunks, stopping at the first unstable one: the edge usually lies within a
-        # few crossover periods
-        first = None
-        for start in range(0, xs.size, _DELAY_CHUNK):
-            bad = np.nonzero(~stable(sign * xs[start : start + _DELAY_CHUNK]))[0]
-            if bad.size:
-                first = start + int(bad[0])
-                break
-        if first is None:
-            return sign * limit
-        hi = xs[first]
-        lo = xs[first - 1] if first > 0 else 0.0
-        while hi - lo > resolution_s:  # bisection: one stability test per halving
-            mid = 0.5 * (lo + hi)
-            if stable(np.array([sign * mid]))[0]:
-                lo = mid
-            else:
-                hi = mid
-        return sign * lo
-
-    return DelayMargins(plus_s=float(edge(+1.0)), minus_s=float(edge(-1.0)), search_s=search_s)
+    return margins.delay_margins(_loop(controller), model, controller.dt, search_s, resolution_s)
 
 
-def _delay_core(dp: DiscretePlant) -> tuple[float, float, float]:
-    """The sampled plant's numerator after its q^(d+1): (m0, m1 + m1a, m2), the 2x2 algebra of
-    :func:`rdht.control.structures.model_polynomials` without its padding."""
-    (b1, b2), _ = dp._tf(dp.gamma_b)
-    (a1, a2), _ = dp._tf(dp.gamma_a)
-    return (b1, b2 + a1, a2)
-
-
-@dataclass(frozen=True)
-class Robustness:
-    """Robustness of the predictor loop against model errors (the report of ``rdht tune``):
-    delay margins, and stability when the true natural frequency is off by each of
-    ``freq_errors`` (relative, e.g. -0.1 for 10 % low)."""
-
-    delay: DelayMargins
-    freq_errors: tuple[float, ...]
-    stable_with_freq_error: tuple[bool, ...]
+def _designed_model(controller: TorqueController, what: str) -> PlantModel:
+    if controller.model is None:
+        raise InputError(f"{what} needs the plant model the controller was designed from")
+    return controller.model
 
 
 def robustness(
     controller: TorqueController, freq_errors=(-0.1, 0.1), search_s: float | None = None, resolution_s: float = 1e-6
 ) -> Robustness:
-    """Delay-mismatch margins (searched to ``search_s``, default
-    :func:`default_delay_search_s`) and stability for true natural frequencies
-    model.freq_hz * (1 + e), e in ``freq_errors``."""
-    model = controller.model
-    if model is None:
-        raise InputError("robustness needs the plant model the controller was designed from")
-    errors = tuple(float(e) for e in freq_errors)
-    for e in errors:
-        if not (e > -1.0 and math.isfinite(e)):
-            raise InputError(f"freq_errors must be finite and > -1 (relative errors), got {e!r}")
-    ok = tuple(
-        is_stable(
-            controller,
-            PlantModel(freq_hz=model.freq_hz * (1.0 + e), zeta=model.zeta, delay_s=model.delay_s, gain=model.gain),
-        )
-        for e in errors
-    )
-    return Robustness(
-        delay=delay_mismatch_margins(controller, search_s=search_s, resolution_s=resolution_s),
-        freq_errors=errors,
-        stable_with_freq_error=ok,
-    )
+    """Delay-mismatch margins (searched to ``search_s`` from the model's delay, default
+    :func:`rdht.control.margins.default_delay_search_s` for the controller's target) and
+    stability for true natural frequencies model.freq_hz * (1 + e), e in ``freq_errors``
+    (:func:`rdht.control.margins.robustness` of the controller's loop)."""
+    model = _designed_model(controller, "robustness")
+    if search_s is None:
+        target = controller.target
+        search_s = default_delay_search_s(model, None if target is None else target[0])
+    return margins.robustness(_loop(controller), model, controller.dt, freq_errors, search_s, resolution_s)
 
 
 def frequency_margins(controller: TorqueController, step: float = 0.02, limit: float = 0.5) -> tuple[float, float]:
     """(minus, plus): how far the true natural frequency may fall below (minus <= 0) or rise
     above (plus >= 0) the model's, relative, with the loop stable at every point of a ``step``
     grid from the model outwards (searched to +/- ``limit``; an edge equal to it: none found)."""
-    model = controller.model
-    if model is None:
-        raise InputError("frequency_margins needs the plant model the controller was designed from")
-    out = []
-    for sign in (-1.0, 1.0):
-        edge = 0.0
-        for e in np.arange(step, limit + 1e-12, step):
-            true = PlantModel(
-                freq_hz=model.freq_hz * (1.0 + sign * e), zeta=model.zeta, delay_s=model.delay_s, gain=model.gain
-            )
-            if not is_stable(controller, true):
-                break
-            edge = float(e)
-        out.append(sign * edge)
-    return out[0], out[1]
+    model = _designed_model(controller, "frequency_margins")
+    return margins.frequency_margins(_loop(controller), model, controller.dt, step, limit)
 
 
 def ringing(t_s, y, final: float, floor: float = 1e-3) -> tuple[float, float]:

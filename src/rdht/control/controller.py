@@ -25,29 +25,33 @@ from __future__ import annotations
 import math
 import numbers
 import warnings
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from rdht import _validate
 from rdht._validate import InputError
+from rdht.control import ctlfile, kernel, structures
 from rdht.control import equations as eq
-from rdht.control import kernel
-from rdht.control.tuning import DiscretePid, KbPid, ParallelPid, discretize_pid, tune_discrete
+from rdht.control.config import (  # noqa: F401  (DT_RANGE_S ... MAX_GAIN: importable from here as before)
+    DT_RANGE_S,
+    MAX_GAIN,
+    MAX_TORQUE_NM,
+    TARGET_ZETA_RANGE,
+    ControllerConfig,
+    check_pid,
+    check_sampling,
+    check_structure,
+    check_target,
+    tune_target,
+)
+from rdht.control.filters import Biquad, ErrorFilter
+from rdht.control.structures import STRUCTURES
+from rdht.control.tuning import DiscretePid, KbPid, ParallelPid, discretize_pid
 from rdht.model.constants import MOTOR_PEAK_TORQUE_NM, SAMPLE_PERIOD_S
-from rdht.model.plant import DiscretePlant, PlantModel
+from rdht.model.plant import PlantModel
 
-#: sample periods the design supports, s: below 1 us no drive runs a torque loop and the
-#: sampled plant poles round to 1; above 1 s no plant of this kind can be controlled
-DT_RANGE_S = (1e-6, 1.0)
-#: target damping the method supports: below 0.1 the target loop rings for more than five
-#: periods, above 10 its slow pole is 200 times slower than the target frequency
-TARGET_ZETA_RANGE = (0.1, 10.0)
-#: largest torque limit, Nm (1e9: a practical infinity for unsaturated analysis; with gains
-#: bounded by MAX_GAIN every product in the kernel stays far from overflow)
-MAX_TORQUE_NM = 1e9
-#: largest |c0|, |r_i|, |r_f|: beyond this no torque loop is meant (and products could overflow)
-MAX_GAIN = 1e6
+#: the old name of :func:`rdht.control.config.tune_target`
+_tune = tune_target
 
 
 def _strict_bool(name: str, value) -> bool:
@@ -66,154 +70,20 @@ def _real(name: str, value) -> float:
     raise TypeError(f"{name} must be a real number, got {value!r} ({type(value).__name__})")
 
 
-def check_sampling(dt: float, delay_s: float = 0.0) -> float:
-    """Validate a sample period (s) and the predictor delay it implies; returns dt as float."""
-    dt = _validate.positive("dt", dt)
-    lo, hi = DT_RANGE_S
-    if not (lo <= dt <= hi):
-        raise InputError(
-            f"dt must lie in [{lo:g}, {hi:g}] s, the sample periods the sampled design supports, got {dt!r}"
-        )
-    n = delay_s / dt
-    if n > eq.MAX_DELAY_SAMPLES:
-        raise InputError(
-            f"the plant delay of {delay_s!r} s is {n:.4g} samples at dt={dt!r} s; the delay "
-            f"line holds at most {eq.MAX_DELAY_SAMPLES} samples"
-        )
-    return dt
-
-
-def check_target(plant: PlantModel, target_freq_hz: float, target_zeta: float, dt: float) -> tuple[float, float]:
-    """Validate a design target (Hz, damping) for ``plant`` at period ``dt`` (s)."""
-    f = _validate.positive("target_freq_hz", target_freq_hz)
-    z = _validate.positive("target_zeta", target_zeta)
-    lo, hi = TARGET_ZETA_RANGE
-    if not (lo <= z <= hi):
-        raise InputError(
-            f"target_zeta must lie in [{lo:g}, {hi:g}] (below, the target loop barely "
-            f"settles; above, its slow pole does nothing), got {z!r}"
-        )
-    nyq = 0.5 / dt
-    if not f < nyq:
-        raise InputError(f"target_freq_hz={f!r} must be below the Nyquist frequency {nyq:g} Hz of dt={dt!r} s")
-    if not f * dt >= 1e-6:  # as for the plant below: a loop slower than that is not a torque loop
-        raise InputError(
-            f"target_freq_hz={f!r} is below 1e-6 cycles per sample at dt={dt!r} s (>= {1e-6 / dt:g} Hz); "
-            "the sampled design cannot resolve it"
-        )
-    if not plant.freq_hz * dt >= 1e-6:
-        raise InputError(
-            f"the plant's natural frequency {plant.freq_hz!r} Hz is below 1e-6 cycles per "
-            f"sample at dt={dt!r} s; the sampled design cannot resolve it"
-        )
-    if not plant.freq_hz < nyq:
-        raise InputError(
-            f"the plant's natural frequency {plant.freq_hz!r} Hz is not below the Nyquist "
-            f"frequency {nyq:g} Hz of dt={dt!r} s; sample faster"
-        )
-    return f, z
-
-
-def _tune(plant, f, z, dt) -> DiscretePid:
-    """tune_discrete, whose ValueError (a target the sampled design cannot reach) is the
-    user's input problem: raised as InputError so the CLI reports it in one line."""
-    try:
-        return tune_discrete(plant, f, z, dt)
-    except InputError:
-        raise
-    except ValueError as exc:
-        raise InputError(str(exc)) from None
-
-
-def _check_pid(pid: DiscretePid) -> None:
-    for name in ("c0", "r_i", "r_f"):
-        v = getattr(pid, name)
-        if not abs(v) <= MAX_GAIN:
-            raise InputError(f"{name} must lie within +/- {MAX_GAIN:g}, got {v!r}")
+def _check_record_target(target) -> tuple[float, float] | None:
+    """A design target as (target_freq_hz, target_zeta), both > 0, or None."""
+    if target is None:
+        return None
+    if not isinstance(target, (tuple, list)) or len(target) != 2:
+        raise InputError(f"target must be (target_freq_hz, target_zeta) or None, got {target!r}")
+    return (_validate.positive("target_freq_hz", target[0]), _validate.positive("target_zeta", target[1]))
 
 
 class _Structures:
-    """Class attribute that always reflects :data:`rdht.control.equations.STRUCTURES`."""
+    """Class attribute that always reflects :data:`rdht.control.structures.STRUCTURES`."""
 
     def __get__(self, obj, cls=None) -> tuple[str, ...]:
-        return tuple(eq.STRUCTURES)
-
-
-@dataclass(frozen=True)
-class ControllerConfig:
-    """Everything that defines a controller, validated once."""
-
-    pid: DiscretePid
-    model: PlantModel | None
-    smith: bool
-    torque_limit: float
-    safe_output: float
-    error_limit: float
-    delay_handling: str
-    structure: str = "smith"
-    error_filter: eq.ErrorFilter = field(default_factory=eq.ErrorFilter)
-
-    def __post_init__(self) -> None:
-        _validate.positive("torque_limit", self.torque_limit)
-        if self.torque_limit > MAX_TORQUE_NM:
-            raise InputError(f"torque_limit must be <= {MAX_TORQUE_NM:g} Nm, got {self.torque_limit!r}")
-        _validate.finite("safe_output", self.safe_output)
-        if abs(self.safe_output) > self.torque_limit:
-            raise InputError(
-                f"safe_output must lie within +/- torque_limit={self.torque_limit}, got {self.safe_output!r}"
-            )
-        _validate.positive("error_limit", self.error_limit)
-        if self.error_limit > 10 * MAX_TORQUE_NM:
-            raise InputError(f"error_limit must be <= {10 * MAX_TORQUE_NM:g} Nm, got {self.error_limit!r}")
-        if self.smith and self.model is None:
-            raise InputError("smith=True needs a plant model for the predictor")
-        if self.delay_handling not in ("exact", "round"):
-            raise InputError(f"delay_handling must be 'exact' or 'round', got {self.delay_handling!r}")
-        if self.structure not in eq.STRUCTURES:
-            raise InputError(f"structure must be one of {tuple(eq.STRUCTURES)}, got {self.structure!r}")
-        if isinstance(self.error_filter, eq.Biquad):  # one section: the cascade with an identity second
-            object.__setattr__(self, "error_filter", eq.ErrorFilter(first=self.error_filter))
-        if not isinstance(self.error_filter, eq.ErrorFilter):
-            raise TypeError("error_filter must be an rdht.control.equations.ErrorFilter (or Biquad)")
-        _check_pid(self.pid)
-        check_sampling(self.pid.dt_s, self.model.delay_s if (self.smith and self.model) else 0.0)
-
-    def predictor(self) -> DiscretePlant | None:
-        if not self.smith:
-            return None
-        return self.model.discretize(self.pid.dt_s, delay=self.delay_handling)
-
-    def coefficients(self) -> dict:
-        """Every kernel parameter by name (the exact numbers every back end uses)."""
-        pid = self.pid
-        k_i, k_f = kernel.antiwindup_gains(pid.c0, pid.r_i, pid.r_f, pid.a)
-        dp = self.predictor()
-        if dp is None:
-            z2 = np.zeros(2)
-            pm = (np.zeros((2, 2)), z2, z2, z2, z2, 0)
-        else:
-            pm = (dp.phi, dp.gamma, dp.gamma_a, dp.gamma_b, dp.c, dp.delay_samples)
-        return eq.coefficients(
-            pid.c0,
-            pid.r_i,
-            pid.r_f,
-            pid.a,
-            k_i,
-            k_f,
-            self.torque_limit,
-            self.safe_output,
-            self.error_limit,
-            *pm,
-            self.error_filter,
-        )
-
-    def pack(self) -> np.ndarray:
-        return kernel.pack_coefficients(self.coefficients())
-
-    def replace(self, **changes) -> ControllerConfig:
-        from dataclasses import replace
-
-        return replace(self, **changes)
+        return tuple(STRUCTURES)
 
 
 class TorqueController:
@@ -247,10 +117,17 @@ class TorqueController:
         a Biquad is the cascade with an identity second section).
     design_only : bool
         False (default): the compiled kernel is loaded now, before the first sample, so that
-        nothing is compiled or loaded inside the loop. True: it is not loaded (a few tenths of
-        a second saved, e.g. by ``rdht tune``): gains, coefficients, analysis, ``reset``,
+        nothing is compiled or loaded inside the loop. True: it is not loaded (numba is not
+        even imported, e.g. by ``rdht tune``): gains, coefficients, analysis, ``reset``,
         ``prime``, ``set_gains`` and ``save`` work as usual, but ``step`` raises RuntimeError;
         ``copy(design_only=False)`` gives a controller that runs.
+    target : (float, float), optional
+        (target_freq_hz, target_zeta) the gains are the design of (:meth:`design` sets it;
+        ctl.json records it). None: gains not designed from a target.
+    structure_options : dict, optional
+        The options F(z) was designed with (what :meth:`set_gains` designs it with again).
+    structure_choice : dict, optional
+        What ``structure="auto"`` chose and why (a record, see :attr:`structure_choice`).
 
     Examples
     --------
@@ -280,9 +157,12 @@ class TorqueController:
         discretization: str = "tustin",
         delay_handling: str = "exact",
         structure: str = "smith",
-        error_filter: eq.ErrorFilter | eq.Biquad | None = None,
+        error_filter: ErrorFilter | Biquad | None = None,
         *,
         design_only: bool = False,
+        target: tuple[float, float] | None = None,
+        structure_options: dict | None = None,
+        structure_choice: dict | None = None,
     ) -> None:
         smith = _strict_bool("smith", smith)
         self._design_only = _strict_bool("design_only", design_only)
@@ -312,7 +192,7 @@ class TorqueController:
             error_limit=_validate.positive("error_limit", error_limit),
             delay_handling=delay_handling,
             structure=structure,
-            error_filter=eq.ErrorFilter.of(error_filter),
+            error_filter=ErrorFilter.of(error_filter),
         )
         if smith and delay_handling == "round" and model is not None:
             exact = model.delay_s / dt
@@ -322,9 +202,13 @@ class TorqueController:
                     "delay_handling='exact' keeps the fraction",
                     stacklevel=2,
                 )
-        self._target = None
-        self._structure_options: dict = {}
-        self._structure_choice: dict | None = None
+        self._target = _check_record_target(target)
+        if structure_options is not None and not isinstance(structure_options, dict):
+            raise TypeError(f"structure_options must be a dict or None, got {structure_options!r}")
+        self._structure_options: dict = dict(structure_options or {})
+        if structure_choice is not None and not isinstance(structure_choice, dict):
+            raise TypeError(f"structure_choice must be a dict or None, got {structure_choice!r}")
+        self._structure_choice: dict | None = structure_choice
         self._install(self._config.pack())
 
     def _install(self, s: np.ndarray) -> None:
@@ -379,9 +263,8 @@ class TorqueController:
             raise TypeError(f"plant must be a PlantModel, got {type(plant).__name__}")
         dt = check_sampling(dt, plant.delay_s if smith else 0.0)
         f, z = check_target(plant, target_freq_hz, target_zeta, dt)
-        if structure != "auto" and structure not in eq.STRUCTURES:
-            raise InputError(f"structure must be one of {('auto', *eq.STRUCTURES)}, got {structure!r}")
-        pid = _tune(plant, f, z, dt)
+        check_structure(structure, ("auto",))
+        pid = tune_target(plant, f, z, dt)
         choice = None
         if structure == "auto":
             if structure_options:
@@ -390,19 +273,17 @@ class TorqueController:
                 )
             if not smith:
                 raise InputError("structure 'auto' compares predictor structures: it needs smith=True")
-            from rdht.control import structures
-
             frf_index = None
             if certificate is not None:
-                from rdht.control import robust
+                from rdht.control import robust  # scipy: loaded only when a certificate is given
 
                 def frf_index(filt):
                     return robust.filter_index(certificate.error, plant, pid, filt, dt, certificate.beyond_band_error)
 
             choice = structures.choose_structure(plant, pid, f, frf_index=frf_index)
             structure, structure_options = choice.structure, choice.options
-        filt = eq.STRUCTURES[structure](plant, pid, dt, **(structure_options or {}))
-        ctl = cls(
+        filt = STRUCTURES[structure](plant, pid, dt, **(structure_options or {}))
+        return cls(
             pid,
             model=plant,
             dt=dt,
@@ -410,26 +291,59 @@ class TorqueController:
             torque_limit=torque_limit,
             structure=structure,
             error_filter=filt,
+            target=(f, z),
+            structure_options=dict(structure_options or {}),
+            structure_choice=None if choice is None else choice.to_dict(),
             **kwargs,
         )
-        ctl._target = (f, z)
-        ctl._structure_options = dict(structure_options or {})
-        ctl._structure_choice = None if choice is None else choice.to_dict()
-        return ctl
 
     @classmethod
     def load(cls, path, design_only: bool = False) -> TorqueController:
         """Read a ctl.json (:mod:`rdht.control.ctlfile`); ValueError (one sentence) on a bad file.
         ``design_only`` as in the constructor (True: the compiled kernel is not loaded, e.g. to
         export the controller)."""
-        from rdht.control import ctlfile
+        design_only = _strict_bool("design_only", design_only)
+        return cls.from_record(ctlfile.read_record(path), design_only=design_only)
 
-        return ctlfile.load_controller(path, design_only=_strict_bool("design_only", design_only))
+    @classmethod
+    def from_record(cls, record: ctlfile.ControllerRecord, design_only: bool = False) -> TorqueController:
+        """The controller of a :class:`rdht.control.ctlfile.ControllerRecord` (what a ctl.json
+        holds), running exactly the record's kernel coefficients, so that a loaded file computes
+        the numbers it stores bit for bit. ``design_only`` as in the constructor."""
+        cfg = record.config
+        ctl = cls(
+            cfg.pid,
+            model=cfg.model,
+            dt=cfg.pid.dt_s,
+            smith=cfg.smith,
+            torque_limit=cfg.torque_limit,
+            safe_output=cfg.safe_output,
+            error_limit=cfg.error_limit,
+            delay_handling=cfg.delay_handling,
+            structure=cfg.structure,
+            error_filter=cfg.error_filter,
+            design_only=design_only,
+            target=record.target,
+            structure_options=record.structure_options,
+            structure_choice=record.structure_choice,
+        )
+        ctl._gains_given = record.given_gains
+        ctl._install(kernel.pack_coefficients(record.coefficients))
+        return ctl
+
+    def record(self) -> ctlfile.ControllerRecord:
+        """What a ctl.json holds of this controller (:class:`rdht.control.ctlfile.ControllerRecord`)."""
+        return ctlfile.ControllerRecord(
+            config=self._config,
+            target=self._target,
+            structure_options=dict(self._structure_options),
+            structure_choice=self._structure_choice,
+            given_gains=self._gains_given,
+            coefficients=self.coefficients,
+        )
 
     def save(self, path) -> None:
-        """Write this controller as ctl.json, atomically."""
-        from rdht.control import ctlfile
-
+        """Write this controller as ctl.json, atomically (:func:`rdht.control.ctlfile.save_controller`)."""
         ctlfile.save_controller(self, path)
 
     def _refuse_step(self, setpoint, measurement):
@@ -460,7 +374,7 @@ class TorqueController:
         if self._config.model is None:
             raise InputError("retune needs the plant model the controller was designed from")
         f, z = check_target(self._config.model, target_freq_hz, target_zeta, self.dt)
-        self.set_gains(_tune(self._config.model, f, z, self.dt))
+        self.set_gains(tune_target(self._config.model, f, z, self.dt))
         self._target = (f, z)
 
     def set_gains(self, pid: DiscretePid) -> None:
@@ -470,14 +384,14 @@ class TorqueController:
             raise TypeError("set_gains takes a DiscretePid")
         if abs(pid.dt_s - self.dt) > 1e-15:
             raise InputError(f"gains were designed for dt_s={pid.dt_s!r} but the controller runs at {self.dt!r}")
-        _check_pid(pid)
+        check_pid(pid)
         cfg = self._config
         filt = None
         if cfg.structure != "smith" and cfg.model is not None:
             # F(z) of these structures is designed from the PID too: redesign it with the new
             # gains before touching the state (its states are re-solved below)
             try:
-                filt = eq.STRUCTURES[cfg.structure](cfg.model, pid, self.dt, **self._structure_options)
+                filt = STRUCTURES[cfg.structure](cfg.model, pid, self.dt, **self._structure_options)
             except ValueError as exc:
                 raise InputError(
                     f"structure {cfg.structure!r} designs its filter F(z) from the PID, and "
@@ -493,7 +407,7 @@ class TorqueController:
             # F's states are re-solved to the new filter's steady state at its last input (the
             # model error m): both designs have F(1) = 1, so a settled loop's command does not
             # move even when the model is wrong (m != 0); in a transient F restarts from there
-            filt = eq.ErrorFilter.of(filt)
+            filt = ErrorFilter.of(filt)
             x = s[eq.INDEX["m"]]
             for prefix, sec in zip(("f", "f2"), filt.sections, strict=True):
                 for name, v in sec.to_dict().items():
@@ -510,6 +424,7 @@ class TorqueController:
     # -- read-outs -----------------------------------------------------------------------------
     @property
     def config(self) -> ControllerConfig:
+        """The validated configuration (:class:`rdht.control.config.ControllerConfig`)."""
         return self._config
 
     @property
@@ -529,19 +444,33 @@ class TorqueController:
 
     @property
     def dt(self) -> float:
+        """Sample period, s."""
         return self._config.pid.dt_s
 
     @property
     def pid(self) -> DiscretePid:
+        """The discrete PID that runs."""
         return self._config.pid
 
     @property
+    def given_gains(self) -> DiscretePid | KbPid | ParallelPid:
+        """The gains as they were given (continuous ones before discretization)."""
+        return self._gains_given
+
+    @property
     def model(self) -> PlantModel | None:
+        """The predictor's plant model (None without one)."""
         return self._config.model
 
     @property
     def smith(self) -> bool:
+        """Whether the Smith predictor runs (False: the bare PID on e = r - y)."""
         return self._config.smith
+
+    @property
+    def structure_options(self) -> dict:
+        """The options the structure's F(z) was designed with (a copy)."""
+        return dict(self._structure_options)
 
     @property
     def structure_choice(self) -> dict | None:
@@ -550,10 +479,12 @@ class TorqueController:
 
     @property
     def structure(self) -> str:
+        """The controller structure, one of :attr:`structures`."""
         return self._config.structure
 
     @property
     def torque_limit(self) -> float:
+        """Saturation of the command, Nm."""
         return self._config.torque_limit
 
     @property
@@ -568,6 +499,7 @@ class TorqueController:
 
     @property
     def last_output(self) -> float:
+        """The command of the last sample, Nm."""
         return float(self._s[kernel.S_U])
 
     @property

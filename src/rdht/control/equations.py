@@ -49,7 +49,12 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass, field
 
-from rdht._validate import InputError
+import numpy as np
+
+# Biquad and ErrorFilter (F's sections, in the coefficients below) and the structure registry
+# live in rdht.control.filters and rdht.control.structures; importable from here as before
+from rdht.control.filters import Biquad, ErrorFilter
+from rdht.control.structures import STRUCTURES, register_structure  # noqa: F401
 
 # ---------------------------------------------------------------------------------------------
 # expressions
@@ -506,129 +511,6 @@ PROCEDURES = (STEP, RESET, PRIME)
 
 
 # ---------------------------------------------------------------------------------------------
-# structures: coefficient choices of F(z)
-# ---------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Biquad:
-    """F(z) = (b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2) on the model-error path."""
-
-    b0: float = 1.0
-    b1: float = 0.0
-    b2: float = 0.0
-    a1: float = 0.0
-    a2: float = 0.0
-
-    def __post_init__(self) -> None:
-        import math
-
-        for name in ("b0", "b1", "b2", "a1", "a2"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise InputError(f"filter coefficient {name} must be a finite number, got {v!r}")
-            object.__setattr__(self, name, float(v))
-        # poles of z^2 + a1 z + a2 strictly inside the unit circle (Jury, second order)
-        if not (abs(self.a2) < 1.0 and abs(self.a1) < 1.0 + self.a2):
-            raise InputError(
-                f"filter denominator 1 + {self.a1!r} z^-1 + {self.a2!r} z^-2 has poles on "
-                "or outside the unit circle; F(z) must be stable"
-            )
-
-    @property
-    def is_identity(self) -> bool:
-        return (self.b0, self.b1, self.b2, self.a1, self.a2) == (1.0, 0.0, 0.0, 0.0, 0.0)
-
-    def to_dict(self) -> dict:
-        return {"b0": self.b0, "b1": self.b1, "b2": self.b2, "a1": self.a1, "a2": self.a2}
-
-
-@dataclass(frozen=True)
-class ErrorFilter:
-    """F(z) = F1(z) F2(z) on the model-error path: two :class:`Biquad` sections in series
-    (the kernel's fb*/fa* and f2b*/f2a* parameters). The default is F = 1 (the paper's
-    Smith predictor); a single Biquad is the cascade with an identity second section."""
-
-    first: Biquad = field(default_factory=Biquad)
-    second: Biquad = field(default_factory=Biquad)
-
-    def __post_init__(self) -> None:
-        for name in ("first", "second"):
-            if not isinstance(getattr(self, name), Biquad):
-                raise InputError(f"ErrorFilter.{name} must be a Biquad, got {getattr(self, name)!r}")
-
-    @classmethod
-    def of(cls, filt) -> ErrorFilter:
-        """``filt`` as a cascade: an ErrorFilter as it is, a Biquad as (filt, identity), None as F = 1."""
-        if filt is None:
-            return cls()
-        if isinstance(filt, cls):
-            return filt
-        if isinstance(filt, Biquad):
-            return cls(first=filt)
-        raise InputError(f"a model-error filter must be a Biquad or an ErrorFilter, got {filt!r}")
-
-    @property
-    def sections(self) -> tuple[Biquad, Biquad]:
-        return (self.first, self.second)
-
-    @property
-    def is_identity(self) -> bool:
-        return self.first.is_identity and self.second.is_identity
-
-
-def _smith_filter(plant, pid, dt_s: float, **options) -> ErrorFilter:
-    """The paper's Smith predictor: the model error enters unfiltered (F = 1)."""
-    if options:
-        raise InputError(f"structure 'smith' takes no options, got {sorted(options)}")
-    return ErrorFilter()
-
-
-#: structure name -> function(plant, pid, dt_s, **options) -> ErrorFilter giving F(z). "smith"
-#: first (the default). Other branches add their structure in a separate block below.
-STRUCTURES: dict = {"smith": _smith_filter}
-
-
-def register_structure(name: str, design_filter) -> None:
-    """Add a structure: ``design_filter(plant, pid, dt_s, **options) -> ErrorFilter``."""
-    if not isinstance(name, str) or not name.isidentifier():
-        raise ValueError(f"structure name must be an identifier, got {name!r}")
-    if name in STRUCTURES:
-        raise ValueError(f"structure {name!r} is already registered")
-    STRUCTURES[name] = design_filter
-
-
-# ---- structures added by other modules: one clearly separated block each, below this line ----
-# (a block defines design_filter(plant, pid, dt_s, **options) -> ErrorFilter and calls
-#  register_structure("<name>", design_filter); it appears in TorqueController.structures,
-#  TorqueController.design(..., structure="<name>", structure_options={...}), ctl.json and
-#  every export, with no change to the equations or the generated code)
-
-
-# ---------------------------------------------------------------------------------------------
-# structure "filtered_smith" (beyond branch, issue 10): F(z) is designed so that an input
-# disturbance no longer rings at the plant's cancelled poles, leaving the setpoint response
-# untouched; the design and its equations are in rdht.control.structures
-# ---------------------------------------------------------------------------------------------
-
-
-def _filtered_smith_filter(plant, pid, dt_s: float, **options) -> ErrorFilter:
-    """Filtered Smith predictor: F from interpolation at the sampled plant poles
-    (:func:`rdht.control.structures.design_filter`; options ``freq_ratio`` and ``zeta``)."""
-    from rdht.control import structures  # imports this module: resolved at call time
-
-    unknown = set(options) - {"freq_ratio", "zeta"}
-    if unknown:
-        raise InputError(
-            f"structure 'filtered_smith' takes only the options 'freq_ratio' and 'zeta', got {sorted(unknown)}"
-        )
-    return structures.design_filter(plant, pid, **options)
-
-
-register_structure("filtered_smith", _filtered_smith_filter)
-
-
-# ---------------------------------------------------------------------------------------------
 # Python (numba) back end
 # ---------------------------------------------------------------------------------------------
 
@@ -757,27 +639,45 @@ def python_source() -> str:
 
 
 def coefficients(
-    c0,
-    r_i,
-    r_f,
-    a,
-    k_i,
-    k_f,
-    torque_limit,
-    safe_output,
-    error_limit,
+    *,
+    c0: float,
+    r_i: float,
+    r_f: float,
+    a: float,
+    k_i: float,
+    k_f: float,
+    torque_limit: float,
+    safe_output: float,
+    error_limit: float,
     phi,
     gamma,
     gamma_a,
     gamma_b,
     c,
-    delay_samples,
-    filt: Biquad | ErrorFilter,
-    input_limit=INPUT_LIMIT_NM,
+    delay_samples: int,
+    error_filter: Biquad | ErrorFilter,
+    input_limit: float = INPUT_LIMIT_NM,
 ) -> dict:
-    """Every parameter of :data:`LAYOUT` by name, from the design quantities."""
-    import numpy as np
+    """Every parameter of :data:`LAYOUT` by name, from the design quantities (keywords only:
+    seventeen numbers of one kind are too easily passed in the wrong order).
 
+    Parameters
+    ----------
+    c0, r_i, r_f, a : float
+        The discrete PID C(z) = c0 + r_i / (z - 1) + r_f / (z - a).
+    k_i, k_f : float
+        Its anti-windup gains (:func:`rdht.control.kernel.antiwindup_gains`).
+    torque_limit, safe_output, error_limit : float
+        Saturation of the command, command on a fault, clip of the error, Nm.
+    phi, gamma, gamma_a, gamma_b, c : array_like
+        The sampled predictor model (2x2, 2, 2, 2, 2); all zero without predictor.
+    delay_samples : int
+        Whole-sample part d of the predictor delay.
+    error_filter : Biquad or ErrorFilter
+        F(z) on the model-error path.
+    input_limit : float
+        Largest accepted |setpoint| and |measurement|, Nm.
+    """
     phi = np.asarray(phi, dtype=float).reshape(2, 2)
     g, ga, gb = (np.asarray(v, dtype=float) for v in (gamma, gamma_a, gamma_b))
     if np.any(phi) or np.any(g):
@@ -787,7 +687,7 @@ def coefficients(
     else:
         xs0 = xsd = np.zeros(2)
     d = int(delay_samples)
-    f1, f2 = ErrorFilter.of(filt).sections
+    f1, f2 = ErrorFilter.of(error_filter).sections
     vals = dict(
         c0=c0,
         r_i=r_i,

@@ -372,10 +372,8 @@ def _scan_intervals(ok, lo_hz: float, hi_hz: float, step_hz: float, resolution_h
 
 
 def _check_structure(structure: str) -> str:
-    from rdht.control import equations
-
-    if structure not in equations.STRUCTURES:
-        raise ValueError(f"structure must be one of {tuple(equations.STRUCTURES)}, got {structure!r}")
+    if structure not in structures.STRUCTURES:
+        raise ValueError(f"structure must be one of {tuple(structures.STRUCTURES)}, got {structure!r}")
     return structure
 
 
@@ -696,12 +694,10 @@ def certify(
     ``model`` is in the sampled convention (what the predictor uses); ``model_response`` is the
     fitted model's response at ``frf.freq_hz`` in the FRF's own convention.
     """
-    from rdht.control import equations
-
     target_zeta = _validate.positive("target_zeta", target_zeta)
     dt_s = _validate.positive("dt_s", dt_s)
     err = model_error(frf, model_response, delay_error_s=delay_error_s, sigmas=sigmas, n_averages=n_averages)
-    names = tuple(_check_structure(n) for n in (structures_ or equations.STRUCTURES))
+    names = tuple(_check_structure(n) for n in (structures_ or structures.STRUCTURES))
     designs = []
     for name in names:
         at = None
