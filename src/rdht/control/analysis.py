@@ -58,10 +58,12 @@ __all__ = [
 
 
 def _closed_loop(s, phi, gamma_a, gamma_b, c, d, setpoint, disturbance, noise, y_out, u_out):
+    """The controller's kernel against the true plant (ZOH-sampled, state-space): the plant's
+    own input delay line holds u[k] + disturbance[k] at position k mod (d + 2), so u[k - d]
+    sits at (k + 2) mod (d + 2) and u[k - d - 1] at (k + 1) mod (d + 2)."""
     n = setpoint.size
     nb = d + 2
     buf = np.zeros(nb)
-    head = 0
     xa = 0.0
     xb = 0.0
     for k in range(n):
@@ -69,11 +71,9 @@ def _closed_loop(s, phi, gamma_a, gamma_b, c, d, setpoint, disturbance, noise, y
         y_out[k] = y
         u = kernel.step(s, setpoint[k], y + noise[k])
         u_out[k] = u
-        head += 1
-        if head >= nb:
-            head = 0
-        buf[head] = u + disturbance[k]
-        ua, ub = kernel.delay_taps(buf, 0, nb, head, d)
+        buf[k % nb] = u + disturbance[k]
+        ua = buf[(k + 1) % nb]
+        ub = buf[(k + 2) % nb]
         na = phi[0, 0] * xa + phi[0, 1] * xb + gamma_a[0] * ua + gamma_b[0] * ub
         xb = phi[1, 0] * xa + phi[1, 1] * xb + gamma_a[1] * ua + gamma_b[1] * ub
         xa = na
@@ -161,6 +161,8 @@ class StepMetrics:
 
 
 def step_metrics(t_s, y, final: float = 1.0, band: float = 0.02) -> StepMetrics:
+    """:class:`StepMetrics` of the response ``y`` at times ``t_s`` (s) to a step of final value
+    ``final``, the settling band ``band`` relative to it (crossings interpolated linearly)."""
     t = np.asarray(t_s, dtype=float)
     y = np.asarray(y, dtype=float) / final
     ipk = int(np.argmax(y))
@@ -232,7 +234,7 @@ def schur_stable(char_z) -> np.ndarray:
     Schur stable iff |r| < 1 and (c_i - r c_(k-i)), i < k, is; no roots are computed, and a
     batch of polynomials is tested in one vectorized pass.
     """
-    return loop._schur_cohn(np.array(char_z, dtype=float, ndmin=2))
+    return loop.schur_cohn(np.array(char_z, dtype=float, ndmin=2))
 
 
 def is_stable(controller: TorqueController, plant: PlantModel) -> bool:
@@ -280,7 +282,7 @@ class Margins:
 
 def _margins(loop, f_lo: float, f_hi: float) -> Margins:
     from scipy.optimize import (
-        brentq,  # ~0.3 s to import: only where a margin is searched
+        brentq,  # slow to import: only where a margin is searched
     )
 
     f = np.logspace(np.log10(f_lo), np.log10(f_hi), 4000)

@@ -1,7 +1,7 @@
 """ctl.json: a designed controller carried to ``rdht export`` and ``rdht run`` with every number
 the kernel uses, so the exported code computes exactly what was designed and tested.
 
-Schema (version 2; version 1 files, from rdht 0.2, have no "filter_2" and no f2* coefficients
+Schema (version 2; version 1 files have no "filter_2" and no f2* coefficients
 and load with an identity second section)::
 
     {"format": "rdht-controller", "version": 2, "structure": "smith", "smith": true,

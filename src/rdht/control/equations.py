@@ -62,6 +62,8 @@ from rdht.control.structures import STRUCTURES, register_structure  # noqa: F401
 
 
 class Expr:
+    """An expression of the IR; Python's +, -, * and comparisons build the tree."""
+
     def __add__(self, o):
         return Bin("+", self, _e(o))
 
@@ -100,6 +102,8 @@ class Expr:
 
 @dataclass(frozen=True, eq=False)
 class Num(Expr):
+    """A literal of the back end's real or int type."""
+
     value: float | int
     type: str  # "real" | "int"
 
@@ -113,6 +117,8 @@ class Ref(Expr):
 
 @dataclass(frozen=True, eq=False)
 class RingRef(Expr):
+    """The delay line's element at an int ``index`` in [0, nb)."""
+
     index: Expr  # an int expression in [0, nb)
 
 
@@ -123,6 +129,8 @@ class RealMax(Expr):
 
 @dataclass(frozen=True, eq=False)
 class Bin(Expr):
+    """``a op b`` for op in +, -, * (evaluated in this order by every back end)."""
+
     op: str
     a: Expr
     b: Expr
@@ -130,31 +138,41 @@ class Bin(Expr):
 
 @dataclass(frozen=True, eq=False)
 class Neg(Expr):
+    """``-a``."""
+
     a: Expr
 
 
 @dataclass(frozen=True, eq=False)
 class Cmp:
+    """A comparison ``a op b`` (op in >, <, >=, <=, ==, !=): the condition of an :class:`If`."""
+
     op: str
     a: Expr
     b: Expr
 
 
 def eq(a, b) -> Cmp:
+    """``a == b`` (Python's == stays identity on IR nodes)."""
     return Cmp("==", _e(a), _e(b))
 
 
 def ne(a, b) -> Cmp:
+    """``a != b``."""
     return Cmp("!=", _e(a), _e(b))
 
 
 @dataclass(frozen=True, eq=False)
 class BoolRef:
+    """A boolean local by name (set by :class:`CheckRange`)."""
+
     name: str
 
 
 @dataclass(frozen=True, eq=False)
 class NotB:
+    """The negation of a boolean local."""
+
     a: BoolRef
 
 
@@ -171,10 +189,12 @@ def _e(x) -> Expr:
 
 
 def R(x: float) -> Num:
+    """A real literal."""
     return Num(float(x), "real")
 
 
 def I(x: int) -> Num:  # noqa: E743
+    """An int literal."""
     return Num(int(x), "int")
 
 
@@ -185,6 +205,8 @@ def I(x: int) -> Num:  # noqa: E743
 
 @dataclass(frozen=True, eq=False)
 class Assign:
+    """``target := value`` (a parameter, state or local)."""
+
     target: str
     value: Expr
 
@@ -201,17 +223,23 @@ class CheckRange:
 
 @dataclass(frozen=True, eq=False)
 class StoreRing:
+    """The delay line's element at ``index`` := ``value``."""
+
     index: Expr
     value: Expr
 
 
 @dataclass(frozen=True, eq=False)
 class FillRing:
+    """Every element of the delay line := ``value``."""
+
     value: Expr
 
 
 @dataclass(frozen=True, eq=False)
 class If:
+    """``if cond: then else: orelse``."""
+
     cond: Cmp | BoolRef | NotB
     then: tuple
     orelse: tuple = ()
@@ -224,6 +252,8 @@ class If:
 
 @dataclass(frozen=True)
 class Field:
+    """One named field of the flat array: a parameter (constant while running) or a state."""
+
     name: str
     kind: str  # "param" | "state"
     type: str  # "real" | "int"
@@ -322,6 +352,9 @@ MAX_DELAY_SAMPLES = 10_000
 
 @dataclass(frozen=True)
 class Procedure:
+    """A procedure of the controller (step, reset, prime, ...): inputs, typed locals, body, and
+    the local it returns (None: nothing)."""
+
     name: str
     inputs: tuple[str, ...]
     locals: dict = field(default_factory=dict)  # name -> "real" | "int" | "bool"

@@ -8,10 +8,10 @@ branch on configuration (``smith=False`` is a zero predictor model, not an ``if`
 equations themselves, and what ``c0``, ``r_i``, ``r_f``, ``a`` are, are documented in
 :mod:`rdht.control.equations`; this module only packs arrays and reads them back by name.
 
-The compiled functions (``step``, ``delay_taps`` and the compiled reset / prime) are built on
-first use, when the attribute is first read (``kernel.step``, also from inside a numba loop
-being compiled): importing numba costs 0.15-0.5 s, which a design-only controller (``rdht
-tune``'s) never needs. They are numba-compiled with ``cache=True``, as they always were.
+The compiled functions (``step`` and the compiled reset / prime) are built on first use, when
+the attribute is first read (``kernel.step``, also from inside a numba loop being compiled):
+a design-only controller (``rdht tune``'s) never imports numba. They are numba-compiled with
+``cache=True``.
 """
 
 from __future__ import annotations
@@ -29,7 +29,6 @@ __all__ = [
     "FAULT_STATE",
     "STATE_SLICE",
     "antiwindup_gains",
-    "delay_taps",  # noqa: F405  (compiled on first use: module __getattr__)
     "layout_size",
     "pack_coefficients",
     "prime",
@@ -52,20 +51,8 @@ S_BUF = RING
 
 
 def layout_size(delay_samples: int) -> int:
+    """Length of the flat array of a controller whose delay line holds ``delay_samples`` + 2 commands."""
     return RING + int(delay_samples) + 2
-
-
-def _delay_taps(buf, base, nb, head, d):
-    """(u[k-d-1], u[k-d]) from a ring of ``nb`` inputs at ``buf[base:]`` whose newest (u[k])
-    sits at ``head``: the two inputs a fractional delay of d + eps samples mixes (the same
-    index arithmetic as the generated ``step``)."""
-    jb = head - d
-    if jb < 0:
-        jb += nb
-    ja = jb - 1
-    if ja < 0:
-        ja += nb
-    return buf[base + ja], buf[base + jb]
 
 
 def antiwindup_gains(c0: float, r_i: float, r_f: float, a: float) -> tuple[float, float]:
@@ -87,16 +74,17 @@ def antiwindup_gains(c0: float, r_i: float, r_f: float, a: float) -> tuple[float
 
 
 def write_gains(s: np.ndarray, c0, r_i, r_f, a) -> None:
+    """Write the PID coefficients and their anti-windup gains (:func:`antiwindup_gains`) into ``s``."""
     s[P_C0], s[P_R_I], s[P_R_F], s[P_A] = c0, r_i, r_f, a  # noqa: F405
     s[P_K_I], s[P_K_F] = antiwindup_gains(c0, r_i, r_f, a)  # noqa: F405
 
 
 #: the functions compiled on first use, by the name they are read as: their plain Python
-_PLAIN = {"step": _gen.step, "delay_taps": _delay_taps, "_reset": _gen.reset, "_prime": _gen.prime}
+_PLAIN = {"step": _gen.step, "_reset": _gen.reset, "_prime": _gen.prime}
 
 
 def _jit(name: str):
-    """The numba-compiled ``name`` (one of ``step``, ``delay_taps``, ``_reset``, ``_prime``),
+    """The numba-compiled ``name`` (one of ``step``, ``_reset``, ``_prime``),
     built (and bound as the module attribute) on first use; what ``kernel.<name>`` returns.
     Under NUMBA_DISABLE_JIT=1 it is the plain function itself."""
     fn = globals().get(name)
@@ -166,4 +154,5 @@ def read_state(s: np.ndarray) -> dict:
 
 
 def fault(s: np.ndarray) -> int:
+    """Fault bits of the last sample."""
     return int(s[S_FAULT])

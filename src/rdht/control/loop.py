@@ -183,9 +183,9 @@ class LoopPolynomials:
         Without a cancelling PID: :func:`stable_q` of the characteristic polynomial."""
         np_q = np.trim_zeros(np.asarray(np_q, float), "b")
         shift = int(np.argmax(np_q != 0.0)) if np.any(np_q) else 0
-        return bool(self._stable_rows([shift], [np_q[shift:]], dp_q)[0])
+        return bool(self.stable_rows([shift], [np_q[shift:]], dp_q)[0])
 
-    def _stable_rows(self, shifts, cores, dp_q, first_unstable: bool = False) -> np.ndarray:
+    def stable_rows(self, shifts, cores, dp_q, first_unstable: bool = False) -> np.ndarray:
         """:meth:`is_stable` for true plants q^shift core(q) / Dp(q), one per row;
         ``first_unstable``: stop at the first unstable row (the later ones are left False)."""
         dp_q = np.trim_zeros(np.asarray(dp_q, float), "b")
@@ -284,7 +284,7 @@ def _same(x: np.ndarray, y: np.ndarray) -> bool:
 _SCHUR_MAX_DEGREE = 48
 
 
-def _schur_cohn(c: np.ndarray) -> np.ndarray:
+def schur_cohn(c: np.ndarray) -> np.ndarray:
     """Schur-Cohn-Jury recursion on rows of descending-z (= ascending-q) coefficients: with
     r = c_k / c_0 a row is Schur stable iff |r| < 1 and (c_i - r c_(k-i)), i < k, is."""
     ok = np.ones(c.shape[0], dtype=bool)
@@ -399,7 +399,7 @@ def stable_q(chars) -> np.ndarray:
     last = np.nonzero(np.any(c != 0.0, axis=0))[0]
     c = c[:, : (int(last[-1]) + 1 if last.size else 1)]
     if c.shape[1] - 1 <= _SCHUR_MAX_DEGREE:
-        return _schur_cohn(c)
+        return schur_cohn(c)
     return _winding_free(c)
 
 
@@ -434,9 +434,9 @@ def poles_z(char_q: np.ndarray) -> np.ndarray:
     The roots of z^n char(1/z), whose descending coefficients are the ascending ``char_q``,
     and whose leading one is char(0) = 1 (Cd A Fd Dp at q = 0): a monic companion matrix.
     Not 1 / roots in q: the top q coefficients are differences of nearly equal products when
-    the true plant is (nearly) the model, ~1e-18 instead of 0, and their huge q roots corrupt
-    the others in one eigenvalue problem (the plant's double pole split by 4e-3 instead of
-    2e-5 for the filtered structure on its own model).
+    the true plant is (nearly) the model, rounding residues instead of 0, and their huge q
+    roots corrupt the others in one eigenvalue problem (a double pole of the plant split far
+    wider than rounding explains).
     """
     return np.roots(np.asarray(char_q, float))
 
@@ -472,12 +472,12 @@ class LoopTransfer:
 
     def step_response(self, which: str, n: int) -> np.ndarray:
         """Response from rest of the named path to a unit step, ``n`` samples: what
-        ``simulate(which, np.ones(n))`` computes, without scipy (whose import cost ``rdht tune``
-        most of its time). The two agree to ~1e-7 of the response's scale for "smith" and ~1e-5
-        for "filtered_smith", and each is that close to the exact response of the same float
-        coefficients: the loop's polynomials carry the design's near pole-zero cancellations
-        next to poles of modulus ~0.98 (double pairs with F = N / D^2), so their evaluation
-        order shows at that level (tests/test_import_cost.py).
+        ``simulate(which, np.ones(n))`` computes, without importing scipy (``rdht tune``
+        imports neither scipy nor numba). The two agree to the precision the loop's
+        polynomials carry, and each is that close to the exact response of the same float
+        coefficients: the polynomials carry the design's near pole-zero cancellations next to
+        poles near the unit circle (double pairs with F = N / D^2), so their evaluation order
+        shows at that level (tests/test_import_cost.py states the tolerances).
 
         H = num / den on N points of the unit circle (the FFT of the q polynomials,
         H_k = fft(num)_k / fft(den)_k), inverse FFT: the impulse response h aliased with period

@@ -95,7 +95,7 @@ def _delay_stable(loop: LoopPolynomials, model: PlantModel, dt_s: float, dtaus: 
     dps = [with_delay(model, float(t)).discretize(dt_s) for t in np.where(ok, taus, 0.0)]
     cores = [np.asarray(delay_core(dp)) for dp in dps]
     shifts = [dp.delay_samples + 1 for dp in dps]
-    return ok & loop._stable_rows(shifts, cores, loop.a, first_unstable)
+    return ok & loop.stable_rows(shifts, cores, loop.a, first_unstable)
 
 
 def _delay_edge(stable, sign: float, limit: float, resolution_s: float) -> float:

@@ -309,28 +309,39 @@ def robust_index(
 # ---------------------------------------------------------------------------------------------
 
 
+def _target_grid(lo_hz: float, hi_hz: float, step_hz: float) -> np.ndarray:
+    """The scan's targets: ``step_hz`` apart from ``lo_hz``, ending exactly at ``hi_hz``."""
+    grid = np.arange(lo_hz, hi_hz + 1e-9, step_hz)
+    if grid[-1] < hi_hz - 1e-9:
+        grid = np.append(grid, hi_hz)
+    return grid
+
+
+def _bisect(ok, good: float, bad: float, resolution_hz: float) -> float:
+    """The edge between a passing target ``good`` and a failing ``bad`` (either order), to
+    ``resolution_hz``, on the passing side."""
+    while abs(bad - good) > resolution_hz:
+        mid = 0.5 * (good + bad)
+        if ok(mid):
+            good = mid
+        else:
+            bad = mid
+    return good
+
+
 def _scan_edge(ok, lo_hz: float, hi_hz: float, step_hz: float, resolution_hz: float) -> float:
     """Upper edge of the first interval of [lo, hi] where ``ok`` holds: scan upward on a
     ``step_hz`` grid to the first passing point, on to the first failing one, then bisect.
     NaN when no grid point passes, ``hi`` when none fails after the first pass. (The filtered
     structure fails at very low targets too, where F must undo a slow T0: hence the first
     interval, not the interval from ``lo``.)"""
-    grid = np.arange(lo_hz, hi_hz + 1e-9, step_hz)
-    if grid[-1] < hi_hz - 1e-9:
-        grid = np.append(grid, hi_hz)
+    grid = _target_grid(lo_hz, hi_hz, step_hz)
     last = None
     for x in grid:
         if ok(float(x)):
             last = float(x)
         elif last is not None:
-            good, bad = last, float(x)
-            while bad - good > resolution_hz:
-                mid = 0.5 * (good + bad)
-                if ok(mid):
-                    good = mid
-                else:
-                    bad = mid
-            return good
+            return _bisect(ok, last, float(x), resolution_hz)
     return math.nan if last is None else float(grid[-1])
 
 
@@ -341,19 +352,11 @@ def _scan_intervals(ok, lo_hz: float, hi_hz: float, step_hz: float, resolution_h
     than the grid step can be missed (it is then not certified: the safe side); the index
     varies smoothly with the target, so a failing region inside a passing run narrower than
     2 Hz is not expected, and each interval's ends are where the test itself was made."""
-    grid = np.arange(lo_hz, hi_hz + 1e-9, step_hz)
-    if grid[-1] < hi_hz - 1e-9:
-        grid = np.append(grid, hi_hz)
+    grid = _target_grid(lo_hz, hi_hz, step_hz)
     passed = [bool(ok(float(x))) for x in grid]
 
     def bisect(good: float, bad: float) -> float:
-        while abs(bad - good) > resolution_hz:
-            mid = 0.5 * (good + bad)
-            if ok(mid):
-                good = mid
-            else:
-                bad = mid
-        return good
+        return _bisect(ok, good, bad, resolution_hz)
 
     out = []
     i = 0
@@ -530,6 +533,7 @@ class LinearPlant:
 
     @classmethod
     def from_tf(cls, num, den, delay_s: float) -> LinearPlant:
+        """The plant num(s) / den(s) e^{-s delay_s} (descending powers of s), in controllable form."""
         from scipy.signal import tf2ss
 
         a, b, c, d = tf2ss(num, den)
@@ -538,6 +542,7 @@ class LinearPlant:
         return cls(a=a, b=b[:, 0], c=c[0], delay_s=_validate.non_negative("delay_s", delay_s))
 
     def frequency_response(self, freq_hz) -> np.ndarray:
+        """The continuous response at ``freq_hz`` (Hz), delay included."""
         s = 2j * np.pi * np.asarray(freq_hz, float)
         n = self.a.shape[0]
         out = np.array([self.c @ np.linalg.solve(si * np.eye(n) - self.a, self.b) for si in s.ravel()])
@@ -561,6 +566,7 @@ class LinearPlant:
         return num, np.asarray(den, float)
 
     def sampled_response(self, freq_hz, dt_s: float) -> np.ndarray:
+        """The exactly ZOH-sampled response at ``freq_hz`` (Hz), period ``dt_s`` (:meth:`sampled_q`)."""
         num, den = self.sampled_q(dt_s)
         q = np.exp(-2j * np.pi * np.asarray(freq_hz, float) * dt_s)
         return np.polynomial.polynomial.polyval(q, num) / np.polynomial.polynomial.polyval(q, den)
@@ -606,6 +612,7 @@ class DesignCertificate:
     estimated_onset_hz: float
 
     def to_dict(self) -> dict:
+        """This design's JSON object (an entry of the certificate's "designs"), NaN as null."""
         a = self.at_target
         m = self.max_target
         return {
@@ -640,12 +647,14 @@ class Certificate:
     beyond_band_error: float | None
 
     def design(self, structure: str) -> DesignCertificate:
+        """The certificate of ``structure``; KeyError when it was not certified."""
         for d in self.designs:
             if d.structure == structure:
                 return d
         raise KeyError(structure)
 
     def to_dict(self) -> dict:
+        """The certificate's JSON object (``rdht robust --json``), the first design at the top level."""
         first = self.designs[0]
         return {
             "max_target_freq_hz": _num(first.max_target.max_target_freq_hz),

@@ -189,8 +189,8 @@ def design_filter(
     dp : DiscretePlant, optional
         ``plant.discretize(pid.dt_s)`` if already at hand.
     pairs : {2, 1}
-        How many times F has the pole pair: 2 (the structure's), or 1 (a single biquad, the
-        earlier design's family; studies/filter_poles.py compares the two).
+        How many times F has the pole pair: 2 (the structure's), or 1 (a single biquad;
+        studies/filter_poles.py compares the two).
 
     Returns
     -------
@@ -342,6 +342,7 @@ class StructureSummary:
     disturbance_settling_s: float
 
     def to_dict(self) -> dict:
+        """The summary's JSON object (``rdht tune``'s "structures" entries), times in ms."""
         r = self.robustness
         return {
             "structure": self.structure,
@@ -431,6 +432,7 @@ class Candidate:
     why_not: str | None = None
 
     def to_dict(self) -> dict:
+        """The candidate's JSON object (an entry of ctl.json's "structure_choice.candidates")."""
         return {
             "structure": self.structure,
             "structure_options": dict(self.options),
@@ -456,6 +458,7 @@ class StructureChoice:
     candidates: tuple
 
     def to_dict(self) -> dict:
+        """The choice's JSON object (ctl.json's "structure_choice")."""
         return {
             "requested": "auto",
             "structure": self.structure,

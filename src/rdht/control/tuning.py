@@ -49,6 +49,7 @@ class ParallelPid:
         )
 
     def frequency_response(self, freq_hz) -> np.ndarray:
+        """C(j 2 pi f) of the continuous PID at ``freq_hz`` (Hz)."""
         s = 2j * np.pi * np.asarray(freq_hz, dtype=float)
         return self.kp + self.ki / s + self.kd * s / (self.tf_s * s + 1.0)
 
@@ -80,6 +81,7 @@ class KbPid:
         return np.array([self.kb_d, self.kb_p, self.kb_i])
 
     def frequency_response(self, freq_hz) -> np.ndarray:
+        """C(j 2 pi f) of the continuous PID at ``freq_hz`` (Hz)."""
         s = 2j * np.pi * np.asarray(freq_hz, dtype=float)
         return (self.kb_d * s * s + self.kb_p * s + self.kb_i) / (s * (self.tf_s * s + 1.0))
 
@@ -192,10 +194,12 @@ class DiscretePid:
         return control.tf(num, den, self.dt_s)
 
     def transfer(self, z) -> np.ndarray:
+        """C(z) at complex ``z``."""
         z = np.asarray(z, dtype=complex)
         return self.c0 + self.r_i / (z - 1.0) + self.r_f / (z - self.a)
 
     def frequency_response(self, freq_hz) -> np.ndarray:
+        """C(e^{j 2 pi f dt}) of the discrete PID at ``freq_hz`` (Hz)."""
         return self.transfer(np.exp(2j * np.pi * np.asarray(freq_hz, dtype=float) * self.dt_s))
 
     @property
