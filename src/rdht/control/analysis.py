@@ -389,7 +389,7 @@ def _designed_model(controller: TorqueController, what: str) -> PlantModel:
 
 
 def robustness(
-    controller: TorqueController, freq_errors=(-0.1, 0.1), search_s: float | None = None, resolution_s: float = 1e-6
+    controller: TorqueController, freq_errors=margins.FREQ_ERRORS, search_s: float | None = None, resolution_s: float = 1e-6
 ) -> Robustness:
     """Delay-mismatch margins (searched to ``search_s`` from the model's delay, default
     :func:`rdht.control.margins.default_delay_search_s` for the controller's target) and

@@ -68,6 +68,8 @@ from rdht.model.plant import PlantModel
 SAFETY = 1.2
 #: default width of the confidence band, in standard errors of the H1 estimate
 SIGMAS = 2.0
+#: default range of targets searched for the maximum target and the onsets, Hz
+SEARCH_HZ = (5.0, 150.0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -422,7 +424,7 @@ def max_target(
     structure: str = "smith",
     safety: float = SAFETY,
     beyond_band_error: float | None = None,
-    search_hz: tuple[float, float] = (5.0, 150.0),
+    search_hz: tuple[float, float] = SEARCH_HZ,
     resolution_hz: float = 0.05,
     options: tuple = (),
 ) -> MaxTarget:
@@ -491,7 +493,7 @@ def estimated_onset(
     target_zeta: float,
     dt_s: float,
     structure: str = "smith",
-    search_hz: tuple[float, float] = (5.0, 150.0),
+    search_hz: tuple[float, float] = SEARCH_HZ,
     resolution_hz: float = 0.05,
 ) -> float:
     """Point estimate of the onset: the first w_t at which Q F dM (dM the measured complex error,
@@ -578,7 +580,7 @@ def true_onset(
     target_zeta: float,
     dt_s: float,
     structure: str = "smith",
-    search_hz: tuple[float, float] = (5.0, 150.0),
+    search_hz: tuple[float, float] = SEARCH_HZ,
     resolution_hz: float = 0.02,
 ) -> float:
     """The w_t at which the sampled loop designed on ``model`` gets a pole on the unit circle
@@ -695,7 +697,7 @@ def certify(
     sigmas: float = SIGMAS,
     beyond_band_error: float | None = None,
     n_averages=None,
-    search_hz: tuple[float, float] = (5.0, 150.0),
+    search_hz: tuple[float, float] = SEARCH_HZ,
 ) -> Certificate:
     """Model error of ``model`` against ``frf`` and, per structure (default: every registered
     one, the paper's first), the index at ``target_freq_hz`` and the predicted maximum target.
