@@ -25,6 +25,9 @@ from rdht.control.margins import DelayMargins, Robustness, default_delay_search_
 from rdht.control.tuning import KbPid, ParallelPid
 from rdht.model.plant import DiscretePlant, PlantModel
 
+#: delay offsets per batch of :func:`delay_mismatch_margins` (each batch stops at its first unstable)
+_DELAY_CHUNK = margins._DELAY_CHUNK
+
 #: the delay scan's and the robustness report's names, importable from here as before
 __all__ = [
     "DelayMargins",
@@ -379,7 +382,7 @@ def delay_mismatch_margins(
     if search_s is None:
         target = controller.target
         search_s = default_delay_search_s(model, None if target is None else target[0])
-    return margins.delay_margins(_loop(controller), model, controller.dt, search_s, resolution_s)
+    return margins.delay_margins(_loop(controller), model, controller.dt, search_s, resolution_s, _DELAY_CHUNK)
 
 
 def _designed_model(controller: TorqueController, what: str) -> PlantModel:
@@ -389,7 +392,10 @@ def _designed_model(controller: TorqueController, what: str) -> PlantModel:
 
 
 def robustness(
-    controller: TorqueController, freq_errors=margins.FREQ_ERRORS, search_s: float | None = None, resolution_s: float = 1e-6
+    controller: TorqueController,
+    freq_errors=margins.FREQ_ERRORS,
+    search_s: float | None = None,
+    resolution_s: float = 1e-6,
 ) -> Robustness:
     """Delay-mismatch margins (searched to ``search_s`` from the model's delay, default
     :func:`rdht.control.margins.default_delay_search_s` for the controller's target) and

@@ -98,7 +98,7 @@ def _delay_stable(loop: LoopPolynomials, model: PlantModel, dt_s: float, dtaus: 
     return ok & loop.stable_rows(shifts, cores, loop.a, first_unstable)
 
 
-def _delay_edge(stable, sign: float, limit: float, resolution_s: float) -> float:
+def _delay_edge(stable, sign: float, limit: float, resolution_s: float, chunk: int) -> float:
     """The last stable offset on the side ``sign`` of the model's delay, to ``limit``: the
     grid of :func:`_offset_grid` outwards in chunks to the first unstable point, then a
     bisection between it and the last stable one down to ``resolution_s``."""
@@ -106,8 +106,8 @@ def _delay_edge(stable, sign: float, limit: float, resolution_s: float) -> float
     if xs.size == 0:
         return sign * limit
     first = None
-    for start in range(0, xs.size, _DELAY_CHUNK):
-        bad = np.nonzero(~stable(sign * xs[start : start + _DELAY_CHUNK]))[0]
+    for start in range(0, xs.size, chunk):
+        bad = np.nonzero(~stable(sign * xs[start : start + chunk]))[0]
         if bad.size:
             first = start + int(bad[0])
             break
@@ -125,18 +125,24 @@ def _delay_edge(stable, sign: float, limit: float, resolution_s: float) -> float
 
 
 def delay_margins(
-    loop: LoopPolynomials, model: PlantModel, dt_s: float, search_s: float, resolution_s: float = 1e-6
+    loop: LoopPolynomials,
+    model: PlantModel,
+    dt_s: float,
+    search_s: float,
+    resolution_s: float = 1e-6,
+    chunk: int = _DELAY_CHUNK,
 ) -> DelayMargins:
     """Delay margins of ``loop`` against a wrong plant delay (plant = model but tau), searched
     to +/- ``search_s`` from the model's delay (never below a zero delay) and refined to
-    ``resolution_s``; the margin is the last stable offset."""
+    ``resolution_s``; the margin is the last stable offset. ``chunk`` delays are tested per
+    batch, outwards, so a long search stops near the edge and bounds the memory."""
     search_s = float(search_s)
 
     def stable(dtaus: np.ndarray) -> np.ndarray:
         return _delay_stable(loop, model, dt_s, dtaus, True)
 
-    plus = _delay_edge(stable, +1.0, search_s, resolution_s)
-    minus = _delay_edge(stable, -1.0, min(search_s, model.delay_s), resolution_s)
+    plus = _delay_edge(stable, +1.0, search_s, resolution_s, chunk)
+    minus = _delay_edge(stable, -1.0, min(search_s, model.delay_s), resolution_s, chunk)
     return DelayMargins(plus_s=float(plus), minus_s=float(minus), search_s=search_s)
 
 
