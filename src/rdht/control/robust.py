@@ -498,14 +498,24 @@ def estimated_onset(
 ) -> float:
     """Point estimate of the onset: the first w_t at which Q F dM (dM the measured complex error,
     zero beyond the FRF) reaches -1 on the negative real axis, i.e. its gain margin drops to 1."""
+
+    def passes(wt: float) -> bool:
+        return _gain_margin_ok(loop_weight(model, wt, target_zeta, dt_s, err.freq_hz, structure) * err.error)
+
+    return _first_edge(passes, model, target_zeta, dt_s, structure, search_hz, 2.0, resolution_hz)
+
+
+def _first_edge(passes, model, target_zeta, dt_s, structure, search_hz, step_hz: float, resolution_hz: float):
+    """:func:`_scan_edge` of the targets whose design is feasible (:func:`_feasible`) and
+    ``passes``: the upper edge of the first such interval of ``search_hz``."""
     _check_structure(structure)
 
     def ok(wt: float) -> bool:
         if not _feasible(model, wt, target_zeta, dt_s, structure):
             return False
-        return _gain_margin_ok(loop_weight(model, wt, target_zeta, dt_s, err.freq_hz, structure) * err.error)
+        return passes(wt)
 
-    return _scan_edge(ok, *search_hz, 2.0, resolution_hz)
+    return _scan_edge(ok, *search_hz, step_hz, resolution_hz)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -586,16 +596,13 @@ def true_onset(
     """The w_t at which the sampled loop designed on ``model`` gets a pole on the unit circle
     with the true plant ``plant_q`` = (Np, Dp) in q: the upper edge of the first interval of
     ``search_hz`` (scanned upward in 0.5 Hz steps) where it is stable. Exact (closed-loop poles)."""
-    _check_structure(structure)
 
-    def ok(wt: float) -> bool:
-        if not _feasible(model, wt, target_zeta, dt_s, structure):
-            return False
+    def passes(wt: float) -> bool:
         pid = tune_discrete(model, wt, target_zeta, dt_s)
         filt = structures.filter_for(structure, model, pid)
         return structures.is_stable_with(pid, filt, model, *plant_q)
 
-    return _scan_edge(ok, *search_hz, 0.5, resolution_hz)
+    return _first_edge(passes, model, target_zeta, dt_s, structure, search_hz, 0.5, resolution_hz)
 
 
 # ---------------------------------------------------------------------------------------------
