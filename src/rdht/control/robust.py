@@ -68,6 +68,8 @@ from rdht.model.plant import PlantModel
 SAFETY = 1.2
 #: default width of the confidence band, in standard errors of the H1 estimate
 SIGMAS = 2.0
+#: default range of targets searched for the maximum target and the onsets, Hz
+SEARCH_HZ = (5.0, 150.0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -309,28 +311,39 @@ def robust_index(
 # ---------------------------------------------------------------------------------------------
 
 
+def _target_grid(lo_hz: float, hi_hz: float, step_hz: float) -> np.ndarray:
+    """The scan's targets: ``step_hz`` apart from ``lo_hz``, ending exactly at ``hi_hz``."""
+    grid = np.arange(lo_hz, hi_hz + 1e-9, step_hz)
+    if grid[-1] < hi_hz - 1e-9:
+        grid = np.append(grid, hi_hz)
+    return grid
+
+
+def _bisect(ok, good: float, bad: float, resolution_hz: float) -> float:
+    """The edge between a passing target ``good`` and a failing ``bad`` (either order), to
+    ``resolution_hz``, on the passing side."""
+    while abs(bad - good) > resolution_hz:
+        mid = 0.5 * (good + bad)
+        if ok(mid):
+            good = mid
+        else:
+            bad = mid
+    return good
+
+
 def _scan_edge(ok, lo_hz: float, hi_hz: float, step_hz: float, resolution_hz: float) -> float:
     """Upper edge of the first interval of [lo, hi] where ``ok`` holds: scan upward on a
     ``step_hz`` grid to the first passing point, on to the first failing one, then bisect.
     NaN when no grid point passes, ``hi`` when none fails after the first pass. (The filtered
     structure fails at very low targets too, where F must undo a slow T0: hence the first
     interval, not the interval from ``lo``.)"""
-    grid = np.arange(lo_hz, hi_hz + 1e-9, step_hz)
-    if grid[-1] < hi_hz - 1e-9:
-        grid = np.append(grid, hi_hz)
+    grid = _target_grid(lo_hz, hi_hz, step_hz)
     last = None
     for x in grid:
         if ok(float(x)):
             last = float(x)
         elif last is not None:
-            good, bad = last, float(x)
-            while bad - good > resolution_hz:
-                mid = 0.5 * (good + bad)
-                if ok(mid):
-                    good = mid
-                else:
-                    bad = mid
-            return good
+            return _bisect(ok, last, float(x), resolution_hz)
     return math.nan if last is None else float(grid[-1])
 
 
@@ -341,19 +354,11 @@ def _scan_intervals(ok, lo_hz: float, hi_hz: float, step_hz: float, resolution_h
     than the grid step can be missed (it is then not certified: the safe side); the index
     varies smoothly with the target, so a failing region inside a passing run narrower than
     2 Hz is not expected, and each interval's ends are where the test itself was made."""
-    grid = np.arange(lo_hz, hi_hz + 1e-9, step_hz)
-    if grid[-1] < hi_hz - 1e-9:
-        grid = np.append(grid, hi_hz)
+    grid = _target_grid(lo_hz, hi_hz, step_hz)
     passed = [bool(ok(float(x))) for x in grid]
 
     def bisect(good: float, bad: float) -> float:
-        while abs(bad - good) > resolution_hz:
-            mid = 0.5 * (good + bad)
-            if ok(mid):
-                good = mid
-            else:
-                bad = mid
-        return good
+        return _bisect(ok, good, bad, resolution_hz)
 
     out = []
     i = 0
@@ -372,10 +377,8 @@ def _scan_intervals(ok, lo_hz: float, hi_hz: float, step_hz: float, resolution_h
 
 
 def _check_structure(structure: str) -> str:
-    from rdht.control import equations
-
-    if structure not in equations.STRUCTURES:
-        raise ValueError(f"structure must be one of {tuple(equations.STRUCTURES)}, got {structure!r}")
+    if structure not in structures.STRUCTURES:
+        raise ValueError(f"structure must be one of {tuple(structures.STRUCTURES)}, got {structure!r}")
     return structure
 
 
@@ -421,7 +424,7 @@ def max_target(
     structure: str = "smith",
     safety: float = SAFETY,
     beyond_band_error: float | None = None,
-    search_hz: tuple[float, float] = (5.0, 150.0),
+    search_hz: tuple[float, float] = SEARCH_HZ,
     resolution_hz: float = 0.05,
     options: tuple = (),
 ) -> MaxTarget:
@@ -490,19 +493,29 @@ def estimated_onset(
     target_zeta: float,
     dt_s: float,
     structure: str = "smith",
-    search_hz: tuple[float, float] = (5.0, 150.0),
+    search_hz: tuple[float, float] = SEARCH_HZ,
     resolution_hz: float = 0.05,
 ) -> float:
     """Point estimate of the onset: the first w_t at which Q F dM (dM the measured complex error,
     zero beyond the FRF) reaches -1 on the negative real axis, i.e. its gain margin drops to 1."""
+
+    def passes(wt: float) -> bool:
+        return _gain_margin_ok(loop_weight(model, wt, target_zeta, dt_s, err.freq_hz, structure) * err.error)
+
+    return _first_edge(passes, model, target_zeta, dt_s, structure, search_hz, 2.0, resolution_hz)
+
+
+def _first_edge(passes, model, target_zeta, dt_s, structure, search_hz, step_hz: float, resolution_hz: float):
+    """:func:`_scan_edge` of the targets whose design is feasible (:func:`_feasible`) and
+    ``passes``: the upper edge of the first such interval of ``search_hz``."""
     _check_structure(structure)
 
     def ok(wt: float) -> bool:
         if not _feasible(model, wt, target_zeta, dt_s, structure):
             return False
-        return _gain_margin_ok(loop_weight(model, wt, target_zeta, dt_s, err.freq_hz, structure) * err.error)
+        return passes(wt)
 
-    return _scan_edge(ok, *search_hz, 2.0, resolution_hz)
+    return _scan_edge(ok, *search_hz, step_hz, resolution_hz)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -532,6 +545,7 @@ class LinearPlant:
 
     @classmethod
     def from_tf(cls, num, den, delay_s: float) -> LinearPlant:
+        """The plant num(s) / den(s) e^{-s delay_s} (descending powers of s), in controllable form."""
         from scipy.signal import tf2ss
 
         a, b, c, d = tf2ss(num, den)
@@ -540,6 +554,7 @@ class LinearPlant:
         return cls(a=a, b=b[:, 0], c=c[0], delay_s=_validate.non_negative("delay_s", delay_s))
 
     def frequency_response(self, freq_hz) -> np.ndarray:
+        """The continuous response at ``freq_hz`` (Hz), delay included."""
         s = 2j * np.pi * np.asarray(freq_hz, float)
         n = self.a.shape[0]
         out = np.array([self.c @ np.linalg.solve(si * np.eye(n) - self.a, self.b) for si in s.ravel()])
@@ -563,6 +578,7 @@ class LinearPlant:
         return num, np.asarray(den, float)
 
     def sampled_response(self, freq_hz, dt_s: float) -> np.ndarray:
+        """The exactly ZOH-sampled response at ``freq_hz`` (Hz), period ``dt_s`` (:meth:`sampled_q`)."""
         num, den = self.sampled_q(dt_s)
         q = np.exp(-2j * np.pi * np.asarray(freq_hz, float) * dt_s)
         return np.polynomial.polynomial.polyval(q, num) / np.polynomial.polynomial.polyval(q, den)
@@ -574,22 +590,19 @@ def true_onset(
     target_zeta: float,
     dt_s: float,
     structure: str = "smith",
-    search_hz: tuple[float, float] = (5.0, 150.0),
+    search_hz: tuple[float, float] = SEARCH_HZ,
     resolution_hz: float = 0.02,
 ) -> float:
     """The w_t at which the sampled loop designed on ``model`` gets a pole on the unit circle
     with the true plant ``plant_q`` = (Np, Dp) in q: the upper edge of the first interval of
     ``search_hz`` (scanned upward in 0.5 Hz steps) where it is stable. Exact (closed-loop poles)."""
-    _check_structure(structure)
 
-    def ok(wt: float) -> bool:
-        if not _feasible(model, wt, target_zeta, dt_s, structure):
-            return False
+    def passes(wt: float) -> bool:
         pid = tune_discrete(model, wt, target_zeta, dt_s)
         filt = structures.filter_for(structure, model, pid)
         return structures.is_stable_with(pid, filt, model, *plant_q)
 
-    return _scan_edge(ok, *search_hz, 0.5, resolution_hz)
+    return _first_edge(passes, model, target_zeta, dt_s, structure, search_hz, 0.5, resolution_hz)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -608,6 +621,7 @@ class DesignCertificate:
     estimated_onset_hz: float
 
     def to_dict(self) -> dict:
+        """This design's JSON object (an entry of the certificate's "designs"), NaN as null."""
         a = self.at_target
         m = self.max_target
         return {
@@ -642,12 +656,14 @@ class Certificate:
     beyond_band_error: float | None
 
     def design(self, structure: str) -> DesignCertificate:
+        """The certificate of ``structure``; KeyError when it was not certified."""
         for d in self.designs:
             if d.structure == structure:
                 return d
         raise KeyError(structure)
 
     def to_dict(self) -> dict:
+        """The certificate's JSON object (``rdht robust --json``), the first design at the top level."""
         first = self.designs[0]
         return {
             "max_target_freq_hz": _num(first.max_target.max_target_freq_hz),
@@ -688,7 +704,7 @@ def certify(
     sigmas: float = SIGMAS,
     beyond_band_error: float | None = None,
     n_averages=None,
-    search_hz: tuple[float, float] = (5.0, 150.0),
+    search_hz: tuple[float, float] = SEARCH_HZ,
 ) -> Certificate:
     """Model error of ``model`` against ``frf`` and, per structure (default: every registered
     one, the paper's first), the index at ``target_freq_hz`` and the predicted maximum target.
@@ -696,12 +712,10 @@ def certify(
     ``model`` is in the sampled convention (what the predictor uses); ``model_response`` is the
     fitted model's response at ``frf.freq_hz`` in the FRF's own convention.
     """
-    from rdht.control import equations
-
     target_zeta = _validate.positive("target_zeta", target_zeta)
     dt_s = _validate.positive("dt_s", dt_s)
     err = model_error(frf, model_response, delay_error_s=delay_error_s, sigmas=sigmas, n_averages=n_averages)
-    names = tuple(_check_structure(n) for n in (structures_ or equations.STRUCTURES))
+    names = tuple(_check_structure(n) for n in (structures_ or structures.STRUCTURES))
     designs = []
     for name in names:
         at = None
