@@ -36,6 +36,7 @@ and the delay line keeps its commands, so the next command is continuous.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field, replace
 
@@ -144,19 +145,53 @@ class Estimate:
         }
 
 
+def _fir_normal_equations(r: np.ndarray, u: np.ndarray, taps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gram matrix (its upper triangle: the lower is zero) and right-hand side of
+    u[k] = sum_j h_j r[k - j] + c over k >= taps - 1.
+
+    The Gram of FIR regressors is shift-structured: G[i, i+m] = G[i-1, i-1+m] + r[taps-1-i]
+    r[taps-1-i-m] - r[n-i] r[n-i-m], so it follows exactly from its first row (a correlation)
+    and cumulative sums of those corrections down each diagonal, in O(n taps + taps^2) instead
+    of the O(n taps^2) of forming it from the regressors."""
+    from numpy.lib.stride_tricks import as_strided, sliding_window_view
+
+    n = r.size
+    first = np.correlate(r, r[taps - 1 :], "valid")[::-1]  # G[0, m] = sum_k r[k] r[k - m]
+    # q[l] = r[taps-1-l] and w[l] = r[n-l], zero-padded: the corrections of step l at lag m
+    # are q[l] q[l+m] - w[l] w[l+m], zero where l + m >= taps (outside the triangle)
+    q = np.zeros(2 * taps)
+    q[:taps] = r[taps - 1 :: -1] if taps <= n else 0.0
+    w = np.zeros(2 * taps)
+    w[1:taps] = r[n - 1 : n - taps : -1]
+    steps = q[1:taps, None] * sliding_window_view(q, taps)[1:taps]
+    steps -= w[1:taps, None] * sliding_window_view(w, taps)[1:taps]
+    diag = np.empty((taps, taps))  # diag[i, m] = G[i, i + m] where i + m < taps
+    diag[0] = first
+    np.cumsum(steps, axis=0, out=diag[1:])
+    diag[1:] += first
+    # lay row i shifted right by i (a stride of one row plus one element): the upper triangle
+    z = np.zeros(taps * (2 * taps))
+    as_strided(z, shape=(taps, taps), strides=((2 * taps + 1) * z.itemsize, z.itemsize))[...] = diag
+    gram = np.zeros((taps + 1, taps + 1))
+    gram[:taps, :taps] = np.triu(z.reshape(taps, 2 * taps)[:, :taps])
+    c = np.concatenate([[0.0], np.cumsum(r)])
+    lag = np.arange(taps)
+    gram[:taps, taps] = c[n - lag] - c[taps - 1 - lag]  # sum over k of r[k - j]
+    gram[taps, taps] = n - taps + 1
+    rhs = np.empty(taps + 1)
+    rhs[:taps] = np.correlate(r, u[taps - 1 :], "valid")[::-1]
+    rhs[taps] = u[taps - 1 :].sum()
+    return gram, rhs
+
+
 def _fir_fit(r: np.ndarray, u: np.ndarray, taps: int) -> np.ndarray:
     """FIR h (``taps`` taps) and offset c of u[k] = sum_j h_j r[k - j] + c by least squares
     (normal equations, Cholesky), over k >= taps - 1."""
-    from numpy.lib.stride_tricks import sliding_window_view
     from scipy.linalg import cho_factor, cho_solve
 
-    reg = sliding_window_view(r, taps)[:, ::-1]  # row k: r[k + taps - 1 - j], j = 0..taps-1
-    a = np.empty((reg.shape[0], taps + 1))
-    a[:, :taps] = reg
-    a[:, taps] = 1.0
-    ata = a.T @ a
-    ata[np.diag_indices_from(ata)] *= 1.0 + 1e-9  # keeps an exactly periodic r solvable
-    return cho_solve(cho_factor(ata), a.T @ u[taps - 1 :])
+    gram, rhs = _fir_normal_equations(r, u, taps)
+    gram[np.diag_indices_from(gram)] *= 1.0 + 1e-9  # keeps an exactly periodic r solvable
+    return cho_solve(cho_factor(gram, lower=False, overwrite_a=True), rhs)
 
 
 def _fir_apply(coef: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -166,10 +201,34 @@ def _fir_apply(coef: np.ndarray, r: np.ndarray) -> np.ndarray:
     return lfilter(coef[:taps], [1.0], r)[taps - 1 :] + coef[taps]
 
 
-def _instrumented_input(r: np.ndarray, u: np.ndarray, taps: int) -> np.ndarray:
-    """u_r = G_ru r over k >= taps - 1, the FIR fitted on the window itself (its estimation
-    error leaves a bias of the order taps / samples; see the module docstring)."""
-    return _fir_apply(_fir_fit(r, u, taps), r)
+def _instrumented_input(r: np.ndarray, u: np.ndarray, taps: int, breaks=()) -> np.ndarray:
+    """u_r = G_ru r over k >= taps - 1, one FIR fitted per stretch between two ``breaks``
+    (samples where the controller's design changed: r -> u is another map on each side), on
+    the window itself (its estimation error leaves a bias of the order taps / samples; see the
+    module docstring)."""
+    edges = [taps - 1, *(b for b in breaks if taps - 1 < b < r.size), r.size]
+    parts = []
+    for a, b in itertools.pairwise(edges):
+        rs = r[a - taps + 1 : b]
+        parts.append(_fir_apply(_fir_fit(rs, u[a - taps + 1 : b], taps), rs))
+    return np.concatenate(parts)
+
+
+def _usable_span(n: int, breaks, taps: int) -> tuple[int, int]:
+    """(start, end) of the longest run of the window whose stretches between design changes
+    each hold at least two FIR lengths of fitted samples (a shorter stretch cannot determine
+    its own r -> u map, so the window is trimmed to leave it out; the run's first stretch also
+    holds the FIR's first taps - 1 samples, which are regressors only)."""
+    cuts = sorted({0, n, *(int(b) for b in breaks if 0 < b < n)})
+    best, run = (0, 0), None
+    for a, b in itertools.pairwise(cuts):
+        if run is not None and b - a < 2 * taps:
+            run = None
+        if run is None and b - a >= 3 * taps - 1:
+            run = a
+        if run is not None and b - run > best[1] - best[0]:
+            best = (run, b)
+    return best
 
 
 def _unit_response(freq_hz: float, zeta: float, delay_s: float, dt_s: float, x: np.ndarray):
@@ -197,11 +256,13 @@ class _Projected:
         self.x, self.y, self.dt, self.skip = x, y, dt_s, skip
 
     def basis(self, th) -> np.ndarray:
+        """Columns (unit-gain response, two free responses, offset) from ``skip`` on."""
         yx, h1, h2 = _unit_response(th[0], th[1], th[2], self.dt, self.x)
         b = np.column_stack([yx, h1, h2, np.ones(yx.size)])
         return b[self.skip :]
 
     def solve(self, th) -> tuple[np.ndarray, np.ndarray]:
+        """(linear coefficients, residual) at the nonlinear parameters ``th``."""
         b = self.basis(th)
         yy = self.y[self.skip :]
         # 4 x 4 normal equations (the columns are scaled alike: responses to the same input)
@@ -211,20 +272,107 @@ class _Projected:
         return coef, yy - b @ coef
 
     def residual(self, th) -> np.ndarray:
+        """The residual alone (what the nonlinear least squares minimises)."""
         return self.solve(th)[1]
 
 
-def _inflation(e: np.ndarray, max_lag: int = 20) -> float:
-    """Variance inflation of a mean-like estimate for correlated residuals, 1 + 2 sum rho(l)
-    (l <= max_lag, triangular taper), at least 1."""
-    e = e - e.mean()
-    v = float(e @ e)
-    if not v > 0:
-        return 1.0
-    s = 0.0
-    for lag in range(1, min(max_lag, e.size - 1) + 1):
-        s += (1.0 - lag / (max_lag + 1)) * float(e[:-lag] @ e[lag:]) / v
-    return max(1.0, 1.0 + 2.0 * s)
+def _newey_west_lags(freq_hz: float, zeta: float, dt_s: float, n: int) -> int:
+    """How far the residuals stay correlated, samples: three time constants of the plant's
+    resonance, 1 / (zeta omega) (an output error left by a slightly wrong model rings as the
+    plant does), within [20, n / 8]."""
+    tc = 1.0 / (max(zeta, 1e-3) * 2.0 * math.pi * freq_hz * dt_s)
+    return int(min(max(20, round(3.0 * tc)), max(20, n // 8)))
+
+
+def _sandwich_std(jac: np.ndarray, e: np.ndarray, lags: int) -> np.ndarray:
+    """Standard errors of least-squares parameters whose residuals ``e`` are correlated over
+    time: the Newey-West (Bartlett-tapered) sandwich (J'J)^-1 S (J'J)^-1, S the long-run
+    covariance of the scores g_k = J_k e_k, sum over k, k' of w(k - k') g_k g_k'^T with the
+    triangular taper w (one convolution of the scores with it); NaN when J'J is singular."""
+    g = jac * e[:, None]
+    m, p = g.shape
+    lags = min(lags, m - 1)
+    taper = 1.0 - np.abs(np.arange(-lags, lags + 1)) / (lags + 1)
+    smooth = np.column_stack([np.convolve(g[:, i], taper, "same") for i in range(p)])
+    s = g.T @ smooth
+    s = 0.5 * (s + s.T) * (m / max(1, m - p))
+    try:
+        h = np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        return np.full(p, math.nan)
+    return np.sqrt(np.maximum(np.diag(h @ s @ h), 0.0))
+
+
+def _check_window(r, u, y, dt_s: float, min_samples: int):
+    dt_s = _validate.positive("dt_s", dt_s)
+    r, u, y = (np.ascontiguousarray(v, dtype=float) for v in (r, u, y))
+    if not (r.shape == u.shape == y.shape and r.ndim == 1):
+        raise InputError(f"r, u and y must be 1-D of one length, got {r.shape}, {u.shape}, {y.shape}")
+    if r.size < min_samples:
+        raise InputError(f"a window needs at least {min_samples} samples ({min_samples * dt_s:g} s), got {r.size}")
+    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(u)) and np.all(np.isfinite(y))):
+        raise InputError("r, u and y must be finite")
+    return r, u, y, dt_s
+
+
+def _coarse_start(pr: _Projected, start: PlantModel, dt_s: float, max_delay_s: float) -> tuple:
+    """Where the polish starts: the delay on a one-sample grid at the start frequency, then the
+    frequency on a 10 % grid at that delay (the cost is smooth in both once near)."""
+
+    def cost(th) -> float:
+        return float(np.sum(pr.residual(th) ** 2))
+
+    d0 = start.delay_s / dt_s
+    th = (start.freq_hz, start.zeta, start.delay_s)
+    best = (cost(th), th)
+    for dd in (-3, -2, -1, 1, 2, 3, 4):
+        th = (start.freq_hz, start.zeta, min(max_delay_s, max(0.0, (d0 + dd) * dt_s)))
+        best = min(best, (cost(th), th))
+    for fr in (0.7, 0.8, 0.9, 1.1, 1.2, 1.3):
+        th = (start.freq_hz * fr, start.zeta, best[1][2])
+        best = min(best, (cost(th), th))
+    return best[1]
+
+
+def _standard_errors(pr: _Projected, th: np.ndarray, coef: np.ndarray, e: np.ndarray, dt_s: float) -> np.ndarray:
+    """Standard errors of (freq, zeta, delay, gain) from the full Jacobian at the optimum (the
+    linear parameters included), with the residuals' correlation over time accounted for."""
+    steps = np.array([1e-4 * th[0], 1e-4 * max(th[1], 1e-2), 1e-3 * dt_s])
+    jac = np.empty((e.size, 7))
+    for j in range(3):
+        tp = th.copy()
+        tp[j] += steps[j]
+        tm = th.copy()
+        tm[j] = max(tm[j] - steps[j], 0.0)
+        jac[:, j] = coef[0] * (pr.basis(tp)[:, 0] - pr.basis(tm)[:, 0]) / (tp[j] - tm[j])
+    jac[:, 3:] = pr.basis(th)
+    return _sandwich_std(jac, e, _newey_west_lags(th[0], th[1], dt_s, e.size))[:4]
+
+
+def _uninformative_reasons(est: Estimate, gain: float, on_bound: bool) -> list[str]:
+    """Why ``est`` does not determine the plant (empty when it does)."""
+    why = []
+    if not gain > 0:
+        why.append("the fitted gain is not positive")
+    limits = (
+        ("frequency", est.freq_hz_std, est.freq_hz, INFORMATIVE_FREQ_REL_STD),
+        ("damping", est.zeta_std, est.zeta, INFORMATIVE_ZETA_REL_STD),
+        ("gain", est.gain_std, est.gain, INFORMATIVE_GAIN_REL_STD),
+    )
+    for name, sd, value, rel in limits[:1]:
+        if not sd <= rel * value:
+            why.append(f"the {name}'s standard error is {100 * sd / value:.2g} % (> {100 * rel:g} %)")
+    if not est.delay_s_std <= INFORMATIVE_DELAY_STD_SAMPLES * est.dt_s:
+        why.append(
+            f"the delay's standard error is {est.delay_s_std / est.dt_s:.2g} samples "
+            f"(> {INFORMATIVE_DELAY_STD_SAMPLES:g})"
+        )
+    for name, sd, value, rel in limits[1:]:
+        if not sd <= rel * value:
+            why.append(f"the {name}'s standard error is {100 * sd / value:.2g} % (> {100 * rel:g} %)")
+    if on_bound:
+        why.append("the fit ended on a bound of its search")
+    return why
 
 
 def estimate_closed_loop(
@@ -237,6 +385,7 @@ def estimate_closed_loop(
     fir_taps: int = FIR_TAPS,
     instrument: bool = True,
     max_delay_s: float = 0.05,
+    breaks=(),
 ) -> Estimate:
     """Estimate the plant (2) from a window of a running loop (module docstring).
 
@@ -244,7 +393,7 @@ def estimate_closed_loop(
     ----------
     r, u, y : array_like
         Per sample: the setpoint the controller was given (with the dither), the command it
-        sent and the measured torque, Nm; one window, equal lengths (>= 4 fir_taps).
+        sent and the measured torque, Nm; one window, equal lengths (>= 4 :data:`FIR_TAPS`).
     dt_s : float
         Sample period, s.
     start : PlantModel
@@ -257,18 +406,15 @@ def estimate_closed_loop(
         from u itself (biased in closed loop; for comparison only).
     max_delay_s : float
         Upper bound of the delay, s.
+    breaks : sequence of int
+        Samples of the window at which the controller's design changed: stage 1 fits one
+        r -> u map per stretch between them (a stretch too short for its own map is left out
+        by trimming the window).
     """
     from scipy.optimize import least_squares
 
-    dt_s = _validate.positive("dt_s", dt_s)
-    r, u, y = (np.ascontiguousarray(v, dtype=float) for v in (r, u, y))
-    if not (r.shape == u.shape == y.shape and r.ndim == 1):
-        raise InputError(f"r, u and y must be 1-D of one length, got {r.shape}, {u.shape}, {y.shape}")
+    r, u, y, dt_s = _check_window(r, u, y, dt_s, 4 * FIR_TAPS)
     n = r.size
-    if n < 4 * fir_taps:
-        raise InputError(f"a window needs at least {4 * fir_taps} samples ({4 * fir_taps * dt_s:g} s), got {n}")
-    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(u)) and np.all(np.isfinite(y))):
-        raise InputError("r, u and y must be finite")
 
     def refuse(reason: str) -> Estimate:
         nan = math.nan
@@ -279,94 +425,33 @@ def estimate_closed_loop(
     r_ac = r - r.mean()
     if not float(np.sqrt(np.mean(r_ac * r_ac))) > 1e-6:
         return refuse("the setpoint is constant over the window (no excitation); add a dither")
+    taps = int(fir_taps)
+    if instrument and breaks:
+        a, b = _usable_span(n, breaks, taps)
+        if b - a < 4 * FIR_TAPS:
+            return refuse("the design changed too often within the window to separate its stretches")
+        r, u, y, n = r[a:b], u[a:b], y[a:b], b - a
+        breaks = [k - a for k in breaks if a < k < b]
     if instrument:
-        x = _instrumented_input(r, u, fir_taps)
-        yy = y[fir_taps - 1 :]
+        x, yy = _instrumented_input(r, u, taps, breaks), y[taps - 1 :]
     else:
         x, yy = u, y
-    d0 = start.delay_s / dt_s
-    skip = int(min(max_delay_s / dt_s, d0 + 8)) + 4
+    skip = int(min(max_delay_s / dt_s, start.delay_s / dt_s + 8)) + 4
     pr = _Projected(x, yy, dt_s, skip)
-
-    # coarse search: the delay on a one-sample grid at the start frequency, then the frequency
-    # on a 10 % grid at that delay (the cost is smooth in both once near; the polish does the rest)
-    def cost(th) -> float:
-        return float(np.sum(pr.residual(th) ** 2))
-
-    def clip_delay(v: float) -> float:
-        return min(max_delay_s, max(0.0, v))
-
-    th = (start.freq_hz, start.zeta, start.delay_s)
-    best = (cost(th), th)
-    for dd in (-3, -2, -1, 1, 2, 3, 4):
-        th = (start.freq_hz, start.zeta, clip_delay((d0 + dd) * dt_s))
-        best = min(best, (cost(th), th))
-    for fr in (0.7, 0.8, 0.9, 1.1, 1.2, 1.3):
-        th = (start.freq_hz * fr, start.zeta, best[1][2])
-        best = min(best, (cost(th), th))
-    nyq = 0.5 / dt_s
     lo = np.array([0.3 * start.freq_hz, 1e-3, 0.0])
-    hi = np.array([min(3.0 * start.freq_hz, 0.45 * nyq), 2.0, max_delay_s])
-    th0 = np.clip(np.array(best[1], dtype=float), lo + 1e-9, hi - 1e-9)
+    hi = np.array([min(3.0 * start.freq_hz, 0.45 * 0.5 / dt_s), 2.0, max_delay_s])
+    th0 = np.clip(np.array(_coarse_start(pr, start, dt_s, max_delay_s), dtype=float), lo + 1e-9, hi - 1e-9)
     sol = least_squares(
         pr.residual, th0, bounds=(lo, hi), x_scale=np.array([1.0, 0.01, dt_s]), method="trf", max_nfev=40
     )
     th = sol.x
     coef, e = pr.solve(th)
-    gain = float(coef[0])
-    # covariance of (f, zeta, tau, gain, ic1, ic2, offset): full Jacobian at the optimum
-    steps = np.array([1e-4 * th[0], 1e-4 * max(th[1], 1e-2), 1e-3 * dt_s])
-    b = pr.basis(th)
-    jac = np.empty((e.size, 7))
-    for j in range(3):
-        tp = th.copy()
-        tp[j] += steps[j]
-        tm = th.copy()
-        tm[j] = max(tm[j] - steps[j], 0.0)
-        jac[:, j] = coef[0] * (pr.basis(tp)[:, 0] - pr.basis(tm)[:, 0]) / (tp[j] - tm[j])
-    jac[:, 3:] = b
-    dof = max(1, e.size - 7)
-    var = float(e @ e) / dof * _inflation(e)
-    try:
-        cov = var * np.linalg.inv(jac.T @ jac)
-        sd = np.sqrt(np.maximum(np.diag(cov)[:4], 0.0))
-    except np.linalg.LinAlgError:
-        sd = np.full(4, math.nan)
+    sd = _standard_errors(pr, th, coef, e, dt_s)
     est = Estimate(
-        float(th[0]),
-        float(th[1]),
-        float(th[2]),
-        abs(gain),
-        float(sd[0]),
-        float(sd[1]),
-        float(sd[2]),
-        float(sd[3]),
-        float(np.sqrt(np.mean(e * e))),
-        n,
-        dt_s,
+        *(float(v) for v in (th[0], th[1], th[2], abs(coef[0]), *sd)), float(np.sqrt(np.mean(e * e))), n, dt_s
     )
-    why = []
-    if not gain > 0:
-        why.append("the fitted gain is not positive")
-    if not est.freq_hz_std <= INFORMATIVE_FREQ_REL_STD * est.freq_hz:
-        why.append(
-            f"the frequency's standard error is {100 * est.freq_hz_std / est.freq_hz:.2g} % "
-            f"(> {100 * INFORMATIVE_FREQ_REL_STD:g} %)"
-        )
-    if not est.delay_s_std <= INFORMATIVE_DELAY_STD_SAMPLES * dt_s:
-        why.append(
-            f"the delay's standard error is {est.delay_s_std / dt_s:.2g} samples (> {INFORMATIVE_DELAY_STD_SAMPLES:g})"
-        )
-    if not est.zeta_std <= INFORMATIVE_ZETA_REL_STD * est.zeta:
-        why.append(
-            f"the damping's standard error is {100 * est.zeta_std / est.zeta:.2g} % (> {100 * INFORMATIVE_ZETA_REL_STD:g} %)"
-        )
-    if not est.gain_std <= INFORMATIVE_GAIN_REL_STD * est.gain:
-        why.append(
-            f"the gain's standard error is {100 * est.gain_std / est.gain:.2g} % (> {100 * INFORMATIVE_GAIN_REL_STD:g} %)"
-        )
-    if np.any(np.isclose(th, lo, rtol=0, atol=1e-12)) or np.any(np.isclose(th, hi, rtol=0, atol=1e-12)):
-        why.append("the fit ended on a bound of its search")
+    on_bound = bool(np.any(np.isclose(th, lo, rtol=0, atol=1e-12)) or np.any(np.isclose(th, hi, rtol=0, atol=1e-12)))
+    why = _uninformative_reasons(est, float(coef[0]), on_bound)
     if why:
         return replace(est, informative=False, reason="not enough excitation: " + "; ".join(why))
     return est
@@ -717,6 +802,119 @@ class Supervisor:
 
 
 # ---------------------------------------------------------------------------------------------
+# combining successive estimates
+# ---------------------------------------------------------------------------------------------
+
+#: a window's estimate belongs to the plant of the combination while its frequency and delay
+#: lie within this many standard errors of the combined ones; beyond, the plant has changed
+#: and the combination starts again from that window
+FUSE_SIGMAS = 4.0
+#: the longest stretch of windows combined, s (older windows leave it)
+FUSE_SPAN_S = 6.0
+#: a trend over the stretch is followed when its slope is beyond this many standard errors
+TREND_SIGMAS = 3.0
+#: the least scatter of one window's estimate on a plant that is not exactly (2): relative, of
+#: the frequency, zeta and gain, and of the delay in samples (the windows' setpoints weight
+#: the frequencies differently, so each sees another best second-order fit; the study
+#: ``studies/adaptive.py`` compares it with the estimates' spread about the truth)
+WINDOW_SCATTER = {"freq_hz": 0.005, "zeta": 0.05, "delay_s": 0.1, "gain": 0.005}
+_PARAMS = ("freq_hz", "zeta", "delay_s", "gain")
+
+
+class Fusion:
+    """The estimates of successive windows combined while the plant stays the same.
+
+    One window's estimate scatters more than its standard errors say (:data:`WINDOW_SCATTER`);
+    each window's error is taken as at least that. Each parameter is the inverse-variance
+    weighted mean over the windows since the last change (at most :data:`FUSE_SPAN_S`),
+    carried to the newest window along their trend when the trend's slope is significant
+    (:data:`TREND_SIGMAS`: a drift, as in a warm-up, is followed without lag). Its standard
+    error is the windows' divided by the number of independent windows the stretch holds (its
+    length over one window's: overlapping windows share their data). A window whose frequency
+    or delay lies beyond :data:`FUSE_SIGMAS` of the combination marks a change: the
+    combination restarts from it.
+
+    Parameters
+    ----------
+    window_s : float
+        Length of one estimation window, s.
+    dt_s : float
+        Sample period, s (the delay's scatter is in samples).
+    span_s : float
+        Longest stretch combined, s (>= window_s).
+    """
+
+    def __init__(self, window_s: float, dt_s: float, span_s: float = FUSE_SPAN_S) -> None:
+        self.window_s = _validate.positive("window_s", window_s)
+        self.dt_s = _validate.positive("dt_s", dt_s)
+        self.span_s = max(float(span_s), self.window_s)
+        self._members: list[tuple[float, Estimate]] = []
+        self._clean_from = -math.inf
+
+    def __len__(self) -> int:
+        return len(self._members)
+
+    def add(self, t_s: float, est: Estimate) -> Estimate:
+        """Combine the informative ``est`` of the window ending at ``t_s`` (s) and return the
+        combined estimate (``est`` itself when it starts a new stretch, or while the windows
+        may still hold the last change: one window length after it was seen)."""
+        if not est.informative:
+            raise InputError("only informative estimates are combined")
+        t_s = float(t_s)
+        members = [(t, e) for t, e in self._members if t_s - t + self.window_s <= self.span_s + 1e-9]
+        if members and self._changed(t_s, est, members):
+            self.mark(t_s)
+        members = [(t, e) for t, e in members if t >= self._clean_from - 1e-9]
+        members.append((t_s, est))
+        self._members = members
+        if len(members) == 1:
+            return est
+        vals = {}
+        for name in _PARAMS:
+            vals[name], vals[name + "_std"] = self._trend(members, name, t_s)
+        return replace(est, **vals)
+
+    def mark(self, t_s: float) -> None:
+        """A change (or a window that determined nothing) seen in the window ending at ``t_s``:
+        the stretch restarts, and combines again only windows that begin after ``t_s``."""
+        self._clean_from = float(t_s) + self.window_s
+        self._members = []
+
+    def window_std(self, est: Estimate, name: str) -> float:
+        """One window's standard error of ``name``, at least its :data:`WINDOW_SCATTER`."""
+        floor = WINDOW_SCATTER[name] * (self.dt_s if name == "delay_s" else abs(getattr(est, name)))
+        return max(getattr(est, name + "_std"), floor)
+
+    def _changed(self, t_s: float, est: Estimate, members) -> bool:
+        for name in ("freq_hz", "delay_s"):
+            value, sd = self._trend(members, name, t_s)
+            if abs(getattr(est, name) - value) > FUSE_SIGMAS * math.hypot(self.window_std(est, name), sd):
+                return True
+        return False
+
+    def _trend(self, members, name: str, t_s: float) -> tuple[float, float]:
+        """(value at the window ending at ``t_s``, its standard error) of ``name``."""
+        x = np.array([getattr(e, name) for _, e in members])
+        var = np.array([self.window_std(e, name) for _, e in members]) ** 2
+        w = 1.0 / var
+        c = np.array([t for t, _ in members])
+        n_ind = (c[-1] - c[0] + self.window_s) / self.window_s
+        cm, xm = float(w @ c / w.sum()), float(w @ x / w.sum())
+        var_window = x.size / float(w.sum())  # the windows' mean variance
+        var_mean = var_window / n_ind
+        spread = float(np.sum((c - cm) ** 2))
+        if x.size < 4 or not spread > 0:
+            return xm, math.sqrt(var_mean)
+        slope = float(w @ ((c - cm) * (x - xm))) / float(w @ (c - cm) ** 2)
+        # as for n_ind independent windows spread like these: the slope's variance
+        var_slope = var_window * (x.size / n_ind) / spread
+        if abs(slope) > TREND_SIGMAS * math.sqrt(var_slope):
+            d = t_s - cm
+            return xm + slope * d, math.sqrt(var_mean + d * d * var_slope)
+        return xm, math.sqrt(var_mean)
+
+
+# ---------------------------------------------------------------------------------------------
 # the adaptation loop: record, estimate on a sliding window, decide, install
 # ---------------------------------------------------------------------------------------------
 
@@ -778,6 +976,9 @@ LOG_COLUMNS = (
     "design_target_freq_hz",
     "index",
     "reason",
+    "window_freq_hz",
+    "window_delay_ms_sampled",
+    "windows_combined",
 )
 
 
@@ -806,51 +1007,60 @@ class Adaptation:
             sigmas=s.sigmas,
             max_delay_s=self.max_delay_s,
         )
+        self.fusion = Fusion(s.window_s, controller.dt)
         self.rows: list[dict] = []
+        self.installs: list[float] = []  # when a design returned by update was installed, s
         self.cpu_s = 0.0  # CPU time spent in update (this thread), s
         self.last: Estimate | None = None
         self.last_decision: Decision | None = None
 
     def update(self, t_s: float, r, u, y) -> dict | None:
-        """One estimate on the window (r, u, y) ending at ``t_s``; the coefficients of a new
-        design to install, or None."""
+        """One estimate on the window (r, u, y) ending at ``t_s``, combined with the windows
+        before it on the same plant (:class:`Fusion`); the coefficients of a new design to
+        install, or None. A design change inside the window (an earlier install) splits its
+        stage 1 (``breaks`` of :func:`estimate_closed_loop`)."""
         import time
 
         t_cpu = time.thread_time()
-        sup = self.supervisor
+        sup, dt = self.supervisor, self.controller.dt
+        n = len(r)
+        breaks = [round(n - (t_s - ti) / dt) for ti in self.installs if 0 < n - (t_s - ti) / dt < n]
         with _blas_single_threaded():
-            est = estimate_closed_loop(r, u, y, self.controller.dt, sup.model, max_delay_s=self.max_delay_s)
+            raw = estimate_closed_loop(r, u, y, dt, sup.model, max_delay_s=self.max_delay_s, breaks=breaks)
+            if raw.informative:
+                est = self.fusion.add(t_s, raw)
+            else:
+                self.fusion.mark(t_s)
+                est = raw
             before = (sup.model, sup.installed_target_hz)
             dec = sup.decide(est)
         self.last, self.last_decision = est, dec
         coeffs = None
         if (dec.model, dec.target_freq_hz) != before:
             coeffs, _ = self.controller.design_coefficients(dec.model, dec.target_freq_hz)
+            self.installs = [ti for ti in self.installs if t_s - ti < self.settings.window_s] + [float(t_s)]
         self.cpu_s += time.thread_time() - t_cpu
-        m = dec.model
-        self.rows.append(
-            {
-                "t_s": t_s,
-                "freq_hz": est.freq_hz,
-                "freq_hz_std": est.freq_hz_std,
-                "zeta": est.zeta,
-                "zeta_std": est.zeta_std,
-                "delay_ms_sampled": est.delay_s * 1e3,
-                "delay_ms_sampled_std": est.delay_s_std * 1e3,
-                "gain": est.gain,
-                "gain_std": est.gain_std,
-                "informative": int(est.informative),
-                "action": dec.action,
-                "design_freq_hz": m.freq_hz,
-                "design_zeta": m.zeta,
-                "design_delay_ms_sampled": m.delay_s * 1e3,
-                "design_gain": m.gain,
-                "design_target_freq_hz": dec.target_freq_hz,
-                "index": dec.index,
-                "reason": dec.reason,
-            }
-        )
+        self.rows.append(self._row(t_s, est, raw, dec))
         return coeffs
+
+    def _row(self, t_s: float, est: Estimate, raw: Estimate, dec: Decision) -> dict:
+        m = dec.model
+        return {
+            "t_s": t_s,
+            **{k: v for k, v in est.as_dict().items() if k in LOG_COLUMNS},
+            "informative": int(est.informative),
+            "action": dec.action,
+            "design_freq_hz": m.freq_hz,
+            "design_zeta": m.zeta,
+            "design_delay_ms_sampled": m.delay_s * 1e3,
+            "design_gain": m.gain,
+            "design_target_freq_hz": dec.target_freq_hz,
+            "index": dec.index,
+            "reason": dec.reason,
+            "window_freq_hz": raw.freq_hz,
+            "window_delay_ms_sampled": raw.delay_s * 1e3,
+            "windows_combined": len(self.fusion) if raw.informative else 0,
+        }
 
     def install(self, coeffs: dict) -> None:
         """Install what :meth:`update` returned (between two samples, same thread as step)."""

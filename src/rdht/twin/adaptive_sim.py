@@ -16,33 +16,27 @@ from rdht._validate import InputError
 from rdht.control.adaptive import Adaptation, AdaptiveController, AdaptSettings, dither
 
 from . import physics
-from .bench import clamped
-from .scenarios import Scenario, _packs, switch_pack
+from .scenarios import Scenario, SegmentedRun
 
 
 @dataclass(frozen=True)
 class ScenarioRun:
     """One closed-loop run on a scenario. Per sample: ``t_s``, the setpoint the controller was
-    given ``r`` (with the dither), the command ``u``, the measured and true T_p; ``rows`` the
-    adaptation log (empty for a fixed design), ``summary`` its stats (None when fixed)."""
+    given ``r`` (with the dither), the command ``u``, the measured T_p ``tp``, the twin's true
+    T_p ``tp_true``, and ``tp_sensed``: the measured T_p less the sensors' random noise (what
+    the pressure sensors, with their calibration errors, report of the torque the plant
+    makes); ``rows`` the adaptation log (empty for a fixed design), ``summary`` its stats
+    (None when fixed)."""
 
     t_s: np.ndarray
     r: np.ndarray
     u: np.ndarray
     tp: np.ndarray
     tp_true: np.ndarray
+    tp_sensed: np.ndarray
     rows: tuple
     summary: dict | None
     dither_nm: float
-
-
-def _sensor_calibration(params, rng, noise: bool):
-    s = params.sensors
-    if not noise:
-        return (1.0, 1.0), (0.0, 0.0)
-    gains = tuple(1.0 + rng.uniform(-s.pressure_gain_error, s.pressure_gain_error, 2))
-    offsets = tuple(rng.uniform(-s.pressure_offset_pa, s.pressure_offset_pa, 2))
-    return gains, offsets
 
 
 def run_scenario(
@@ -68,81 +62,39 @@ def run_scenario(
     n = sp.size
     if n < 1 or not np.all(np.isfinite(sp)):
         raise InputError("the setpoint must be a non-empty finite sequence")
-    params = scenario.base_params
-    dt = params.sample_period_s
+    dt = scenario.base_params.sample_period_s
     extra = adapt.max_extra_delay_s if adapt is not None else 0.0
     ctl = AdaptiveController(controller, controller.model.delay_s + extra)
     if abs(ctl.dt - dt) > 1e-15:
         raise InputError(f"the controller runs at dt={ctl.dt}, the twin at {dt}")
     rms = adapt.dither_nm if adapt is not None else float(dither_nm)
-    d = dither(rms, dt) if rms > 0 else np.zeros(1)
-    r = sp + np.resize(d, n)
+    r = sp + np.resize(dither(rms, dt) if rms > 0 else np.zeros(1), n)
+    bench = SegmentedRun(scenario, seed, noise, settle_s, float(r[0]))
+    ctl.prime(float(r[0]))
+    z = bench.noise(n)
     adaptation = Adaptation(ctl, adapt) if adapt is not None else None
-    rng = np.random.default_rng(seed)
-    gains, offsets = _sensor_calibration(params, rng, noise)
-    cond = clamped(params)
-    starts, packs, n_ring = _packs(scenario, cond, gains, offsets, dt)
-    x, _ = physics.initial_state(packs[0])
-    ring = np.zeros(n_ring)
-    n_settle = round(settle_s / dt)
-    u0 = float(r[0])
-    p = packs[0]
-    if n_settle > 0:
-        physics.run(
-            p,
-            x,
-            ring,
-            0,
-            np.full(n_settle, u0),
-            np.zeros(n_settle),
-            np.zeros(n_settle + 1),
-            np.zeros((n_settle, 3)),
-            False,
-            np.zeros(1),
-            np.zeros((n_settle, physics.N_CHANNELS)),
-        )
-    ctl.prime(u0)
-    s = params.sensors
-    z = rng.standard_normal((n, 3)) if noise else np.zeros((n, 3))
-    z[:, :2] *= s.pressure_noise_pa
-    z[:, 2] *= s.load_cell_noise_n
-    log = np.zeros((n, physics.N_CHANNELS))
-    ref = np.zeros(n + 1)
-    hop = adaptation.hop if adaptation is not None else n
-    cuts = sorted(set([k for k in starts if 0 < k < n] + list(range(hop, n, hop)) + [n]))
-    seg = 0
-    switch_pack(p, x, n_settle)
-    k = 0
-    for end in cuts:
-        while seg + 1 < len(starts) and starts[seg + 1] <= k:
-            seg += 1
-            p = packs[seg]
-            switch_pack(p, x, n_settle + k)
-        physics.run(
-            p,
-            x,
-            ring,
-            n_settle + k,
-            np.zeros(end - k),
-            r[k:end],
-            ref[k : end + 1],
-            z[k:end],
-            True,
-            ctl.state,
-            log[k:end],
-        )
-        k = end
-        if adaptation is not None and k % hop == 0 and k >= adaptation.window:
+    log = np.zeros(0)
+    cuts, at_cut = (), None
+    if adaptation is not None:
+        cuts = range(adaptation.window, n, adaptation.hop)
+
+        def at_cut(k: int) -> None:
             w = slice(k - adaptation.window, k)
             coeffs = adaptation.update(k * dt, r[w], log[w, physics.C_TD], log[w, physics.C_TP])
             if coeffs is not None:
                 adaptation.install(coeffs)
+
+    log = bench.log_buffer(n)
+    bench.run(np.zeros(n), r, z, ctl.state, cuts, at_cut, log=log)
+    aer = bench.packs[0][physics.P.aer]
+    tp = log[:, physics.C_TP].copy()
     return ScenarioRun(
         t_s=np.arange(n) * dt,
         r=r,
         u=log[:, physics.C_TD].copy(),
-        tp=log[:, physics.C_TP].copy(),
+        tp=tp,
         tp_true=log[:, physics.C_TP_TRUE].copy(),
+        tp_sensed=tp - aer * (z[:, 0] - z[:, 1]),
         rows=tuple(adaptation.rows) if adaptation is not None else (),
         summary=adaptation.summary(delay_includes_link=False) if adaptation is not None else None,
         dither_nm=rms,

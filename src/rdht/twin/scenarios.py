@@ -400,57 +400,97 @@ def run_open_loop(scenario: Scenario, commands, seed: int = 0, noise: bool = Tru
     Nm per sample) on the bench whose parameters follow ``scenario``: the compiled physics run
     segment after segment, carrying its state. Sensor errors and noise are seeded as Bench
     seeds them; the run's length is the commands'. Returns a :class:`~rdht.twin.bench.BenchLog`."""
-    from .bench import Bench, BenchLog, clamped
+    from .bench import BenchLog
 
     cmd = np.ascontiguousarray(commands, dtype=float)
     n = cmd.size
     if n < 1 or not np.all(np.isfinite(cmd)):
         raise InputError("the commands must be a non-empty finite sequence")
-    params = scenario.base_params
-    bench = Bench(params, seed=seed, noise=noise)
-    gains, offsets = bench._sensor_cal
-    dt = params.sample_period_s
-    starts, packs, n_ring = _packs(scenario, clamped(params), gains, offsets, dt)
-    x, _ = physics.initial_state(packs[0])
-    ring = np.zeros(n_ring)
-    n_settle = round(settle_s / dt)
-    if n_settle > 0:
-        physics.run(
-            packs[0],
-            x,
-            ring,
-            0,
-            np.full(n_settle, cmd[0]),
-            np.zeros(n_settle),
-            np.zeros(n_settle + 1),
-            np.zeros((n_settle, 3)),
-            False,
-            np.zeros(1),
-            np.zeros((n_settle, physics.N_CHANNELS)),
-        )
-    z = bench._noise(n)
-    log = np.zeros((n, physics.N_CHANNELS))
-    ref = np.zeros(n + 1)
-    bounds = [k for k in starts if 0 < k < n] + [n]
-    k, seg = 0, 0
-    for end in bounds:
-        while seg + 1 < len(starts) and starts[seg + 1] <= k:
-            seg += 1
-        p = packs[seg]
-        switch_pack(p, x, n_settle + k)
-        physics.run(
-            p,
-            x,
-            ring,
-            n_settle + k,
-            cmd[k:end],
-            np.zeros(end - k),
-            ref[k : end + 1],
-            z[k:end],
-            False,
-            np.zeros(1),
-            log[k:end],
-        )
-        k = end
+    run = SegmentedRun(scenario, seed, noise, settle_s, float(cmd[0]))
+    log = run.run(cmd, np.zeros(n), run.noise(n), None)
     ch = {name: log[:, i].copy() for i, name in enumerate(physics.CHANNELS)}
-    return BenchLog(t_s=np.arange(n) * dt, channels=ch)
+    return BenchLog(t_s=np.arange(n) * run.dt, channels=ch)
+
+
+class SegmentedRun:
+    """The compiled physics of a bench whose parameters follow ``scenario``, settled at a
+    constant command, then run segment after segment (the state carries over, see
+    :func:`switch_pack`), open or closed loop: what :func:`run_open_loop` and the adaptive
+    closed loop (:func:`rdht.twin.adaptive_sim.run_scenario`) share. Sensor errors and noise
+    are seeded as :class:`~rdht.twin.bench.Bench` seeds them.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    seed : int
+    noise : bool
+        False: ideal sensors.
+    settle_s : float
+        How long the bench settles at ``settle_command_nm`` before sample 0, s.
+    settle_command_nm : float
+    """
+
+    def __init__(self, scenario: Scenario, seed: int, noise: bool, settle_s: float, settle_command_nm: float) -> None:
+        from .bench import Bench, clamped
+
+        params = scenario.base_params
+        self.bench = Bench(params, seed=seed, noise=noise)
+        gains, offsets = self.bench._sensor_cal
+        self.dt = params.sample_period_s
+        self.starts, self.packs, n_ring = _packs(scenario, clamped(params), gains, offsets, self.dt)
+        self.x, _ = physics.initial_state(self.packs[0])
+        self.ring = np.zeros(n_ring)
+        self.k0 = round(settle_s / self.dt)
+        if self.k0 > 0:
+            m = self.k0
+            physics.run(
+                self.packs[0],
+                self.x,
+                self.ring,
+                0,
+                np.full(m, float(settle_command_nm)),
+                np.zeros(m),
+                np.zeros(m + 1),
+                np.zeros((m, 3)),
+                False,
+                np.zeros(1),
+                np.zeros((m, physics.N_CHANNELS)),
+            )
+
+    def noise(self, n: int) -> np.ndarray:
+        """The sensors' noise of ``n`` samples (pressure A, B in Pa, load cell in N), seeded."""
+        return self.bench._noise(n)
+
+    @staticmethod
+    def log_buffer(n: int) -> np.ndarray:
+        """An empty log of ``n`` samples (samples x :data:`physics.CHANNELS`)."""
+        return np.zeros((n, physics.N_CHANNELS))
+
+    def run(self, commands, setpoints, z, controller, cuts=(), at_cut=None, log=None) -> np.ndarray:
+        """Run every sample into ``log`` (a new :meth:`log_buffer` when None) and return it.
+
+        ``controller`` None: open loop on ``commands``; else the kernel array of a controller
+        stepped inside the physics' loop on ``setpoints``. ``at_cut(k)`` is called after sample
+        k - 1 for every k in ``cuts`` (between two samples: where an adaptation installs; the
+        log holds every sample before k by then)."""
+        n = len(setpoints)
+        closed = controller is not None
+        ctl = controller if closed else np.zeros(1)
+        log = self.log_buffer(n) if log is None else log
+        ref = np.zeros(n + 1)
+        seg, p = 0, self.packs[0]
+        switch_pack(p, self.x, self.k0)
+        k, cuts = 0, set(cuts)
+        for end in sorted({*(c for c in self.starts if 0 < c < n), *(c for c in cuts if 0 < c < n), n}):
+            while seg + 1 < len(self.starts) and self.starts[seg + 1] <= k:
+                seg += 1
+                p = self.packs[seg]
+                switch_pack(p, self.x, self.k0 + k)
+            physics.run(
+                p, self.x, self.ring, self.k0 + k, commands[k:end], setpoints[k:end], ref[k : end + 1],
+                z[k:end], closed, ctl, log[k:end],
+            )  # fmt: skip
+            k = end
+            if at_cut is not None and k in cuts:
+                at_cut(k)
+        return log
