@@ -13,10 +13,14 @@ the command acts in the tick it is computed (no device link), so the delays comp
 Figures (the issue's targets in brackets):
 - convergence: time after the change until every later estimate is within +/- 3 % (frequency)
   and +/- 0.25 sample (delay) of the truth [<= 2 s];
-- tracking: RMS of T_p - G_t r from 2 s after the change to the end, fixed vs adaptive, with the
-  measured T_p (what the controller regulates; its noise, 0.017 Nm RMS, is a floor) and with
-  the twin's true T_p (the sensors' calibration errors, seeded, are a floor there)
-  [>= 50 % lower under mismatch];
+- tracking: RMS of T_p - G_t r from 2 s after the change to the end, fixed vs adaptive, judged
+  on the sensed T_p (the measured T_p less the sensors' random noise: the torque the plant
+  makes as the calibrated sensors report it, the error the controller is responsible for)
+  [>= 50 % lower under mismatch]; also with the measured T_p (the noise is a floor no
+  controller removes) and the twin's true T_p (the sensors' seeded calibration errors, which no
+  controller sees, are a floor there);
+- honesty of the standard errors: single windows' errors against the truth, in their stated
+  standard errors and relative, and the combined estimates' in theirs (about 1 when honest);
 - safety: largest |command| and |T_p| against the 19.6 Nm limit, and runs whose tracking error
   over the last 5 s exceeds 0.2 Nm RMS (ringing or worse) [none, over every scenario and seed];
 - hysteresis: updates in the 60 s "steady" run after the first estimate [0];
@@ -101,6 +105,27 @@ def within_tolerance(rows, truths: dict, t0_s: float) -> float:
     return float(np.mean(good)) if good else math.nan
 
 
+def error_calibration(rows, truths: dict, t0_s: float) -> dict:
+    """Errors against the truth of the informative estimates from ``t0_s`` on: of single
+    windows (RMS relative frequency error, RMS delay error in samples, and both RMS in units of
+    the windows' stated standard errors) and of the combined estimates (in units of theirs)."""
+    keys = ("window_freq", "window_delay", "window_freq_z", "window_delay_z", "freq_z", "delay_z")
+    acc = {k: [] for k in keys}
+    for row in rows:
+        if row["t_s"] < t0_s - 1e-9 or not row["informative"] or not row["windows_combined"]:
+            continue
+        tr = truths[round(row["t_s"] - 1.0, 3)]
+        ef = row["window_freq_hz"] - tr.freq_hz
+        ed = row["window_delay_ms_sampled"] * 1e-3 - tr.delay_s
+        acc["window_freq"].append(ef / tr.freq_hz)
+        acc["window_delay"].append(ed / DT)
+        acc["window_freq_z"].append(ef / row["window_freq_hz_std"])
+        acc["window_delay_z"].append(ed / (row["window_delay_ms_sampled_std"] * 1e-3))
+        acc["freq_z"].append((row["freq_hz"] - tr.freq_hz) / row["freq_hz_std"])
+        acc["delay_z"].append((row["delay_ms_sampled"] * 1e-3 - tr.delay_s) / (row["delay_ms_sampled_std"] * 1e-3))
+    return {k: (float(np.sqrt(np.mean(np.square(v)))) if v else math.nan) for k, v in acc.items()}
+
+
 def one(sc: S.Scenario, ctl: TorqueController, seed: int, truths: dict, noise: bool = True) -> dict:
     sp = ordinary_setpoint(sc.duration_s, DT, seed=1000 + seed)
     fixed = run_scenario(sc, ctl, sp, seed=seed, noise=noise)
@@ -111,12 +136,9 @@ def one(sc: S.Scenario, ctl: TorqueController, seed: int, truths: dict, noise: b
     t_eval = t_end + 2.0 if sc.events else 2.0
     delay_end = truths[round(sc.duration_s - 1.0, 3)].delay_s
     rms = {
-        name: tracking_error_rms(run, TARGET_HZ, TARGET_ZETA, delay_end, t_eval)
+        (signal, name): tracking_error_rms(run, TARGET_HZ, TARGET_ZETA, delay_end, t_eval, signal=signal)
         for name, run in (("fixed", fixed), ("adaptive", adapt))
-    }
-    rms_true = {
-        name: tracking_error_rms(run, TARGET_HZ, TARGET_ZETA, delay_end, t_eval, measured=False)
-        for name, run in (("fixed", fixed), ("adaptive", adapt))
+        for signal in ("measured", "sensed", "true")
     }
     last5 = {
         name: tracking_error_rms(run, TARGET_HZ, TARGET_ZETA, delay_end, sc.duration_s - 5.0)
@@ -124,18 +146,22 @@ def one(sc: S.Scenario, ctl: TorqueController, seed: int, truths: dict, noise: b
     }
     conv, wf, wd = convergence_s(sc, adapt.rows, truths) if sc.events else (math.nan, math.nan, math.nan)
     within = within_tolerance(adapt.rows, truths, t_end + 2.0) if sc.events else math.nan
+    calib = error_calibration(adapt.rows, truths, t_end + 2.0 if sc.events else 2.0)
     first_update_after = [
         r for r in adapt.rows if r["t_s"] > 2.0 + 1e-9 and r["action"] != "keep" and r["action"] != "starved"
     ]
     return {
         "scenario": sc.name,
         "seed": seed,
-        "rms_fixed_nm": rms["fixed"],
-        "rms_adaptive_nm": rms["adaptive"],
-        "reduction": 1.0 - rms["adaptive"] / rms["fixed"],
-        "rms_true_fixed_nm": rms_true["fixed"],
-        "rms_true_adaptive_nm": rms_true["adaptive"],
-        "reduction_true": 1.0 - rms_true["adaptive"] / rms_true["fixed"],
+        **{
+            f"rms_{signal}_{name}_nm": rms[signal, name]
+            for signal in ("measured", "sensed", "true")
+            for name in ("fixed", "adaptive")
+        },
+        **{
+            f"reduction_{signal}": 1.0 - rms[signal, "adaptive"] / rms[signal, "fixed"]
+            for signal in ("measured", "sensed", "true")
+        },
         "ringing_fixed": last5["fixed"] > RINGING_RMS_NM,
         "ringing_adaptive": last5["adaptive"] > RINGING_RMS_NM,
         "max_u_adaptive_nm": float(np.max(np.abs(adapt.u))),
@@ -143,6 +169,7 @@ def one(sc: S.Scenario, ctl: TorqueController, seed: int, truths: dict, noise: b
         "max_u_fixed_nm": float(np.max(np.abs(fixed.u))),
         "convergence_s": conv,
         "within_tolerance_after_2s": within,
+        **{f"rms_{k}": v for k, v in calib.items()},
         "worst_freq_error": wf,
         "worst_delay_error_samples": wd,
         "updates": adapt.summary["updates"],
@@ -184,8 +211,9 @@ def main(argv=None) -> int:
             r = one(sc, ctl, seed, truths, noise=not args.noise_free)
             rows.append(r)
             print(
-                f"{name:10s} seed {seed:2d}: rms fixed {r['rms_fixed_nm']:.4f} adaptive {r['rms_adaptive_nm']:.4f} "
-                f"({100 * r['reduction']:+.0f} %), conv {r['convergence_s']:.1f} s, "
+                f"{name:10s} seed {seed:2d}: rms (sensed) fixed {r['rms_sensed_fixed_nm']:.4f} adaptive "
+                f"{r['rms_sensed_adaptive_nm']:.4f} ({100 * r['reduction_sensed']:+.0f} %, measured "
+                f"{100 * r['reduction_measured']:+.0f} %, true {100 * r['reduction_true']:+.0f} %), conv {r['convergence_s']:.1f} s, "
                 f"in tol {100 * r['within_tolerance_after_2s']:.0f} %, worst f {100 * r['worst_freq_error']:.1f} % "
                 f"d {r['worst_delay_error_samples']:.2f} smp, max|u| {r['max_u_adaptive_nm']:.2f}, upd {r['updates']} "
                 f"fb {r['fallbacks']} rej {r['rejected']} starved {r['starved']}, cpu {100 * r['cpu_fraction']:.1f} %",
@@ -201,14 +229,11 @@ def main(argv=None) -> int:
             return "-" if v.size == 0 else f"{np.median(v):.3g} [{v.min():.3g}-{v.max():.3g}]"
 
         print(f"  {name}:")
-        print(
-            f"    rms (measured T_p) fixed {span('rms_fixed_nm')} Nm, adaptive {span('rms_adaptive_nm')} Nm, "
-            f"reduction {span('reduction', 100)} %"
-        )
-        print(
-            f"    rms (true T_p) fixed {span('rms_true_fixed_nm')} Nm, adaptive {span('rms_true_adaptive_nm')} Nm, "
-            f"reduction {span('reduction_true', 100)} %"
-        )
+        for signal in ("sensed", "measured", "true"):
+            print(
+                f"    rms ({signal} T_p) fixed {span(f'rms_{signal}_fixed_nm')} Nm, adaptive "
+                f"{span(f'rms_{signal}_adaptive_nm')} Nm, reduction {span(f'reduction_{signal}', 100)} %"
+            )
         print(
             f"    convergence {span('convergence_s')} s (nan: never within tolerance: {sum(not math.isfinite(r['convergence_s']) for r in rs)})"
         )
@@ -226,6 +251,12 @@ def main(argv=None) -> int:
             f"    updates {span('updates')}, fallbacks {span('fallbacks')}, changes after the first estimate {span('changes_after_first_estimate')}"
         )
         print(f"    estimation CPU {span('cpu_fraction', 100)} % of one core")
+        print(
+            f"    single windows against the truth: RMS error freq {span('rms_window_freq', 100)} %, delay "
+            f"{span('rms_window_delay')} samples; in stated standard errors freq {span('rms_window_freq_z')}, "
+            f"delay {span('rms_window_delay_z')}; combined, in theirs: freq {span('rms_freq_z')}, "
+            f"delay {span('rms_delay_z')}"
+        )
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(rows, fh, indent=1, default=float)

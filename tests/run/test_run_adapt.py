@@ -38,33 +38,10 @@ def _scenario(tmp_path, **change):
 
 def test_adapt_on_the_twin_follows_a_delay_step_and_reports(ctl_json, tmp_path):
     log, stats = tmp_path / "run.csv", tmp_path / "stats.json"
+    args = f"run {ctl_json} --io twin:150 --scenario {_scenario(tmp_path)} --setpoint step:1@0.2 --duration 8"
+    args += f" --adapt --adapt-window 1.0 --adapt-dither 0.1 --log {log} --stats-json {stats} --rt-priority 0"
     proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "rdht",
-            "run",
-            str(ctl_json),
-            "--io",
-            "twin:150",
-            "--scenario",
-            str(_scenario(tmp_path)),
-            "--setpoint",
-            "step:1@0.2",
-            "--duration",
-            "8",
-            "--adapt",
-            "--adapt-window",
-            "1.0",
-            "--adapt-dither",
-            "0.1",
-            "--log",
-            str(log),
-            "--stats-json",
-            str(stats),
-            "--rt-priority",
-            "0",
-        ],
+        [sys.executable, "-m", "rdht", *args.split()],
         capture_output=True,
         text=True,
         timeout=300,

@@ -126,9 +126,11 @@ class Estimate:
 
     @property
     def plant(self) -> PlantModel:
+        """The estimate as a plant model (2)."""
         return PlantModel(self.freq_hz, self.zeta, self.delay_s, self.gain)
 
     def as_dict(self) -> dict:
+        """The estimate as JSON-ready numbers (the delay in ms, sampled convention)."""
         return {
             "freq_hz": self.freq_hz,
             "freq_hz_std": self.freq_hz_std,
@@ -544,36 +546,45 @@ class AdaptiveController:
 
     @property
     def state(self) -> np.ndarray:
+        """The kernel array the compiled step works on (coefficients, states, delay line)."""
         return self._s
 
     @property
     def config(self):
+        """The installed design's controller configuration."""
         return self._config
 
     @property
     def model(self) -> PlantModel:
+        """The installed design's plant model (the predictor's)."""
         return self._config.model
 
     @property
     def target(self) -> tuple[float, float]:
+        """The installed design's target (frequency in Hz, damping)."""
         return self._target
 
     @property
     def coefficients(self) -> dict:
+        """The installed coefficients, by parameter name."""
         return kernel.read_params(self._s)
 
     @property
     def fault(self) -> int:
+        """The kernel's fault flag (0: none)."""
         return int(self._s[kernel.S_FAULT])
 
     @property
     def last_output(self) -> float:
+        """The last command, Nm."""
         return float(self._s[kernel.S_U])
 
     def reset(self) -> None:
+        """Clear the states (the installed coefficients stay)."""
         kernel.reset(self._s)
 
     def prime(self, command: float) -> None:
+        """Start in the equilibrium of a loop settled at ``command`` (Nm)."""
         kernel.prime(self._s, float(command))
 
     def design_coefficients(self, model: PlantModel, target_freq_hz: float) -> tuple[dict, object]:
@@ -977,7 +988,9 @@ LOG_COLUMNS = (
     "index",
     "reason",
     "window_freq_hz",
+    "window_freq_hz_std",
     "window_delay_ms_sampled",
+    "window_delay_ms_sampled_std",
     "windows_combined",
 )
 
@@ -1058,7 +1071,9 @@ class Adaptation:
             "index": dec.index,
             "reason": dec.reason,
             "window_freq_hz": raw.freq_hz,
+            "window_freq_hz_std": raw.freq_hz_std,
             "window_delay_ms_sampled": raw.delay_s * 1e3,
+            "window_delay_ms_sampled_std": raw.delay_s_std * 1e3,
             "windows_combined": len(self.fusion) if raw.informative else 0,
         }
 
@@ -1075,18 +1090,9 @@ class Adaptation:
         sup, est = self.supervisor, self.last
         final = None
         if est is not None:
-            final = {
-                "freq_hz": _num(est.freq_hz),
-                "freq_hz_std": _num(est.freq_hz_std),
-                "zeta": _num(est.zeta),
-                "zeta_std": _num(est.zeta_std),
-                "delay_ms_sampled": _num(est.delay_s * 1e3),
-                "delay_ms_sampled_std": _num(est.delay_s_std * 1e3),
-                "gain": _num(est.gain),
-                "gain_std": _num(est.gain_std),
-                "informative": est.informative,
-                "delay_includes_link": bool(delay_includes_link),
-            }
+            keys = ("freq_hz", "freq_hz_std", "zeta", "zeta_std", "delay_ms_sampled", "delay_ms_sampled_std")
+            final = {k: _num(v) for k, v in est.as_dict().items() if k in (*keys, "gain", "gain_std")}
+            final.update(informative=est.informative, delay_includes_link=bool(delay_includes_link))
         return {
             "updates": sup.updates,
             "rejected": sup.rejected,

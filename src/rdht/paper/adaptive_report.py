@@ -45,6 +45,8 @@ def _runs(model, seed_for):
             "true_delay_ms": np.array([t.delay_s * 1e3 for t in truths]),
             "rms_fixed": tracking_error_rms(fixed, TARGET_HZ, TARGET_ZETA, delay_end, end + 2.0),
             "rms_adaptive": tracking_error_rms(adapt, TARGET_HZ, TARGET_ZETA, delay_end, end + 2.0),
+            "rms_sensed_fixed": tracking_error_rms(fixed, TARGET_HZ, TARGET_ZETA, delay_end, end + 2.0, "sensed"),
+            "rms_sensed_adaptive": tracking_error_rms(adapt, TARGET_HZ, TARGET_ZETA, delay_end, end + 2.0, "sensed"),
             "max_u_adaptive": float(np.max(np.abs(adapt.u))),
             "max_u_fixed": float(np.max(np.abs(fixed.u))),
             "summary": adapt.summary,
@@ -54,6 +56,8 @@ def _runs(model, seed_for):
 
 
 def figure(runs: dict):
+    """Per scenario, the estimated frequency and delay and the installed design's against the
+    twin's truth, over time."""
     from rdht.paper.plots import new_figure
 
     fig = new_figure((10, 8))
@@ -87,9 +91,10 @@ def section(ctx):
     runs = _runs(model, lambda name: stream_seed(ctx.cfg.seed, name))
     save(figure(runs), os.path.join(ctx.out_dir, "beyond_adaptive.png"))
     rows = [
-        "| scenario | RMS T_p - G_t r, fixed (Nm) | adaptive (Nm) | lower by | frequency error at the end | "
-        "delay error at the end (samples) | updates / fallbacks / rejected | largest command (fixed / adaptive, Nm) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| scenario | RMS T_p - G_t r, sensed, fixed (Nm) | adaptive (Nm) | lower by | measured: lower by | "
+        "frequency error at the end | delay error at the end (samples) | updates / fallbacks / rejected | "
+        "largest command (fixed / adaptive, Nm) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     metrics = {}
     for name, r in runs.items():
@@ -97,8 +102,10 @@ def section(ctx):
         de = (r["est_delay_ms"][-1] - r["true_delay_ms"][-1]) / 1.0  # 1 ms sample period
         s = r["summary"]
         red = 1.0 - r["rms_adaptive"] / r["rms_fixed"]
+        red_sensed = 1.0 - r["rms_sensed_adaptive"] / r["rms_sensed_fixed"]
         rows.append(
-            f"| {name} | {r['rms_fixed']:.4g} | {r['rms_adaptive']:.4g} | {100 * red:.0f} % | {100 * fe:+.1f} % | "
+            f"| {name} | {r['rms_sensed_fixed']:.4g} | {r['rms_sensed_adaptive']:.4g} | {100 * red_sensed:.0f} % | "
+            f"{100 * red:.0f} % | {100 * fe:+.1f} % | "
             f"{de:+.2f} | {s['updates']} / {s['fallbacks']} / {s['rejected']} | "
             f"{r['max_u_fixed']:.2f} / {r['max_u_adaptive']:.2f} |"
         )
@@ -106,6 +113,9 @@ def section(ctx):
             "rms_fixed_nm": r["rms_fixed"],
             "rms_adaptive_nm": r["rms_adaptive"],
             "reduction": red,
+            "rms_sensed_fixed_nm": r["rms_sensed_fixed"],
+            "rms_sensed_adaptive_nm": r["rms_sensed_adaptive"],
+            "reduction_sensed": red_sensed,
             "final_freq_error": fe,
             "final_delay_error_samples": de,
             "updates": s["updates"],
@@ -120,8 +130,10 @@ def section(ctx):
         f"{model.freq_hz:.2f} Hz, {model.delay_s * 1e3:.2f} ms) fixed, and adaptive: a two-stage "
         "closed-loop estimate through the setpoint (window 2 s, every 0.5 s), a new design at the same "
         "target installed bumplessly only when the robustness certificate holds on the estimate with "
-        "its uncertainty. RMS from 2 s after the change to the end, on the measured T_p (its noise, "
-        "~0.017 Nm, is a floor for both). Truth: the linearised twin's fit at each window's centre.",
+        "its uncertainty, successive windows on the same plant combined. RMS from 2 s after the change to "
+        "the end, on the sensed T_p (the measured T_p less the sensors' random noise, which no controller "
+        "can track and which is a floor for both on the measured T_p, also given). Truth: the linearised "
+        "twin's fit at each window's centre.",
         "\n".join(rows),
         "A fixed design above 1 Nm RMS is a limit cycle (the warm-up's lower, less damped plant against "
         "the predictor's model); the adaptive loop's largest command stays that of the setpoint. "

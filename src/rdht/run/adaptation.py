@@ -143,6 +143,7 @@ class AdaptiveLaw:
         status[_ACK] = status[_SEQ]
 
     def fault(self) -> int:
+        """The controller's fault flag (0: none)."""
         return self.controller.fault
 
     # -- the estimator process -----------------------------------------------------------------

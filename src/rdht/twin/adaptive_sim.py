@@ -117,19 +117,34 @@ def ordinary_setpoint(duration_s: float, dt_s: float, seed: int = 0, level_nm: f
     return np.convolve(np.concatenate([np.full(w - 1, out[0]), out]), np.ones(w) / w, mode="valid")
 
 
+#: the torque signals :func:`tracking_error_rms` can judge, as :class:`ScenarioRun` fields
+TRACKING_SIGNALS = {"measured": "tp", "sensed": "tp_sensed", "true": "tp_true"}
+
+
 def tracking_error_rms(
-    run: ScenarioRun, target_freq_hz: float, target_zeta: float, delay_s: float, t0_s: float, measured: bool = True
-):
+    run: ScenarioRun,
+    target_freq_hz: float,
+    target_zeta: float,
+    delay_s: float,
+    t0_s: float,
+    signal: str = "measured",
+) -> float:
     """RMS (Nm) of T_p - G_t r from ``t0_s`` on: G_t the target loop (2nd order at the target,
-    unit gain) with the plant's delay ``delay_s``, sampled exactly as the loop is. ``measured``
-    (default): the measured T_p the controller regulates (with the sensors' noise); False: the
-    twin's true T_p (with the sensors' calibration errors, which no controller sees)."""
+    unit gain) with the plant's delay ``delay_s``, sampled exactly as the loop is.
+
+    ``signal`` says which T_p: "measured" (default), what the controller regulates, with the
+    sensors' random noise (a floor no controller removes); "sensed", the same less that noise
+    (the torque the plant makes as the calibrated sensors report it: the tracking error the
+    controller is responsible for); "true", the twin's true torque (it adds the sensors'
+    seeded calibration errors, which no controller sees)."""
     from rdht.model.plant import PlantModel
 
+    if signal not in TRACKING_SIGNALS:
+        raise InputError(f"signal must be one of {', '.join(TRACKING_SIGNALS)}, got {signal!r}")
     dt = float(run.t_s[1] - run.t_s[0])
     g = PlantModel(target_freq_hz, target_zeta, delay_s).discretize(dt)
     # from the first setpoint's steady state (the run starts settled there)
     yref = g.simulate(run.r - run.r[0]) + run.r[0]
     k0 = round(t0_s / dt)
-    e = (run.tp if measured else run.tp_true)[k0:] - yref[k0:]
+    e = getattr(run, TRACKING_SIGNALS[signal])[k0:] - yref[k0:]
     return float(math.sqrt(np.mean(e * e)))

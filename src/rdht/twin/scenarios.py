@@ -84,6 +84,7 @@ class Scenario:
 
     @property
     def base_params(self) -> TwinParams:
+        """The twin's parameters before any event (the paper bench at ``hose_cm`` by default)."""
         return self.base or paper_bench(self.hose_cm / 100.0)
 
     def values_at(self, t_s: float) -> dict:
@@ -126,6 +127,7 @@ class Scenario:
         return tuple(out)
 
     def to_dict(self) -> dict:
+        """The scenario file's JSON object (see :func:`from_dict`)."""
         d = {
             "format": FORMAT,
             "version": VERSION,
@@ -346,9 +348,12 @@ class ScenarioTwin(LiveTwin):
 
     @property
     def params_now(self) -> TwinParams:
+        """The twin's parameters at the current tick."""
         return self.scenario.params_at(self.k * self.dt)
 
     def tick(self, command_nm: float) -> tuple[float, float]:
+        """One tick of :meth:`LiveTwin.tick <rdht.twin.live.LiveTwin.tick>`, under the segment
+        that holds it."""
         if self.k == self._next:
             self._seg += 1
             self._p = self._packs[self._seg]
