@@ -4,7 +4,7 @@ period jitter and late ticks, ``rdht run`` over UDP against ``rdht serve-twin``:
 latency and late answers) with and without ``--adapt``, run back to back in the same
 conditions; idle and with two CPU-bound background processes (started and stopped here).
 
-Targets (issue 21): estimation < 5 % of one core at 1 kHz; runner latency p99.9 unchanged
+Targets: estimation < 5 % of one core at 1 kHz; runner latency p99.9 unchanged
 within noise (the ratio adapt / fixed next to the ratio of two fixed runs, the noise).
 
     python benchmarks/bench_adaptive.py [--seconds 10] [--json out.json]

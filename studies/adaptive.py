@@ -10,7 +10,7 @@ truth is the linearised twin's plant fitted by the same criterion at each moment
 (:func:`rdht.twin.scenarios.plant_truth`); these runs go through the twin's compiled loop, where
 the command acts in the tick it is computed (no device link), so the delays compare directly.
 
-Figures (the issue's targets in brackets):
+Figures (the targets in brackets):
 - convergence: time after the change until every later estimate is within +/- 3 % (frequency)
   and +/- 0.25 sample (delay) of the truth [<= 2 s];
 - tracking: RMS of T_p - G_t r from 2 s after the change to the end, fixed vs adaptive, judged

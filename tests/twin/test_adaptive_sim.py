@@ -36,7 +36,7 @@ def test_the_adaptive_loop_follows_a_posture_change(posture_runs):
     sc, _, adapt = posture_runs
     truth = S.plant_truth(sc.params_at(15.0))
     last = adapt.rows[-1]
-    # the issue's tolerances: +/- 3 % in frequency, +/- 0.25 sample in delay
+    # the targets' tolerances: +/- 3 % in frequency, +/- 0.25 sample in delay
     assert last["freq_hz"] == pytest.approx(truth.freq_hz, rel=0.03)
     assert abs(last["delay_ms_sampled"] * 1e-3 - truth.delay_s) <= 0.25e-3
     assert adapt.summary["updates"] >= 1 and adapt.summary["fallbacks"] == 0
@@ -48,5 +48,5 @@ def test_the_adaptive_loop_tracks_better_and_within_the_limit(posture_runs):
     delay = S.plant_truth(sc.params_at(15.0)).delay_s
     rf = tracking_error_rms(fixed, 25.0, 0.7071, delay, 12.0)
     ra = tracking_error_rms(adapt, 25.0, 0.7071, delay, 12.0)
-    assert ra < 0.5 * rf  # the issue's 50 %: the fixed design rings at the moved resonance
+    assert ra < 0.5 * rf  # the 50 % target: the fixed design rings at the moved resonance
     assert np.max(np.abs(adapt.u)) <= 19.6 and np.max(np.abs(adapt.tp_true)) < 19.6

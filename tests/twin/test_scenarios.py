@@ -65,7 +65,7 @@ def test_the_delay_step_delays_the_response_by_two_samples():
 @pytest.mark.parametrize(
     ("name", "lo", "hi"),
     [
-        # the warm-up: the frequency falls about 15 % (13-17 %)
+        # the warm-up preset: the frequency falls about 15 % (13-17 %)
         ("warmup", 0.83, 0.87),
         # posture: a clear change (> 8 %) that a fixed design at 25 Hz notices
         ("posture", 0.80, 0.92),

@@ -16,8 +16,15 @@ method (Van den Hof & Schrama, Automatica 29(6), 1993):
    linearly at each evaluation (variable projection). The noise in y is then orthogonal to the
    regressors, so the estimate is consistent whatever the noise's colour.
 
-Standard errors come from the Jacobian at the optimum with the residual variance, inflated for
-the residuals' correlation over time (effective sample size).
+Standard errors come from the Jacobian at the optimum, with the residuals' correlation over
+time accounted for (the Newey-West sandwich over about three of the plant's resonance time
+constants). One window's estimate still scatters more than that says on a plant that is not
+exactly (2) (each window's setpoint weights its frequencies differently); successive windows
+on the same plant are combined (:class:`Fusion`), each counted with at least that scatter, a
+drift followed along its trend, and a change detected restarts the combination.
+
+A window in which the installed design changed holds two closed loops: stage 1 fits one
+r -> u map on each side of the change (``breaks``).
 
 Certified updates (:class:`Supervisor`). A new design (same target) is installed only when the
 robust-stability index of :mod:`rdht.control.robust` is below 1 / safety for every plant within
@@ -717,6 +724,10 @@ class Supervisor:
         err = estimate_error(est, model, self.dt_s, self.sigmas)
         return robust.robust_index(err, model, wt, self.target_zeta, self.dt_s).index
 
+    def certifies(self, est: Estimate) -> bool:
+        """Whether the installed design is certified on ``est`` (informative)."""
+        return self._index(est, self.model, self.installed_target_hz) * self.safety <= 1.0
+
     def _moved(self, est: Estimate) -> bool:
         """``est`` and the estimate before it (informative) both moved from the installed model."""
         prev, self._previous = self._previous, est
@@ -861,35 +872,51 @@ class Fusion:
         self.span_s = max(float(span_s), self.window_s)
         self._members: list[tuple[float, Estimate]] = []
         self._clean_from = -math.inf
+        self._pending: float | None = None
+        #: whether the last window added disagreed with the stretch and was left out of it
+        self.held_out = False
 
     def __len__(self) -> int:
         return len(self._members)
 
     def add(self, t_s: float, est: Estimate) -> Estimate:
         """Combine the informative ``est`` of the window ending at ``t_s`` (s) and return the
-        combined estimate (``est`` itself when it starts a new stretch, or while the windows
-        may still hold the last change: one window length after it was seen)."""
+        combined estimate at that window, its standard errors at least one window's scatter.
+
+        A window that disagrees with the stretch is held out (:attr:`held_out`) and the stretch
+        returned without it; a second one in a row confirms a change, which restarts the stretch
+        from the first (each window then stands alone for one window length, as it may still
+        hold the change)."""
         if not est.informative:
             raise InputError("only informative estimates are combined")
         t_s = float(t_s)
         members = [(t, e) for t, e in self._members if t_s - t + self.window_s <= self.span_s + 1e-9]
-        if members and self._changed(t_s, est, members):
-            self.mark(t_s)
         members = [(t, e) for t, e in members if t >= self._clean_from - 1e-9]
+        self.held_out = False
+        if members and self._changed(t_s, est, members):
+            if self._pending is None:
+                self._pending, self.held_out = t_s, True
+                self._members = members
+                return self._combine(members, t_s)
+            self.mark(self._pending)
+            members = []
+        self._pending = None
         members.append((t_s, est))
         self._members = members
-        if len(members) == 1:
-            return est
-        vals = {}
-        for name in _PARAMS:
-            vals[name], vals[name + "_std"] = self._trend(members, name, t_s)
-        return replace(est, **vals)
+        return self._combine(members, t_s)
 
     def mark(self, t_s: float) -> None:
         """A change (or a window that determined nothing) seen in the window ending at ``t_s``:
         the stretch restarts, and combines again only windows that begin after ``t_s``."""
         self._clean_from = float(t_s) + self.window_s
         self._members = []
+        self._pending = None
+
+    def _combine(self, members, t_s: float) -> Estimate:
+        vals = {}
+        for name in _PARAMS:
+            vals[name], vals[name + "_std"] = self._trend(members, name, t_s)
+        return replace(members[-1][1], **vals)
 
     def window_std(self, est: Estimate, name: str) -> float:
         """One window's standard error of ``name``, at least its :data:`WINDOW_SCATTER`."""
@@ -1042,6 +1069,8 @@ class Adaptation:
             raw = estimate_closed_loop(r, u, y, dt, sup.model, max_delay_s=self.max_delay_s, breaks=breaks)
             if raw.informative:
                 est = self.fusion.add(t_s, raw)
+                if self.fusion.held_out and not sup.certifies(raw):
+                    est = raw  # a window that disagrees: the certificate is judged on it alone
             else:
                 self.fusion.mark(t_s)
                 est = raw

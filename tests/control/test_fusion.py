@@ -1,0 +1,197 @@
+"""Combining the estimates of successive windows: the combined error is what the windows'
+scatter shows, a change restarts the combination, a drift is followed without lag; and the
+numerics under the estimate (the FIR's normal equations from their shift structure, the
+Newey-West sandwich by convolution) equal their textbook forms."""
+
+import math
+
+import numpy as np
+import pytest
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy.signal import lfilter
+
+from rdht._validate import InputError
+from rdht.control import adaptive as A
+from rdht.control.controller import TorqueController
+from rdht.model.plant import DiscretePlant, PlantModel
+
+DT = 1e-3
+WINDOW_S, HOP_S = 2.0, 0.5
+
+
+def _est(freq_hz, delay_s, freq_std=0.02, delay_std=2e-5, informative=True):
+    return A.Estimate(freq_hz, 0.09, delay_s, 1.0, freq_std, 0.005, delay_std, 0.002, 0.01, 2000, DT, informative)
+
+
+def _feed(fusion, values, t0=2.0):
+    out = []
+    for i, (f, d) in enumerate(values):
+        out.append(fusion.add(t0 + i * HOP_S, _est(f, d)))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# numerics
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("n", "taps"), [(480, 120), (2000, 120), (2000, 300), (1000, 166)])
+def test_the_fir_normal_equations_are_the_regressors_gram(n, taps):
+    rng = np.random.default_rng(n + taps)
+    r = np.cumsum(rng.standard_normal(n))  # a low-frequency setpoint: the ill-conditioned case
+    u = rng.standard_normal(n)
+    reg = sliding_window_view(r, taps)[:, ::-1]
+    a = np.column_stack([reg, np.ones(reg.shape[0])])
+    gram, rhs = A._fir_normal_equations(r, u, taps)
+    # exact up to the rounding of sums of n products (relative 1e-13 of the largest entry)
+    full = a.T @ a
+    np.testing.assert_allclose(gram, np.triu(full), rtol=0, atol=1e-13 * np.abs(full).max())
+    np.testing.assert_allclose(rhs, a.T @ u[taps - 1 :], rtol=0, atol=1e-13 * np.abs(rhs).max())
+
+
+def test_the_sandwich_is_the_lagged_sum_of_scores():
+    rng = np.random.default_rng(3)
+    jac = rng.standard_normal((1500, 7))
+    e = lfilter([1.0], [1.0, -0.9], rng.standard_normal(1500))  # correlated residuals
+    lags = 60
+    g = jac * e[:, None]
+    s = g.T @ g
+    for lag in range(1, lags + 1):
+        c = g[:-lag].T @ g[lag:]
+        s += (1.0 - lag / (lags + 1)) * (c + c.T)
+    s *= e.size / (e.size - 7)
+    h = np.linalg.inv(jac.T @ jac)
+    ref = np.sqrt(np.diag(h @ s @ h))
+    np.testing.assert_allclose(A._sandwich_std(jac, e, lags), ref, rtol=1e-12)
+
+
+# ---------------------------------------------------------------------------------------------
+# Fusion
+# ---------------------------------------------------------------------------------------------
+
+
+def test_windows_on_one_plant_are_combined_and_their_error_shrinks():
+    fu = A.Fusion(WINDOW_S, DT)
+    rng = np.random.default_rng(0)
+    vals = [(30.0 + 0.15 * rng.standard_normal(), 3e-3 + 0.05e-3 * rng.standard_normal()) for _ in range(20)]
+    out = _feed(fu, vals)
+    assert len(fu) == 9  # 6 s of windows every 0.5 s, each 2 s long
+    single = fu.window_std(_est(30.0, 3e-3), "freq_hz")
+    # at least the floor of one window's scatter: 0.5 % of 30 Hz (the stated 0.02 Hz is less)
+    assert single == pytest.approx(0.005 * 30.0)
+    # 6 s of windows hold three independent ones: the error falls by sqrt(3)
+    assert out[-1].freq_hz_std == pytest.approx(single / math.sqrt(3.0), rel=1e-9)
+    assert out[-1].delay_s_std == pytest.approx(0.1 * DT / math.sqrt(3.0), rel=1e-9)
+
+
+def test_the_combined_error_covers_the_truth_as_stated():
+    # windows scattering by exactly the floor (0.5 %, 0.1 sample), independent every 2 s: the
+    # combined estimate's error over many stretches, in its own standard errors, has RMS ~1
+    rng = np.random.default_rng(1)
+    z = []
+    for _ in range(300):
+        fu = A.Fusion(WINDOW_S, DT)
+        last = None
+        for i in range(4):  # non-overlapping windows: t every 2 s
+            f = 30.0 * (1.0 + 0.005 * rng.standard_normal())
+            d = 3e-3 + 0.1 * DT * rng.standard_normal()
+            last = fu.add(2.0 + 2.0 * i, _est(f, d))
+        z.append([(last.freq_hz - 30.0) / last.freq_hz_std, (last.delay_s - 3e-3) / last.delay_s_std])
+    rms = np.sqrt(np.mean(np.square(z), axis=0))
+    # 4 windows over 8 s span the 6 s limit: 3 combined of 3 independent; 300 stretches give
+    # the RMS to about +/- 4 % (one sigma)
+    np.testing.assert_allclose(rms, 1.0, atol=0.15)
+
+
+def test_a_change_restarts_the_combination_and_mixed_windows_are_not_combined():
+    fu = A.Fusion(WINDOW_S, DT)
+    _feed(fu, [(30.0, 3e-3)] * 8)
+    assert len(fu) == 8
+    t = 2.0 + 8 * HOP_S
+    out = fu.add(t, _est(27.0, 3e-3))  # 10 % lower: far beyond 4 standard errors
+    assert len(fu) == 1 and out.freq_hz == 27.0
+    # for one window length after the change each window stands alone (it may hold the change)
+    for i in range(1, 4):
+        out = fu.add(t + i * HOP_S, _est(27.0 + 0.01 * i, 3e-3))
+        assert len(fu) == 1 and out.freq_hz == pytest.approx(27.0 + 0.01 * i)
+    fu.add(t + 4 * HOP_S, _est(27.0, 3e-3))
+    fu.add(t + 5 * HOP_S, _est(27.0, 3e-3))
+    assert len(fu) == 2
+
+
+def test_a_window_that_determines_nothing_marks_a_restart():
+    fu = A.Fusion(WINDOW_S, DT)
+    _feed(fu, [(30.0, 3e-3)] * 5)
+    fu.mark(5.0)
+    assert len(fu) == 0
+    assert fu.add(5.5, _est(30.0, 3e-3)).freq_hz_std == pytest.approx(0.02 * 30.0 / 1.2 * 0 + 0.15)
+    with pytest.raises(InputError, match="only informative estimates"):
+        fu.add(6.0, _est(30.0, 3e-3, informative=False))
+
+
+def test_a_drift_is_followed_without_lag():
+    # the warm-up's drift: -0.75 %/s; each window sees the plant at its centre
+    fu = A.Fusion(WINDOW_S, DT)
+    out = None
+    for i in range(40):
+        t = 2.0 + i * HOP_S
+        out = fu.add(t, _est(30.0 * (1.0 - 0.0075 * (t - 1.0)), 3e-3))
+        truth = 30.0 * (1.0 - 0.0075 * (t - 1.0))
+        # the mean of the stretch would lag by up to 2 s (1.5 %); along the trend, within 0.1 %
+        assert abs(out.freq_hz / truth - 1.0) < 1e-3 or len(fu) < 4
+    assert len(fu) >= 4
+
+
+# ---------------------------------------------------------------------------------------------
+# a design change inside the window
+# ---------------------------------------------------------------------------------------------
+
+
+def _loop_with_a_switch(true, design_a, design_b, n, k_switch, seed):
+    """The Smith-predictor loop on ``true`` (exact, sampled), designed on ``design_a`` and from
+    sample ``k_switch`` on ``design_b`` (installed bumplessly), white output noise 0.02 Nm."""
+    ctl = A.AdaptiveController(TorqueController.design(design_a, 25.0, 0.7071), 0.02)
+    dp = DiscretePlant.from_plant(true, DT)
+    rng = np.random.default_rng(seed)
+    v = 0.02 * rng.standard_normal(n)
+    r = np.resize(A.dither(0.1, DT), n) + 0.5 * np.sign(np.sin(2 * np.pi * 1.3 * DT * np.arange(n)))
+    x = np.zeros(2)
+    u, y = np.zeros(n), np.zeros(n)
+    d = dp.delay_samples
+    for k in range(n):
+        if k == k_switch:
+            ctl.install(design_b, 25.0)
+        y[k] = dp.c @ x + v[k]
+        u[k] = ctl.step(float(r[k]), float(y[k]))
+        ua = u[k - d - 1] if k - d - 1 >= 0 else 0.0
+        ub = u[k - d] if k - d >= 0 else 0.0
+        x = dp.phi @ x + dp.gamma_a * ua + dp.gamma_b * ub
+    return r, u, y
+
+
+def test_a_design_change_inside_the_window_splits_stage_one():
+    true = PlantModel(28.7, 0.09, 3.0e-3)
+    mismatched = PlantModel(32.7, 0.089, 3.0e-3)  # rings against the true plant
+    errs = {True: [], False: []}
+    for seed in range(4):
+        r, u, y = _loop_with_a_switch(true, mismatched, true, 2000, 1000, seed)
+        for split in (True, False):
+            e = A.estimate_closed_loop(r, u, y, DT, mismatched, breaks=[1000] if split else ())
+            errs[split].append([e.freq_hz / true.freq_hz - 1.0, (e.delay_s - true.delay_s) / DT])
+    split, single = (np.abs(np.mean(errs[k], axis=0)) for k in (True, False))
+    # one r -> u map for two loops biases the plant; one per side does not: within the
+    # targets' tolerances (3 %, 0.25 sample) with a margin, and better than the single map
+    assert split[0] < 0.01 and split[1] < 0.1
+    assert split[0] < single[0] or split[1] < single[1]
+
+
+def test_a_stretch_too_short_for_its_own_map_is_trimmed_off():
+    assert A._usable_span(2000, [], 120) == (0, 2000)
+    assert A._usable_span(2000, [1900], 120) == (0, 1900)  # 100 samples after: too short
+    assert A._usable_span(2000, [200], 120) == (200, 2000)  # 200 before: too short with the FIR's lead
+    assert A._usable_span(2000, [1000], 120) == (0, 2000)
+    n = 2000
+    r, u, y = (np.ones(n) for _ in range(3))
+    r[::7] = 2.0
+    est = A.estimate_closed_loop(r, u, y, DT, PlantModel(30.0, 0.09, 3e-3), breaks=[100, 300, 500, 700, 900, 1100])
+    assert not est.informative and "design changed too often" in est.reason
