@@ -79,8 +79,10 @@ def test_windows_on_one_plant_are_combined_and_their_error_shrinks():
     single = fu.window_std(_est(30.0, 3e-3), "freq_hz")
     # at least the floor of one window's scatter: 0.5 % of 30 Hz (the stated 0.02 Hz is less)
     assert single == pytest.approx(0.005 * 30.0)
-    # 6 s of windows hold three independent ones: the error falls by sqrt(3)
-    assert out[-1].freq_hz_std == pytest.approx(single / math.sqrt(3.0), rel=1e-9)
+    assert out[0].freq_hz_std == pytest.approx(0.005 * vals[0][0])  # one window: its floor
+    # 6 s of windows hold three independent ones: the error falls by sqrt(3) (the floors
+    # follow each window's value, within 1 % of 30 Hz here)
+    assert out[-1].freq_hz_std == pytest.approx(single / math.sqrt(3.0), rel=0.01)
     assert out[-1].delay_s_std == pytest.approx(0.1 * DT / math.sqrt(3.0), rel=1e-9)
 
 
@@ -103,19 +105,29 @@ def test_the_combined_error_covers_the_truth_as_stated():
     np.testing.assert_allclose(rms, 1.0, atol=0.15)
 
 
-def test_a_change_restarts_the_combination_and_mixed_windows_are_not_combined():
+def test_a_lone_outlier_is_held_out_and_the_stretch_goes_on():
     fu = A.Fusion(WINDOW_S, DT)
     _feed(fu, [(30.0, 3e-3)] * 8)
-    assert len(fu) == 8
-    t = 2.0 + 8 * HOP_S
-    out = fu.add(t, _est(27.0, 3e-3))  # 10 % lower: far beyond 4 standard errors
-    assert len(fu) == 1 and out.freq_hz == 27.0
-    # for one window length after the change each window stands alone (it may hold the change)
-    for i in range(1, 4):
-        out = fu.add(t + i * HOP_S, _est(27.0 + 0.01 * i, 3e-3))
-        assert len(fu) == 1 and out.freq_hz == pytest.approx(27.0 + 0.01 * i)
-    fu.add(t + 4 * HOP_S, _est(27.0, 3e-3))
-    fu.add(t + 5 * HOP_S, _est(27.0, 3e-3))
+    out = fu.add(6.0, _est(31.5, 3.6e-3))  # 5 % and 0.6 sample off: beyond 4 standard errors
+    assert fu.held_out and len(fu) == 8 and out.freq_hz == pytest.approx(30.0)
+    out = fu.add(6.5, _est(30.0, 3e-3))
+    # the outlier left out, the oldest window beyond the 6 s span gone: 8 again
+    assert not fu.held_out and len(fu) == 8 and out.freq_hz == pytest.approx(30.0)
+
+
+def test_a_confirmed_change_restarts_and_mixed_windows_are_not_combined():
+    fu = A.Fusion(WINDOW_S, DT)
+    _feed(fu, [(30.0, 3e-3)] * 8)
+    fu.add(6.0, _est(27.5, 3e-3))  # 8 % lower: held out, then confirmed by the next
+    assert fu.held_out
+    out = fu.add(6.5, _est(27.0, 3e-3))
+    assert not fu.held_out and len(fu) == 1 and out.freq_hz == 27.0
+    # up to one window length after the first window that saw it, each window stands alone
+    for t in (7.0, 7.5):
+        out = fu.add(t, _est(27.0 + t / 100, 3e-3))
+        assert len(fu) == 1 and out.freq_hz == pytest.approx(27.0 + t / 100)
+    fu.add(8.0, _est(27.0, 3e-3))
+    fu.add(8.5, _est(27.0, 3e-3))
     assert len(fu) == 2
 
 
@@ -124,22 +136,24 @@ def test_a_window_that_determines_nothing_marks_a_restart():
     _feed(fu, [(30.0, 3e-3)] * 5)
     fu.mark(5.0)
     assert len(fu) == 0
-    assert fu.add(5.5, _est(30.0, 3e-3)).freq_hz_std == pytest.approx(0.02 * 30.0 / 1.2 * 0 + 0.15)
+    assert fu.add(5.5, _est(30.0, 3e-3)).freq_hz_std == pytest.approx(0.005 * 30.0)
     with pytest.raises(InputError, match="only informative estimates"):
         fu.add(6.0, _est(30.0, 3e-3, informative=False))
 
 
 def test_a_drift_is_followed_without_lag():
-    # the warm-up's drift: -0.75 %/s; each window sees the plant at its centre
+    # the warm-up's drift, -0.75 %/s; each window sees the plant at its centre
     fu = A.Fusion(WINDOW_S, DT)
-    out = None
     for i in range(40):
         t = 2.0 + i * HOP_S
-        out = fu.add(t, _est(30.0 * (1.0 - 0.0075 * (t - 1.0)), 3e-3))
         truth = 30.0 * (1.0 - 0.0075 * (t - 1.0))
-        # the mean of the stretch would lag by up to 2 s (1.5 %); along the trend, within 0.1 %
-        assert abs(out.freq_hz / truth - 1.0) < 1e-3 or len(fu) < 4
-    assert len(fu) >= 4
+        out = fu.add(t, _est(truth, 3e-3))
+        err = abs(out.freq_hz / truth - 1.0)
+        # the plain mean of a full stretch (6 s) lags 2 s, 1.5 %: less while the trend is not
+        # yet significant; once the stretch is full the trend carries it to the newest window
+        assert err < 0.015
+        if t >= 8.0:
+            assert err < 1e-9
 
 
 # ---------------------------------------------------------------------------------------------
@@ -179,10 +193,11 @@ def test_a_design_change_inside_the_window_splits_stage_one():
             e = A.estimate_closed_loop(r, u, y, DT, mismatched, breaks=[1000] if split else ())
             errs[split].append([e.freq_hz / true.freq_hz - 1.0, (e.delay_s - true.delay_s) / DT])
     split, single = (np.abs(np.mean(errs[k], axis=0)) for k in (True, False))
-    # one r -> u map for two loops biases the plant; one per side does not: within the
-    # targets' tolerances (3 %, 0.25 sample) with a margin, and better than the single map
-    assert split[0] < 0.01 and split[1] < 0.1
-    assert split[0] < single[0] or split[1] < single[1]
+    # one r -> u map for two loops biases the delay; one per side halves that bias, and stays
+    # within the targets' tolerances (3 %, 0.25 sample) with a margin (the first half's loop
+    # rings longer than the FIR, which leaves about 1 % in frequency)
+    assert split[0] < 0.015 and split[1] < 0.1
+    assert split[1] < 0.5 * single[1]
 
 
 def test_a_stretch_too_short_for_its_own_map_is_trimmed_off():
@@ -193,5 +208,5 @@ def test_a_stretch_too_short_for_its_own_map_is_trimmed_off():
     n = 2000
     r, u, y = (np.ones(n) for _ in range(3))
     r[::7] = 2.0
-    est = A.estimate_closed_loop(r, u, y, DT, PlantModel(30.0, 0.09, 3e-3), breaks=[100, 300, 500, 700, 900, 1100])
+    est = A.estimate_closed_loop(r, u, y, DT, PlantModel(30.0, 0.09, 3e-3), breaks=list(range(100, 2000, 200)))
     assert not est.informative and "design changed too often" in est.reason
