@@ -142,12 +142,11 @@ def main() -> int:
                 f"  rdht run --io twin {key} p99.9: fixed {fa['p99.9']:.1f} / {fb['p99.9']:.1f} us, adapt "
                 f"{ad['p99.9']:.1f} us: adapt / fixed {ratio:.2f}x (fixed / fixed {noise:.2f}x, the noise)"
             )
-        fa, ad, fb = (r[x]["udp"]["latency_us"] for x in ("fixed_a", "adapt", "fixed_b"))
-        print(
-            f"  rdht run udp receive-to-send latency p99.9: fixed {fa['p99.9']:.1f} / {fb['p99.9']:.1f} us, "
-            f"adapt {ad['p99.9']:.1f} us: adapt / fixed {ad['p99.9'] / max(0.5 * (fa['p99.9'] + fb['p99.9']), 1e-9):.2f}x "
-            f"(fixed / fixed {fb['p99.9'] / max(fa['p99.9'], 1e-9):.2f}x)"
-        )
+        fa, ad, fb = (r[x]["udp"].get("latency_us") for x in ("fixed_a", "adapt", "fixed_b"))
+        if not all(isinstance(v, dict) and v.get("p99.9") is not None for v in (fa, ad, fb)):
+            print("  rdht run udp receive-to-send latency: a run's stats hold no latency figures (no answers timed)")
+        else:
+            _print_latency(fa, ad, fb)
         late = {x: r[x]["twin"]["late_fraction"] for x in ("fixed_a", "adapt", "fixed_b")}
         print(
             f"  twin ticks late: fixed {100 * late['fixed_a']:.3f} % / {100 * late['fixed_b']:.3f} %, "
@@ -161,6 +160,16 @@ def main() -> int:
         with open(args.json, "w") as fh:
             json.dump(res, fh, indent=1)
     return 0
+
+
+def _print_latency(fa: dict, ad: dict, fb: dict) -> None:
+    """The UDP receive-to-send p99.9 of the fixed, adaptive and second fixed run, and the ratios."""
+    mean_fixed = max(0.5 * (fa["p99.9"] + fb["p99.9"]), 1e-9)
+    print(
+        f"  rdht run udp receive-to-send latency p99.9: fixed {fa['p99.9']:.1f} / {fb['p99.9']:.1f} us, "
+        f"adapt {ad['p99.9']:.1f} us: adapt / fixed {ad['p99.9'] / mean_fixed:.2f}x "
+        f"(fixed / fixed {fb['p99.9'] / max(fa['p99.9'], 1e-9):.2f}x)"
+    )
 
 
 class _null:
