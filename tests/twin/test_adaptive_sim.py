@@ -50,3 +50,24 @@ def test_the_adaptive_loop_tracks_better_and_within_the_limit(posture_runs):
     ra = tracking_error_rms(adapt, 25.0, 0.7071, delay, 12.0)
     assert ra < 0.5 * rf  # the 50 % target: the fixed design rings at the moved resonance
     assert np.max(np.abs(adapt.u)) <= 19.6 and np.max(np.abs(adapt.tp_true)) < 19.6
+
+
+def test_the_sensed_torque_is_the_measured_less_the_sensors_noise():
+    from rdht._validate import InputError
+
+    ctl = TorqueController.design(DESIGN, 25.0, 0.7071)
+    sc = S.replace(S.PRESETS["steady"], duration_s=3.0)
+    sp = ordinary_setpoint(3.0, 1e-3, seed=1)
+    ideal = run_scenario(sc, ctl, sp, seed=5, noise=False)
+    np.testing.assert_array_equal(ideal.tp_sensed, ideal.tp)  # no noise: nothing taken off
+    run = run_scenario(sc, ctl, sp, seed=5)
+    params = sc.base_params
+    per_pa = (run.tp - run.tp_sensed) / (np.sqrt(2.0) * params.sensors.pressure_noise_pa)
+    # the two pressure channels' independent noise through the torque's area-radius product:
+    # 3000 samples give its RMS to about 1.3 % (one sigma); 5 % is beyond sampling
+    assert np.std(per_pa) == pytest.approx(params.transmission.torque_per_pa_m3, rel=0.05)
+    rm = tracking_error_rms(run, 25.0, 0.7071, DESIGN.delay_s, 1.0)
+    rs = tracking_error_rms(run, 25.0, 0.7071, DESIGN.delay_s, 1.0, "sensed")
+    assert rs < rm  # the noise no controller tracks is out
+    with pytest.raises(InputError, match="signal must be one of measured, sensed, true"):
+        tracking_error_rms(run, 25.0, 0.7071, DESIGN.delay_s, 1.0, "filtered")
