@@ -20,20 +20,26 @@ TRUE = PlantModel(30.0, 0.09, 3.6e-3, 1.05)
 DESIGN = PlantModel.from_table1(150)
 
 
-def closed_loop(true, design, n, seed, noise_rms, pole):
+def closed_loop(true, design, n, seed, noise_rms, pole, square_hz=0.5, switch=None):
     """The Smith-predictor loop designed on ``design`` around the exact sampled ``true`` plant,
     with output noise of RMS ``noise_rms`` (Nm) coloured by a first-order pole at ``pole``
-    (0: white), the setpoint a 0.5 Hz square wave plus a 0.1 Nm dither. Returns (r, u, y)."""
+    (0: white), the setpoint a ``square_hz`` square wave plus a 0.1 Nm dither; ``switch`` =
+    (k, model): from sample k on, the design on that model (installed bumplessly). Returns
+    (r, u, y)."""
     ctl = TorqueController.design(design, 25.0, 0.7071)
+    if switch is not None:
+        ctl = A.AdaptiveController(ctl, 0.02)
     dp = DiscretePlant.from_plant(true, DT)
     rng = np.random.default_rng(seed)
     v = lfilter([1.0 - pole], [1.0, -pole], rng.standard_normal(n))
     v *= noise_rms / np.std(v)
-    r = np.resize(A.dither(0.1, DT), n) + 0.5 * np.sign(np.sin(2 * np.pi * 0.5 * DT * np.arange(n)))
+    r = np.resize(A.dither(0.1, DT), n) + 0.5 * np.sign(np.sin(2 * np.pi * square_hz * DT * np.arange(n)))
     x = np.zeros(2)
     u, y = np.zeros(n), np.zeros(n)
     d = dp.delay_samples
     for k in range(n):
+        if switch is not None and k == switch[0]:
+            ctl.install(switch[1], 25.0)
         y[k] = dp.c @ x + v[k]
         u[k] = ctl.step(float(r[k]), float(y[k]))
         ua = u[k - d - 1] if k - d - 1 >= 0 else 0.0
@@ -287,3 +293,20 @@ def test_whatever_the_estimate_the_installed_design_is_certified_on_it(
         assert sup.installed_target_hz == sup.min_target_hz
     else:
         assert index * robust.SAFETY <= 1.0 + 1e-9, d
+
+
+def test_a_design_change_inside_the_window_splits_stage_one():
+    true = PlantModel(28.7, 0.09, 3.0e-3)
+    mismatched = PlantModel(32.7, 0.089, 3.0e-3)  # rings against the true plant
+    errs = {True: [], False: []}
+    for seed in range(4):
+        r, u, y = closed_loop(true, mismatched, 2000, seed, 0.02, 0.0, square_hz=1.3, switch=(1000, true))
+        for split in (True, False):
+            e = A.estimate_closed_loop(r, u, y, DT, mismatched, breaks=[1000] if split else ())
+            errs[split].append([e.freq_hz / true.freq_hz - 1.0, (e.delay_s - true.delay_s) / DT])
+    split, single = (np.abs(np.mean(errs[k], axis=0)) for k in (True, False))
+    # one r -> u map for two loops biases the delay; one per side halves that bias, and stays
+    # within the targets' tolerances (3 %, 0.25 sample) with a margin (the first half's loop
+    # rings longer than the FIR, which leaves about 1 % in frequency)
+    assert split[0] < 0.015 and split[1] < 0.1
+    assert split[1] < 0.5 * single[1]

@@ -12,8 +12,7 @@ from scipy.signal import lfilter
 
 from rdht._validate import InputError
 from rdht.control import adaptive as A
-from rdht.control.controller import TorqueController
-from rdht.model.plant import DiscretePlant, PlantModel
+from rdht.model.plant import PlantModel
 
 DT = 1e-3
 WINDOW_S, HOP_S = 2.0, 0.5
@@ -157,47 +156,8 @@ def test_a_drift_is_followed_without_lag():
 
 
 # ---------------------------------------------------------------------------------------------
-# a design change inside the window
+# a design change inside the window (the estimate across it: tests/control/test_adaptive.py)
 # ---------------------------------------------------------------------------------------------
-
-
-def _loop_with_a_switch(true, design_a, design_b, n, k_switch, seed):
-    """The Smith-predictor loop on ``true`` (exact, sampled), designed on ``design_a`` and from
-    sample ``k_switch`` on ``design_b`` (installed bumplessly), white output noise 0.02 Nm."""
-    ctl = A.AdaptiveController(TorqueController.design(design_a, 25.0, 0.7071), 0.02)
-    dp = DiscretePlant.from_plant(true, DT)
-    rng = np.random.default_rng(seed)
-    v = 0.02 * rng.standard_normal(n)
-    r = np.resize(A.dither(0.1, DT), n) + 0.5 * np.sign(np.sin(2 * np.pi * 1.3 * DT * np.arange(n)))
-    x = np.zeros(2)
-    u, y = np.zeros(n), np.zeros(n)
-    d = dp.delay_samples
-    for k in range(n):
-        if k == k_switch:
-            ctl.install(design_b, 25.0)
-        y[k] = dp.c @ x + v[k]
-        u[k] = ctl.step(float(r[k]), float(y[k]))
-        ua = u[k - d - 1] if k - d - 1 >= 0 else 0.0
-        ub = u[k - d] if k - d >= 0 else 0.0
-        x = dp.phi @ x + dp.gamma_a * ua + dp.gamma_b * ub
-    return r, u, y
-
-
-def test_a_design_change_inside_the_window_splits_stage_one():
-    true = PlantModel(28.7, 0.09, 3.0e-3)
-    mismatched = PlantModel(32.7, 0.089, 3.0e-3)  # rings against the true plant
-    errs = {True: [], False: []}
-    for seed in range(4):
-        r, u, y = _loop_with_a_switch(true, mismatched, true, 2000, 1000, seed)
-        for split in (True, False):
-            e = A.estimate_closed_loop(r, u, y, DT, mismatched, breaks=[1000] if split else ())
-            errs[split].append([e.freq_hz / true.freq_hz - 1.0, (e.delay_s - true.delay_s) / DT])
-    split, single = (np.abs(np.mean(errs[k], axis=0)) for k in (True, False))
-    # one r -> u map for two loops biases the delay; one per side halves that bias, and stays
-    # within the targets' tolerances (3 %, 0.25 sample) with a margin (the first half's loop
-    # rings longer than the FIR, which leaves about 1 % in frequency)
-    assert split[0] < 0.015 and split[1] < 0.1
-    assert split[1] < 0.5 * single[1]
 
 
 def test_a_stretch_too_short_for_its_own_map_is_trimmed_off():

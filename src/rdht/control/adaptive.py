@@ -1099,10 +1099,7 @@ class Adaptation:
             "design_target_freq_hz": dec.target_freq_hz,
             "index": dec.index,
             "reason": dec.reason,
-            "window_freq_hz": raw.freq_hz,
-            "window_freq_hz_std": raw.freq_hz_std,
-            "window_delay_ms_sampled": raw.delay_s * 1e3,
-            "window_delay_ms_sampled_std": raw.delay_s_std * 1e3,
+            **{f"window_{k}": v for k, v in raw.as_dict().items() if f"window_{k}" in LOG_COLUMNS},
             "windows_combined": len(self.fusion) if raw.informative else 0,
         }
 
