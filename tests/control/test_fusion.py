@@ -69,38 +69,44 @@ def test_the_sandwich_is_the_lagged_sum_of_scores():
 # ---------------------------------------------------------------------------------------------
 
 
-def test_windows_on_one_plant_are_combined_and_their_error_shrinks():
+def test_windows_on_one_plant_are_combined_and_their_error_shrinks_to_the_floor():
     fu = A.Fusion(WINDOW_S, DT)
     rng = np.random.default_rng(0)
-    vals = [(30.0 + 0.15 * rng.standard_normal(), 3e-3 + 0.05e-3 * rng.standard_normal()) for _ in range(20)]
-    out = _feed(fu, vals)
+    vals = [(30.0 + 0.3 * rng.standard_normal(), 3e-3 + 0.2e-3 * rng.standard_normal()) for _ in range(20)]
+    out = [fu.add(2.0 + i * HOP_S, _est(f, d, freq_std=0.3, delay_std=0.2e-3)) for i, (f, d) in enumerate(vals)]
     assert len(fu) == 9  # 6 s of windows every 0.5 s, each 2 s long
-    single = fu.window_std(_est(30.0, 3e-3), "freq_hz")
-    # at least the floor of one window's scatter: 0.5 % of 30 Hz (the stated 0.02 Hz is less)
-    assert single == pytest.approx(0.005 * 30.0)
-    assert out[0].freq_hz_std == pytest.approx(0.005 * vals[0][0])  # one window: its floor
-    # 6 s of windows hold three independent ones: the error falls by sqrt(3) (the floors
-    # follow each window's value, within 1 % of 30 Hz here)
-    assert out[-1].freq_hz_std == pytest.approx(single / math.sqrt(3.0), rel=0.01)
-    assert out[-1].delay_s_std == pytest.approx(0.1 * DT / math.sqrt(3.0), rel=1e-9)
+    # stated errors above the scatter floor (0.5 %, 0.1 sample): 6 s of windows hold three
+    # independent ones, the error falls by sqrt(3)
+    assert out[0].freq_hz_std == pytest.approx(0.3)
+    assert out[-1].freq_hz_std == pytest.approx(0.3 / math.sqrt(3.0), rel=1e-9)
+    assert out[-1].delay_s_std == pytest.approx(0.2e-3 / math.sqrt(3.0), rel=1e-9)
+    # stated errors below the floor: one window counts with the floor, and so does the
+    # combination (the error common to all windows on a plant does not average out)
+    fu = A.Fusion(WINDOW_S, DT)
+    out = _feed(fu, [(30.0, 3e-3)] * 20)
+    assert fu.window_std(_est(30.0, 3e-3), "freq_hz") == pytest.approx(0.005 * 30.0)
+    assert out[0].freq_hz_std == pytest.approx(0.005 * 30.0)
+    assert out[-1].freq_hz_std == pytest.approx(0.005 * 30.0)
+    assert out[-1].delay_s_std == pytest.approx(0.1 * DT)
 
 
 def test_the_combined_error_covers_the_truth_as_stated():
-    # windows scattering by exactly the floor (0.5 %, 0.1 sample), independent every 2 s: the
-    # combined estimate's error over many stretches, in its own standard errors, has RMS ~1
+    # windows stated and scattering at 1 % and 0.2 sample (twice the floors), independent every
+    # 2 s: the combined estimate's error over many stretches, in its own standard errors, has
+    # RMS ~1 (4 windows over 8 s: the last 3 combined, 3 independent)
     rng = np.random.default_rng(1)
     z = []
     for _ in range(300):
         fu = A.Fusion(WINDOW_S, DT)
         last = None
-        for i in range(4):  # non-overlapping windows: t every 2 s
-            f = 30.0 * (1.0 + 0.005 * rng.standard_normal())
-            d = 3e-3 + 0.1 * DT * rng.standard_normal()
-            last = fu.add(2.0 + 2.0 * i, _est(f, d))
+        for i in range(4):
+            f = 30.0 * (1.0 + 0.01 * rng.standard_normal())
+            d = 3e-3 + 0.2 * DT * rng.standard_normal()
+            last = fu.add(2.0 + 2.0 * i, _est(f, d, freq_std=0.3, delay_std=0.2e-3))
         z.append([(last.freq_hz - 30.0) / last.freq_hz_std, (last.delay_s - 3e-3) / last.delay_s_std])
     rms = np.sqrt(np.mean(np.square(z), axis=0))
-    # 4 windows over 8 s span the 6 s limit: 3 combined of 3 independent; 300 stretches give
-    # the RMS to about +/- 4 % (one sigma)
+    # 300 stretches give the RMS to about +/- 4 % (one sigma); an outlier held out now and then
+    # (beyond 4 standard errors) trims it a little
     np.testing.assert_allclose(rms, 1.0, atol=0.15)
 
 
@@ -135,7 +141,7 @@ def test_a_window_that_determines_nothing_marks_a_restart():
     _feed(fu, [(30.0, 3e-3)] * 5)
     fu.mark(5.0)
     assert len(fu) == 0
-    assert fu.add(5.5, _est(30.0, 3e-3)).freq_hz_std == pytest.approx(0.005 * 30.0)
+    assert fu.add(5.5, _est(30.0, 3e-3)).freq_hz_std == pytest.approx(0.005 * 30.0)  # one window, its floor
     with pytest.raises(InputError, match="only informative estimates"):
         fu.add(6.0, _est(30.0, 3e-3, informative=False))
 

@@ -695,6 +695,10 @@ class Supervisor:
     max_delay_s : float
         Longest delay a design may have (the delay line); an estimate beyond it cannot be
         designed for and the fallback keeps the installed model.
+    confirm : int
+        How many informative estimates in a row must move the plant (hysteresis) before a
+        still-certified design is replaced (overlapping windows share data: a run of windows
+        confirms a move only when its first and last share none).
     """
 
     model: PlantModel
@@ -710,11 +714,14 @@ class Supervisor:
     rejected: int = 0
     fallbacks: int = 0
     starved: int = 0
+    confirm: int = 2
 
     def __post_init__(self) -> None:
         if math.isnan(self.installed_target_hz):
             self.installed_target_hz = float(self.target_freq_hz)
-        self._previous: Estimate | None = None
+        if not (isinstance(self.confirm, int) and self.confirm >= 1):
+            raise InputError(f"confirm must be an integer >= 1, got {self.confirm!r}")
+        self._streak = 0
 
     def _index(self, est: Estimate, model: PlantModel, wt: float) -> float:
         from rdht.control import robust
@@ -729,9 +736,10 @@ class Supervisor:
         return self._index(est, self.model, self.installed_target_hz) * self.safety <= 1.0
 
     def _moved(self, est: Estimate) -> bool:
-        """``est`` and the estimate before it (informative) both moved from the installed model."""
-        prev, self._previous = self._previous, est
-        return prev is not None and self._moved_one(est) and self._moved_one(prev)
+        """``est`` and the ``confirm`` - 1 informative estimates before it all moved from the
+        installed model."""
+        self._streak = self._streak + 1 if self._moved_one(est) else 0
+        return self._streak >= self.confirm
 
     def _moved_one(self, est: Estimate) -> bool:
         m, k, dt = self.model, HYSTERESIS_SIGMAS, self.dt_s
@@ -754,7 +762,7 @@ class Supervisor:
         """The action for ``est``; the supervisor's installed design and counters follow it."""
         cur = (self.model, self.installed_target_hz)
         if not est.informative:
-            self._previous = None
+            self._streak = 0
             self.starved += 1
             return Decision("starved", *cur, math.nan, est.reason or "not enough excitation")
         new = PlantModel(est.freq_hz, est.zeta, min(est.delay_s, self.max_delay_s), est.gain)
@@ -818,7 +826,7 @@ class Supervisor:
         return Decision("keep", *cur, idx_installed, "no significant change")
 
     def _install(self, model: PlantModel, wt: float) -> None:
-        self._previous = None
+        self._streak = 0
         self.model = model
         self.installed_target_hz = float(wt)
 
@@ -852,7 +860,8 @@ class Fusion:
     carried to the newest window along their trend when the trend's slope is significant
     (:data:`TREND_SIGMAS`: a drift, as in a warm-up, is followed without lag). Its standard
     error is the windows' divided by the number of independent windows the stretch holds (its
-    length over one window's: overlapping windows share their data). A window whose frequency
+    length over one window's: overlapping windows share their data), never below the scatter
+    floor (part of a window's error is common to all windows on the plant). A window whose frequency
     or delay lies beyond :data:`FUSE_SIGMAS` of the combination marks a change: the
     combination restarts from it.
 
@@ -939,7 +948,10 @@ class Fusion:
         n_ind = (c[-1] - c[0] + self.window_s) / self.window_s
         cm, xm = float(w @ c / w.sum()), float(w @ x / w.sum())
         var_window = x.size / float(w.sum())  # the windows' mean variance
-        var_mean = var_window / n_ind
+        # part of a window's error is common to all windows on the plant (the fit's weighting
+        # of the frequencies), which averaging does not remove: never below one window's floor
+        floor = WINDOW_SCATTER[name] * (self.dt_s if name == "delay_s" else abs(xm))
+        var_mean = max(var_window / n_ind, floor**2)
         spread = float(np.sum((c - cm) ** 2))
         if x.size < 4 or not spread > 0:
             return xm, math.sqrt(var_mean)
@@ -1046,6 +1058,7 @@ class Adaptation:
             safety=s.safety,
             sigmas=s.sigmas,
             max_delay_s=self.max_delay_s,
+            confirm=math.ceil(self.window / self.hop - 1e-9) + 1,
         )
         self.fusion = Fusion(s.window_s, controller.dt)
         self.rows: list[dict] = []
