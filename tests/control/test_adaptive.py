@@ -310,3 +310,28 @@ def test_a_design_change_inside_the_window_splits_stage_one():
     # rings longer than the FIR, which leaves about 1 % in frequency)
     assert split[0] < 0.015 and split[1] < 0.1
     assert split[1] < 0.5 * single[1]
+
+
+def test_a_small_move_needs_a_run_of_windows_that_share_no_data():
+    # -3 %: beyond the 2.5 % hysteresis, within twice it; the design stays certified on it
+    sup = A.Supervisor(DESIGN, 25.0, 0.7071, DT, confirm=5)
+    est = _est(0.97 * DESIGN.freq_hz, DESIGN.zeta, DESIGN.delay_s, 1.0)
+    assert [sup.decide(est).action for _ in range(4)] == ["keep"] * 4
+    assert sup.decide(est).action == "update" and sup.updates == 1
+    # a run broken by one estimate back on the installed model starts again
+    sup = A.Supervisor(DESIGN, 25.0, 0.7071, DT, confirm=5)
+    back = _est(DESIGN.freq_hz, DESIGN.zeta, DESIGN.delay_s, 1.0)
+    actions = [sup.decide(e).action for e in (est, est, est, back, est, est, est, est)]
+    assert actions == ["keep"] * 8 and sup.updates == 0
+
+
+def test_a_large_move_is_confirmed_by_the_next_window():
+    # -6 %: beyond twice the hysteresis; two in a row install whatever confirm says
+    sup = A.Supervisor(DESIGN, 25.0, 0.7071, DT, confirm=5)
+    est = _est(0.94 * DESIGN.freq_hz, DESIGN.zeta, DESIGN.delay_s, 1.0)
+    assert [sup.decide(est).action for _ in range(2)] == ["keep", "update"]
+
+
+def test_confirm_is_validated():
+    with pytest.raises(InputError, match="confirm must be an integer >= 1, got 0"):
+        A.Supervisor(DESIGN, 25.0, 0.7071, DT, confirm=0)

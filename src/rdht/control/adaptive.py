@@ -721,7 +721,7 @@ class Supervisor:
             self.installed_target_hz = float(self.target_freq_hz)
         if not (isinstance(self.confirm, int) and self.confirm >= 1):
             raise InputError(f"confirm must be an integer >= 1, got {self.confirm!r}")
-        self._streak = 0
+        self._streak = self._streak_large = 0
 
     def _index(self, est: Estimate, model: PlantModel, wt: float) -> float:
         from rdht.control import robust
@@ -737,17 +737,20 @@ class Supervisor:
 
     def _moved(self, est: Estimate) -> bool:
         """``est`` and the ``confirm`` - 1 informative estimates before it all moved from the
-        installed model."""
+        installed model, or ``est`` and the one before it both moved by more than twice the
+        hysteresis (a large move needs no long confirmation: no run of windows on one plant
+        scatters that far)."""
         self._streak = self._streak + 1 if self._moved_one(est) else 0
-        return self._streak >= self.confirm
+        self._streak_large = self._streak_large + 1 if self._moved_one(est, 2.0) else 0
+        return self._streak >= self.confirm or self._streak_large >= 2
 
-    def _moved_one(self, est: Estimate) -> bool:
+    def _moved_one(self, est: Estimate, scale: float = 1.0) -> bool:
         m, k, dt = self.model, HYSTERESIS_SIGMAS, self.dt_s
         return (
-            abs(est.freq_hz - m.freq_hz) > max(k * est.freq_hz_std, HYSTERESIS_FREQ_REL * m.freq_hz)
-            or abs(est.delay_s - m.delay_s) > max(k * est.delay_s_std, HYSTERESIS_DELAY_SAMPLES * dt)
-            or abs(est.zeta - m.zeta) > max(k * est.zeta_std, HYSTERESIS_ZETA_REL * m.zeta)
-            or abs(est.gain - m.gain) > max(k * est.gain_std, HYSTERESIS_GAIN_REL * m.gain)
+            abs(est.freq_hz - m.freq_hz) > scale * max(k * est.freq_hz_std, HYSTERESIS_FREQ_REL * m.freq_hz)
+            or abs(est.delay_s - m.delay_s) > scale * max(k * est.delay_s_std, HYSTERESIS_DELAY_SAMPLES * dt)
+            or abs(est.zeta - m.zeta) > scale * max(k * est.zeta_std, HYSTERESIS_ZETA_REL * m.zeta)
+            or abs(est.gain - m.gain) > scale * max(k * est.gain_std, HYSTERESIS_GAIN_REL * m.gain)
         )
 
     def _fastest_certified(self, est: Estimate, model: PlantModel, upto_hz: float) -> float:
@@ -762,7 +765,7 @@ class Supervisor:
         """The action for ``est``; the supervisor's installed design and counters follow it."""
         cur = (self.model, self.installed_target_hz)
         if not est.informative:
-            self._streak = 0
+            self._streak = self._streak_large = 0
             self.starved += 1
             return Decision("starved", *cur, math.nan, est.reason or "not enough excitation")
         new = PlantModel(est.freq_hz, est.zeta, min(est.delay_s, self.max_delay_s), est.gain)
@@ -826,7 +829,7 @@ class Supervisor:
         return Decision("keep", *cur, idx_installed, "no significant change")
 
     def _install(self, model: PlantModel, wt: float) -> None:
-        self._streak = 0
+        self._streak = self._streak_large = 0
         self.model = model
         self.installed_target_hz = float(wt)
 
