@@ -104,6 +104,7 @@ def runner(seconds: float, adapt: bool, tmp: str, tag: str) -> dict:
 
 
 def main() -> int:
+    """Measure, print the figures against their targets, and write the JSON."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0, help="length of each run, s (default 10)")
     ap.add_argument("--json", default=None)

@@ -127,6 +127,7 @@ def error_calibration(rows, truths: dict, t0_s: float) -> dict:
 
 
 def one(sc: S.Scenario, ctl: TorqueController, seed: int, truths: dict, noise: bool = True) -> dict:
+    """The fixed and the adaptive run of one scenario and seed, and their figures."""
     sp = ordinary_setpoint(sc.duration_s, DT, seed=1000 + seed)
     fixed = run_scenario(sc, ctl, sp, seed=seed, noise=noise)
     t0 = time.perf_counter()
@@ -192,6 +193,7 @@ def truths_for(sc: S.Scenario) -> dict:
 
 
 def main(argv=None) -> int:
+    """Run the study and print its per-run lines and summary."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--scenarios", default="posture,warmup,delay-step,steady")
