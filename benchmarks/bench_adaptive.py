@@ -4,7 +4,7 @@ period jitter and late ticks, ``rdht run`` over UDP against ``rdht serve-twin``:
 latency and late answers) with and without ``--adapt``, run back to back in the same
 conditions; idle and with two CPU-bound background processes (started and stopped here).
 
-Targets (issue 21): estimation < 5 % of one core at 1 kHz; runner latency p99.9 unchanged
+Targets: estimation < 5 % of one core at 1 kHz; runner latency p99.9 unchanged
 within noise (the ratio adapt / fixed next to the ratio of two fixed runs, the noise).
 
     python benchmarks/bench_adaptive.py [--seconds 10] [--json out.json]
@@ -104,6 +104,7 @@ def runner(seconds: float, adapt: bool, tmp: str, tag: str) -> dict:
 
 
 def main() -> int:
+    """Measure, print the figures against their targets, and write the JSON."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0, help="length of each run, s (default 10)")
     ap.add_argument("--json", default=None)
@@ -142,12 +143,11 @@ def main() -> int:
                 f"  rdht run --io twin {key} p99.9: fixed {fa['p99.9']:.1f} / {fb['p99.9']:.1f} us, adapt "
                 f"{ad['p99.9']:.1f} us: adapt / fixed {ratio:.2f}x (fixed / fixed {noise:.2f}x, the noise)"
             )
-        fa, ad, fb = (r[x]["udp"]["latency_us"] for x in ("fixed_a", "adapt", "fixed_b"))
-        print(
-            f"  rdht run udp receive-to-send latency p99.9: fixed {fa['p99.9']:.1f} / {fb['p99.9']:.1f} us, "
-            f"adapt {ad['p99.9']:.1f} us: adapt / fixed {ad['p99.9'] / max(0.5 * (fa['p99.9'] + fb['p99.9']), 1e-9):.2f}x "
-            f"(fixed / fixed {fb['p99.9'] / max(fa['p99.9'], 1e-9):.2f}x)"
-        )
+        fa, ad, fb = (r[x]["udp"].get("latency_us") for x in ("fixed_a", "adapt", "fixed_b"))
+        if not all(isinstance(v, dict) and v.get("p99.9") is not None for v in (fa, ad, fb)):
+            print("  rdht run udp receive-to-send latency: a run's stats hold no latency figures (no answers timed)")
+        else:
+            _print_latency(fa, ad, fb)
         late = {x: r[x]["twin"]["late_fraction"] for x in ("fixed_a", "adapt", "fixed_b")}
         print(
             f"  twin ticks late: fixed {100 * late['fixed_a']:.3f} % / {100 * late['fixed_b']:.3f} %, "
@@ -161,6 +161,16 @@ def main() -> int:
         with open(args.json, "w") as fh:
             json.dump(res, fh, indent=1)
     return 0
+
+
+def _print_latency(fa: dict, ad: dict, fb: dict) -> None:
+    """The UDP receive-to-send p99.9 of the fixed, adaptive and second fixed run, and the ratios."""
+    mean_fixed = max(0.5 * (fa["p99.9"] + fb["p99.9"]), 1e-9)
+    print(
+        f"  rdht run udp receive-to-send latency p99.9: fixed {fa['p99.9']:.1f} / {fb['p99.9']:.1f} us, "
+        f"adapt {ad['p99.9']:.1f} us: adapt / fixed {ad['p99.9'] / mean_fixed:.2f}x "
+        f"(fixed / fixed {fb['p99.9'] / max(fa['p99.9'], 1e-9):.2f}x)"
+    )
 
 
 class _null:
