@@ -57,10 +57,19 @@ def test_is_stable_agrees_with_the_eigenvalues_at_short_sample_periods(dt_ms, st
     dt = dt_ms * 1e-3
     plant = PlantModel(32.0, 0.08, 3.75e-3 - dt / 2)
     ctl = TorqueController.design(plant, 25.0, 0.7, dt=dt, structure=structure, design_only=True)
+    # at 0.01 ms the realisation has 750+ states (the predictor's and the plant's delay lines):
+    # the reproducer itself (the exact model) and the +/-10 % plants, whose eigenvalues take
+    # seconds each; the larger errors and the delay errors (up to 2300 states, half a minute
+    # each) are checked at the longer sample periods
+    short = dt_ms < 0.05
     cases = (
         [plant]
-        + [PlantModel(32.0 * (1 + e), 0.08, plant.delay_s) for e in (-0.1, 0.1, -0.3, 0.5)]
-        + [PlantModel(32.0, 0.08, plant.delay_s + x) for x in (5e-3, 12e-3, 30e-3) if (plant.delay_s + x) / dt < 2000]
+        + [PlantModel(32.0 * (1 + e), 0.08, plant.delay_s) for e in ((-0.1, 0.1) if short else (-0.1, 0.1, -0.3, 0.5))]
+        + [
+            PlantModel(32.0, 0.08, plant.delay_s + x)
+            for x in (5e-3, 12e-3, 30e-3)
+            if (plant.delay_s + x) / dt < 2000 and not short
+        ]
     )
     verdicts = []
     for true in cases:
