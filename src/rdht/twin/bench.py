@@ -176,10 +176,9 @@ class Bench:
         s = self.params.sensors
         if not self.noise:
             return np.zeros((n, 3))
+        # scaled in place, in one broadcast pass over the (n, 3) draws
         z = self._rng.standard_normal((n, 3))
-        z[:, 0] *= s.pressure_noise_pa
-        z[:, 1] *= s.pressure_noise_pa
-        z[:, 2] *= s.load_cell_noise_n
+        z *= np.array([s.pressure_noise_pa, s.pressure_noise_pa, s.load_cell_noise_n])
         return z
 
     def run(
@@ -259,12 +258,15 @@ class Bench:
                 else:
                     external.prime(u0)
         ref = condition.reference(n, self.dt)
-        log = np.zeros((n, physics.N_CHANNELS))
+        # channel-major storage, handed to the kernel as its (sample, channel) view: each
+        # channel is then one contiguous row, kept without a strided copy
+        rows = np.zeros((physics.N_CHANNELS, n))
+        log = rows.T
         if controller is not None and external is not None:
             _run_external(p, x, ring, k0, sp, ref, self._noise(n), external, log, p[physics.P_DT])
         else:
             physics.run(p, x, ring, k0, cmd, sp, ref, self._noise(n), controller is not None, ctl, log)
-        ch = {name: log[:, i].copy() for i, name in enumerate(physics.CHANNELS)}
+        ch = dict(zip(physics.CHANNELS, rows, strict=True))
         return BenchLog(t_s=np.arange(n) * self.dt, channels=ch)
 
     def chirp(

@@ -86,10 +86,11 @@ class TransmissionParams:
     hose_inner_diameter_m: float = HOSE_INNER_DIAMETER_M  # [paper] 6 mm
     fluid_density_kg_m3: float = 998.0  # [datasheet] water, 20 C
     fluid_viscosity_pa_s: float = 1.0e-3  # [datasheet] water, 20 C
-    # segments of the distributed line per metre of hose: enough that the first two modes
-    # converge to < 1 % (tests/test_twin.py checks n against 2n); per metre, so a segment's
-    # own frequency (and the integration step it needs) does not depend on the hose length
-    line_segments_per_metre: float = 8.0
+    # segments of the distributed line per metre of hose: enough that the four lowest modes
+    # converge to < 1 % (tests/test_twin.py checks n against 2n), and few enough that a
+    # segment's own frequency lets the leapfrog run at four substeps per sample; per metre,
+    # so that frequency (and the integration step it needs) does not depend on the hose length
+    line_segments_per_metre: float = 7.0
     # effective bulk modulus of fluid + entrained air + Kevlar-braided hose wall; sets the
     # hose's compliance per metre and its wave speed sqrt(B / rho) [calibrated]
     effective_bulk_modulus_pa: float = 2.45567e8
@@ -277,10 +278,10 @@ class TwinParams:
     output: OutputParams = field(default_factory=OutputParams)
     sensors: SensorParams = field(default_factory=SensorParams)
     sample_period_s: float = SAMPLE_PERIOD_S
-    # internal integration steps per sample (200 us; the leapfrog scheme is converged there:
-    # Table I's fit moves < 0.1 % from 5 to 20 substeps); raised automatically for short
-    # hoses, whose line segments are stiffer (see physics.pack)
-    substeps: int = 5
+    # internal integration steps per sample (250 us; the leapfrog scheme is converged there:
+    # tests/twin/test_integration.py checks Table I's fit against 4x the substeps); raised
+    # automatically for short hoses, whose line segments are stiffer (see physics.pack)
+    substeps: int = 4
 
     def __post_init__(self):
         _validate.positive("sample_period_s", self.sample_period_s)

@@ -105,6 +105,14 @@ PARAM_FIELDS = (
     "damp",
     "cog_cp",
     "cog_sp",
+    # reciprocals the substep loop multiplies by: Dahl break-away angles, the tip's node mass
+    "inv_thc_m",
+    "inv_thc_o",
+    "inv_m_tip",
+    # and the sensors' quantisation steps' reciprocals
+    "inv_q_p",
+    "inv_q_lc",
+    "inv_q_enc",
 )
 P = namedtuple("ParamIndex", PARAM_FIELDS)(*range(len(PARAM_FIELDS)))
 N_PARAMS = len(PARAM_FIELDS)
@@ -235,6 +243,10 @@ def pack(
     p[P.h_i] = h / p[P.i_seg]
     p[P.damp] = 1.0 / (1.0 + h * p[P.r_seg] / p[P.i_seg])
     p[P.cog_cp], p[P.cog_sp] = math.cos(m.cogging_compensation_phase_rad), math.sin(m.cogging_compensation_phase_rad)
+    p[P.inv_thc_m] = 1.0 / m.friction_break_away_rad
+    p[P.inv_thc_o] = 1.0 / t.output_friction_break_away_rad
+    p[P.inv_m_tip] = 0.0 if pinned else 1.0 / p[P.m_tip]
+    p[P.inv_q_p], p[P.inv_q_lc], p[P.inv_q_enc] = 1.0 / p[P.q_p], 1.0 / p[P.q_lc], 1.0 / p[P.q_enc]
     return p
 
 
@@ -258,23 +270,32 @@ def state_by_name(p: np.ndarray, x: np.ndarray) -> dict:
     return d
 
 
-@njit(cache=True, nogil=True)
-def _quantize(x, q):
-    return q * math.floor(x / q + 0.5) if q > 0 else x
+_THIRD = 1.0 / 3.0
+# floating-point freedoms for the substep loop: contraction to fused multiply-adds,
+# reassociation, reciprocals (no assumption that values are finite: a diverging run must
+# still show up as inf / nan)
+_FAST = {"contract", "reassoc", "arcp", "nsz"}
 
 
 @njit(cache=True, nogil=True)
-def _dahl(f, dtheta, f_c, theta_c):
+def _quantize(x, q, inv_q):
+    """``x`` rounded to the nearest multiple of the step ``q`` (``inv_q`` = 1 / q; q = 0: as is)."""
+    return q * math.floor(x * inv_q + 0.5) if q > 0 else x
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _dahl(f, dtheta, f_c, inv_theta_c):
     """Dahl friction after a displacement ``dtheta``: elastic (stiffness f_c / theta_c) for
-    small motions, Coulomb f_c after ~theta_c of sliding; integrated exactly per step."""
+    small motions, Coulomb f_c after ~theta_c of sliding; integrated exactly per step
+    (``inv_theta_c`` = 1 / theta_c)."""
     if f_c <= 0.0:
         return 0.0
     if dtheta == 0.0:
         return f
-    a = abs(dtheta) / theta_c
-    # exp(-a); for the small steps of a substep a (2,2) Pade form is exact to ~a^5 / 144 and
-    # much cheaper than exp
-    e = (1.0 - 0.5 * a + a * a / 12.0) / (1.0 + 0.5 * a + a * a / 12.0) if a < 0.05 else math.exp(-a)
+    a = abs(dtheta) * inv_theta_c
+    # exp(-a); for the small steps of a substep its Taylor polynomial to a^4 (error below
+    # a^5 / 120) is exact to rounding and needs no division
+    e = 1.0 - a * (1.0 - 0.5 * a * (1.0 - _THIRD * a * (1.0 - 0.25 * a))) if a < 0.02 else math.exp(-a)
     target = f_c if dtheta > 0.0 else -f_c
     return target - (target - f) * e
 
@@ -292,6 +313,17 @@ def distal_pressures(p, x):
     beta, p0 = p[P.beta_dist], p[P.p0]
     pa = p0 + (x[va + n] + beta * (x[qa + n - 1] - aer * x[X.omega_o])) * inv_c
     pb = p0 + (x[vb + n] + beta * (x[qb + n - 1] + aer * x[X.omega_o])) * inv_c
+    return max(pa, 0.0), max(pb, 0.0)
+
+
+@njit(cache=True, nogil=True)
+def _distal_pressures_work(p, qe, vol, omega_o):
+    """:func:`distal_pressures` from the lines in the work rows (see :func:`workspace`)."""
+    n = int(p[P.n_seg])
+    aer, inv_c = p[P.aer], 1.0 / p[P.c_dist]
+    beta, p0 = p[P.beta_dist], p[P.p0]
+    pa = p0 + (vol[n] + beta * (qe[n] - aer * omega_o)) * inv_c
+    pb = p0 + (vol[2 * n + 2] + beta * (qe[2 * n + 2] + aer * omega_o)) * inv_c
     return max(pa, 0.0), max(pb, 0.0)
 
 
@@ -337,11 +369,14 @@ def workspace(p):
     return w
 
 
-@njit(cache=True, nogil=True)
-def _drift_and_pressures(qe, vol, pr, invc, beta, m, hh, twice, p0):
-    """Volumes drift by ``hh`` (twice in a row when ``twice``: the second half step of one
-    substep and the first of the next, which see the same flows), then the node pressures
-    p = max(0, p0 + (V + beta dV/dt) / C)."""
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _line_substep(qe, vol, pr, invc, beta, m, hh, twice, p0, h_i, damp):
+    """One substep of both lines in one pass over the nodes: each node's volume drifts by
+    ``hh`` (twice in a row when ``twice``: the second half step of one substep and the first
+    of the next, which see the same flows), its pressure p = max(0, p0 + (V + beta dV/dt) / C)
+    follows, and the flow entering it is updated from the pressure difference to the node
+    before, friction implicit (``damp`` = 1 / (1 + h R / I), ``h_i`` = h / I). A node's
+    volume uses the flows before their update, the flow's update the pressures after."""
     for j in range(m):
         d = qe[j] - qe[j + 1]
         v = vol[j] + hh * d
@@ -350,20 +385,85 @@ def _drift_and_pressures(qe, vol, pr, invc, beta, m, hh, twice, p0):
         vol[j] = v
         x = p0 + (v + beta[j] * d) * invc[j]
         pr[j] = x if x > 0.0 else 0.0
-
-
-@njit(cache=True, nogil=True)
-def _flows(qe, pr, m, h_i, damp):
-    """Flows between neighbouring nodes from their pressure difference, friction implicit
-    (``damp`` = 1 / (1 + h R / I), ``h_i`` = h / I)."""
     for j in range(1, m):
         qe[j] = (qe[j] + h_i * (pr[j - 1] - pr[j])) * damp
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _drift(qe, vol, m, hh):
+    """The volumes' half step with the flows as they are."""
     for j in range(m):
         vol[j] += hh * (qe[j] - qe[j + 1])
+
+
+@njit(cache=True, nogil=True)
+def _lines_to_work(x, qe, vol, n):
+    """Copy both lines' flows and volumes from the state ``x`` into the padded work rows."""
+    qa = N_SCALAR_STATE
+    va = qa + n
+    qb = va + n + 1
+    vb = qb + n
+    for k in range(n):
+        qe[1 + k] = x[qa + k]
+        qe[n + 3 + k] = x[qb + k]
+    for k in range(n + 1):
+        vol[k] = x[va + k]
+        vol[n + 2 + k] = x[vb + k]
+    vol[n + 1] = 0.0
+
+
+@njit(cache=True, nogil=True)
+def _work_to_lines(qe, vol, x, n):
+    """Copy both lines' flows and volumes from the padded work rows back into ``x``."""
+    qa = N_SCALAR_STATE
+    va = qa + n
+    qb = va + n + 1
+    vb = qb + n
+    for k in range(n):
+        x[qa + k] = qe[1 + k]
+        x[qb + k] = qe[n + 3 + k]
+    for k in range(n + 1):
+        x[va + k] = vol[k]
+        x[vb + k] = vol[n + 2 + k]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _set_pistons(qe, n, m, w_in, w_out):
+    """The pistons' volume rates in the end slots of both lines (side B moves oppositely)."""
+    qe[0], qe[n + 1], qe[n + 2], qe[m] = w_in, w_out, -w_in, -w_out
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _delayed_commands(ring, tick, d_sub, nsub):
+    """The command the drive sees over one sample: the delayed staircase switches at most
+    once, from u0 to u1, at substep count ``edge``; returns (a0, u0, u1, edge) with a0 the
+    first substep's delayed position. (Ring positions by float arithmetic, exact for these
+    integers, instead of an integer division per sample.)"""
+    nring = float(ring.size)
+    a0 = tick - d_sub
+    i0 = math.floor(a0 / nsub)
+    edge = (i0 + 1) * nsub
+    if i0 >= 0:
+        j0 = i0 - nring * math.floor(i0 / nring)
+        j1 = j0 + 1.0
+        if j1 >= nring:
+            j1 = 0.0
+        return a0, ring[int(j0)], ring[int(j1)], edge
+    if i0 == -1.0:
+        return a0, 0.0, ring[0], edge
+    return a0, 0.0, 0.0, edge
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _substep_command(a, u0, u1, edge):
+    """The staircase averaged over the substep [a, a + 1) (so the delay is not rounded to
+    the substep)."""
+    if a + 1.0 <= edge:
+        return u0
+    if a >= edge:
+        return u1
+    frac = a + 1.0 - edge
+    return (1.0 - frac) * u0 + frac * u1
 
 
 @njit(cache=True, nogil=True)
@@ -376,145 +476,104 @@ def advance(p, x, ring, th_ref0, th_ref1):
 @njit(cache=True, nogil=True)
 def advance_in(p, x, ring, th_ref0, th_ref1, work):
     """:func:`advance` with the lines' work array (from :func:`workspace`) given."""
+    n = int(p[P.n_seg])
+    qe, vol = work[W_Q], work[W_V]
+    _lines_to_work(x, qe, vol, n)
+    _step_work(p, x, ring, th_ref0, th_ref1, qe, vol, work[W_P], work[W_INVC], work[W_BETA])
+    _work_to_lines(qe, vol, x, n)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def _step_work(p, x, ring, th_ref0, th_ref1, qe, vol, pr, invc, beta):
+    """One sample period with the lines' flows and volumes in the work rows ``qe``, ``vol``
+    (not in ``x``, whose scalar state it advances; the rows are passed, not sliced here, so
+    that a tick creates no array views): drift-kick-drift per substep (half a step of positions and
+    volumes with the current velocities and flows, a full step of velocities and flows with
+    the forces there, half a step of positions and volumes with the new ones; a volume's
+    second half is taken with the next substep's first, see :func:`_line_substep`)."""
     nsub = int(p[P.n_sub])
     dt = p[P.dt]
     h = dt / nsub
     hh = 0.5 * h
-    d_sub = p[P.d_sub]
-    nring = int(p[P.n_ring])
     n = int(p[P.n_seg])
-    qa = N_SCALAR_STATE
-    va = qa + n
-    qb = va + n + 1
-    vb = qb + n
     m = 2 * n + 3
-    qe, vol, pr, invc, beta = work[W_Q], work[W_V], work[W_P], work[W_INVC], work[W_BETA]
-    for k in range(n):
-        qe[1 + k] = x[qa + k]
-        qe[n + 3 + k] = x[qb + k]
-    for k in range(n + 1):
-        vol[k] = x[va + k]
-        vol[n + 2 + k] = x[vb + k]
-    vol[n + 1] = 0.0
-    aer = p[P.aer]
-    jm, jo = p[P.jm], p[P.jo]
-    b = p[P.lever]
+    aer, b = p[P.aer], p[P.lever]
     decay, decay_avg = p[P.decay], p[P.decay_avg]
     pinned = p[P.pinned] > 0.0
-    m_tip = p[P.m_tip]
     k_lc, c_lc, k_env, c_env = p[P.k_lc], p[P.c_lc], p[P.k_env], p[P.c_env]
     w_ref = (th_ref1 - th_ref0) / dt
-    p0 = p[P.p0]
-    h_i, damp = p[P.h_i], p[P.damp]
+    p0, h_i, damp = p[P.p0], p[P.h_i], p[P.damp]
     cog_a, cog_n, cog_g = p[P.cog_a], p[P.cog_n], p[P.cog_g]
     lim, b_m, b_o = p[P.tlim], p[P.b_m], p[P.b_o]
-    fc_m, thc_m, fc_o0, mu_o, thc_o = p[P.fc_m], p[P.thc_m], p[P.fc_o], p[P.mu_o], p[P.thc_o]
-    inv_jm, inv_jo = 1.0 / jm, 1.0 / jo
-    # cogging and its compensation: sin(n theta) once per sample, then its first-order
-    # expansion in the angle travelled (the motor turns far less than a cogging period per ms)
+    fc_m, fc_o0, mu_o = p[P.fc_m], p[P.fc_o], p[P.mu_o]
+    ith_m, ith_o, inv_mt = p[P.inv_thc_m], p[P.inv_thc_o], p[P.inv_m_tip]
+    h_jm, inv_jo = h / p[P.jm], 1.0 / p[P.jo]
     # the scalar state in locals for the substeps (stored back at the end)
     th_m, w_m, tq_m, fr_m = x[X.theta_m], x[X.omega_m], x[X.torque_m], x[X.fric_m]
     th_o, w_o, ac_o, fr_o = x[X.theta_o], x[X.omega_o], x[X.accel_o], x[X.fric_o]
     tip_p, tip_v, tick = x[X.tip_pos], x[X.tip_vel], x[X.tick]
+    # cogging and its compensation: sin(n theta) once per sample, then its first-order
+    # expansion in the angle travelled (the motor turns far less than a cogging period per ms)
     th0 = th_m
     s_cog, c_cog = math.sin(cog_n * th0), math.cos(cog_n * th0)
-    s_cmp = s_cog * p[P.cog_cp] + c_cog * p[P.cog_sp]
-    c_cmp = c_cog * p[P.cog_cp] - s_cog * p[P.cog_sp]
-    # command seen by the drive: the delayed staircase, averaged over the substep where it
-    # switches (so the delay is not rounded to the substep). Over one sample it switches at
-    # most once, from u0 to u1 at substep count ``edge``.
-    a0 = tick - d_sub
-    i0 = math.floor(a0 / nsub)
-    u0 = ring[int(i0) % nring] if i0 >= 0 else 0.0
-    u1 = ring[int(i0 + 1) % nring] if i0 + 1 >= 0 else 0.0
-    edge = (i0 + 1) * nsub
+    s_cmp = cog_g * cog_a * (s_cog * p[P.cog_cp] + c_cog * p[P.cog_sp])
+    c_cmp = cog_g * cog_a * (c_cog * p[P.cog_cp] - s_cog * p[P.cog_sp])
+    a0, u0, u1, edge = _delayed_commands(ring, tick, p[P.d_sub], nsub)
     for i in range(nsub):
-        a = a0 + i
-        if a + 1.0 <= edge:
-            u = u0
-        elif a >= edge:
-            u = u1
-        else:
-            frac = a + 1.0 - edge
-            u = (1.0 - frac) * u0 + frac * u1
-        # drift-kick-drift (second order, no O(h) lag): half a step of positions and volumes
-        # with the current velocities and flows, a full step of velocities and flows with the
-        # forces there, half a step of positions and volumes with the new ones (the volumes'
-        # second half step is taken with the next substep's first, see _drift_and_pressures)
+        u = _substep_command(a0 + i, u0, u1, edge)
         th_ref = th_ref0 + (th_ref1 - th_ref0) * ((i + 0.5) / nsub)
         wm, wo = w_m, w_o
         th_m += hh * wm
         th_o += hh * wo
-        if not pinned:
-            tip_p += hh * tip_v
-        w_in, w_out = aer * wm, aer * wo
-        qe[0], qe[n + 1], qe[n + 2], qe[m] = w_in, w_out, -w_in, -w_out
-        # lines: pressures at the half step, flows updated
-        _drift_and_pressures(qe, vol, pr, invc, beta, m, hh, i > 0, p0)
-        _flows(qe, pr, m, h_i, damp)
-        ppa, ppb, pda, pdb = pr[0], pr[n + 2], pr[n], pr[m - 1]
-        # motor: drive current loop on command + cogging compensation, saturated
+        tip_p += hh * tip_v  # (stays 0 when pinned)
+        _set_pistons(qe, n, m, aer * wm, aer * wo)
+        _line_substep(qe, vol, pr, invc, beta, m, hh, i > 0, p0, h_i, damp)
+        # motor: drive current loop on command + cogging compensation, saturated; the current
+        # loop's exact response over the substep, its average drives the rotor
         dth = cog_n * (th_m - th0)
-        cmd = u - cog_g * cog_a * (s_cmp + c_cmp * dth)
-        if cmd > lim:
-            cmd = lim
-        elif cmd < -lim:
-            cmd = -lim
-        # the current loop's exact response over the substep: its average drives the rotor
+        cmd = min(max(u - (s_cmp + c_cmp * dth), -lim), lim)
         tm_avg = tq_m + (cmd - tq_m) * decay_avg
         tq_m += (cmd - tq_m) * decay
         cog = cog_a * (s_cog + c_cog * dth)
-        tm_net = tm_avg + cog - aer * (ppa - ppb) - b_m * wm - fr_m
-        w_m += h * tm_net * inv_jm
+        w_m += h_jm * (tm_avg + cog - aer * (pr[0] - pr[n + 2]) - b_m * wm - fr_m)
         # output pulley + link against the load cell; what holds the tip behind it
-        t_dist = aer * (pda - pdb)
+        t_dist = aer * (pr[n] - pr[m - 1])
         if pinned:
             y, v = b * th_ref, b * w_ref
         else:
             y, v = tip_p, tip_v
         f_lc = k_lc * (b * th_o - y) + c_lc * (b * wo - v)
-        to_net = t_dist - b_o * wo - b * f_lc - fr_o
-        ac_o = to_net * inv_jo
+        ac_o = (t_dist - b_o * wo - b * f_lc - fr_o) * inv_jo
         w_o += h * ac_o
         if not pinned:
-            f_env = k_env * (y - b * th_ref) + c_env * (v - b * w_ref)
-            tip_v += h * (f_lc - f_env) / m_tip
-        fr_m = _dahl(fr_m, h * w_m, fc_m, thc_m)
-        fr_o = _dahl(fr_o, h * w_o, fc_o0 + mu_o * abs(t_dist), thc_o)
+            tip_v += h * (f_lc - k_env * (y - b * th_ref) - c_env * (v - b * w_ref)) * inv_mt
+        fr_m = _dahl(fr_m, h * w_m, fc_m, ith_m)
+        fr_o = _dahl(fr_o, h * w_o, fc_o0 + mu_o * abs(t_dist), ith_o)
         # the second half step of positions with the new velocities
         th_m += hh * w_m
         th_o += hh * w_o
-        if not pinned:
-            tip_p += hh * tip_v
+        tip_p += hh * tip_v
         tick += 1.0
     # the volumes' last half step, with the last velocities
-    w_in, w_out = aer * w_m, aer * w_o
-    qe[0], qe[n + 1], qe[n + 2], qe[m] = w_in, w_out, -w_in, -w_out
+    _set_pistons(qe, n, m, aer * w_m, aer * w_o)
     _drift(qe, vol, m, hh)
     x[X.theta_m], x[X.omega_m], x[X.torque_m], x[X.fric_m] = th_m, w_m, tq_m, fr_m
     x[X.theta_o], x[X.omega_o], x[X.accel_o], x[X.fric_o] = th_o, w_o, ac_o, fr_o
     x[X.tip_pos], x[X.tip_vel], x[X.tick] = tip_p, tip_v, tick
-    for k in range(n):
-        x[qa + k] = qe[1 + k]
-        x[qb + k] = qe[n + 3 + k]
-    for k in range(n + 1):
-        x[va + k] = vol[k]
-        x[vb + k] = vol[n + 2 + k]
 
 
 @njit(cache=True, nogil=True)
-def _measure(p, x, th_ref, w_ref, n_a, n_b, n_f):
+def _measure(p, x, pa, pb, th_ref, w_ref, n_a, n_b, n_f):
     """The sensors' readings and the true values, as a tuple in :data:`CHANNELS` order from
-    T_p on (T_d is the command, not a reading)."""
-    pa, pb = distal_pressures(p, x)
+    T_p on (T_d is the command, not a reading); ``pa``, ``pb`` the distal pressures, Pa."""
     rng = p[P.p_range]
-    ma = _quantize(p[P.gain_a] * pa + p[P.off_a] + n_a, p[P.q_p])
-    mb = _quantize(p[P.gain_b] * pb + p[P.off_b] + n_b, p[P.q_p])
+    ma = _quantize(p[P.gain_a] * pa + p[P.off_a] + n_a, p[P.q_p], p[P.inv_q_p])
+    mb = _quantize(p[P.gain_b] * pb + p[P.off_b] + n_b, p[P.q_p], p[P.inv_q_p])
     ma = min(max(ma, 0.0), rng)
     mb = min(max(mb, 0.0), rng)
     f = load_cell_force(p, x, th_ref, w_ref)
     cap = p[P.lc_cap]
-    fm = _quantize(f + n_f, p[P.q_lc])
+    fm = _quantize(f + n_f, p[P.q_lc], p[P.inv_q_lc])
     fm = min(max(fm, -cap), cap)
     b = p[P.lever]
     aer = p[P.aer]
@@ -523,7 +582,7 @@ def _measure(p, x, th_ref, w_ref, n_a, n_b, n_f):
         b * fm,
         ma,
         mb,
-        _quantize(x[X.theta_m], p[P.q_enc]),
+        _quantize(x[X.theta_m], p[P.q_enc], p[P.inv_q_enc]),
         aer * (pa - pb),
         x[X.theta_o],
         b * f,
@@ -535,7 +594,8 @@ def _measure(p, x, th_ref, w_ref, n_a, n_b, n_f):
 def sense(p, x, th_ref, w_ref, noise, out):
     """Sample the sensors into ``out`` (T_p, T_o in Nm, p_A, p_B in Pa, theta_m in rad; true
     values too). ``noise`` holds the sensors' noise for (p_A, p_B, F_o) in Pa, Pa, N."""
-    m = _measure(p, x, th_ref, w_ref, noise[0], noise[1], noise[2])
+    pa, pb = distal_pressures(p, x)
+    m = _measure(p, x, pa, pb, th_ref, w_ref, noise[0], noise[1], noise[2])
     out[C_TP], out[C_TO], out[C_PA], out[C_PB], out[C_THM] = m[0], m[1], m[2], m[3], m[4]
     out[C_TP_TRUE], out[C_THO], out[C_TO_TRUE], out[C_TM] = m[5], m[6], m[7], m[8]
 
@@ -547,11 +607,17 @@ def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, 
     ``theta_ref`` has one more sample than the run (tip reference angle at each tick edge)."""
     n = commands.size
     nring = ring.size
+    head = k0 % nring  # where the ring stores this tick's command
     dt = p[P.dt]
+    # the lines stay in the work array for the whole run, back in ``x`` at its end
     work = workspace(p)
+    n_seg = int(p[P.n_seg])
+    qe, vol, pr, invc, beta = work[W_Q], work[W_V], work[W_P], work[W_INVC], work[W_BETA]
+    _lines_to_work(x, qe, vol, n_seg)
     for k in range(n):
         w_ref = (theta_ref[k + 1] - theta_ref[k]) / dt
-        m = _measure(p, x, theta_ref[k], w_ref, noise[k, 0], noise[k, 1], noise[k, 2])
+        pa, pb = _distal_pressures_work(p, qe, vol, x[X.omega_o])
+        m = _measure(p, x, pa, pb, theta_ref[k], w_ref, noise[k, 0], noise[k, 1], noise[k, 2])
         log[k, C_TP], log[k, C_TO], log[k, C_PA], log[k, C_PB], log[k, C_THM] = m[0], m[1], m[2], m[3], m[4]
         log[k, C_TP_TRUE], log[k, C_THO], log[k, C_TO_TRUE], log[k, C_TM] = m[5], m[6], m[7], m[8]
         if closed_loop:
@@ -559,5 +625,7 @@ def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, 
         else:
             u = commands[k]
         log[k, C_TD] = u
-        ring[(k0 + k) % nring] = u
-        advance_in(p, x, ring, theta_ref[k], theta_ref[k + 1], work)
+        ring[head] = u
+        head = head + 1 if head + 1 < nring else 0
+        _step_work(p, x, ring, theta_ref[k], theta_ref[k + 1], qe, vol, pr, invc, beta)
+    _work_to_lines(qe, vol, x, n_seg)
