@@ -1,0 +1,63 @@
+"""The twin's time integration: converged at its default substeps, and the kernel's
+line bookkeeping (lines kept in the work rows over a run) equal to stepping tick by tick."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from rdht.twin import Bench, paper_bench, physics
+from rdht.twin.calibrate import identify_twin
+
+
+@pytest.mark.parametrize("hose_m", [1.0, 2.0])
+def test_table1_fit_is_converged_at_the_default_substeps(hose_m):
+    """A noise-free clamped chirp identified at the default substeps and at four times as many
+    gives the same plant within a tenth of Table I's reproduction tolerances
+    (tests/test_twin.py: 3 % / 15 % / 0.3 ms): the integration, second order in the step,
+    adds nothing the comparisons with the paper could see."""
+    base = paper_bench(hose_m)
+    fine = replace(base, substeps=4 * base.substeps)
+    a = identify_twin(base, hose_lengths_m=(hose_m,), duration_s=10.0)[hose_m].plant
+    b = identify_twin(fine, hose_lengths_m=(hose_m,), duration_s=10.0)[hose_m].plant
+    p_base = physics.pack(base, math.inf, 0.0, 0.0)
+    assert physics.pack(fine, math.inf, 0.0, 0.0)[physics.P.n_sub] == 4 * p_base[physics.P.n_sub]
+    assert a.freq_hz == pytest.approx(b.freq_hz, rel=0.003)
+    assert a.zeta == pytest.approx(b.zeta, rel=0.015)
+    assert a.delay_s == pytest.approx(b.delay_s, abs=0.03e-3)
+
+
+def test_a_run_equals_its_ticks_one_by_one():
+    """physics.run keeps the lines in its work rows for the whole run and writes them back at
+    its end; per-tick advance() copies them in and out every tick: same arithmetic, so the
+    same state and log to rounding (a closed loop would amplify any difference in the
+    bookkeeping, an open loop shows it directly)."""
+    params = paper_bench(1.5)
+    p = physics.pack(params, math.inf, 0.0, 0.0)
+    n = 400
+    cmd = 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)
+    x1, ring1 = physics.initial_state(p)
+    log1 = np.zeros((n, physics.N_CHANNELS))
+    physics.run(p, x1, ring1, 0, cmd, np.zeros(n), np.zeros(n + 1), np.zeros((n, 3)), False, np.zeros(1), log1)
+    x2, ring2 = physics.initial_state(p)
+    out = np.zeros(physics.N_CHANNELS)
+    t_p = np.zeros(n)
+    for k in range(n):
+        physics.sense(p, x2, 0.0, 0.0, np.zeros(3), out)
+        t_p[k] = out[physics.C_TP_TRUE]
+        ring2[k % ring2.size] = cmd[k]
+        physics.advance(p, x2, ring2, 0.0, 0.0)
+    # the torque is ~1 Nm: 1e-9 Nm is rounding, far below any physical effect
+    np.testing.assert_allclose(log1[:, physics.C_TP_TRUE], t_p, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(x1, x2, rtol=1e-9, atol=1e-15)
+    assert np.max(np.abs(t_p)) > 0.1  # the run did move the bench
+
+
+def test_bench_channels_are_contiguous_rows():
+    """A bench log's channels are separate contiguous arrays (what to_csv and the FRF
+    estimators read), each its own values."""
+    log = Bench.with_hose(1.5, seed=1).chirp(0.0, 50.0, 0.5, 0.5)
+    for name in ("T_d", "T_p", "T_o", "p_A"):
+        assert log[name].flags.c_contiguous
+    assert not np.array_equal(log["T_p"], log["T_o"])
