@@ -113,6 +113,11 @@ PARAM_FIELDS = (
     "inv_q_p",
     "inv_q_lc",
     "inv_q_enc",
+    # the substep h, 1 / dt, h / J_m, 1 / J_o
+    "h",
+    "inv_dt",
+    "h_jm",
+    "inv_jo",
 )
 P = namedtuple("ParamIndex", PARAM_FIELDS)(*range(len(PARAM_FIELDS)))
 N_PARAMS = len(PARAM_FIELDS)
@@ -177,7 +182,8 @@ def pack(
     # the stiffest line segment (frequency 2 / sqrt(I_seg C_seg), above the line model's
     # highest mode) inside the leapfrog's limit h w < 2 with a margin (h w <= 1.8), and each
     # end's Kelvin-Voigt loss (damping rate beta w^2 for the rotor / link on that end's
-    # compliance, and for the end node on its segment) with h beta w^2 <= 1
+    # compliance, and for the end node on its segment) with h beta w^2 <= 1, and the hose
+    # wall's loss on the line's highest mode (w^2 = 4 / (I_seg C_seg)) likewise
     i_seg, c_seg = t.hose_inertance_kg_m4 / n, t.hose_compliance_m3_pa / n
     c_p = t.input_side_compliance_m3_pa + 0.5 * c_seg
     c_d = t.output_side_compliance_m3_pa + 0.5 * c_seg
@@ -186,6 +192,7 @@ def pack(
         1.8 * math.sqrt(i_seg * c_seg) / 2.0,
         1.0 / max(t.input_side_loss_s * max(k2 / c_p / params.motor_side_inertia_kg_m2, 1.0 / (i_seg * c_p)), 1e-30),
         1.0 / max(t.output_side_loss_s * max(k2 / c_d / o.link_inertia_kg_m2, 1.0 / (i_seg * c_d)), 1e-30),
+        1.0 / max(t.hose_wall_loss_s * 4.0 / (i_seg * c_seg), 1e-30),
     )
     n_sub = max(params.substeps, math.ceil(params.sample_period_s / h_max))
     h = params.sample_period_s / n_sub
@@ -247,6 +254,8 @@ def pack(
     p[P.inv_thc_o] = 1.0 / t.output_friction_break_away_rad
     p[P.inv_m_tip] = 0.0 if pinned else 1.0 / p[P.m_tip]
     p[P.inv_q_p], p[P.inv_q_lc], p[P.inv_q_enc] = 1.0 / p[P.q_p], 1.0 / p[P.q_lc], 1.0 / p[P.q_enc]
+    p[P.h], p[P.inv_dt] = h, 1.0 / params.sample_period_s
+    p[P.h_jm], p[P.inv_jo] = h / p[P.jm], 1.0 / p[P.jo]
     return p
 
 
@@ -492,22 +501,22 @@ def _step_work(p, x, ring, th_ref0, th_ref1, qe, vol, pr, invc, beta):
     the forces there, half a step of positions and volumes with the new ones; a volume's
     second half is taken with the next substep's first, see :func:`_line_substep`)."""
     nsub = int(p[P.n_sub])
-    dt = p[P.dt]
-    h = dt / nsub
+    h = p[P.h]
     hh = 0.5 * h
+    inv_nsub = 1.0 / nsub
     n = int(p[P.n_seg])
     m = 2 * n + 3
     aer, b = p[P.aer], p[P.lever]
     decay, decay_avg = p[P.decay], p[P.decay_avg]
     pinned = p[P.pinned] > 0.0
     k_lc, c_lc, k_env, c_env = p[P.k_lc], p[P.c_lc], p[P.k_env], p[P.c_env]
-    w_ref = (th_ref1 - th_ref0) / dt
+    w_ref = (th_ref1 - th_ref0) * p[P.inv_dt]
     p0, h_i, damp = p[P.p0], p[P.h_i], p[P.damp]
     cog_a, cog_n, cog_g = p[P.cog_a], p[P.cog_n], p[P.cog_g]
     lim, b_m, b_o = p[P.tlim], p[P.b_m], p[P.b_o]
     fc_m, fc_o0, mu_o = p[P.fc_m], p[P.fc_o], p[P.mu_o]
     ith_m, ith_o, inv_mt = p[P.inv_thc_m], p[P.inv_thc_o], p[P.inv_m_tip]
-    h_jm, inv_jo = h / p[P.jm], 1.0 / p[P.jo]
+    h_jm, inv_jo = p[P.h_jm], p[P.inv_jo]
     # the scalar state in locals for the substeps (stored back at the end)
     th_m, w_m, tq_m, fr_m = x[X.theta_m], x[X.omega_m], x[X.torque_m], x[X.fric_m]
     th_o, w_o, ac_o, fr_o = x[X.theta_o], x[X.omega_o], x[X.accel_o], x[X.fric_o]
@@ -521,7 +530,7 @@ def _step_work(p, x, ring, th_ref0, th_ref1, qe, vol, pr, invc, beta):
     a0, u0, u1, edge = _delayed_commands(ring, tick, p[P.d_sub], nsub)
     for i in range(nsub):
         u = _substep_command(a0 + i, u0, u1, edge)
-        th_ref = th_ref0 + (th_ref1 - th_ref0) * ((i + 0.5) / nsub)
+        th_ref = th_ref0 + (th_ref1 - th_ref0) * ((i + 0.5) * inv_nsub)
         wm, wo = w_m, w_o
         th_m += hh * wm
         th_o += hh * wo
