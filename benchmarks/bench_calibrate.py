@@ -26,6 +26,7 @@ HIDDEN = {
 
 
 def main() -> list[Row]:
+    """Time one calibration from five 20 s logs of a bench with hidden parameters."""
     truth = F.with_values(paper_bench(1.5), HIDDEN)
     logs = F.run_tests(truth, seed=1, duration_s=20.0)
     F.replay(truth, logs[0])  # compile / load the twin outside the timing

@@ -49,6 +49,7 @@ print(json.dumps({"import_s": import_s, "first_call_s": first_s, "run_s": best, 
 
 
 def child(seconds: float, env_extra: dict, repeat: int = 3) -> dict:
+    """Run the timing child in a fresh process with ``env_extra`` and return what it measured."""
     env = dict(os.environ, **env_extra)
     out = subprocess.run(
         [sys.executable, "-c", CHILD, str(seconds), str(repeat)], env=env, capture_output=True, text=True, check=True
@@ -69,6 +70,7 @@ def _measure(cache: str, repeat: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 
 def main(repeat: int = 3, n_load: int = 2) -> list[Row]:
+    """The benchmark's rows: compiled and pure-Python speed, idle and loaded, and compile / load times."""
     with tempfile.TemporaryDirectory() as cache:
         cold_i = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1)
         cached_i = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1)

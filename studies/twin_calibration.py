@@ -74,6 +74,7 @@ def _errors(params, log: F.TestLog) -> dict:
 
 
 def case(hose_known: bool, duration_s: float, seed: int = 3) -> dict:
+    """Calibrate on logs of the hidden bench (hose length known or not) and predict a held-out log."""
     truth = F.with_values(paper_bench(1.5), HIDDEN)
     logs = F.run_tests(truth, seed=seed, duration_s=duration_s)
     prior = paper_bench(truth.transmission.hose_length_m if hose_known else 1.5)
@@ -100,6 +101,8 @@ def case(hose_known: bool, duration_s: float, seed: int = 3) -> dict:
 
 
 def main(quick: bool = False) -> dict:
+    """Both cases (hose length known, unknown), on 20 s logs (8 s when ``quick``); prints and returns
+    the results."""
     dur = 8.0 if quick else 20.0
     res = {"duration_s": dur, "hidden": HIDDEN, "cases": [case(True, dur), case(False, dur)]}
     for c in res["cases"]:

@@ -40,6 +40,7 @@ def _cmd_twin_calibrate(args) -> int:
 
 
 def register(sub) -> None:
+    """Add ``rdht twin`` (and its ``calibrate`` command) to the CLI's subparsers ``sub``."""
     p = sub.add_parser("twin", help="the digital twin: calibrate it to a bench's logs")
     tsub = p.add_subparsers(dest="twin_command", parser_class=type(p))
     c = tsub.add_parser(

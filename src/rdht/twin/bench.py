@@ -42,6 +42,7 @@ class OutputCondition:
     motion_freq_hz: float = 0.0
 
     def reference(self, n_samples: int, dt: float) -> np.ndarray:
+        """The tip's reference angle (rad) at the ``n_samples + 1`` tick edges of a run."""
         t = np.arange(n_samples + 1) * dt
         if self.motion_amplitude_rad == 0.0:
             return np.zeros(n_samples + 1)
@@ -55,6 +56,7 @@ def clamped(params: TwinParams | None = None) -> OutputCondition:
 
 
 def free_link() -> OutputCondition:
+    """The handle alone behind the load cell, nothing holding it."""
     return OutputCondition("free", 0.0, 0.0, 0.0)
 
 
@@ -96,6 +98,7 @@ class BenchLog:
     LOG_COLUMNS = ("T_d", "T_p", "T_o", "p_A", "p_B", "theta_m")
 
     def to_csv(self, path: str | os.PathLike) -> None:
+        """Write the bench's log columns to ``path`` (pressures in bar), as a bench's logger would."""
         cols = {"t": self.t_s}
         # pressures are Pa inside, bar in the file (the unit a bench's sensors report)
         cols.update({c: self.channels[c] * (1e-5 if c in ("p_A", "p_B") else 1.0) for c in self.LOG_COLUMNS})
@@ -159,6 +162,7 @@ class Bench:
 
     @classmethod
     def with_hose(cls, hose_length_m: float, seed: int | np.random.SeedSequence = 0, noise: bool = True) -> Bench:
+        """The paper's bench with a hose of ``hose_length_m`` (m)."""
         return cls(paper_bench(hose_length_m), seed=seed, noise=noise)
 
     @classmethod
@@ -170,6 +174,7 @@ class Bench:
 
     @property
     def dt(self) -> float:
+        """The sample period, s."""
         return self.params.sample_period_s
 
     def _noise(self, n: int) -> np.ndarray:
@@ -231,32 +236,15 @@ class Bench:
             self.params, condition.mass_kg, condition.damping_n_s_m, condition.stiffness_n_m, gains, offsets
         )
         x, ring = physics.initial_state(p)
-        k0 = 0
         u0 = float(cmd[0] if controller is None else sp[0]) if initial_command is None else float(initial_command)
-        n_settle = int(round(settle_s / self.dt))
-        if n_settle > 0:
-            scratch = np.zeros((n_settle, physics.N_CHANNELS))
-            physics.run(
-                p,
-                x,
-                ring,
-                0,
-                np.full(n_settle, u0),
-                np.zeros(n_settle),
-                np.zeros(n_settle + 1),
-                np.zeros((n_settle, 3)),
-                False,
-                np.zeros(1),
-                scratch,
-            )
-            k0 = n_settle
-            if controller is not None:
-                # the controller starts in the equilibrium of the settled bench: its integral
-                # holds the settled command and its predictor models sit at that output
-                if external is None:
-                    ctl_kernel.prime(ctl, u0)
-                else:
-                    external.prime(u0)
+        k0 = physics.settle(p, x, ring, u0, int(round(settle_s / self.dt)))
+        if k0 > 0 and controller is not None:
+            # the controller starts in the equilibrium of the settled bench: its integral
+            # holds the settled command and its predictor models sit at that output
+            if external is None:
+                ctl_kernel.prime(ctl, u0)
+            else:
+                external.prime(u0)
         ref = condition.reference(n, self.dt)
         # channel-major storage, handed to the kernel as its (sample, channel) view: each
         # channel is then one contiguous row, kept without a strided copy

@@ -87,11 +87,14 @@ def _with(params: TwinParams, values) -> TwinParams:
 
 
 def calibrate(params: TwinParams | None = None, duration_s: float = 10.0, verbose: bool = True) -> TwinParams:
+    """Fit the line and end parameters (:data:`CALIBRATED`) so that the twin's clamped chirps identified
+    by the paper's criterion give Table I, bounded by physical ranges; ``duration_s`` per chirp."""
     base = params or paper_bench()
     x0 = np.array([getattr(base.transmission, n) for n in CALIBRATED])
     scale = np.abs(x0)
 
     def residual(z):
+        """Table I's relative errors in w and zeta and the delay errors, scaled, for the scaled parameters ``z``."""
         p = _with(base, z * scale)
         errs = table1_errors(identify_twin(p, duration_s=duration_s))
         r = []

@@ -29,6 +29,8 @@ STIFFNESS_TOLERANCE = 0.05
 
 @dataclass(frozen=True)
 class StaticChecks:
+    """The bench's static checks: the torque accuracy of a slow sweep and the transmission's stiffness."""
+
     accuracy_fraction_of_max: float  # max |T_p - T_o| / 20 Nm over a slow +/-15 Nm sweep
     stiffness_nm_per_rad: float  # slope of T_p over (theta_m - theta_o), |T| < 10 Nm
     measured_stiffness_nm_per_rad: float = MEASURED_STIFFNESS_NM_PER_RAD
@@ -36,10 +38,12 @@ class StaticChecks:
 
     @property
     def stiffness_rel_err(self) -> float:
+        """The stiffness's relative error against the measured one."""
         return self.stiffness_nm_per_rad / self.measured_stiffness_nm_per_rad - 1.0
 
     @property
     def stiffness_ok(self) -> bool:
+        """Whether the stiffness is within its tolerance of the measured one."""
         return abs(self.stiffness_rel_err) <= self.stiffness_tolerance
 
 
@@ -232,6 +236,7 @@ def hand_interaction(
     fs = 1.0 / bench.dt
 
     def frf(log, ch):
+        """The FRF from the setpoint to channel ``ch`` of ``log`` on the check's grid."""
         return estimate_frf(sp, log[ch], fs, freq_hz=grid, warn=False)
 
     ref = frf(bench.run(clamped(bench.params), controller=controller, setpoint=sp), "T_p")
@@ -278,6 +283,7 @@ class Backdrive:
 
     @property
     def ratio(self) -> float:
+        """Open-loop over closed-loop bound: how much the loop reduces the backdrive torque."""
         return self.open_bound_nm / self.closed_bound_nm
 
 

@@ -107,6 +107,7 @@ class TestLog:
 
     @property
     def n(self) -> int:
+        """Samples in the log."""
         return next(iter(self.columns.values())).size
 
 
@@ -175,6 +176,7 @@ def check_test(log: TestLog) -> None:
 
 # --- parameters <-> vector ---------------------------------------------------------------------
 def get(params: TwinParams, name: str) -> float:
+    """The value of one parameter of ``params`` by its dotted name (``group.field`` or a top-level field)."""
     group, _, f = name.partition(".")
     return float(getattr(getattr(params, group), f)) if f else float(getattr(params, group))
 
@@ -197,6 +199,7 @@ class _ImposedPath(OutputCondition):
     path_rad: np.ndarray = field(default_factory=lambda: np.zeros(1))
 
     def reference(self, n_samples: int, dt: float) -> np.ndarray:
+        """The tip's path (rad) at the ``n_samples + 1`` tick edges, continued at its last rate past its end."""
         p = np.asarray(self.path_rad, dtype=float)[: n_samples + 1]
         if p.size < n_samples + 1:  # a measured path ends at the last sample: on at its last rate
             rate = p[-1] - p[-2] if p.size > 1 else 0.0
@@ -264,6 +267,7 @@ class _Measured:
             self.stop = log.n - int(round(SKIP_END_S / log.dt))
 
     def residual(self, sim: dict, stiffness_nm_rad: float) -> np.ndarray:
+        """This log's misfit against the twin's replay ``sim``, each part scaled by its noise or tolerance."""
         c, dt = self.log.columns, self.log.dt
         r = []
         if self.log.kind == "chirp":
@@ -379,6 +383,7 @@ def _fit(logs, meas, prior: TwinParams, names: list[str], max_steps: int):
     count = [0]
 
     def residual(z):
+        """All logs' misfits for the scaled parameter vector ``z`` (the logs replayed in parallel)."""
         count[0] += 1
         p = with_values(prior, dict(zip(names, z * x0, strict=True)))
         # the twin's loop releases the GIL: the logs replay side by side on the machine's cores

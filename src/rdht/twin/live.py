@@ -71,22 +71,7 @@ class LiveTwin:
         self._amp = c.motion_amplitude_rad
         self._w = 2 * math.pi * c.motion_freq_hz
         self.dt = self.params.sample_period_s
-        n_settle = round(settle_s / self.dt)
-        if n_settle > 0:
-            physics.run(
-                self._p,
-                self._x,
-                self._ring,
-                0,
-                np.zeros(n_settle),
-                np.zeros(n_settle),
-                np.zeros(n_settle + 1),
-                np.zeros((n_settle, 3)),
-                False,
-                np.zeros(1),
-                np.zeros((n_settle, physics.N_CHANNELS)),
-            )
-        self._k0 = n_settle  # ring index of tick 0
+        self._k0 = physics.settle(self._p, self._x, self._ring, 0.0, round(settle_s / self.dt))  # ring index of tick 0
         self.k = 0  # ticks since the start
         # load the compiled sense/advance now (on scratch copies), not in the first real tick
         x, ring = self._x.copy(), self._ring.copy()

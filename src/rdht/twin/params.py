@@ -177,6 +177,7 @@ class TransmissionParams:
 
     @property
     def hose_area_m2(self) -> float:
+        """The hose's inner cross-section, m^2."""
         return math.pi / 4.0 * self.hose_inner_diameter_m**2
 
     @property
@@ -186,15 +187,18 @@ class TransmissionParams:
 
     @property
     def hose_inertance_kg_m4(self) -> float:
+        """The fluid column's inertance rho L / A_h, kg/m^4 (pressure per volume acceleration)."""
         return self.fluid_density_kg_m3 * self.hose_length_m / self.hose_area_m2
 
     @property
     def hose_resistance_pa_s_m3(self) -> float:
+        """The hose's flow resistance: Poiseuille's 128 mu L / (pi d^4) times the friction factor, Pa s/m^3."""
         d = self.hose_inner_diameter_m
         return self.hose_friction_factor * 128.0 * self.fluid_viscosity_pa_s * self.hose_length_m / (math.pi * d**4)
 
     @property
     def hose_compliance_m3_pa(self) -> float:
+        """The hose's volume compliance A_h L / B, m^3/Pa."""
         return self.hose_area_m2 * self.hose_length_m / self.effective_bulk_modulus_pa
 
     @property
@@ -204,10 +208,12 @@ class TransmissionParams:
 
     @property
     def input_side_compliance_m3_pa(self) -> float:
+        """The input end's volume compliance A_e^2 / k, m^3/Pa (its stiffness seen as a chamber)."""
         return self.effective_area_m2**2 / self.input_side_stiffness_n_m
 
     @property
     def output_side_compliance_m3_pa(self) -> float:
+        """The output end's volume compliance A_e^2 / k, m^3/Pa (its stiffness seen as a chamber)."""
         return self.effective_area_m2**2 / self.output_side_stiffness_n_m
 
     @property
@@ -225,6 +231,7 @@ class TransmissionParams:
 
     @property
     def command_delay_s(self) -> float:
+        """The explicit delay of the command path for this hose length, s."""
         return self.delay_constant_s + self.delay_per_metre_s_m * self.hose_length_m
 
 
@@ -289,10 +296,12 @@ class TwinParams:
             raise InputError(f"substeps must be an integer >= 1, got {self.substeps!r}")
 
     def with_hose(self, hose_length_m: float) -> TwinParams:
+        """The same bench with a hose of ``hose_length_m`` (m)."""
         return replace(self, transmission=replace(self.transmission, hose_length_m=float(hose_length_m)))
 
     @property
     def motor_side_inertia_kg_m2(self) -> float:
+        """Rotor and pulley: what the motor's torque accelerates before the input belt, kg m^2."""
         return self.motor.rotor_inertia_kg_m2 + self.motor.pulley_inertia_kg_m2
 
 

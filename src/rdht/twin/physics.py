@@ -153,6 +153,7 @@ X_THM, X_WM, X_TM, X_THO, X_WO, X_J = X.theta_m, X.omega_m, X.torque_m, X.theta_
 
 
 def state_size(n_seg: int) -> int:
+    """Length of the state vector for a line of ``n_seg`` segments per side."""
     return N_SCALAR_STATE + 2 * (2 * n_seg + 1)
 
 
@@ -638,3 +639,26 @@ def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, 
         head = head + 1 if head + 1 < nring else 0
         _step_work(p, x, ring, theta_ref[k], theta_ref[k + 1], qe, vol, pr, invc, beta)
     _work_to_lines(qe, vol, x, n_seg)
+
+
+def settle(p: np.ndarray, x: np.ndarray, ring: np.ndarray, command: float, n_samples: int) -> int:
+    """Run ``n_samples`` open-loop ticks at a constant ``command`` (Nm) with ideal sensors and
+    the tip at rest, discarding the log: how every experiment brings the bench to the
+    equilibrium of a bias before it starts logging. Returns the ticks run (the ring position
+    of the next tick)."""
+    n = int(n_samples)
+    if n > 0:
+        run(
+            p,
+            x,
+            ring,
+            0,
+            np.full(n, float(command)),
+            np.zeros(n),
+            np.zeros(n + 1),
+            np.zeros((n, 3)),
+            False,
+            np.zeros(1),
+            np.zeros((n, N_CHANNELS)),
+        )
+    return max(n, 0)
