@@ -4,7 +4,7 @@ A twin file is a JSON object::
 
     {"format": "rdht-twin", "version": 1,
      "motor": {...}, "transmission": {...}, "output": {...}, "sensors": {...},
-     "sample_period_s": 0.001, "substeps": 5,
+     "sample_period_s": 0.001, "substeps": 4,
      "calibration": {...}}
 
 Each group holds fields of :class:`~rdht.twin.params.MotorParams`, ``TransmissionParams``,
