@@ -303,8 +303,8 @@ def _dahl(f, dtheta, f_c, inv_theta_c):
     if dtheta == 0.0:
         return f
     a = abs(dtheta) * inv_theta_c
-    # exp(-a); for the small steps of a substep its Taylor polynomial to a^4 (error below
-    # a^5 / 120) is exact to rounding and needs no division
+    # exp(-a); for the small steps of a substep its Taylor polynomial to a^4 (relative error
+    # below a^5 / 120, < 3e-11 at a < 0.02) needs no division
     e = 1.0 - a * (1.0 - 0.5 * a * (1.0 - _THIRD * a * (1.0 - 0.25 * a))) if a < 0.02 else math.exp(-a)
     target = f_c if dtheta > 0.0 else -f_c
     return target - (target - f) * e
@@ -381,12 +381,11 @@ def workspace(p):
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _line_substep(qe, vol, pr, invc, beta, m, hh, twice, p0, h_i, damp):
-    """One substep of both lines in one pass over the nodes: each node's volume drifts by
-    ``hh`` (twice in a row when ``twice``: the second half step of one substep and the first
-    of the next, which see the same flows), its pressure p = max(0, p0 + (V + beta dV/dt) / C)
-    follows, and the flow entering it is updated from the pressure difference to the node
-    before, friction implicit (``damp`` = 1 / (1 + h R / I), ``h_i`` = h / I). A node's
-    volume uses the flows before their update, the flow's update the pressures after."""
+    """One substep of both lines, in two vectorisable passes over the nodes: each node's
+    volume drifts by ``hh`` (twice in a row when ``twice``: the second half step of one
+    substep and the first of the next, which see the same flows) and its pressure
+    p = max(0, p0 + (V + beta dV/dt) / C) follows; then each flow is updated from the pressure
+    difference across it, friction implicit (``damp`` = 1 / (1 + h R / I), ``h_i`` = h / I)."""
     for j in range(m):
         d = qe[j] - qe[j + 1]
         v = vol[j] + hh * d
