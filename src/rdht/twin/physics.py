@@ -293,8 +293,15 @@ def _quantize(x, q, inv_q):
     return q * math.floor(x * inv_q + 0.5) if q > 0 else x
 
 
+@njit(cache=True, nogil=True)
+def _dahl(f, dtheta, f_c, theta_c):
+    """Dahl friction after a displacement ``dtheta`` with break-away ``theta_c``
+    (:func:`_dahl_step` with the reciprocal taken here)."""
+    return _dahl_step(f, dtheta, f_c, 1.0 / theta_c)
+
+
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _dahl(f, dtheta, f_c, inv_theta_c):
+def _dahl_step(f, dtheta, f_c, inv_theta_c):
     """Dahl friction after a displacement ``dtheta``: elastic (stiffness f_c / theta_c) for
     small motions, Coulomb f_c after ~theta_c of sliding; integrated exactly per step
     (``inv_theta_c`` = 1 / theta_c)."""
@@ -556,8 +563,8 @@ def _step_work(p, x, ring, th_ref0, th_ref1, qe, vol, pr, invc, beta):
         w_o += h * ac_o
         if not pinned:
             tip_v += h * (f_lc - k_env * (y - b * th_ref) - c_env * (v - b * w_ref)) * inv_mt
-        fr_m = _dahl(fr_m, h * w_m, fc_m, ith_m)
-        fr_o = _dahl(fr_o, h * w_o, fc_o0 + mu_o * abs(t_dist), ith_o)
+        fr_m = _dahl_step(fr_m, h * w_m, fc_m, ith_m)
+        fr_o = _dahl_step(fr_o, h * w_o, fc_o0 + mu_o * abs(t_dist), ith_o)
         # the second half step of positions with the new velocities
         th_m += hh * w_m
         th_o += hh * w_o
