@@ -7,8 +7,9 @@ Chromium: the target slider (and the damping slider) is moved to a new value, an
 records with ``performance.now()`` the time from the slider's input event to the frame after
 every plot, number and warning was redrawn (``window.studio.timings``), split into the request
 (server compute and transfer) and the drawing. Target: <= 150 ms per move, under load too.
-A damping move also rescans the certified targets (their shading follows in a second request,
-reported apart: the plots do not wait for it).
+The delay range (the slowest number: a search of the stability edge) follows in a second
+request, and a damping move also rescans the certified targets (their shading follows in a
+third): both reported apart, the plots do not wait for them.
 """
 
 from __future__ import annotations
@@ -77,10 +78,12 @@ s.dispatchEvent(new Event('input', {bubbles: true}));
 
 
 def _moves(d, field: str, values, with_cert: bool = False):
-    """(redraw ms, request ms, draw ms, certified-shading ms) per move, from the page's clock."""
+    """(redraw ms, request ms, draw ms, certified-shading ms, delay-range ms) per move, from the
+    page's clock."""
     out = []
     for v in values:
         n = d.execute_script("return window.studio.timings.length")
+        n_delay = d.execute_script("return window.studio.delayTimings.length")
         t0 = d.execute_script("const t = performance.now();" + _MOVE + "return t;", field, float(v))
         _wait(d, f"window.studio.timings.length > {n}")
         if with_cert:
@@ -91,7 +94,9 @@ def _moves(d, field: str, values, with_cert: bool = False):
             cert_ms = float("nan")
         total = d.execute_script("return window.studio.timings[arguments[0]]", n)
         b = d.execute_script("return window.studio.breakdown[window.studio.breakdown.length - 1]")
-        out.append((total, b["request_ms"], b["draw_ms"], cert_ms))
+        delays = d.execute_script("return window.studio.delayTimings")
+        delay_ms = delays[n_delay] if len(delays) > n_delay else float("nan")  # none: the range was kept
+        out.append((total, b["request_ms"], b["draw_ms"], cert_ms, delay_ms))
     return np.array(out)
 
 
@@ -109,14 +114,16 @@ const done = arguments[arguments.length - 1];
 """
 
 
-def measure(d, url: str, moves: int):
+def measure(d, url: str, moves: int, shift: int = 0):
+    """The moves' timings; ``shift`` slider steps added to every value, so that a second run
+    asks for designs the server has not kept (it keeps each delay range it computed)."""
     d.get(url)
     _wait(d, "window.studio && window.studio.design !== null && window.studio.idle() && !window.studio.pendingCert")
     # target: distinct values each move (no cache of designs), across the certified edge
-    targets = np.round(np.linspace(15.0, 45.0, moves), 1)
+    targets = np.round(np.linspace(15.0, 45.0, moves) + 0.1 * shift, 1)
     tgt = _moves(d, "target_freq_hz", targets)
     _moves(d, "target_freq_hz", [25.0])
-    zetas = np.round(np.linspace(0.5, 1.2, max(4, moves // 3)), 2)
+    zetas = np.round(np.linspace(0.5, 1.2, max(4, moves // 3)) + 0.01 * shift, 2)
     zeta = _moves(d, "target_zeta", zetas, with_cert=True)
     _moves(d, "target_zeta", [0.71], with_cert=True)
     # the floor: an empty request's round trip from the same page to the same server
@@ -142,7 +149,7 @@ def main(n_load: int = 2, moves: int = 25) -> list[Row]:
     try:
         idle = measure(d, url, moves)
         with cpu_load(n=n_load):
-            loaded = measure(d, url, moves)
+            loaded = measure(d, url, moves, shift=1)
     finally:
         d.quit()
         proc.send_signal(signal.SIGINT)
@@ -171,6 +178,15 @@ def main(n_load: int = 2, moves: int = 25) -> list[Row]:
         ),
         Row("  of which the request (server compute)", "ms", ti[:, 1] * ms, tl[:, 1] * ms, scale=1e3),
         Row("  of which the drawing (to the next frame)", "ms", ti[:, 2] * ms, tl[:, 2] * ms, scale=1e3),
+        Row(
+            "target slider move -> delay range shown",
+            "ms",
+            ti[:, 4] * ms,
+            tl[:, 4] * ms,
+            note="the true delays the loop survives (a bracketing search of the stability edge, rdht tune's), "
+            "asked after the plots and numbers are drawn",
+            scale=1e3,
+        ),
         check(
             Row(
                 "damping slider move -> plots and numbers redrawn",

@@ -44,7 +44,12 @@ def request(port, method, path, body=None, host=None, origin=None):
 @pytest.mark.parametrize("host", ["evil.example", "evil.example:8765", "127.0.0.1", "localhost.evil.example:{port}"])
 def test_a_foreign_host_header_is_refused(studio, host):
     h = host.format(port=studio.port)
-    for method, path, body in (("GET", "/", None), ("GET", "/api/state", None), ("POST", "/api/design", FIELDS)):
+    for method, path, body in (
+        ("GET", "/", None),
+        ("GET", "/api/state", None),
+        ("POST", "/api/design", FIELDS),
+        ("POST", "/api/delay_range", FIELDS),
+    ):
         status, data = request(studio.port, method, path, body, host=h)
         assert status == 403, (method, path)
         assert b"refused" in data and b"<html" not in data.lower()
@@ -56,6 +61,11 @@ def test_its_own_host_names_are_served(studio):
         assert status == 200 and b"rdht studio" in data
     status, data = request(studio.port, "POST", "/api/design", {"fields": FIELDS})
     assert status == 200 and "gains" in json.loads(data)
+    status, data = request(studio.port, "POST", "/api/delay_range", {"fields": FIELDS})
+    r = json.loads(data)
+    assert status == 200 and r["delay_min_ms"] <= r["delay_model_ms"] <= r["delay_max_ms"], r
+    status, data = request(studio.port, "POST", "/api/delay_range", {"fields": {**FIELDS, "target_zeta": 0.01}})
+    assert status == 200 and set(json.loads(data)["errors"]) == {"target_zeta"}
 
 
 def test_a_post_from_another_origin_is_refused(studio):

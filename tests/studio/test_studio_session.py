@@ -88,8 +88,39 @@ def test_the_design_is_the_librarys(loaded, measured_dir):
     y = np.asarray(d["setpoint_step"]["y"])
     zoh = PlantModel(25, 0.7071, plant.delay_s).discretize(st.dt_s).simulate(np.ones(y.size))
     assert np.max(np.abs(y - zoh)) < 2e-3
-    r = d["robustness"]
+    r = loaded.delay_range(st)
     assert r["delay_min_ms"] <= plant.delay_s * 1e3 <= r["delay_max_ms"]
+
+
+def _tune_json(cwd, *argv) -> dict:
+    r = rdht(["tune", "--plant", "plant.json", *argv, "--json"], cwd=cwd)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+@pytest.mark.parametrize(
+    ("target_hz", "structure"), [(25.0, "smith"), (31.0, "smith"), (25.0, "filtered_smith"), (25.0, "auto")]
+)
+def test_the_delay_range_is_rdht_tunes(loaded, measured_dir, target_hz, structure):
+    """The delay range the page shows once it arrives (asked apart from the design) is the one
+    ``rdht tune`` reports for the chosen structure: the same search, to the last digit."""
+    st, _ = session.parse_settings({**FIELDS, "target_freq_hz": target_hz, "structure": structure})
+    r = loaded.delay_range(st)
+    out = _tune_json(
+        measured_dir, "--target-freq-hz", f"{target_hz:g}", "--target-zeta", "0.7071", "--structure", structure
+    )
+    row = next(x for x in out["structures"] if x["structure"] == out["structure"] and "label" not in x)
+    if out["structure_options"] not in ({}, {"freq_ratio": 1.2, "zeta": 0.5}):  # auto's per-plant F: its own row
+        row = next(x for x in out["structures"] if "label" in x)
+    assert r["delay_min_ms"] == row["delay_min_ms"] and r["delay_max_ms"] == row["delay_max_ms"]
+    assert r["delay_searched_ms"] == row["delay_searched_ms"]
+    assert r["stable_with_freq_error"] == out["robustness"]["stable_with_freq_error"]
+    tau_ms = out["plant"]["delay_ms_sampled"]
+    assert r["delay_max_ms"] == pytest.approx(tau_ms + out["robustness"]["delay_margin_plus_ms"], abs=1e-9)
+    # a design's own answer does not wait for it, and names no delay range
+    assert "delay_min_ms" not in loaded.design(st)["robustness"]
+    # asked again (the slider moved back): the same dict, kept
+    assert loaded.delay_range(st) == r
 
 
 def test_the_certified_set_is_the_small_gain_test(loaded):

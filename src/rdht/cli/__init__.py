@@ -18,6 +18,8 @@ import sys
 from rdht._validate import InputError
 from rdht.cli.common import Parser, UserError
 
+__all__ = ["SUBCOMMANDS", "build_parser", "main", "os_error_message", "version"]
+
 # the subcommand modules, in the order of ``rdht --help``; each has register(subparsers)
 SUBCOMMANDS = (
     "reproduce",
@@ -45,6 +47,7 @@ def version() -> str:
 
 
 def build_parser() -> Parser:
+    """The ``rdht`` argument parser with every subcommand registered (each module's ``register``)."""
     import importlib
 
     parser = Parser(prog="rdht", description="Torque control of rolling-diaphragm hydrostatic transmissions")
@@ -69,6 +72,10 @@ def _ignore_unraisable(unraisable) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``rdht`` with ``argv`` (default: the process's arguments); the exit code.
+
+    User errors print one line and return 2; an interruption returns 128 + the signal number.
+    """
     if (sys.argv[1:] if argv is None else list(argv)) == ["--version"]:  # without importing every subcommand
         print(f"rdht {version()}")
         return 0

@@ -41,7 +41,9 @@ def _out_dir(path: str) -> tuple[str, bool]:
 
 
 def _cmd_export(args) -> int:
+    from rdht import workflow
     from rdht.control.controller import TorqueController
+    from rdht.export.files import write_all
 
     if args.target == "st" and args.precision != "double":
         raise UserError("--precision applies to --target c only (the Structured Text block is LREAL)")
@@ -54,22 +56,12 @@ def _cmd_export(args) -> int:
         raise UserError(f"--fmi applies to --target fmu only, not --target {args.target}")
     # ValueError (one sentence) on a bad file; the generators need the coefficients, not numba
     ctl = TorqueController.load(args.ctl, design_only=True)
-    if args.target == "fmu":  # compiled before --out is touched: a failure leaves nothing
-        from rdht.export import fmu
-
-        built = fmu.build(ctl, os.path.splitext(os.path.basename(args.ctl))[0], args.fmi or "3")
+    name = os.path.splitext(os.path.basename(args.ctl))[0]
+    # generated (an FMU compiled) before --out is touched: a failure leaves nothing
+    files = workflow.export_files(ctl, args.target, precision=args.precision, fmi=args.fmi or "3", name=name)
     out, created = _out_dir(args.out)
     try:
-        if args.target == "fmu":
-            paths = [fmu.write_archive(out, *built)]
-        elif args.target == "c":
-            from rdht.export import c
-
-            paths = c.write(ctl, out, args.precision)
-        else:
-            from rdht.export import st
-
-            paths = st.write(ctl, out)
+        paths = write_all(out, files)
     except BaseException as exc:  # all or nothing: a folder created for the output goes too
         if created:
             with contextlib.suppress(OSError):

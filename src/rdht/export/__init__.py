@@ -3,4 +3,7 @@
 in :mod:`rdht.control.equations`, with the exact coefficients of a designed controller; and
 the C as an FMI co-simulation FMU (:mod:`rdht.export.fmu`)."""
 
+__all__ = ["TARGETS", "c", "fmu", "st"]
+
+#: the export targets, as ``rdht export --target`` names them
 TARGETS = ("c", "st", "fmu")

@@ -9,6 +9,7 @@ __all__ = ["IdentifyResult", "identify_log", "plant_file"]
 
 
 def __getattr__(name: str):
+    """A public name, imported from its module on first use."""
     if name in __all__:
         from rdht.ident import identify
 

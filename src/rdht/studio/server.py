@@ -10,6 +10,8 @@ Endpoints (JSON in and out)::
 
     GET  /api/state        the source, measured FRF and fit, fields' ranges and defaults
     POST /api/design       {fields} -> design, Bode, steps, robustness, certificate, warnings
+    POST /api/delay_range  {fields} -> the true delays the loop survives, w off by 10 % (slow:
+                           asked after the design is drawn)
     POST /api/certified    {target_zeta, dt_ms, structure} -> certified target intervals
     POST /api/twin         {fields, hose_cm} -> setpoint and input-disturbance steps on the twin
     POST /api/hri          {fields, human} -> passivity of the port and the stable region with a
@@ -197,6 +199,7 @@ class _Handler(BaseHTTPRequestHandler):
             return
         route = {
             "/api/design": self._design,
+            "/api/delay_range": self._delay_range,
             "/api/certified": self._certified,
             "/api/twin": self._twin,
             "/api/hri": self._hri,
@@ -227,6 +230,15 @@ class _Handler(BaseHTTPRequestHandler):
             return {"errors": errors}
         try:
             return self.server.studio.design(st)
+        except InputError as exc:
+            return {"errors": {_field_of(str(exc)): str(exc)}}
+
+    def _delay_range(self, req: dict) -> dict:
+        st, errors = self._settings(req)
+        if st is None:
+            return {"errors": errors}
+        try:
+            return self.server.studio.delay_range(st)
         except InputError as exc:
             return {"errors": {_field_of(str(exc)): str(exc)}}
 

@@ -36,6 +36,8 @@ BODE_POINTS = 240
 BODE_LO_HZ = 0.5
 #: the twin's hose when the source does not name one (the paper's 150 cm)
 TWIN_HOSE_M = 1.5
+#: delay ranges kept (one per design asked for: a slider moved back redraws at once)
+_DELAY_RANGE_CACHE = 256
 #: region points per axis of the interaction map (``rdht hri --grid``'s default)
 HRI_GRID = 40
 
@@ -282,6 +284,9 @@ class Studio:
         self._cert_lock = threading.Lock()
         self._certified: dict = {}
         self._auto_certificates: dict = {}
+        # the delay ranges have their own lock too: a design never waits for one
+        self._robust_lock = threading.Lock()
+        self._delay_ranges: dict = {}
 
     # -- the source ------------------------------------------------------------------------
     def plant(self, dt_s: float) -> PlantModel:
@@ -379,7 +384,8 @@ class Studio:
 
     def design(self, st: Settings) -> dict:
         """Gains, closed-loop Bode against G_t, setpoint and input-disturbance steps (linear, on
-        the model, per Nm), delay range, margins, robust index at the target, warnings."""
+        the model, per Nm), delay-free margins, robust index at the target, warnings: what a
+        slider move redraws at once (the delay range follows apart, :meth:`delay_range`)."""
         with self._lock:
             return self._design(st)
 
@@ -409,18 +415,11 @@ class Studio:
         h_t = gt.frequency_response(f)
         # steps from rest, on the model (linear: no torque limit); lengths from the slowest poles
         n_sp = max(50, round(min(2.0, plant.delay_s + 8.0 / (st.target_zeta * 2 * math.pi * st.target_freq_hz)) / dt))
-        search_s = max(20e-3, 4 * plant.delay_s)
-        summ = S.summarize(
-            plant,
-            pid,
-            st.structure,
-            filt=ctl.config.error_filter if asked.structure == "auto" else None,
-            search_s=plant.delay_s + search_s,
-        )
+        peak, settling_s = _disturbance_settling(ctl, plant)
         # the disturbance step over summarize's record, shown to 1.5 x its 2 % settling time
         n_d = round((1.5 + plant.delay_s) / dt)
-        if math.isfinite(summ.disturbance_settling_s):
-            n_d = min(n_d, max(round(0.1 / dt), round(1.5 * summ.disturbance_settling_s / dt)))
+        if math.isfinite(settling_s):
+            n_d = min(n_d, max(round(0.1 / dt), round(1.5 * settling_s / dt)))
         cfg = ctl.config
         lt = S.loop_transfer(cfg.pid, cfg.error_filter, cfg.predictor(), *S.plant_q(plant, dt))
         y_sp = lt.step_response("setpoint", n_sp)
@@ -428,18 +427,11 @@ class Studio:
         t_sp = np.arange(n_sp) * dt
         # G_t's step on a finer grid where the sample period is coarse
         t_fine = np.linspace(0.0, t_sp[-1], max(n_sp, 400))
-        r = summ.robustness
         margins = analysis.delay_free_margins(kb, plant)
         index = self._index_at(st, plant)
         warnings = self._warnings(st, plant, index)
         out = {
-            "settings": {
-                "target_freq_hz": st.target_freq_hz,
-                "target_zeta": st.target_zeta,
-                "structure": asked.structure,
-                "dt_ms": dt * 1e3,
-                "torque_limit_nm": st.torque_limit_nm,
-            },
+            "settings": _settings_dict(asked),
             "gains": {
                 "kb_p": kb.kb_p,
                 "kb_i": kb.kb_i,
@@ -470,17 +462,12 @@ class Studio:
             "disturbance_step": {"t_s": _list(np.arange(n_d) * dt), "y": _list(y_d)},
             "robustness": {
                 "delay_model_ms": plant.delay_s * 1e3,
-                "delay_min_ms": r.delay_min_s * 1e3,
-                "delay_max_ms": r.delay_max_s * 1e3,
-                "delay_max_searched": r.delay_max_searched,
-                "delay_searched_ms": r.search_s * 1e3,
-                "stable_with_freq_error": {"-10%": r.stable_freq_minus_10, "+10%": r.stable_freq_plus_10},
                 "phase_margin_deg": _num(margins.phase_margin_deg),
                 "crossover_hz": _num(margins.crossover_hz),
                 "gain_margin": _num(margins.gain_margin),
                 "phase_crossover_hz": _num(margins.phase_crossover_hz),
-                "disturbance_peak_nm_per_nm": summ.disturbance_peak,
-                "disturbance_settling_ms": _num(summ.disturbance_settling_s * 1e3),
+                "disturbance_peak_nm_per_nm": peak,
+                "disturbance_settling_ms": _num(settling_s * 1e3),
             },
             "certificate": index,
             "warnings": warnings,
@@ -489,6 +476,37 @@ class Studio:
             "structure_choice": ctl.structure_choice,
         }
         return out
+
+    def delay_range(self, st: Settings) -> dict:
+        """The true plant delays the loop survives (ms) and its stability with the plant
+        frequency 10 % off either way: the numbers ``rdht tune --plant SOURCE`` reports for the
+        chosen structure (:func:`rdht.workflow.loop_robustness`, the same search).
+
+        The slowest part of a design (a bracketing search of the stability edge), so the page
+        asks for it after the plots are drawn; kept per design, and computed beside a design
+        without blocking it.
+        """
+        from rdht import workflow
+
+        key = dataclasses.replace(st, torque_limit_nm=0.0)  # the limit does not change the loop
+        with self._robust_lock:
+            if key not in self._delay_ranges:
+                plant = self.plant(st.dt_s)
+                with self._lock:
+                    ctl = self.controller(st)
+                r = workflow.loop_robustness(ctl, plant, st.target_freq_hz)
+                if len(self._delay_ranges) >= _DELAY_RANGE_CACHE:
+                    self._delay_ranges.pop(next(iter(self._delay_ranges)))
+                self._delay_ranges[key] = {
+                    "settings": _settings_dict(st),
+                    "delay_model_ms": plant.delay_s * 1e3,
+                    "delay_min_ms": r.delay_min_s * 1e3,
+                    "delay_max_ms": r.delay_max_s * 1e3,
+                    "delay_max_searched": r.delay_max_searched,
+                    "delay_searched_ms": r.search_s * 1e3,
+                    "stable_with_freq_error": {"-10%": r.stable_freq_minus_10, "+10%": r.stable_freq_plus_10},
+                }
+            return {**self._delay_ranges[key], "settings": _settings_dict(st)}
 
     # -- the certificate ---------------------------------------------------------------------
     def _cert_dt(self, dt_s: float) -> float:
@@ -697,6 +715,33 @@ def _certified_intervals(cert, ctl, st: Settings) -> list[tuple[float, float]]:
     return [(a, b) for a, b in mt.intervals]
 
 
+def _settings_dict(st: Settings) -> dict:
+    """The settings as the page's fields name them (Hz, ms, Nm)."""
+    return {
+        "target_freq_hz": st.target_freq_hz,
+        "target_zeta": st.target_zeta,
+        "structure": st.structure,
+        "dt_ms": st.dt_s * 1e3,
+        "torque_limit_nm": st.torque_limit_nm,
+    }
+
+
+def _disturbance_settling(ctl, plant: PlantModel) -> tuple[float, float]:
+    """(peak, 2 % settling time s) of the loop's response to a 1 Nm input-disturbance step on
+    the model over 1.5 s after its delay, as :func:`rdht.control.structures.summarize` states
+    them for ``rdht tune`` (NaN settling when not settled by then)."""
+    from rdht.control import structures as S
+
+    dt = ctl.dt
+    y, exact = S.disturbance_step(
+        ctl.pid, ctl.config.error_filter, plant.discretize(dt), max(1, round((1.5 + plant.delay_s) / dt))
+    )
+    peak = float(np.max(np.abs(y)))
+    out = np.nonzero(np.abs(y) > 0.02 * peak)[0]
+    settled = exact and math.isfinite(peak) and peak > 0 and out.size and out[-1] < y.size - 1
+    return peak, float((out[-1] + 1) * dt if settled else math.nan)
+
+
 def _fit_response(pf: PlantFile, freq_hz) -> np.ndarray:
     """The plant file's model at ``freq_hz`` in its own convention (sampled: the ZOH-sampled
     model at its sample period, below that Nyquist)."""
@@ -799,15 +844,13 @@ def export_zip(ctl) -> tuple[bytes, list[str]]:
     """C99 (c/), Structured Text (st/) and, where :mod:`rdht.export.fmu` exists, an FMI 3.0
     co-simulation FMU (fmu/) of ``ctl`` in one zip archive, from the exporters of ``rdht
     export``; the names inside."""
-    from rdht.export import c, st
+    from rdht import workflow
 
-    files = {f"c/{k}": v for k, v in c.generate_for(ctl).items()}
-    files.update({f"st/{k}": v for k, v in st.generate_for(ctl).items()})
-    if "fmu" in export_targets():
-        from rdht.export import fmu
-
-        name, data = fmu.build(ctl, FMU_NAME, "3")
-        files[f"fmu/{name}"] = data
+    files = {
+        f"{target}/{name}": data
+        for target in export_targets()
+        for name, data in workflow.export_files(ctl, target, name=FMU_NAME).items()
+    }
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
         for name in sorted(files):

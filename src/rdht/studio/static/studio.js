@@ -15,16 +15,21 @@ const studio = {
   twin: null,
   hri: null,
   certified: null,
-  timings: [], // ms from a field's input to the redraw of everything (performance.now())
+  delay: null, // the delay range of a design (asked after it is drawn: the slowest part)
+  baselineDelay: null,
+  timings: [], // ms from a field's input to the redraw of the plots and numbers (performance.now())
+  delayTimings: [], // ms from a field's input to the delay range shown
   breakdown: [], // per timed redraw: the request (server compute + transfer) and the drawing, ms
   inflight: false,
   pending: false,
   inputT0: null,
   pendingCert: false,
   certAgain: false,
+  pendingDelay: false,
+  delayAgain: false,
   plots: {},
   idle() {
-    return !this.inflight && !this.pending;
+    return !this.inflight && !this.pending && !this.pendingDelay;
   },
 };
 window.studio = studio;
@@ -139,8 +144,10 @@ async function load(stateObj) {
   studio.state = st;
   studio.design = null;
   studio.baseline = null;
+  studio.baselineDelay = null;
   studio.twin = null;
   studio.certified = null;
+  studio.delay = null;
   showSource(st);
   drawWarnings([]);
   document.querySelector("#numbers tbody").innerHTML = "";
@@ -204,10 +211,52 @@ async function sendDesign() {
     studio.timings.push(end - t0);
     studio.breakdown.push({ request_ms: tf1 - tf0, draw_ms: end - tf1 });
   }
+  // the delay range of what is drawn, unless another move is already waiting
+  if (!studio.pending && !res.errors && !res.error && !delayFor(studio.design)) requestDelay(t0);
   studio.inflight = false;
   if (wantCert && !res.errors) requestCertified();
   if (studio.pending) sendDesign();
   else $("busy").hidden = true;
+}
+
+// the same loop: the delay range does not depend on the torque limit
+const sameLoop = (a, b) => ["target_freq_hz", "target_zeta", "structure", "dt_ms"].every((k) => a[k] === b[k]);
+
+function delayFor(d) {
+  if (!d) return null;
+  if (studio.delay && sameLoop(studio.delay.settings, d.settings)) return studio.delay;
+  if (d === studio.baseline) return studio.baselineDelay;
+  return null;
+}
+
+async function requestDelay(t0) {
+  // one search at a time; a design drawn meanwhile asks again when it ends
+  if (studio.pendingDelay) {
+    studio.delayAgain = true;
+    return;
+  }
+  studio.pendingDelay = true;
+  try {
+    const res = await api("/api/delay_range", { fields: fields() });
+    const d = studio.design;
+    if (!res.errors && !res.error && d && sameLoop(res.settings, d.settings)) {
+      studio.delay = res;
+      if (studio.baseline && !studio.baselineDelay && sameLoop(res.settings, studio.baseline.settings)) studio.baselineDelay = res;
+      drawNumbers();
+      await new Promise((r) => requestAnimationFrame(() => r()));
+      if (t0 !== null) studio.delayTimings.push(performance.now() - t0);
+    } else if (d && !delayFor(d)) {
+      studio.delayAgain = true; // the fields moved on meanwhile
+    }
+  } catch (e) {
+    // the design request reports a server that does not answer
+  } finally {
+    studio.pendingDelay = false;
+    if (studio.delayAgain) {
+      studio.delayAgain = false;
+      if (studio.design && !delayFor(studio.design)) requestDelay(null);
+    }
+  }
 }
 
 async function requestCertified() {
@@ -385,20 +434,21 @@ function drawWarnings(list) {
 
 const num = (x, p = 4) => (x === null || x === undefined ? "–" : Number(x).toPrecision(p));
 
-function rows(d) {
+function rows(d, dr) {
+  // dr: the delay range of d, or null while it is being computed
   const r = d.robustness;
   const c = d.certificate;
-  const plus = r.delay_max_searched ? "+" : "";
   const set = c && c.set;
+  const freq = (k) => (dr.stable_with_freq_error[k] ? "stable" : "UNSTABLE");
   return [
     ["kp", num(d.gains.kp)],
     ["ki, 1/s", num(d.gains.ki)],
     ["kd, s", num(d.gains.kd)],
     ["Tf, ms", num(d.gains.Tf * 1e3)],
     ["c0 / r_i / r_f", `${num(d.gains.c0, 3)} / ${num(d.gains.r_i, 3)} / ${num(d.gains.r_f, 3)}`],
-    ["true delay survived, ms", `${r.delay_min_ms.toFixed(2)} – ${r.delay_max_ms.toFixed(2)}${plus}`, "delay"],
+    ["true delay survived, ms", dr ? `${dr.delay_min_ms.toFixed(2)} – ${dr.delay_max_ms.toFixed(2)}${dr.delay_max_searched ? "+" : ""}` : "…", "delay"],
     ["model delay, ms", r.delay_model_ms.toFixed(3)],
-    ["w −10 % / +10 %", `${r.stable_with_freq_error["-10%"] ? "stable" : "UNSTABLE"} / ${r.stable_with_freq_error["+10%"] ? "stable" : "UNSTABLE"}`, "freq"],
+    ["w −10 % / +10 %", dr ? `${freq("-10%")} / ${freq("+10%")}` : "…", "freq"],
     ["phase margin (delay-free)", r.phase_margin_deg === null ? "–" : `${r.phase_margin_deg.toFixed(1)}° at ${r.crossover_hz.toFixed(1)} Hz`],
     ["robust index at w_t", c && c.at_target ? `${c.at_target.index.toFixed(3)} (≤ ${(1 / c.safety).toFixed(3)})` : "–", c && !c.certified ? "bad" : ""],
     ["certified max w_t, Hz", set && set.max_target_freq_hz !== null ? set.max_target_freq_hz.toFixed(2) : c ? "…" : "no FRF"],
@@ -410,8 +460,8 @@ function rows(d) {
 function drawNumbers() {
   const body = document.querySelector("#numbers tbody");
   body.innerHTML = "";
-  const cur = rows(studio.design);
-  const base = studio.baseline ? rows(studio.baseline) : null;
+  const cur = rows(studio.design, delayFor(studio.design));
+  const base = studio.baseline ? rows(studio.baseline, delayFor(studio.baseline)) : null;
   $("baseline-head").textContent = studio.baseline
     ? `baseline (${studio.baseline.settings.target_freq_hz} Hz, ${studio.baseline.settings.structure})`
     : "baseline";
@@ -448,11 +498,13 @@ function wire() {
   $("pin-btn").addEventListener("click", () => {
     if (!studio.design) return;
     studio.baseline = studio.design;
+    studio.baselineDelay = delayFor(studio.design);
     $("unpin-btn").disabled = false;
     drawDesign();
   });
   $("unpin-btn").addEventListener("click", () => {
     studio.baseline = null;
+    studio.baselineDelay = null;
     $("unpin-btn").disabled = true;
     if (studio.design) drawDesign();
   });
