@@ -7,10 +7,10 @@ import math
 from rdht.cli.chirp import add_chirp_arguments
 from rdht.cli.common import (
     UserError,
+    add_number,
     add_twin_argument,
     check_chirp_size,
     check_out_path,
-    finite,
     non_negative_int,
     twin_params,
 )
@@ -85,9 +85,7 @@ def register(sub) -> None:
     p = sub.add_parser("bench", help="experiments on the digital twin of the paper's bench")
     bsub = p.add_subparsers(dest="experiment", parser_class=type(p))
     c = bsub.add_parser("chirp", help="clamped open-loop identification chirp; writes a log CSV")
-    c.add_argument(
-        "--hose-cm", type=finite("--hose-cm"), default=None, help="hose length, cm, 10-2000 (default: the twin's, 150)"
-    )
+    add_number(c, "--hose-cm", default=None, help="hose length, cm, 10-2000 (default: the twin's, 150)")
     add_twin_argument(c)
     add_chirp_arguments(c)
     c.add_argument(
@@ -106,17 +104,12 @@ def register(sub) -> None:
     c.set_defaults(func=_cmd_bench_chirp)
     h = bsub.add_parser("hri-chirp", help="the output moved by a chirp while a controller holds its setpoint")
     h.add_argument("ctl", help="ctl.json of the controller that runs")
-    h.add_argument("--hose-cm", type=finite("--hose-cm"), default=150.0, help="hose length, cm, 10-2000 (default 150)")
-    h.add_argument("--f0", type=finite("--f0"), default=1.0, help="start frequency, Hz (default 1)")
-    h.add_argument("--f1", type=finite("--f1"), default=150.0, help="end frequency, Hz (default 150)")
-    h.add_argument("--duration", type=finite("--duration"), default=20.0, help="s (default 20)")
-    h.add_argument(
-        "--velocity-amplitude",
-        type=finite("--velocity-amplitude"),
-        default=0.3,
-        help="output velocity amplitude, rad/s (default 0.3)",
-    )
-    h.add_argument("--setpoint", type=finite("--setpoint"), default=0.0, help="torque setpoint held, Nm (default 0)")
+    add_number(h, "--hose-cm", default=150.0, help="hose length, cm, 10-2000 (default 150)")
+    add_number(h, "--f0", default=1.0, help="start frequency, Hz (default 1)")
+    add_number(h, "--f1", default=150.0, help="end frequency, Hz (default 150)")
+    add_number(h, "--duration", default=20.0, help="s (default 20)")
+    add_number(h, "--velocity-amplitude", default=0.3, help="output velocity amplitude, rad/s (default 0.3)")
+    add_number(h, "--setpoint", default=0.0, help="torque setpoint held, Nm (default 0)")
     h.add_argument(
         "--seed", type=non_negative_int("--seed"), default=0, help="seed of the sensor errors and noise (default 0)"
     )

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
-from rdht.cli.common import check_chirp_size, check_out_path, finite
+from rdht.cli.common import (
+    add_number,
+    check_chirp_size,
+    check_out_path,
+)
 
 
 def _cmd_chirp(args) -> int:
@@ -21,19 +25,17 @@ def _cmd_chirp(args) -> int:
 
 def add_chirp_arguments(p) -> None:
     """The linear chirp's flags, shared by ``rdht chirp`` and ``rdht bench chirp``."""
-    p.add_argument("--f0", type=finite("--f0"), default=0.0, help="start frequency, Hz (default 0)")
-    p.add_argument("--f1", type=finite("--f1"), default=100.0, help="end frequency, Hz (default 100)")
-    p.add_argument("--duration", type=finite("--duration"), default=20.0, help="length, s (default 20)")
-    p.add_argument(
-        "--amplitude", type=finite("--amplitude"), default=0.5, help="amplitude about the bias, Nm (default 0.5)"
-    )
-    p.add_argument("--bias", type=finite("--bias"), default=0.0, help="constant offset, Nm (default 0)")
+    add_number(p, "--f0", default=0.0, help="start frequency, Hz (default 0)")
+    add_number(p, "--f1", default=100.0, help="end frequency, Hz (default 100)")
+    add_number(p, "--duration", default=20.0, help="length, s (default 20)")
+    add_number(p, "--amplitude", default=0.5, help="amplitude about the bias, Nm (default 0.5)")
+    add_number(p, "--bias", default=0.0, help="constant offset, Nm (default 0)")
 
 
 def register(sub) -> None:
     p = sub.add_parser("chirp", help="write a linear chirp excitation as CSV")
     add_chirp_arguments(p)
-    p.add_argument("--fs", type=finite("--fs"), default=1000.0, help="sample rate, Hz (default 1000)")
+    add_number(p, "--fs", default=1000.0, help="sample rate, Hz (default 1000)")
     p.add_argument("--column", default="T_d", help="name of the signal column (default T_d)")
     p.add_argument("--out", required=True, help="CSV file to write (units in <out>.units.json)")
     p.set_defaults(func=_cmd_chirp)

@@ -12,11 +12,17 @@ class UserError(Exception):
 
 
 class Parser(argparse.ArgumentParser):
+    """The parser of ``rdht`` and its subcommands: a bad flag is a :class:`UserError` (one line,
+    exit code 2), not argparse's usage dump."""
+
     def error(self, message: str):  # one line, no usage dump
+        """Raise the message as a :class:`UserError` naming the command's ``--help``."""
         raise UserError(f"{message} (see '{self.prog} --help')")
 
 
 def finite(name: str):
+    """argparse type: a finite float, named ``name`` in the message."""
+
     def conv(text: str) -> float:
         try:
             x = float(text)
@@ -42,6 +48,48 @@ def non_negative_int(name: str):
         return x
 
     return conv
+
+
+def add_number(parser, flag: str, **kwargs) -> None:
+    """Register ``flag`` taking one finite number (:func:`finite`); ``kwargs`` as argparse's."""
+    parser.add_argument(flag, type=finite(flag), **kwargs)
+
+
+def add_band(parser, flag: str, **kwargs) -> None:
+    """Register ``flag`` taking two finite numbers LOW HIGH (a frequency band, Hz)."""
+    parser.add_argument(flag, nargs=2, type=finite(flag), metavar=("LOW", "HIGH"), **kwargs)
+
+
+def add_columns(parser) -> None:
+    """Register ``--input`` and ``--output``: the log's input and output columns (T_d, T_p)."""
+    parser.add_argument("--input", default="T_d", help="input column (default T_d)")
+    parser.add_argument("--output", default="T_p", help="output column (default T_p)")
+
+
+def add_json_flag(parser) -> None:
+    """Register ``--json``: the report as one JSON object."""
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def check_positive(value: float, flag: str, unit: str = "") -> None:
+    """A flag that must be > 0 (NaN refused): UserError naming it, its value and its unit."""
+    if not value > 0:
+        raise UserError(f"{flag} must be > 0{' ' + unit if unit else ''}, got {value:g}")
+
+
+def check_band(band, flag: str, open_low: bool = False) -> tuple[float, float]:
+    """A band LOW HIGH, Hz, with 0 <= LOW < HIGH (0 < LOW when ``open_low``), as a tuple."""
+    lo, hi = band
+    if not ((lo > 0 if open_low else lo >= 0) and lo < hi):
+        rule = "0 < LOW < HIGH" if open_low else "0 <= LOW < HIGH"
+        raise UserError(f"{flag} must be two frequencies LOW HIGH with {rule}, got {lo:g} {hi:g}")
+    return (lo, hi)
+
+
+def check_rt_priority(priority: int) -> None:
+    """``--rt-priority`` in 0-99 (0: no real-time request)."""
+    if not 0 <= priority <= 99:
+        raise UserError(f"--rt-priority must lie in 0-99 (0: no real-time request), got {priority}")
 
 
 def check_out_path(path: str, exts: tuple[str, ...], flag: str) -> str:
@@ -81,6 +129,7 @@ HOSE_CM_RANGE = (10.0, 2000.0)  # the twin's calibrated family spans 100-200 cm;
 
 
 def check_hose_cm(hose_cm: float, flag: str) -> float:
+    """A hose length, cm, within :data:`HOSE_CM_RANGE` (UserError naming ``flag`` otherwise)."""
     lo, hi = HOSE_CM_RANGE
     if not (lo <= hose_cm <= hi):
         raise UserError(f"{flag} must lie between {lo:g} and {hi:g} cm, got {hose_cm:g}")

@@ -7,7 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rdht.cli.common import finite
+from rdht.cli.common import (
+    add_number,
+)
 
 DT_S = 1e-3
 RMS_WINDOW_S = 0.2  # the transient every loop here is compared over
@@ -97,16 +99,8 @@ def _quiet(make):
 def register(sub) -> None:
     p = sub.add_parser("demo", help="design on a Table I plant and compare closed loops")
     p.add_argument("--hose-cm", type=int, default=150, choices=[100, 150, 200], help="Table I plant (default 150)")
-    p.add_argument(
-        "--target-freq-hz",
-        type=finite("--target-freq-hz"),
-        default=25.0,
-        help="closed-loop natural frequency, Hz (default 25)",
-    )
-    p.add_argument(
-        "--target-zeta",
-        type=finite("--target-zeta"),
-        default=math.sqrt(0.5),
-        help="closed-loop damping ratio (default 1/sqrt(2) = 0.7071)",
+    add_number(p, "--target-freq-hz", default=25.0, help="closed-loop natural frequency, Hz (default 25)")
+    add_number(
+        p, "--target-zeta", default=math.sqrt(0.5), help="closed-loop damping ratio (default 1/sqrt(2) = 0.7071)"
     )
     p.set_defaults(func=_cmd_demo)

@@ -8,13 +8,20 @@ import sys
 
 from rdht import _files
 from rdht._validate import InputError
-from rdht.cli.common import UserError, check_out_path, finite, same_file
+from rdht.cli.common import (
+    UserError,
+    add_band,
+    add_columns,
+    add_json_flag,
+    add_number,
+    check_band,
+    check_out_path,
+    same_file,
+)
 
 
 def _cmd_identify(args) -> int:
-    band = tuple(args.band)
-    if not (0 <= band[0] < band[1]):
-        raise UserError(f"--band must be two frequencies LOW HIGH with 0 <= LOW < HIGH, got {band[0]:g} {band[1]:g}")
+    band = check_band(args.band, "--band")
     if args.input == args.output:
         raise UserError(f"--input and --output must name different columns, both are {args.input!r}")
     if args.fs is not None and not args.fs > 0:
@@ -115,23 +122,10 @@ def poor_fit_message(exc) -> str:
 def register(sub) -> None:
     p = sub.add_parser("identify", help="FRF and second-order-plus-delay fit from a log")
     p.add_argument("log", help="log file (.csv with header, .mat, .npz) or FRF file (freq_hz, re, im)")
-    p.add_argument("--input", default="T_d", help="input column (default T_d)")
-    p.add_argument("--output", default="T_p", help="output column (default T_p)")
-    p.add_argument(
-        "--band",
-        nargs=2,
-        type=finite("--band"),
-        default=[1.0, 80.0],
-        metavar=("LOW", "HIGH"),
-        help="fit band in Hz (default 1 80)",
-    )
+    add_columns(p)
+    add_band(p, "--band", default=[1.0, 80.0], help="fit band in Hz (default 1 80)")
     p.add_argument("--time-column", default="t", help="time column in s (default t)")
-    p.add_argument(
-        "--fs",
-        type=finite("--fs"),
-        default=None,
-        help="sample rate in Hz if there is no time column (with one, they must agree)",
-    )
+    add_number(p, "--fs", default=None, help="sample rate in Hz if there is no time column (with one, they must agree)")
     p.add_argument(
         "--model",
         choices=["sampled", "continuous"],
@@ -141,13 +135,8 @@ def register(sub) -> None:
         "sampled for logs, continuous for FRF files",
     )
     p.add_argument("--free-gain", action="store_true", help="fit the static gain too")
-    p.add_argument(
-        "--segment-s",
-        type=finite("--segment-s"),
-        default=None,
-        help="Welch segment length in s (default: whole record)",
-    )
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_number(p, "--segment-s", default=None, help="Welch segment length in s (default: whole record)")
+    add_json_flag(p)
     p.add_argument("--plot", default=None, help="write a Bode plot of data and fit with coherence (.png)")
     p.add_argument(
         "--save",

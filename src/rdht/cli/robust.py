@@ -6,25 +6,27 @@ from __future__ import annotations
 import json
 import math
 
-from rdht.cli.common import UserError, check_out_path, finite
+from rdht.cli.common import (
+    UserError,
+    add_band,
+    add_columns,
+    add_json_flag,
+    add_number,
+    check_band,
+    check_out_path,
+    check_positive,
+)
 
 
 def _cmd_robust(args) -> int:
     import numpy as np
 
-    band = tuple(args.band)
-    if not (0 <= band[0] < band[1]):
-        raise UserError(f"--band must be two frequencies LOW HIGH with 0 <= LOW < HIGH, got {band[0]:g} {band[1]:g}")
-    fband = tuple(args.frf_band)
-    if not (0 < fband[0] < fband[1]):
-        raise UserError(
-            f"--frf-band must be two frequencies LOW HIGH with 0 < LOW < HIGH, got {fband[0]:g} {fband[1]:g}"
-        )
-    for flag, value, low in (("--target-zeta", args.target_zeta, 0.0), ("--dt-ms", args.dt_ms, 0.0)):
-        if not value > low:
-            raise UserError(f"{flag} must be > {low:g}, got {value:g}")
-    if args.target_freq_hz is not None and not args.target_freq_hz > 0:
-        raise UserError(f"--target-freq-hz must be > 0, got {args.target_freq_hz:g}")
+    band = check_band(args.band, "--band")
+    fband = check_band(args.frf_band, "--frf-band", open_low=True)
+    check_positive(args.target_zeta, "--target-zeta")
+    check_positive(args.dt_ms, "--dt-ms")
+    if args.target_freq_hz is not None:
+        check_positive(args.target_freq_hz, "--target-freq-hz")
     if not args.safety >= 1.0:
         raise UserError(f"--safety must be >= 1 (the index must stay below 1 / safety), got {args.safety:g}")
     if not args.delay_error_ms >= 0:
@@ -122,65 +124,35 @@ def register(sub) -> None:
         help="log file (.csv with header, .mat, .npz), FRF file (freq_hz, re, im[, coherence]) or "
         "plant.json from 'rdht identify --save' (certified from the FRF it stores)",
     )
-    p.add_argument("--input", default="T_d", help="input column (default T_d)")
-    p.add_argument("--output", default="T_p", help="output column (default T_p)")
-    p.add_argument("--target-zeta", type=finite("--target-zeta"), required=True, help="closed-loop damping xi_t")
-    p.add_argument(
-        "--target-freq-hz",
-        type=finite("--target-freq-hz"),
-        default=25.0,
-        help="target whose index is reported, Hz (default 25, the paper's)",
-    )
-    p.add_argument(
-        "--band",
-        nargs=2,
-        type=finite("--band"),
-        default=[1.0, 80.0],
-        metavar=("LOW", "HIGH"),
-        help="fit band in Hz (default 1 80)",
-    )
-    p.add_argument(
+    add_columns(p)
+    add_number(p, "--target-zeta", required=True, help="closed-loop damping xi_t")
+    add_number(p, "--target-freq-hz", default=25.0, help="target whose index is reported, Hz (default 25, the paper's)")
+    add_band(p, "--band", default=[1.0, 80.0], help="fit band in Hz (default 1 80)")
+    add_band(
+        p,
         "--frf-band",
-        nargs=2,
-        type=finite("--frf-band"),
         default=[1.0, 100.0],
-        metavar=("LOW", "HIGH"),
         help="band in Hz where the FRF is trusted as a measurement (default 1 100, the chirp's)",
     )
-    p.add_argument(
-        "--delay-error-ms",
-        type=finite("--delay-error-ms"),
-        default=0.0,
-        help="uncertainty of the model delay, ms (default 0)",
-    )
-    p.add_argument(
-        "--safety",
-        type=finite("--safety"),
-        default=1.2,
-        help="safety factor: certified while index <= 1/safety (default 1.2)",
-    )
-    p.add_argument(
-        "--sigmas",
-        type=finite("--sigmas"),
-        default=2.0,
-        help="confidence band of the FRF, in standard errors (default 2)",
-    )
+    add_number(p, "--delay-error-ms", default=0.0, help="uncertainty of the model delay, ms (default 0)")
+    add_number(p, "--safety", default=1.2, help="safety factor: certified while index <= 1/safety (default 1.2)")
+    add_number(p, "--sigmas", default=2.0, help="confidence band of the FRF, in standard errors (default 2)")
     p.add_argument(
         "--averages", type=int, default=None, help="spectral averages behind an FRF file's coherence (default: 1)"
     )
-    p.add_argument(
+    add_number(
+        p,
         "--dt-ms",
-        type=finite("--dt-ms"),
         default=1.0,
         help="sample period of the loop, ms, for an FRF file (default 1; a log gives its own)",
     )
     p.add_argument("--time-column", default="t", help="time column in s (default t)")
-    p.add_argument("--fs", type=finite("--fs"), default=None, help="sample rate in Hz if there is no time column")
+    add_number(p, "--fs", default=None, help="sample rate in Hz if there is no time column")
     p.add_argument(
         "--allow-poor-fit",
         action="store_true",
         help="certify from a fit that cannot be trusted (as 'rdht identify' refuses it) instead of exiting with code 2",
     )
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_json_flag(p)
     p.add_argument("--plot", default=None, help="write the certificate's figure (.png)")
     p.set_defaults(func=_cmd_robust)

@@ -8,10 +8,12 @@ import traceback
 from rdht import _files
 from rdht.cli.common import (
     UserError,
+    add_number,
     add_twin_argument,
     check_hose_cm,
     check_out_path,
-    finite,
+    check_positive,
+    check_rt_priority,
     non_negative_int,
     same_file,
     twin_params,
@@ -58,10 +60,8 @@ def _cmd_run(args) -> int:
     if args.stats_json:
         check_out_path(args.stats_json, (".json",), "--stats-json")
     _check_outputs(args)
-    if not (args.watchdog_ms > 0):
-        raise UserError(f"--watchdog-ms must be > 0, got {args.watchdog_ms:g}")
-    if not (args.connect_timeout > 0):
-        raise UserError(f"--connect-timeout must be > 0 s, got {args.connect_timeout:g}")
+    check_positive(args.watchdog_ms, "--watchdog-ms")
+    check_positive(args.connect_timeout, "--connect-timeout", "s")
     if args.watchdog_ms * 1e-3 > rn.MAX_WAIT_S:
         raise UserError(f"--watchdog-ms must be at most {rn.MAX_WAIT_S * 1e3:g} ms, got {args.watchdog_ms:g}")
     if args.connect_timeout > rn.MAX_WAIT_S:
@@ -75,10 +75,9 @@ def _cmd_run(args) -> int:
             "apply the safe stop (it answers a measurement as old as the watchdog)",
             file=sys.stderr,
         )
-    if not (args.max_saturation_ms > 0):
-        raise UserError(f"--max-saturation-ms must be > 0, got {args.max_saturation_ms:g}")
-    if args.duration is not None and not (args.duration > 0):
-        raise UserError(f"--duration must be > 0 s, got {args.duration:g}")
+    check_positive(args.max_saturation_ms, "--max-saturation-ms")
+    if args.duration is not None:
+        check_positive(args.duration, "--duration", "s")
     if args.torque_limit is not None and not args.open_loop:
         raise UserError(
             "--torque-limit applies to --open-loop only; a controller's limit is the torque_limit_nm "
@@ -88,8 +87,7 @@ def _cmd_run(args) -> int:
         args.torque_limit = MOTOR_PEAK_TORQUE_NM
     if not (0 < args.torque_limit <= rn.MAX_TORQUE_NM):  # the bound a controller's limit has
         raise UserError(f"--torque-limit must be > 0 Nm and <= {rn.MAX_TORQUE_NM:g} Nm, got {args.torque_limit:g}")
-    if not 0 <= args.rt_priority <= 99:
-        raise UserError(f"--rt-priority must lie in 0-99 (0: no real-time request), got {args.rt_priority}")
+    check_rt_priority(args.rt_priority)
     try:
         io = rn.parse_io(args.io)
     except ValueError as exc:
@@ -249,38 +247,33 @@ def register(sub) -> None:
         required=True,
         help="step:AMPL[@T0], sine:FREQ_HZ:AMPL[:BIAS], chirp:F0:F1:AMPL[:BIAS] or file:PATH.csv (Nm, s, Hz)",
     )
-    p.add_argument("--duration", type=finite("--duration"), default=None, help="s (default: a file setpoint's length)")
+    add_number(p, "--duration", default=None, help="s (default: a file setpoint's length)")
     p.add_argument("--open-loop", action="store_true", help="send the setpoint as the motor command (identification)")
     p.add_argument("--log", default=None, help="CSV log: t, seq, setpoint, T_p, T_o, command, fault, latency_us")
     p.add_argument("--stats-json", default=None, help="write the statistics as JSON")
-    p.add_argument(
-        "--watchdog-ms",
-        type=finite("--watchdog-ms"),
-        default=20.0,
-        help="stop when no measurement arrives for this long, ms (default 20)",
-    )
+    add_number(p, "--watchdog-ms", default=20.0, help="stop when no measurement arrives for this long, ms (default 20)")
     p.add_argument(
         "--device",
         default=None,
         help="udp: HOST:PORT the device's measurements come from; datagrams from any other address are "
         "counted and ignored (default: the first address a measurement comes from)",
     )
-    p.add_argument(
+    add_number(
+        p,
         "--connect-timeout",
-        type=finite("--connect-timeout"),
         default=10.0,
         help="udp: stop when the device's first measurement has not arrived after this long, s (default 10)",
     )
-    p.add_argument(
+    add_number(
+        p,
         "--max-saturation-ms",
-        type=finite("--max-saturation-ms"),
         default=50.0,
         help="closed loop: stop when the command has been at the torque limit for this long in all, ms; "
         "a stretch as long within the limit starts the count again (default 50)",
     )
-    p.add_argument(
+    add_number(
+        p,
         "--torque-limit",
-        type=finite("--torque-limit"),
         default=None,
         help=f"open loop only: command limit, Nm (default {MOTOR_PEAK_TORQUE_NM:g}, the motor's peak)",
     )
@@ -303,15 +296,10 @@ def register(sub) -> None:
         help="adaptive predictor: estimate the plant beside the loop and install certified designs "
         "(same target) bumplessly; needs a controller designed from a plant and a target",
     )
-    p.add_argument(
-        "--adapt-window",
-        type=finite("--adapt-window"),
-        default=None,
-        help="with --adapt: estimation window, s (0.48-60, default 2)",
-    )
-    p.add_argument(
+    add_number(p, "--adapt-window", default=None, help="with --adapt: estimation window, s (0.48-60, default 2)")
+    add_number(
+        p,
         "--adapt-dither",
-        type=finite("--adapt-dither"),
         default=None,
         help="with --adapt: RMS of a 2-80 Hz multisine added to the setpoint, Nm (0-2, default 0)",
     )

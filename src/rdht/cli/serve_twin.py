@@ -8,10 +8,12 @@ import sys
 
 from rdht.cli.common import (
     UserError,
+    add_number,
     add_twin_argument,
     check_hose_cm,
     check_out_path,
-    finite,
+    check_positive,
+    check_rt_priority,
     non_negative_int,
     twin_params,
 )
@@ -25,19 +27,16 @@ def _cmd_serve_twin(args) -> int:
     if not 1 <= args.port <= 65535:
         raise UserError(f"--port must lie in 1-65535, got {args.port}")
     if args.hose_cm is not None:
-        if not (args.hose_cm > 0):
-            raise UserError(f"--hose-cm must be > 0, got {args.hose_cm:g}")
+        check_positive(args.hose_cm, "--hose-cm")
         check_hose_cm(args.hose_cm, "--hose-cm")
     if not (0 <= args.drop < 1):
         raise UserError(f"--drop must be a probability in [0, 1), got {args.drop:g}")
-    if args.duration is not None and not (args.duration > 0):
-        raise UserError(f"--duration must be > 0 s, got {args.duration:g}")
-    if not 0 <= args.rt_priority <= 99:
-        raise UserError(f"--rt-priority must lie in 0-99 (0: no real-time request), got {args.rt_priority}")
+    if args.duration is not None:
+        check_positive(args.duration, "--duration", "s")
+    check_rt_priority(args.rt_priority)
     if args.progress_every < 0:
         raise UserError(f"--progress-every must be >= 0 ticks, got {args.progress_every}")
-    if not (args.command_window_ms > 0):
-        raise UserError(f"--command-window-ms must be > 0, got {args.command_window_ms:g}")
+    check_positive(args.command_window_ms, "--command-window-ms")
     if args.record_last:
         check_out_path(args.record_last, (".json",), "--record-last")
     params = twin_params(args, args.hose_cm)
@@ -75,27 +74,17 @@ def register(sub) -> None:
     p = sub.add_parser("serve-twin", help="play the twin as a bench device speaking the rdht run protocol")
     p.add_argument("--port", type=int, required=True, help="UDP port the runner listens on")
     p.add_argument("--host", default="127.0.0.1", help="host the runner listens on (default 127.0.0.1)")
-    p.add_argument(
-        "--hose-cm", type=finite("--hose-cm"), default=None, help="hose length, cm, 10-2000 (default: the twin's, 150)"
-    )
+    add_number(p, "--hose-cm", default=None, help="hose length, cm, 10-2000 (default: the twin's, 150)")
     add_twin_argument(p)
-    p.add_argument(
-        "--drop",
-        type=finite("--drop"),
-        default=0.0,
-        help="probability of dropping each datagram, both directions (default 0)",
-    )
+    add_number(p, "--drop", default=0.0, help="probability of dropping each datagram, both directions (default 0)")
     p.add_argument(
         "--seed",
         type=non_negative_int("--seed"),
         default=0,
         help="seed of the drops and of the twin's sensors (default 0)",
     )
-    p.add_argument(
-        "--duration",
-        type=finite("--duration"),
-        default=None,
-        help="stop after this many s of ticks (default: run until SIGINT/SIGTERM)",
+    add_number(
+        p, "--duration", default=None, help="stop after this many s of ticks (default: run until SIGINT/SIGTERM)"
     )
     p.add_argument(
         "--rt-priority",
@@ -109,9 +98,9 @@ def register(sub) -> None:
         default=0,
         help="print 'tick N' on stdout every N ticks (default 0: never), for scripts to follow",
     )
-    p.add_argument(
+    add_number(
+        p,
         "--command-window-ms",
-        type=finite("--command-window-ms"),
         default=COMMAND_WINDOW_S * 1e3,
         help="apply a command only for a measurement sent within this window, ms "
         f"(default {COMMAND_WINDOW_S * 1e3:g}; the protocol's device-side rule)",

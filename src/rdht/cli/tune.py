@@ -5,7 +5,13 @@ from __future__ import annotations
 import json
 import sys
 
-from rdht.cli.common import UserError, check_out_path, finite, same_file
+from rdht.cli.common import (
+    UserError,
+    add_json_flag,
+    add_number,
+    check_out_path,
+    same_file,
+)
 
 
 def _plant(args):
@@ -104,11 +110,11 @@ def register(sub) -> None:
         help="plant.json from 'rdht identify --save' (carries "
         "its own delay convention); replaces --freq-hz/--zeta/--delay-ms",
     )
-    p.add_argument("--freq-hz", type=finite("--freq-hz"), help="plant natural frequency, Hz")
-    p.add_argument("--zeta", type=finite("--zeta"), help="plant damping ratio")
-    p.add_argument(
+    add_number(p, "--freq-hz", help="plant natural frequency, Hz")
+    add_number(p, "--zeta", help="plant damping ratio")
+    add_number(
+        p,
         "--delay-ms",
-        type=finite("--delay-ms"),
         help="plant delay, ms, in the convention of --delay-convention (default continuous, "
         "as the paper's Table I: 3.75 ms for the 150 cm hose)",
     )
@@ -120,18 +126,14 @@ def register(sub) -> None:
         "in Table I; sampled: the pure delay of the ZOH-sampled model, as 'rdht identify' "
         "reports; sampled = continuous - dt/2",
     )
-    p.add_argument(
+    add_number(
+        p,
         "--target-freq-hz",
-        type=finite("--target-freq-hz"),
         required=True,
         help="closed-loop natural frequency, Hz, below Nyquist (at or above the plant's: a warning)",
     )
-    p.add_argument(
-        "--target-zeta", type=finite("--target-zeta"), required=True, help="closed-loop damping ratio, in [0.1, 10]"
-    )
-    p.add_argument(
-        "--dt-ms", type=finite("--dt-ms"), default=1.0, help="sample period, ms, in [0.001, 1000] (default 1)"
-    )
+    add_number(p, "--target-zeta", required=True, help="closed-loop damping ratio, in [0.1, 10]")
+    add_number(p, "--dt-ms", default=1.0, help="sample period, ms, in [0.001, 1000] (default 1)")
     from rdht.control.equations import STRUCTURES
 
     p.add_argument(
@@ -165,5 +167,5 @@ def register(sub) -> None:
     p.add_argument("--frf-input", default="T_d", help="input column of --frf (default T_d)")
     p.add_argument("--frf-output", default="T_p", help="output column of --frf (default T_p)")
     p.add_argument("--save", metavar="CTL_JSON", help="write the controller as ctl.json (for 'rdht export')")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_json_flag(p)
     p.set_defaults(func=_cmd_tune)

@@ -659,7 +659,10 @@ class Studio:
         sets = source = None
         if c.certificate is not None:
             source = c.source
-            sets = _certified_intervals(c.certificate, ctl, st)
+            mt = workflow.structure_max_target(
+                c.certificate, ctl.structure, ctl._structure_options, st.target_zeta, st.dt_s
+            )
+            sets = list(mt.intervals)
         return workflow.save_refusal(
             ctl,
             plant,
@@ -688,31 +691,6 @@ class Studio:
         """The generated code (C99, Structured Text and, where the exporter exists, an FMU) as a
         zip archive, and the names inside it."""
         return export_zip(self.controller(st))
-
-
-def _certified_intervals(cert, ctl, st: Settings) -> list[tuple[float, float]]:
-    """The certified target intervals (Hz) of ``ctl``'s structure on ``cert``: the
-    certificate's own for the structure's default options, those of the per-plant options
-    structure "auto" chose otherwise (on the same model error, as ``rdht tune`` certifies)."""
-    from rdht.control import robust
-    from rdht.control import structures as S
-
-    options = dict(ctl._structure_options)
-    defaults = {"freq_ratio": S.FILTER_FREQ_RATIO, "zeta": S.FILTER_ZETA} if ctl.structure == "filtered_smith" else {}
-    if options in ({}, defaults):
-        return [(a, b) for a, b in cert.design(ctl.structure).max_target.intervals]
-    mt = robust.max_target(
-        cert.error,
-        cert.model,
-        st.target_zeta,
-        st.dt_s,
-        ctl.structure,
-        safety=cert.safety,
-        beyond_band_error=cert.beyond_band_error,
-        search_hz=cert.designs[0].max_target.search_hz,
-        options=tuple(sorted(options.items())),
-    )
-    return [(a, b) for a, b in mt.intervals]
 
 
 def _settings_dict(st: Settings) -> dict:
