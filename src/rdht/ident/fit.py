@@ -417,20 +417,7 @@ def fit_sopdt(
 
 
 def _fit_sopdt(frf, band_hz, *, model, free_gain, criterion, max_delay_s, leakage, start) -> FitResult:
-    lo, hi = (_validate.finite("band_hz", b) for b in band_hz)
-    if not (0 <= lo < hi):
-        raise InputError(f"band_hz must be (low, high) with 0 <= low < high, got {band_hz!r}")
-    if criterion not in ("std", "rms"):
-        raise InputError(f"criterion must be 'std' or 'rms', got {criterion!r}")
-    if model is None:
-        model = "sampled" if frf.sample_period_s is not None else "continuous"
-    if model not in ("continuous", "sampled"):
-        raise InputError(f"model must be 'continuous' or 'sampled', got {model!r}")
-    dt = frf.sample_period_s
-    if model == "sampled" and dt is None:
-        raise InputError("model='sampled' needs an FRF with a sample period (estimated from records)")
-    if dt is not None and hi >= 0.5 / dt:
-        raise InputError(f"band_hz upper end {hi:g} Hz must be below the Nyquist frequency {0.5 / dt:g} Hz")
+    lo, hi, model, dt = _checked_settings(frf, band_hz, model, criterion)
     b = frf.band(lo, hi)
     npts = b.freq_hz.size
     nparam = 4 if free_gain else 3
@@ -452,16 +439,7 @@ def _fit_sopdt(frf, band_hz, *, model, free_gain, criterion, max_delay_s, leakag
         # one polish from a given plant (e.g. the other convention's fit of the same data)
         starts = [(start.freq_hz, start.zeta, min(start.delay_s, max_delay_s), start.gain)]
     else:
-        starts = _grid_starts(f, h, model, dt, free_gain, criterion, max_delay_s)
-        fn0, z0, tau0, g0 = initial_guess(b, free_gain)
-        starts.append(
-            (
-                min(max(fn0, 2 * FREQ_HZ_MIN), 0.9 * fn_max),
-                min(max(z0, 2 * ZETA_MIN), 0.5 * ZETA_MAX),
-                min(tau0, max_delay_s),
-                max(g0, 1e-5),
-            )
-        )
+        starts = _all_starts(b, model, dt, free_gain, criterion, max_delay_s, fn_max)
     data = (f, h, model, dt, free_gain, criterion)
 
     def solve(x0, leak=None):
@@ -492,39 +470,16 @@ def _fit_sopdt(frf, band_hz, *, model, free_gain, criterion, max_delay_s, leakag
         leak = (np.exp(-2j * np.pi * f * dt), b.input_dft, n_leak - 1)
         best = solve(best.x, leak)
     x = best.x
-    args = (*data, leak)
     plant = PlantModel(freq_hz=x[0], zeta=x[1], delay_s=x[2] * 1e-3, gain=x[3] if free_gain else 1.0)
     r = best.fun
     dof = max(1, r.size - nparam - n_leak - (2 if criterion == "std" else 0))
-    s2 = float(r @ r) / dof
-    inflation = _correlation_inflation(r)
-    with np.errstate(all="ignore"):
-        if leak is not None:
-            # H1 = Y / U carries output noise N / U: its variance goes as 1 / |U|^2 (a chirp's
-            # spectrum ripples near its ends), so the covariance is the sandwich form with
-            # v_k = sigma_N^2 / |U_k|^2, sigma_N^2 from the residual weighted by |U_k|^2
-            u2 = np.abs(b.input_dft) ** 2
-            u2 = np.concatenate([u2, u2]) / np.mean(u2)
-            variance = float(np.sum(r * r * u2)) / dof / u2
-            cov = _covariance(x, args, leak, dt, criterion, lower, upper, variance) * inflation
-        else:
-            cov = _covariance(x, args, leak, dt, criterion, lower, upper) * s2 * inflation
-        diag = np.diag(cov)
-        sd = np.where(diag >= 0, np.sqrt(np.abs(diag)), np.nan)
-    scale = np.array([1.0, 1.0, 1e-3, 1.0][:nparam])
-    cov = cov * np.outer(scale, scale)
+    cov, sd, inflation = _parameter_covariance(x, r, (*data, leak), leak, b, dt, criterion, lower, upper, dof)
     rel_res = _criterion(r) / float(np.sqrt(np.mean(np.abs(h) ** 2)))
     reasons = _verdict(x, sd, lower, upper, rel_res, b, free_gain, max_delay_s)
     gain_ratio = gain_ratio_std = math.nan
     if not free_gain:
         gain_ratio, gain_ratio_std = static_gain_ratio(f, h, response(f, x[0], x[1], x[2] * 1e-3, 1.0, model, dt), x[0])
-        excess = abs(gain_ratio - 1.0) - GAIN_TOLERANCE
-        if excess > GAIN_SIGMAS * gain_ratio_std:  # NaN (too few low-frequency points): no verdict
-            reasons.append(
-                f"{STATIC_GAIN_REASON}: below half the fitted natural frequency the data are "
-                f"{gain_ratio:.3g} times the model ({_share(abs(gain_ratio - 1.0))} off, more than "
-                f"{GAIN_TOLERANCE:.0%} by {excess / gain_ratio_std:.0f} standard errors)"
-            )
+        reasons += _static_gain_reasons(gain_ratio, gain_ratio_std)
     if best.status == 0:
         reasons.append(f"the least-squares polish did not converge in {MAX_NFEV} evaluations")
     return FitResult(
@@ -550,6 +505,78 @@ def _fit_sopdt(frf, band_hz, *, model, free_gain, criterion, max_delay_s, leakag
         fit_quality="poor" if reasons else "good",
         reasons=tuple(reasons),
     )
+
+
+def _checked_settings(frf, band_hz, model, criterion):
+    """(low, high, model, dt): the fit band, the delay convention (default: sampled for an FRF
+    with a sample period) and the FRF's sample period, each checked."""
+    lo, hi = (_validate.finite("band_hz", b) for b in band_hz)
+    if not (0 <= lo < hi):
+        raise InputError(f"band_hz must be (low, high) with 0 <= low < high, got {band_hz!r}")
+    if criterion not in ("std", "rms"):
+        raise InputError(f"criterion must be 'std' or 'rms', got {criterion!r}")
+    if model is None:
+        model = "sampled" if frf.sample_period_s is not None else "continuous"
+    if model not in ("continuous", "sampled"):
+        raise InputError(f"model must be 'continuous' or 'sampled', got {model!r}")
+    dt = frf.sample_period_s
+    if model == "sampled" and dt is None:
+        raise InputError("model='sampled' needs an FRF with a sample period (estimated from records)")
+    if dt is not None and hi >= 0.5 / dt:
+        raise InputError(f"band_hz upper end {hi:g} Hz must be below the Nyquist frequency {0.5 / dt:g} Hz")
+    return lo, hi, model, dt
+
+
+def _all_starts(b, model, dt, free_gain, criterion, max_delay_s, fn_max) -> list:
+    """The polish's starting points: the grid's (:func:`_grid_starts`) and the closed-form
+    initial guess (:func:`initial_guess`) moved inside the bounds."""
+    starts = _grid_starts(b.freq_hz, b.response, model, dt, free_gain, criterion, max_delay_s)
+    fn0, z0, tau0, g0 = initial_guess(b, free_gain)
+    starts.append(
+        (
+            min(max(fn0, 2 * FREQ_HZ_MIN), 0.9 * fn_max),
+            min(max(z0, 2 * ZETA_MIN), 0.5 * ZETA_MAX),
+            min(tau0, max_delay_s),
+            max(g0, 1e-5),
+        )
+    )
+    return starts
+
+
+def _parameter_covariance(x, r, args, leak, b, dt, criterion, lower, upper, dof):
+    """(covariance in SI units, standard errors in the solver's units, correlation inflation)
+    of the fitted parameters from the residual ``r`` with ``dof`` degrees of freedom."""
+    nparam = len(x)
+    s2 = float(r @ r) / dof
+    inflation = _correlation_inflation(r)
+    with np.errstate(all="ignore"):
+        if leak is not None:
+            # H1 = Y / U carries output noise N / U: its variance goes as 1 / |U|^2 (a chirp's
+            # spectrum ripples near its ends), so the covariance is the sandwich form with
+            # v_k = sigma_N^2 / |U_k|^2, sigma_N^2 from the residual weighted by |U_k|^2
+            u2 = np.abs(b.input_dft) ** 2
+            u2 = np.concatenate([u2, u2]) / np.mean(u2)
+            variance = float(np.sum(r * r * u2)) / dof / u2
+            cov = _covariance(x, args, leak, dt, criterion, lower, upper, variance) * inflation
+        else:
+            cov = _covariance(x, args, leak, dt, criterion, lower, upper) * s2 * inflation
+        diag = np.diag(cov)
+        sd = np.where(diag >= 0, np.sqrt(np.abs(diag)), np.nan)
+    scale = np.array([1.0, 1.0, 1e-3, 1.0][:nparam])
+    return cov * np.outer(scale, scale), sd, inflation
+
+
+def _static_gain_reasons(gain_ratio: float, gain_ratio_std: float) -> list[str]:
+    """The verdict on the static gain the model fixes at 1: one sentence when the data's low
+    end is off by more than GAIN_TOLERANCE by GAIN_SIGMAS standard errors, else none."""
+    excess = abs(gain_ratio - 1.0) - GAIN_TOLERANCE
+    if excess > GAIN_SIGMAS * gain_ratio_std:  # NaN (too few low-frequency points): no verdict
+        return [
+            f"{STATIC_GAIN_REASON}: below half the fitted natural frequency the data are "
+            f"{gain_ratio:.3g} times the model ({_share(abs(gain_ratio - 1.0))} off, more than "
+            f"{GAIN_TOLERANCE:.0%} by {excess / gain_ratio_std:.0f} standard errors)"
+        ]
+    return []
 
 
 def _verdict(x, sd, lower, upper, rel_res, b, free_gain, max_delay_s) -> list[str]:

@@ -158,22 +158,8 @@ def estimate_frf(
     """
     fs_hz = _validate.positive("fs_hz", fs_hz)
     us, ys = _as_records(u), _as_records(y)
-    if len(us) != len(ys):
-        raise InputError(f"u and y must have the same number of records, got {len(us)} and {len(ys)}")
+    _check_records(us, ys)
     n_min = min(r.size for r in us)
-    for a, b in zip(us, ys, strict=False):
-        if a.shape != b.shape or a.ndim != 1:
-            raise InputError(f"each input and output record must be 1-D of one length, got {a.shape} and {b.shape}")
-        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-            raise InputError("records must be finite (no NaN or inf)")
-        # |FFT|^2 of n samples of amplitude A reaches (A n)^2: keep it below 1e300
-        for name, x in (("u", a), ("y", b)):
-            peak = float(np.max(np.abs(x))) if x.size else 0.0
-            if not (peak <= 1e150 / max(x.size, 1)):
-                raise InputError(
-                    f"{name} holds values up to {peak:.3g}, too large for its spectra to stay finite; "
-                    f"a record of {x.size} samples must stay below {1e150 / x.size:.3g} in magnitude"
-                )
     nper = n_min if segment_s is None else int(round(_validate.positive("segment_s", segment_s) * fs_hz))
     if nper < 8 or nper > n_min:
         raise InputError(
@@ -184,59 +170,10 @@ def estimate_frf(
     if window is None:
         window = "boxcar" if nper == n_min else "hann"
     noverlap = int(overlap * nper) if nper < n_min else 0
-    suu = suy = syy = 0.0
-    n_seg = 0
-    for a, b in zip(us, ys, strict=False):
-        a = a[: (a.size // nper) * nper] if nper == n_min else a
-        b = b[: a.size]
-        kw = dict(
-            fs=fs_hz,
-            window=window,
-            nperseg=nper,
-            noverlap=noverlap,
-            detrend=detrend,
-            return_onesided=True,
-            scaling="spectrum",
-        )
-        f, puu = signal.welch(a, **kw)
-        _, pyy = signal.welch(b, **kw)
-        _, puy = signal.csd(a, b, **kw)
-        step = nper - noverlap
-        segs = 1 + (a.size - nper) // step
-        suu = suu + puu * segs
-        syy = syy + pyy * segs
-        suy = suy + puy * segs
-        n_seg += segs
+    f, suu, syy, suy, n_seg = _averaged_spectra(us, ys, fs_hz, window, nper, noverlap, detrend, whole=nper == n_min)
     n_avg = np.full(f.size, n_seg)
     if freq_hz is not None:
-        grid = np.asarray(freq_hz, dtype=float)
-        if grid.ndim != 1 or grid.size < 1 or not np.all(np.diff(grid) > 0):
-            raise InputError("freq_hz must be a 1-D increasing grid")
-        edges = np.concatenate(
-            [
-                [grid[0] - (grid[1] - grid[0]) / 2 if grid.size > 1 else grid[0] - 0.5],
-                0.5 * (grid[1:] + grid[:-1]),
-                [grid[-1] + (grid[-1] - grid[-2]) / 2 if grid.size > 1 else grid[0] + 0.5],
-            ]
-        )
-        idx = np.searchsorted(edges, f, side="right") - 1
-        keep = (idx >= 0) & (idx < grid.size)
-        counts = np.bincount(idx[keep], minlength=grid.size)
-
-        def agg(x):
-            re = np.bincount(idx[keep], weights=np.real(x)[keep], minlength=grid.size)
-            if np.iscomplexobj(x):
-                im = np.bincount(idx[keep], weights=np.imag(x)[keep], minlength=grid.size)
-                return re + 1j * im
-            return re
-
-        suu, syy, suy = agg(suu), agg(syy), agg(suy)
-        has = counts > 0
-        # band centre: the mean frequency of its bins, not the nominal grid point
-        fw = np.bincount(idx[keep], weights=f[keep], minlength=grid.size)
-        f = (fw / np.maximum(counts, 1))[has]
-        suu, syy, suy = suu[has], syy[has], suy[has]
-        n_avg = (n_seg * counts)[has]
+        f, suu, syy, suy, n_avg = _merge_into_bands(f, suu, syy, suy, n_seg, freq_hz)
     with np.errstate(divide="ignore", invalid="ignore"):
         h = suy / suu
         coh = np.abs(suy) ** 2 / (suu * syy)
@@ -269,6 +206,89 @@ def estimate_frf(
             more = f" and {len(low) - 6} more" if len(low) > 6 else ""
             warnings.warn(f"coherence below {coherence_threshold} in {shown}{more}", stacklevel=2)
     return result
+
+
+def _check_records(us, ys) -> None:
+    """Input and output records in pairs of one length, 1-D, finite, and small enough that
+    their spectra stay finite."""
+    if len(us) != len(ys):
+        raise InputError(f"u and y must have the same number of records, got {len(us)} and {len(ys)}")
+    for a, b in zip(us, ys, strict=False):
+        if a.shape != b.shape or a.ndim != 1:
+            raise InputError(f"each input and output record must be 1-D of one length, got {a.shape} and {b.shape}")
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+            raise InputError("records must be finite (no NaN or inf)")
+        # |FFT|^2 of n samples of amplitude A reaches (A n)^2: keep it below 1e300
+        for name, x in (("u", a), ("y", b)):
+            peak = float(np.max(np.abs(x))) if x.size else 0.0
+            if not (peak <= 1e150 / max(x.size, 1)):
+                raise InputError(
+                    f"{name} holds values up to {peak:.3g}, too large for its spectra to stay finite; "
+                    f"a record of {x.size} samples must stay below {1e150 / x.size:.3g} in magnitude"
+                )
+
+
+def _averaged_spectra(us, ys, fs_hz: float, window, nper: int, noverlap: int, detrend, whole: bool):
+    """(f, Suu, Syy, Suy, segments): the auto and cross spectra summed over every Welch
+    segment of every record, each record's mean spectrum weighted by its segment count
+    (``whole``: one segment per record, the record cut to a multiple of its length)."""
+    suu = suy = syy = 0.0
+    n_seg = 0
+    for a, b in zip(us, ys, strict=False):
+        a = a[: (a.size // nper) * nper] if whole else a
+        b = b[: a.size]
+        kw = dict(
+            fs=fs_hz,
+            window=window,
+            nperseg=nper,
+            noverlap=noverlap,
+            detrend=detrend,
+            return_onesided=True,
+            scaling="spectrum",
+        )
+        f, puu = signal.welch(a, **kw)
+        _, pyy = signal.welch(b, **kw)
+        _, puy = signal.csd(a, b, **kw)
+        step = nper - noverlap
+        segs = 1 + (a.size - nper) // step
+        suu = suu + puu * segs
+        syy = syy + pyy * segs
+        suy = suy + puy * segs
+        n_seg += segs
+    return f, suu, syy, suy, n_seg
+
+
+def _merge_into_bands(f, suu, syy, suy, n_seg: int, freq_hz):
+    """(f, Suu, Syy, Suy, averages) with the FFT bins summed into bands around the grid
+    ``freq_hz`` (edges at the midpoints); a band's frequency is the mean of its bins', and a
+    band with no bin is dropped."""
+    grid = np.asarray(freq_hz, dtype=float)
+    if grid.ndim != 1 or grid.size < 1 or not np.all(np.diff(grid) > 0):
+        raise InputError("freq_hz must be a 1-D increasing grid")
+    edges = np.concatenate(
+        [
+            [grid[0] - (grid[1] - grid[0]) / 2 if grid.size > 1 else grid[0] - 0.5],
+            0.5 * (grid[1:] + grid[:-1]),
+            [grid[-1] + (grid[-1] - grid[-2]) / 2 if grid.size > 1 else grid[0] + 0.5],
+        ]
+    )
+    idx = np.searchsorted(edges, f, side="right") - 1
+    keep = (idx >= 0) & (idx < grid.size)
+    counts = np.bincount(idx[keep], minlength=grid.size)
+
+    def agg(x):
+        re = np.bincount(idx[keep], weights=np.real(x)[keep], minlength=grid.size)
+        if np.iscomplexobj(x):
+            im = np.bincount(idx[keep], weights=np.imag(x)[keep], minlength=grid.size)
+            return re + 1j * im
+        return re
+
+    suu, syy, suy = agg(suu), agg(syy), agg(suy)
+    has = counts > 0
+    # band centre: the mean frequency of its bins, not the nominal grid point
+    fw = np.bincount(idx[keep], weights=f[keep], minlength=grid.size)
+    f = (fw / np.maximum(counts, 1))[has]
+    return f, suu[has], syy[has], suy[has], (n_seg * counts)[has]
 
 
 def detect_period(u, fs_hz: float, min_period_s: float = 0.0, threshold: float = 0.98) -> int | None:

@@ -168,46 +168,16 @@ def identify_log(
     path = os.fspath(path)
     lo, hi = band_hz
     if logs.is_frf_file(path):
-        frf = logs.read_frf(path)
-        fit = fit_sopdt(frf, band_hz, model=model or "continuous", free_gain=free_gain)
-        return IdentifyResult(
-            fit=fit,
-            fit_continuous=None,
-            frf=frf,
-            coherence_frf=None,
-            log=None,
-            period_samples=None,
-            periods_used=0,
-            low_coherence_bands_hz=(),
-            fit_quality=fit.fit_quality,
-            reasons=fit.reasons,
-            source={
-                "path": path,
-                "input": "re+im",
-                "output": "re+im",
-                "sha256": file_sha256(path),
-                "time_column": None,
-                "fs_hz": None,
-                "fill_gaps": False,
-            },
-        )
+        return _identify_frf_file(path, band_hz, model, free_gain)
     if input_col == output_col:
         raise InputError(f"the input and output columns must differ, both are {input_col!r}")
     log = logs.read_log(path, [input_col, output_col], time_column=time_column, fs_hz=fs_hz, fill_gaps=fill_gaps)
     logs.check_excitation(log, input_col, band_hz)
     u, y, fs = log[input_col], log[output_col], log.fs_hz
-    period = None
-    used = 0
-    window = None
+    period, used, window = None, 0, None
     if segment_s is None:
-        # a period must resolve the band's low end (1 / lo); a shorter repeat is not cut on
-        period = detect_period(u, fs, min_period_s=1.0 / lo if lo > 0 else 8.0 / hi)
+        period, used, u, y = _whole_periods(u, y, fs, lo, hi)
         if period is not None:
-            n_per = u.size // period
-            skip = 1 if n_per >= 3 else 0  # the first period holds the start-up transient
-            used = n_per - skip
-            u = u[skip * period : (skip + used) * period]
-            y = y[skip * period : (skip + used) * period]
             segment_s = period / fs
             window = "boxcar"
     frf = estimate_frf(u, y, fs, segment_s=segment_s, window=window, overlap=0.0 if period else 0.5, warn=False)
@@ -224,16 +194,7 @@ def identify_log(
         grid = log_grid(max(lo, 0.2), min(0.45 * fs, 2 * hi), 40)
         coh_frf = estimate_frf(u, y, fs, freq_hz=grid, segment_s=segment_s, warn=False)
     in_band = coh_frf.band(lo, hi)
-    low = tuple(in_band.low_coherence_bands(0.9))
-    reasons = list(fit.reasons)
-    coh = in_band.coherence[np.isfinite(in_band.coherence)]
-    if coh.size >= 8 and not any("coherence" in r for r in reasons):
-        frac = float(np.mean(coh >= 0.9))
-        if frac < COHERENT_MIN:
-            reasons.append(
-                f"only {frac:.0%} of the band has coherence >= 0.9 (too little coherent data; at least "
-                f"{COHERENT_MIN:.0%} needed)"
-            )
+    reasons = _with_coherence_verdict(fit.reasons, in_band)
     return IdentifyResult(
         fit=fit,
         fit_continuous=cont,
@@ -242,9 +203,9 @@ def identify_log(
         log=log,
         period_samples=period,
         periods_used=used,
-        low_coherence_bands_hz=low,
+        low_coherence_bands_hz=tuple(in_band.low_coherence_bands(0.9)),
         fit_quality="poor" if reasons else "good",
-        reasons=tuple(reasons),
+        reasons=reasons,
         source={
             "path": path,
             "input": input_col,
@@ -255,6 +216,62 @@ def identify_log(
             "fill_gaps": bool(fill_gaps),
         },
     )
+
+
+def _identify_frf_file(path: str, band_hz, model, free_gain: bool) -> IdentifyResult:
+    """The fit of an FRF file (freq_hz, re, im[, coherence]): no log, no coherence estimate of
+    its own; continuous convention unless ``model`` says otherwise."""
+    frf = logs.read_frf(path)
+    fit = fit_sopdt(frf, band_hz, model=model or "continuous", free_gain=free_gain)
+    return IdentifyResult(
+        fit=fit,
+        fit_continuous=None,
+        frf=frf,
+        coherence_frf=None,
+        log=None,
+        period_samples=None,
+        periods_used=0,
+        low_coherence_bands_hz=(),
+        fit_quality=fit.fit_quality,
+        reasons=fit.reasons,
+        source={
+            "path": path,
+            "input": "re+im",
+            "output": "re+im",
+            "sha256": file_sha256(path),
+            "time_column": None,
+            "fs_hz": None,
+            "fill_gaps": False,
+        },
+    )
+
+
+def _whole_periods(u, y, fs: float, lo: float, hi: float):
+    """(period in samples or None, periods used, u, y): for a repeated excitation, the whole
+    periods after the first (its start-up transient, when three or more are recorded)."""
+    # a period must resolve the band's low end (1 / lo); a shorter repeat is not cut on
+    period = detect_period(u, fs, min_period_s=1.0 / lo if lo > 0 else 8.0 / hi)
+    if period is None:
+        return None, 0, u, y
+    n_per = u.size // period
+    skip = 1 if n_per >= 3 else 0  # the first period holds the start-up transient
+    used = n_per - skip
+    return period, used, u[skip * period : (skip + used) * period], y[skip * period : (skip + used) * period]
+
+
+def _with_coherence_verdict(reasons, in_band: FrequencyResponse) -> tuple:
+    """The fit's reasons, and one more when too little of the band is coherent (below
+    COHERENT_MIN of the points with coherence >= 0.9, from at least 8 points)."""
+    reasons = list(reasons)
+    coh = in_band.coherence[np.isfinite(in_band.coherence)]
+    if coh.size >= 8 and not any("coherence" in r for r in reasons):
+        frac = float(np.mean(coh >= 0.9))
+        if frac < COHERENT_MIN:
+            reasons.append(
+                f"only {frac:.0%} of the band has coherence >= 0.9 (too little coherent data; at least "
+                f"{COHERENT_MIN:.0%} needed)"
+            )
+    return tuple(reasons)
 
 
 def plant_file(res: IdentifyResult, frf: FrequencyResponse | None = None, frf_band_hz=None):
