@@ -225,20 +225,19 @@ class _Handler(BaseHTTPRequestHandler):
         return session.parse_settings(req.get("fields", req), plant)
 
     def _design(self, req: dict) -> dict:
-        st, errors = self._settings(req)
-        if st is None:
-            return {"errors": errors}
-        try:
-            return self.server.studio.design(st)
-        except InputError as exc:
-            return {"errors": {_field_of(str(exc)): str(exc)}}
+        return self._refused_in_place(req, self.server.studio.design)
 
     def _delay_range(self, req: dict) -> dict:
+        return self._refused_in_place(req, self.server.studio.delay_range)
+
+    def _refused_in_place(self, req: dict, compute) -> dict:
+        """``compute(settings)``, or the refused fields' reasons (a library refusal too, shown
+        beside the field it names)."""
         st, errors = self._settings(req)
         if st is None:
             return {"errors": errors}
         try:
-            return self.server.studio.delay_range(st)
+            return compute(st)
         except InputError as exc:
             return {"errors": {_field_of(str(exc)): str(exc)}}
 

@@ -25,6 +25,27 @@ function fmtTick(v) {
   return String(Math.round(v * 1000) / 1000);
 }
 
+// an axis's ticks from lo to hi: 1, 2 and 5 per decade (log; the 1s major, at most 12 decades)
+// or about n steps of a round size (linear); each {v, major, label}
+function tickValues(lo, hi, log, n) {
+  const out = [];
+  if (log) {
+    const e0 = Math.floor(Math.log10(lo));
+    for (let e = e0; e <= Math.min(Math.ceil(Math.log10(hi)), e0 + 12); e++) {
+      for (const m of [1, 2, 5]) {
+        const v = m * Math.pow(10, e);
+        if (v >= lo && v <= hi) out.push({ v, major: m === 1, label: fmtTick(v) });
+      }
+    }
+    return out;
+  }
+  const st = niceStep(hi - lo, n);
+  for (let v = Math.ceil(lo / st) * st, k = 0; v <= hi + 1e-9 * st && k < 50; v += st, k++) {
+    out.push({ v, major: false, label: fmtTick(Math.abs(v) < 1e-12 ? 0 : v) });
+  }
+  return out;
+}
+
 class Plot {
   // opts: {title, xlabel, ylabel, xlog, ylog, height}
   constructor(container, opts) {
@@ -83,45 +104,15 @@ class Plot {
     }
     // grid and ticks
     const g = svgEl("g", { class: "axes" }, svg);
-    if (xlog) {
-      for (let e = Math.floor(X0); e <= Math.min(Math.ceil(X1), Math.floor(X0) + 12); e++) {
-        for (const m of [1, 2, 5]) {
-          const v = m * Math.pow(10, e);
-          if (v < x0 || v > x1) continue;
-          const px = sx(v);
-          svgEl("line", { x1: px, x2: px, y1: t, y2: t + H, class: m === 1 ? "grid major" : "grid" }, g);
-          const tx = svgEl("text", { x: px, y: t + H + 13, class: "tick", "text-anchor": "middle" }, g);
-          tx.textContent = fmtTick(v);
-        }
-      }
-    } else {
-      const st = niceStep(x1 - x0, 6);
-      for (let v = Math.ceil(x0 / st) * st, k = 0; v <= x1 + 1e-9 * st && k < 50; v += st, k++) {
-        const px = sx(v);
-        svgEl("line", { x1: px, x2: px, y1: t, y2: t + H, class: "grid" }, g);
-        const tx = svgEl("text", { x: px, y: t + H + 13, class: "tick", "text-anchor": "middle" }, g);
-        tx.textContent = fmtTick(v);
-      }
+    for (const k of tickValues(x0, x1, xlog, 6)) {
+      const px = sx(k.v);
+      svgEl("line", { x1: px, x2: px, y1: t, y2: t + H, class: k.major ? "grid major" : "grid" }, g);
+      svgEl("text", { x: px, y: t + H + 13, class: "tick", "text-anchor": "middle" }, g).textContent = k.label;
     }
-    if (ylog) {
-      for (let e = Math.floor(Y0); e <= Math.min(Math.ceil(Y1), Math.floor(Y0) + 12); e++) {
-        for (const m of [1, 2, 5]) {
-          const v = m * Math.pow(10, e);
-          if (v < y0 || v > y1) continue;
-          const py = sy(v);
-          svgEl("line", { x1: l, x2: l + W, y1: py, y2: py, class: m === 1 ? "grid major" : "grid" }, g);
-          const ty = svgEl("text", { x: l - 4, y: py + 3, class: "tick", "text-anchor": "end" }, g);
-          ty.textContent = fmtTick(v);
-        }
-      }
-    } else {
-      const sty = niceStep(y1 - y0, 5);
-      for (let v = Math.ceil(y0 / sty) * sty, k = 0; v <= y1 + 1e-9 * sty && k < 50; v += sty, k++) {
-        const py = sy(v);
-        svgEl("line", { x1: l, x2: l + W, y1: py, y2: py, class: "grid" }, g);
-        const ty = svgEl("text", { x: l - 4, y: py + 3, class: "tick", "text-anchor": "end" }, g);
-        ty.textContent = fmtTick(Math.abs(v) < 1e-12 ? 0 : v);
-      }
+    for (const k of tickValues(y0, y1, ylog, 5)) {
+      const py = sy(k.v);
+      svgEl("line", { x1: l, x2: l + W, y1: py, y2: py, class: k.major ? "grid major" : "grid" }, g);
+      svgEl("text", { x: l - 4, y: py + 3, class: "tick", "text-anchor": "end" }, g).textContent = k.label;
     }
     for (const h of data.hlines || []) {
       const py = sy(h.y);

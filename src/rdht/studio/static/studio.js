@@ -8,6 +8,47 @@ const COLORS = { loop: "#1f5fa8", target: "#2a9d3a", baseline: "#888", twin: "#e
 
 const $ = (id) => document.getElementById(id);
 
+// the design fields: id, label (static markup), and the slider's name for assistive technology
+const FIELD_SPECS = [
+  ["target_freq_hz", "target frequency w<sub>t</sub>, Hz", "target frequency"],
+  ["target_zeta", "target damping ξ<sub>t</sub>", "target damping"],
+  ["structure", "structure", null],
+  ["dt_ms", "sample period, ms", "sample period"],
+  ["torque_limit_nm", "torque limit, Nm", "torque limit"],
+];
+
+function el(tag, attrs, parent) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) e.setAttribute(k, v);
+  if (parent) parent.appendChild(e);
+  return e;
+}
+
+// each field: its label, a number box and a slider (a select for the structure), the certified
+// targets' track under the target slider, and the line that says why a value is refused
+function buildFields() {
+  const box = $("design-fields");
+  const before = $("design-reason");
+  for (const [f, label, aria] of FIELD_SPECS) {
+    const div = el("div", { class: "field", "data-field": f });
+    el("label", { for: f }, div).innerHTML = label;
+    if (aria === null) {
+      el("select", { id: f }, div);
+    } else {
+      el("input", { id: f, type: "number", step: "any" }, div);
+      el("input", { id: f + "-slider", type: "range", "aria-label": aria + " slider" }, div);
+    }
+    if (f === "target_freq_hz") {
+      const row = el("div", { class: "cert-row" }, div);
+      el("div", { id: "cert-track", class: "cert-track" }, row);
+      el("span", { id: "cert-label", class: "cert-label" }, row);
+    }
+    el("div", { class: "reason", id: f + "-reason" }, div);
+    if (f === "structure") el("div", { class: "status", id: "structure-choice" }, div);
+    box.insertBefore(div, before);
+  }
+}
+
 const studio = {
   state: null,
   design: null,
@@ -351,23 +392,23 @@ function drawDesign() {
   const bodeX = d.bode.freq_hz;
   const xlim = [bodeX[0], bodeX[bodeX.length - 1]];
   const base = (get, lbl) => (b ? Object.assign({ color: COLORS.baseline, dash: "5 3", label: lbl || "baseline" }, get(b)) : null);
-  studio.plots.cl_mag.draw({
-    xlim,
-    series: [
-      { x: bodeX, y: d.bode.target_mag_db, color: COLORS.target, width: 2.6, label: "G_t" },
-      base((x) => ({ x: x.bode.freq_hz, y: x.bode.loop_mag_db })),
-      { x: bodeX, y: d.bode.loop_mag_db, color: COLORS.loop, label: "loop" },
-    ],
-    ylim: clampRange(d.bode.loop_mag_db, -60, 20),
-  });
-  studio.plots.cl_phase.draw({
-    xlim,
-    series: [
-      { x: bodeX, y: d.bode.target_phase_deg, color: COLORS.target, width: 2.6, label: "G_t" },
-      base((x) => ({ x: x.bode.freq_hz, y: x.bode.loop_phase_deg })),
-      { x: bodeX, y: d.bode.loop_phase_deg, color: COLORS.loop, label: "loop" },
-    ],
-  });
+  // the closed loop against G_t (8), and the pinned baseline's, for one quantity of the Bode plot
+  const againstTarget = (plot, key, extra) =>
+    studio.plots[plot].draw(
+      Object.assign(
+        {
+          xlim,
+          series: [
+            { x: bodeX, y: d.bode["target_" + key], color: COLORS.target, width: 2.6, label: "G_t" },
+            base((x) => ({ x: x.bode.freq_hz, y: x.bode["loop_" + key] })),
+            { x: bodeX, y: d.bode["loop_" + key], color: COLORS.loop, label: "loop" },
+          ],
+        },
+        extra,
+      ),
+    );
+  againstTarget("cl_mag", "mag_db", { ylim: clampRange(d.bode.loop_mag_db, -60, 20) });
+  againstTarget("cl_phase", "phase_deg");
   studio.plots.d_mag.draw({
     xlim,
     series: [
@@ -636,5 +677,6 @@ async function openFile() {
   load(res);
 }
 
+buildFields();
 wire();
 load();
