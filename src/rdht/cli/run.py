@@ -49,6 +49,69 @@ def _cmd_run(args) -> int:
     from rdht.run import runner as rn
     from rdht.run.setpoints import parse_setpoint
 
+    _check_flags(args, rn)
+    try:
+        io = rn.parse_io(args.io)
+    except ValueError as exc:
+        raise UserError(f"--io: {exc}") from None
+    if io.kind == "twin":
+        check_hose_cm(io.hose_cm, "--io twin:HOSE_CM")
+    elif args.twin is not None:
+        raise UserError(f"--twin {args.twin} applies to --io twin only, not to {args.io}")
+    adapt = _adapt_settings(args, io)
+    device = None
+    if args.device is not None:
+        if io.kind != "udp":
+            raise UserError(f"--device applies to --io udp:HOST:PORT only, got --io {args.io}")
+        try:
+            device = rn.parse_device(args.device)
+        except ValueError as exc:
+            raise UserError(f"--device: {exc}") from None
+    law = _control_law(args, adapt, rn)
+    if args.duration is None and not args.setpoint.startswith("file:"):
+        raise UserError("--duration is needed (only a file: setpoint has a length of its own)")
+    try:
+        sp = parse_setpoint(args.setpoint, args.duration, law.dt)
+    except ValueError as exc:
+        raise UserError(f"--setpoint: {exc}") from None
+    link = _link(args, io, device, law, rn)
+    try:
+        runner = rn.Runner(
+            law,
+            sp,
+            link,
+            watchdog_s=args.watchdog_ms * 1e-3,
+            log_path=args.log,
+            rt_priority=args.rt_priority,
+            status=None,
+            io_text=str(io),
+            connect_timeout_s=args.connect_timeout,
+            max_saturation_s=args.max_saturation_ms * 1e-3,
+            stats_path=args.stats_json,
+        )
+    except ValueError as exc:
+        if io.kind == "udp":
+            link.close()
+        raise UserError(str(exc)) from None
+    if adapt is not None:
+        law.start()  # the estimator process; the runner's statistics call law.finish()
+    # the runner holds the ending signals during the run and until its log and statistics are
+    # written; one arriving after that, while the summary is printed, ends as an interrupt
+    with _files.signals_interrupt():
+        try:
+            stats = runner.run()
+        finally:
+            if io.kind == "udp":
+                link.close()
+            if adapt is not None:
+                law.stop()  # idempotent: the runner's statistics have stopped it already
+        return _report(args, stats)
+
+
+def _check_flags(args, rn) -> None:
+    """The flags that need no file read: the controller or --open-loop, the outputs, the
+    watchdog, timeouts, limits and priority (``args.torque_limit`` defaulted to the motor's
+    peak); the warning of a watchdog too long for the protocol's command window."""
     if args.open_loop and args.ctl is not None:
         raise UserError(
             f"--open-loop sends the setpoint as the motor command and takes no controller file, got {args.ctl}"
@@ -88,91 +151,46 @@ def _cmd_run(args) -> int:
     if not (0 < args.torque_limit <= rn.MAX_TORQUE_NM):  # the bound a controller's limit has
         raise UserError(f"--torque-limit must be > 0 Nm and <= {rn.MAX_TORQUE_NM:g} Nm, got {args.torque_limit:g}")
     check_rt_priority(args.rt_priority)
-    try:
-        io = rn.parse_io(args.io)
-    except ValueError as exc:
-        raise UserError(f"--io: {exc}") from None
-    if io.kind == "twin":
-        check_hose_cm(io.hose_cm, "--io twin:HOSE_CM")
-    elif args.twin is not None:
-        raise UserError(f"--twin {args.twin} applies to --io twin only, not to {args.io}")
-    adapt = _adapt_settings(args, io)
-    device = None
-    if args.device is not None:
-        if io.kind != "udp":
-            raise UserError(f"--device applies to --io udp:HOST:PORT only, got --io {args.io}")
-        try:
-            device = rn.parse_device(args.device)
-        except ValueError as exc:
-            raise UserError(f"--device: {exc}") from None
+
+
+def _control_law(args, adapt, rn):
+    """What computes the command: the open-loop setpoint, the controller of --ctl, or that
+    controller adapted (--adapt)."""
     if args.open_loop:
-        law = rn.OpenLoop(args.torque_limit, 1e-3)
-    else:
-        from rdht.control.controller import TorqueController
+        return rn.OpenLoop(args.torque_limit, 1e-3)
+    from rdht.control.controller import TorqueController
 
-        law = rn.ClosedLoop(TorqueController.load(args.ctl))
-        if adapt is not None:
-            from rdht.run.adaptation import AdaptiveLaw
+    law = rn.ClosedLoop(TorqueController.load(args.ctl))  # the file checked, also when adapted
+    if adapt is None:
+        return law
+    from rdht.run.adaptation import AdaptiveLaw
 
-            law = AdaptiveLaw(args.ctl, adapt, log_path=args.log, delay_includes_link=True)
-    if args.duration is None and not args.setpoint.startswith("file:"):
-        raise UserError("--duration is needed (only a file: setpoint has a length of its own)")
-    try:
-        sp = parse_setpoint(args.setpoint, args.duration, law.dt)
-    except ValueError as exc:
-        raise UserError(f"--setpoint: {exc}") from None
+    return AdaptiveLaw(args.ctl, adapt, log_path=args.log, delay_includes_link=True)
+
+
+def _link(args, io, device, law, rn):
+    """The device the run talks to: UDP, or the twin in real time (its file, hose and scenario)."""
     if io.kind == "udp":
-        link = rn.UdpLink(io.host, io.port, device=device)
+        return rn.UdpLink(io.host, io.port, device=device)
+    from rdht.twin.live import LiveTwin
+
+    # twin:HOSE_CM replaces the twin file's hose length; plain "twin" keeps it
+    hose_cm = io.hose_cm if args.io.partition(":")[2] else None
+    params = twin_params(args, hose_cm, "--io twin:HOSE_CM")
+    if args.scenario is not None:
+        from dataclasses import replace
+
+        from rdht.twin.scenarios import ScenarioTwin, resolve
+
+        # the scenario's events act on this twin (--io, --twin): its hose is the twin's
+        sc = resolve(args.scenario)
+        sc = replace(sc, base=params, hose_cm=params.transmission.hose_length_m * 100.0)
+        link = ScenarioTwin(sc, seed=args.seed)
     else:
-        from rdht.twin.live import LiveTwin
-
-        # twin:HOSE_CM replaces the twin file's hose length; plain "twin" keeps it
-        hose_cm = io.hose_cm if args.io.partition(":")[2] else None
-        params = twin_params(args, hose_cm, "--io twin:HOSE_CM")
-        if args.scenario is not None:
-            from dataclasses import replace
-
-            from rdht.twin.scenarios import ScenarioTwin, resolve
-
-            # the scenario's events act on this twin (--io, --twin): its hose is the twin's
-            sc = resolve(args.scenario)
-            sc = replace(sc, base=params, hose_cm=params.transmission.hose_length_m * 100.0)
-            link = ScenarioTwin(sc, seed=args.seed)
-        else:
-            link = LiveTwin(params, seed=args.seed)
-        if abs(link.dt - law.dt) > 1e-12:
-            raise UserError(f"the controller runs at {law.dt:g} s, the twin at {link.dt:g} s")
-    try:
-        runner = rn.Runner(
-            law,
-            sp,
-            link,
-            watchdog_s=args.watchdog_ms * 1e-3,
-            log_path=args.log,
-            rt_priority=args.rt_priority,
-            status=None,
-            io_text=str(io),
-            connect_timeout_s=args.connect_timeout,
-            max_saturation_s=args.max_saturation_ms * 1e-3,
-            stats_path=args.stats_json,
-        )
-    except ValueError as exc:
-        if io.kind == "udp":
-            link.close()
-        raise UserError(str(exc)) from None
-    if adapt is not None:
-        law.start()  # the estimator process; the runner's statistics call law.finish()
-    # the runner holds the ending signals during the run and until its log and statistics are
-    # written; one arriving after that, while the summary is printed, ends as an interrupt
-    with _files.signals_interrupt():
-        try:
-            stats = runner.run()
-        finally:
-            if io.kind == "udp":
-                link.close()
-            if adapt is not None:
-                law.stop()  # idempotent: the runner's statistics have stopped it already
-        return _report(args, stats)
+        link = LiveTwin(params, seed=args.seed)
+    if abs(link.dt - law.dt) > 1e-12:
+        raise UserError(f"the controller runs at {law.dt:g} s, the twin at {link.dt:g} s")
+    return link
 
 
 def _report(args, stats: dict) -> int:
@@ -251,6 +269,21 @@ def register(sub) -> None:
     p.add_argument("--open-loop", action="store_true", help="send the setpoint as the motor command (identification)")
     p.add_argument("--log", default=None, help="CSV log: t, seq, setpoint, T_p, T_o, command, fault, latency_us")
     p.add_argument("--stats-json", default=None, help="write the statistics as JSON")
+    _add_safety_arguments(p)
+    p.add_argument(
+        "--seed",
+        type=non_negative_int("--seed"),
+        default=0,
+        help="twin: seed of the sensor errors and noise (default 0)",
+    )
+    add_twin_argument(p)
+    _add_adapt_arguments(p)
+    p.set_defaults(func=_cmd_run)
+
+
+def _add_safety_arguments(p) -> None:
+    """The flags that stop a run: the watchdog, the device's address, the connection timeout,
+    the saturation time, the open-loop torque limit and the real-time priority."""
     add_number(p, "--watchdog-ms", default=20.0, help="stop when no measurement arrives for this long, ms (default 20)")
     p.add_argument(
         "--device",
@@ -283,13 +316,10 @@ def register(sub) -> None:
         default=50,
         help="SCHED_FIFO priority to ask for, 1-99 (default 50; 0: no SCHED_FIFO, no mlockall)",
     )
-    p.add_argument(
-        "--seed",
-        type=non_negative_int("--seed"),
-        default=0,
-        help="twin: seed of the sensor errors and noise (default 0)",
-    )
-    add_twin_argument(p)
+
+
+def _add_adapt_arguments(p) -> None:
+    """The adaptive predictor's flags and the twin's scenario."""
     p.add_argument(
         "--adapt",
         action="store_true",
@@ -309,4 +339,3 @@ def register(sub) -> None:
         help="with --io twin: the twin's parameters follow a scenario: posture, warmup, delay-step, "
         "steady, or a scenario file (.json)",
     )
-    p.set_defaults(func=_cmd_run)
