@@ -68,7 +68,6 @@ def _cmd_identify(args) -> int:
             "the FRF is biased where they cluster",
             file=sys.stderr,
         )
-    fit, cont = res.fit, res.fit_continuous
     out = res.as_dict()
     out["source"] = args.log
     out["source_sha256"] = res.source["sha256"]
@@ -77,7 +76,7 @@ def _cmd_identify(args) -> int:
 
         plot_frf = res.coherence_frf if res.coherence_frf is not None else res.frf
         with _files.atomic_path(args.plot) as tmp:  # a unique temporary name, then a rename
-            plots.save(plots.bode_fit(plot_frf, fit, title=os.path.basename(args.log)), tmp)
+            plots.save(plots.bode_fit(plot_frf, res.fit, title=os.path.basename(args.log)), tmp)
         out["plot"] = args.plot
     if args.save:
         found.plant_file.save(args.save)
@@ -85,29 +84,7 @@ def _cmd_identify(args) -> int:
     if args.json:
         print(json.dumps(out, indent=2, allow_nan=False))
         return 0
-    p = fit.plant
-    print(
-        f"{args.log}: {fit.n_points} FRF points in {band[0]:g}-{band[1]:g} Hz, model {fit.model}"
-        + (f", {res.periods_used} periods of {out['period_s']:g} s averaged" if res.period_samples else "")
-    )
-    print(f"  w    = {p.freq_hz:.4f} +/- {fit.freq_hz_std:.4f} Hz")
-    print(f"  zeta = {p.zeta:.5f} +/- {fit.zeta_std:.5f}")
-    print(f"  tau  = {p.delay_s * 1e3:.4f} +/- {fit.delay_s_std * 1e3:.4f} ms ({fit.model} convention)")
-    if fit.gain_std > 0:
-        print(f"  gain = {p.gain:.4f} +/- {fit.gain_std:.4f}")
-    print(f"  std of complex error: {fit.residual_std:.4g}")
-    if cont is not None:
-        print(
-            f"  continuous model (the paper's convention, includes the hold's half sample): "
-            f"w = {cont.plant.freq_hz:.4f} Hz, zeta = {cont.plant.zeta:.5f}, tau = {cont.plant.delay_s * 1e3:.4f} ms"
-        )
-    if res.low_coherence_bands_hz:
-        print("  low coherence (< 0.9): " + ", ".join(f"{a:.3g}-{b:.3g} Hz" for a, b in res.low_coherence_bands_hz))
-    print(f"  fit quality: {res.fit_quality}" + (": " + "; ".join(res.reasons) if res.reasons else ""))
-    if args.plot:
-        print(f"  plot: {args.plot}")
-    if args.save:
-        print(f"  plant file: {args.save}")
+    print(workflow.identification_text(found, args.log, plot=args.plot, saved=args.save))
     return 0
 
 

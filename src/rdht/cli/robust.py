@@ -4,7 +4,6 @@ the fastest target it certifies (per controller structure)."""
 from __future__ import annotations
 
 import json
-import math
 
 from rdht.cli.common import (
     UserError,
@@ -19,7 +18,6 @@ from rdht.cli.common import (
 
 
 def _cmd_robust(args) -> int:
-    import numpy as np
 
     band = check_band(args.band, "--band")
     fband = check_band(args.frf_band, "--frf-band", open_low=True)
@@ -72,7 +70,6 @@ def _cmd_robust(args) -> int:
             )
         except workflow.PoorFitError as exc:
             raise UserError(poor_fit_message(exc)) from None
-    model, frf = cert.model, cert.error
     out = cert.to_dict()
     out["source"] = args.log
     if args.plot:
@@ -84,36 +81,7 @@ def _cmd_robust(args) -> int:
         print(json.dumps(out, indent=2))
         return 0
 
-    top = cert.designs[0].max_target.search_hz[1]
-
-    def hz(x):
-        if x is None or not math.isfinite(x):
-            return "none"
-        return f"none below {top:g} Hz" if x >= top else f"{x:.2f} Hz"
-
-    print(
-        f"{args.log}: model w = {model.freq_hz:.3f} Hz, zeta = {model.zeta:.4f}, tau = "
-        f"{model.delay_s * 1e3:.3f} ms (sampled); FRF {frf.freq_hz[0]:.3g}-{frf.freq_hz[-1]:.3g} Hz"
-    )
-    i = int(np.argmax(np.abs(cert.error.error)))
-    print(
-        f"  model error |dM| up to {abs(cert.error.error[i]):.3f} at {frf.freq_hz[i]:.1f} Hz; band "
-        f"{args.sigmas:g} sigma of the H1 estimate, delay uncertainty {args.delay_error_ms:g} ms"
-    )
-    print(f"  certified: index = max |T0 F| |dM| <= 1/{args.safety:g} (small gain; xi_t = {args.target_zeta:g})")
-    for d in cert.designs:
-        line = f"  {d.structure:<15s} max w_t {hz(d.max_target.max_target_freq_hz)}"
-        if d.at_target is not None:
-            line += (
-                f"; at w_t = {d.at_target.target_freq_hz:g} Hz index {d.at_target.index:.3f} "
-                f"(tightest at {d.at_target.tightest_freq_hz:.1f} Hz)"
-            )
-        sets = d.max_target.intervals
-        line += "; certified " + (", ".join(f"{a:.2f}-{b:.2f} Hz" for a, b in sets) if sets else "none")
-        line += f"; estimated onset (a point estimate, not certified) {hz(d.estimated_onset_hz)}"
-        print(line)
-    if args.plot:
-        print(f"  plot: {args.plot}")
+    print(workflow.certificate_text(cert, args.log, plot=args.plot))
     return 0
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from rdht.workflow.certify import (
     Certification,
+    certificate_text,
     certify_design,
     certify_log,
     certify_plant,
@@ -32,6 +33,7 @@ from rdht.workflow.plant import (
     IdentifiedPlant,
     PoorFitError,
     certificate_frf,
+    identification_text,
     identify_plant,
 )
 from rdht.workflow.tune import EQUATIONS, TuneReport, certificate_summary, loop_robustness, tune_report
@@ -47,12 +49,14 @@ __all__ = [
     "TuneReport",
     "certificate_frf",
     "certificate_summary",
+    "certificate_text",
     "certify_design",
     "certify_log",
     "certify_plant",
     "default_structure_options",
     "export_controller",
     "export_files",
+    "identification_text",
     "identify_plant",
     "loop_robustness",
     "model_robust_maximum",

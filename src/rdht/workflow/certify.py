@@ -13,6 +13,7 @@ from rdht.workflow.plant import DEFAULT_FIT_BAND_HZ, DEFAULT_FRF_BAND_HZ, identi
 
 __all__ = [
     "Certification",
+    "certificate_text",
     "certify_design",
     "certify_log",
     "certify_plant",
@@ -435,3 +436,50 @@ def structure_max_target(cert, structure: str, options, target_zeta: float, dt_s
         search_hz=cert.designs[0].max_target.search_hz,
         options=tuple(sorted(options.items())),
     )
+
+
+def certificate_text(cert, source: str, plot: str | None = None) -> str:
+    """A certificate as ``rdht robust`` prints it: the model and its measured error, the
+    small-gain test, and per structure its maximum target, its index at the target, its
+    certified targets and the estimated onset of instability.
+
+    Parameters
+    ----------
+    cert : rdht.control.robust.Certificate
+    source : str
+        What it was computed from, as the report names it.
+    plot : str, optional
+        The figure written, named at the end.
+    """
+    import numpy as np
+
+    model, frf = cert.model, cert.error
+    top = cert.designs[0].max_target.search_hz[1]
+
+    def hz(x):
+        if x is None or not math.isfinite(x):
+            return "none"
+        return f"none below {top:g} Hz" if x >= top else f"{x:.2f} Hz"
+
+    i = int(np.argmax(np.abs(frf.error)))
+    lines = [
+        f"{source}: model w = {model.freq_hz:.3f} Hz, zeta = {model.zeta:.4f}, tau = "
+        f"{model.delay_s * 1e3:.3f} ms (sampled); FRF {frf.freq_hz[0]:.3g}-{frf.freq_hz[-1]:.3g} Hz",
+        f"  model error |dM| up to {abs(frf.error[i]):.3f} at {frf.freq_hz[i]:.1f} Hz; band "
+        f"{frf.sigmas:g} sigma of the H1 estimate, delay uncertainty {frf.delay_error_s * 1e3:g} ms",
+        f"  certified: index = max |T0 F| |dM| <= 1/{cert.safety:g} (small gain; xi_t = {cert.target_zeta:g})",
+    ]
+    for d in cert.designs:
+        line = f"  {d.structure:<15s} max w_t {hz(d.max_target.max_target_freq_hz)}"
+        if d.at_target is not None:
+            line += (
+                f"; at w_t = {d.at_target.target_freq_hz:g} Hz index {d.at_target.index:.3f} "
+                f"(tightest at {d.at_target.tightest_freq_hz:.1f} Hz)"
+            )
+        sets = d.max_target.intervals
+        line += "; certified " + (", ".join(f"{a:.2f}-{b:.2f} Hz" for a, b in sets) if sets else "none")
+        line += f"; estimated onset (a point estimate, not certified) {hz(d.estimated_onset_hz)}"
+        lines.append(line)
+    if plot:
+        lines.append(f"  plot: {plot}")
+    return "\n".join(lines)

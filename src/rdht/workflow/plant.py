@@ -14,6 +14,7 @@ __all__ = [
     "IdentifiedPlant",
     "PoorFitError",
     "certificate_frf",
+    "identification_text",
     "identify_plant",
 ]
 
@@ -170,3 +171,47 @@ def identify_plant(
     if res.log is not None:
         band = (band[0], min(band[1], 0.45 * res.log.fs_hz))
     return IdentifiedPlant(result=res, plant_file=plant_file(res, frf, band), frf=frf)
+
+
+def identification_text(found: IdentifiedPlant, source: str, plot: str | None = None, saved: str | None = None) -> str:
+    """The identification as ``rdht identify`` prints it: the fit of model (2) with its standard
+    errors, the other delay convention, the low-coherence bands and the verdict.
+
+    Parameters
+    ----------
+    found : IdentifiedPlant
+        From :func:`identify_plant`.
+    source : str
+        The log or FRF file, as the report names it.
+    plot, saved : str, optional
+        The Bode plot and the plant file written, named at the end.
+    """
+    res = found.result
+    fit, cont = res.fit, res.fit_continuous
+    lines = []
+    p = fit.plant
+    lines.append(
+        f"{source}: {fit.n_points} FRF points in {fit.band_hz[0]:g}-{fit.band_hz[1]:g} Hz, model {fit.model}"
+        + (f", {res.periods_used} periods of {res.as_dict()['period_s']:g} s averaged" if res.period_samples else "")
+    )
+    lines.append(f"  w    = {p.freq_hz:.4f} +/- {fit.freq_hz_std:.4f} Hz")
+    lines.append(f"  zeta = {p.zeta:.5f} +/- {fit.zeta_std:.5f}")
+    lines.append(f"  tau  = {p.delay_s * 1e3:.4f} +/- {fit.delay_s_std * 1e3:.4f} ms ({fit.model} convention)")
+    if fit.gain_std > 0:
+        lines.append(f"  gain = {p.gain:.4f} +/- {fit.gain_std:.4f}")
+    lines.append(f"  std of complex error: {fit.residual_std:.4g}")
+    if cont is not None:
+        lines.append(
+            f"  continuous model (the paper's convention, includes the hold's half sample): "
+            f"w = {cont.plant.freq_hz:.4f} Hz, zeta = {cont.plant.zeta:.5f}, tau = {cont.plant.delay_s * 1e3:.4f} ms"
+        )
+    if res.low_coherence_bands_hz:
+        lines.append(
+            "  low coherence (< 0.9): " + ", ".join(f"{a:.3g}-{b:.3g} Hz" for a, b in res.low_coherence_bands_hz)
+        )
+    lines.append(f"  fit quality: {res.fit_quality}" + (": " + "; ".join(res.reasons) if res.reasons else ""))
+    if plot:
+        lines.append(f"  plot: {plot}")
+    if saved:
+        lines.append(f"  plant file: {saved}")
+    return "\n".join(lines)
