@@ -132,6 +132,8 @@ def measure(d, url: str, moves: int, shift: int = 0):
 
 
 def main(n_load: int = 2, moves: int = 25) -> list[Row]:
+    """The rows of the table: slider moves measured in the page, idle and beside ``n_load``
+    CPU-bound processes."""
     if shutil.which("chromium") is None or shutil.which("chromedriver") is None:
         raise RuntimeError("bench_studio needs chromium and chromedriver (Debian: chromium, chromium-driver)")
     from rdht.twin import Bench, paper_bench

@@ -12,11 +12,7 @@ loaded).
 Target: <= 0.5 s loaded. Then the edges of the accepted input range (:data:`EDGES`: a 9.9 s
 plant delay, a 1 us sample period, structure auto), each <= 5 s loaded ("any accepted input
 finishes in a few seconds"). rdht is byte-compiled first (:func:`compile_bytecode`), as an
-installed package is.
-
-Measured (2-core machine, other work beside it; medians): rdht tune 0.22 s idle / 0.31 s
-loaded (before issue 14's last part: 1.23 / 1.78 s in the same conditions, 1.27 / 4.8 s on a
-busier day), ``import numpy`` 0.10 / 0.20 s, the math of a warm call ~22 ms.
+installed package is. The measured numbers are the README speed table's.
 
     python benchmarks/bench_tune.py
 """
@@ -133,6 +129,7 @@ def _breakdown(repeat):
 
 
 def main(repeat: int = 5, n_load: int = 2) -> list[Row]:
+    """The rows of the table: ``rdht tune``'s wall time cold and warm, idle and under load."""
     compile_bytecode()
     _wall(TUNE)  # numba cache filled, files in the page cache: "warm"
     s_i = _series(repeat)

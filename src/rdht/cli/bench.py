@@ -82,6 +82,7 @@ def _cmd_bench_hri_chirp(args) -> int:
 
 
 def register(sub) -> None:
+    """Register ``rdht bench`` and its flags on the subcommand parsers ``sub``."""
     p = sub.add_parser("bench", help="experiments on the digital twin of the paper's bench")
     bsub = p.add_subparsers(dest="experiment", parser_class=type(p))
     c = bsub.add_parser("chirp", help="clamped open-loop identification chirp; writes a log CSV")

@@ -33,6 +33,7 @@ def add_chirp_arguments(p) -> None:
 
 
 def register(sub) -> None:
+    """Register ``rdht chirp`` and its flags on the subcommand parsers ``sub``."""
     p = sub.add_parser("chirp", help="write a linear chirp excitation as CSV")
     add_chirp_arguments(p)
     add_number(p, "--fs", default=1000.0, help="sample rate, Hz (default 1000)")

@@ -17,6 +17,9 @@ RMS_WINDOW_S = 0.2  # the transient every loop here is compared over
 
 @dataclass(frozen=True)
 class DemoRow:
+    """One controller's setpoint step in ``rdht demo``: overshoot, 2 % settling time and RMS
+    deviation from the target response."""
+
     name: str
     overshoot_percent: float
     settling_time_s: float  # NaN: still outside the 2 % band at the end of the record
@@ -97,6 +100,7 @@ def _quiet(make):
 
 
 def register(sub) -> None:
+    """Register ``rdht demo`` and its flags on the subcommand parsers ``sub``."""
     p = sub.add_parser("demo", help="design on a Table I plant and compare closed loops")
     p.add_argument("--hose-cm", type=int, default=150, choices=[100, 150, 200], help="Table I plant (default 150)")
     add_number(p, "--target-freq-hz", default=25.0, help="closed-loop natural frequency, Hz (default 25)")

@@ -76,6 +76,7 @@ def _cmd_export(args) -> int:
 
 
 def register(sub) -> None:
+    """Register ``rdht export`` and its flags on the subcommand parsers ``sub``."""
     targets = "; ".join(f"{k}: {v}" for k, v in _TARGETS.items())
     p = sub.add_parser(
         "export",

@@ -97,6 +97,7 @@ def poor_fit_message(exc) -> str:
 
 
 def register(sub) -> None:
+    """Register ``rdht identify`` and its flags on the subcommand parsers ``sub``."""
     p = sub.add_parser("identify", help="FRF and second-order-plus-delay fit from a log")
     p.add_argument("log", help="log file (.csv with header, .mat, .npz) or FRF file (freq_hz, re, im)")
     add_columns(p)

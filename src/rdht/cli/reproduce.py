@@ -44,6 +44,7 @@ def _cmd_reproduce(args) -> int:
 
 
 def register(sub) -> None:
+    """Register ``rdht reproduce`` and its flags on the subcommand parsers ``sub``."""
     p = sub.add_parser("reproduce", help="every figure and table of the paper, regenerated on the twin")
     p.add_argument("--out", default="results", help="output folder (default results/)")
     p.add_argument("--quick", action="store_true", help="short chirps and few repetitions (seconds)")

@@ -86,6 +86,7 @@ def _cmd_robust(args) -> int:
 
 
 def register(sub) -> None:
+    """Register ``rdht robust`` and its flags on the subcommand parsers ``sub``."""
     p = sub.add_parser("robust", help="robustness certificate and the fastest safe target, from a measured FRF")
     p.add_argument(
         "log",

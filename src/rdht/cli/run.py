@@ -245,6 +245,7 @@ def _adapt_line(a: dict) -> str:
 
 
 def register(sub) -> None:
+    """Register ``rdht run`` and its flags on the subcommand parsers ``sub``."""
     p = sub.add_parser(
         "run",
         help="run the controller (or an open-loop experiment) on a bench over UDP or on the twin",

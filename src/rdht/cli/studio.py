@@ -53,6 +53,7 @@ def _cmd_studio(args) -> int:
 
 
 def register(sub) -> None:
+    """Register ``rdht studio`` and its flags on the subcommand parsers ``sub``."""
     p = sub.add_parser(
         "studio",
         help="interactive tuning page in the browser (local only)",

@@ -97,6 +97,7 @@ def _cmd_tune(args) -> int:
 
 
 def register(sub) -> None:
+    """Register ``rdht tune`` and its flags on the subcommand parsers ``sub``."""
     p = sub.add_parser(
         "tune",
         help="gains of equation (7) for a plant and a target",

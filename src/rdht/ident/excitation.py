@@ -34,6 +34,7 @@ class Excitation:
 
     @property
     def fs_hz(self) -> float:
+        """Sample rate, Hz (NaN for fewer than two samples)."""
         return 1.0 / (self.t_s[1] - self.t_s[0]) if self.t_s.size > 1 else float("nan")
 
     def to_csv(self, path: str | os.PathLike, column: str = "T_d") -> None:

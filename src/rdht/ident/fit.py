@@ -99,6 +99,7 @@ class FitResult:
     reasons: tuple = ()
 
     def model_response(self, freq_hz) -> np.ndarray:
+        """The fitted model's frequency response at ``freq_hz`` (Hz), in the fit's convention."""
         p = self.plant
         return response(
             np.asarray(freq_hz, float), p.freq_hz, p.zeta, p.delay_s, p.gain, self.model, self.sample_period_s

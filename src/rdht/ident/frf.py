@@ -70,6 +70,7 @@ class FrequencyResponse:
             object.__setattr__(self, "input_dft", u)
 
     def band(self, f_lo: float, f_hi: float) -> FrequencyResponse:
+        """The points with ``f_lo <= freq_hz <= f_hi`` (Hz), with everything they carry."""
         m = (self.freq_hz >= f_lo) & (self.freq_hz <= f_hi)
         return FrequencyResponse(
             self.freq_hz[m],
@@ -100,10 +101,12 @@ class FrequencyResponse:
 
     @property
     def magnitude(self) -> np.ndarray:
+        """|H| at each point."""
         return np.abs(self.response)
 
     @property
     def phase_deg(self) -> np.ndarray:
+        """The phase of H, unwrapped, in degrees."""
         return np.degrees(np.unwrap(np.angle(self.response)))
 
 

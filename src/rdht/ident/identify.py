@@ -66,6 +66,7 @@ class IdentifyResult:
 
     @property
     def convention(self) -> str:
+        """The delay convention of ``fit`` ("sampled" or "continuous")."""
         return self.fit.model
 
     def as_dict(self) -> dict:
@@ -120,6 +121,7 @@ def _finite_or_none(d: dict) -> dict:
 
 
 def file_sha256(path: str) -> str:
+    """The SHA-256 of a file's bytes, hex (what a plant file records of its source log)."""
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):

@@ -53,6 +53,7 @@ class Log:
 
     @property
     def duration_s(self) -> float:
+        """The record's length, s (samples over the sample rate)."""
         return self.t_s.size / self.fs_hz
 
 

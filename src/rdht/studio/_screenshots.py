@@ -43,6 +43,7 @@ def _type(d, field: str, value: str) -> None:
 
 
 def main(out_dir: str) -> None:
+    """Take the README's pictures of the page into ``out_dir`` (see the module's description)."""
     from selenium import webdriver
     from selenium.webdriver.chrome.options import Options
     from selenium.webdriver.chrome.service import Service

@@ -98,16 +98,20 @@ class StudioServer(ThreadingHTTPServer):
 
     @property
     def port(self) -> int:
+        """The port it listens on (the system's choice for port 0)."""
         return self.server_address[1]
 
     @property
     def url(self) -> str:
+        """The page's address, http://127.0.0.1:PORT/."""
         return f"http://{HOST}:{self.port}/"
 
     def allowed_hosts(self) -> set[str]:
+        """The Host headers it answers: its own address by number and as localhost."""
         return {f"{HOST}:{self.port}", f"localhost:{self.port}"}
 
     def open_source(self, path: str) -> None:
+        """Load another source (``path``, already checked to lie inside the folder) and serve it."""
         src = session.load_source(path)
         with self._swap:
             self.studio = session.Studio(src)
@@ -121,7 +125,7 @@ class _Handler(BaseHTTPRequestHandler):
     disable_nagle_algorithm = True
 
     def log_message(self, format, *args):
-        pass  # no line per request in the terminal
+        """No line per request in the terminal."""
 
     # -- guards ----------------------------------------------------------------------------
     def _host_ok(self) -> bool:
@@ -162,6 +166,7 @@ class _Handler(BaseHTTPRequestHandler):
 
     # -- GET -------------------------------------------------------------------------------
     def do_GET(self) -> None:
+        """The page, its scripts and styles, and ``/api/state``."""
         if not self._host_ok():
             return
         path = self.path.split("?", 1)[0]
@@ -180,6 +185,7 @@ class _Handler(BaseHTTPRequestHandler):
 
     # -- POST ------------------------------------------------------------------------------
     def do_POST(self) -> None:
+        """The JSON endpoints: the body read (bounded), routed, answered."""
         if not self._host_ok() or not self._origin_ok():
             return
         try:

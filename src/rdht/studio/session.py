@@ -762,12 +762,15 @@ class _WithInputDisturbance:
         self.dt = ctl.dt
 
     def copy(self):
+        """A fresh copy (the twin copies its controller before a run)."""
         return _WithInputDisturbance(self._ctl.copy(), self._d)
 
     def prime(self, command: float) -> None:
+        """Put the controller at rest at ``command``, Nm."""
         self._ctl.prime(command)
 
     def step(self, setpoint: float, measurement: float) -> float:
+        """The controller's command for one sample, plus this sample's disturbance, Nm."""
         d = self._d[self._k] if self._k < self._d.size else 0.0
         self._k += 1
         return self._ctl.step(setpoint, measurement) + d
