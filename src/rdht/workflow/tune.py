@@ -448,23 +448,9 @@ def tune_report(
     if structure == "auto" and robust_out is not None and ctl.structure != "smith":
         robust_out, robust_warn = certificate_summary(c, ctl.structure, target_freq_hz, target_zeta, dt_s, options)
     side, unavailable, chosen, labels = _side_by_side(plant, ctl, target_freq_hz)
-    warnings = []
-    if target_freq_hz >= plant.freq_hz:
-        warnings.append(
-            f"the target frequency {target_freq_hz:g} Hz is at or above the plant's natural "
-            f"frequency {plant.freq_hz:g} Hz: the design cancels the plant poles and asks the motor "
-            f"to drive the transmission faster than its resonance (large, noise-sensitive gains)"
-        )
-    if structure == "filtered_smith":
-        smith_row = next(x for x in side if x.structure == "smith")
-        weaker = _less_robust(chosen, smith_row, c.certificate)
-        if weaker:
-            warnings.append(
-                f"filtered_smith is less robust than smith for this plant and target ({weaker}); "
-                "--structure auto keeps the more robust one"
-            )
-    if robust_warn:
-        warnings.append(robust_warn)
+    warnings = _warnings(plant, target_freq_hz, structure, side, chosen, c.certificate) + (
+        [robust_warn] if robust_warn else []
+    )
     return TuneReport(
         plant=plant,
         target_freq_hz=target_freq_hz,
@@ -484,6 +470,27 @@ def tune_report(
         refusal=_refusal(ctl, plant, chosen, robust_out, target_freq_hz, target_zeta),
         notes=notes,
     )
+
+
+def _warnings(plant, target_freq_hz: float, structure: str, side, chosen, cert) -> list[str]:
+    """The design's soft problems: a target at or above the plant's frequency, filtered_smith
+    asked by name and less robust than smith."""
+    out = []
+    if target_freq_hz >= plant.freq_hz:
+        out.append(
+            f"the target frequency {target_freq_hz:g} Hz is at or above the plant's natural "
+            f"frequency {plant.freq_hz:g} Hz: the design cancels the plant poles and asks the motor "
+            f"to drive the transmission faster than its resonance (large, noise-sensitive gains)"
+        )
+    if structure == "filtered_smith":
+        smith_row = next(x for x in side if x.structure == "smith")
+        weaker = _less_robust(chosen, smith_row, cert)
+        if weaker:
+            out.append(
+                f"filtered_smith is less robust than smith for this plant and target ({weaker}); "
+                "--structure auto keeps the more robust one"
+            )
+    return out
 
 
 def loop_robustness(controller, plant, target_freq_hz: float):
