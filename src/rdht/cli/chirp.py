@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-from rdht.cli.common import (
-    add_number,
-    check_chirp_size,
-    check_out_path,
-)
+from rdht.cli.common import add_number, check_chirp_size, check_out_path
 
 
 def _cmd_chirp(args) -> int:

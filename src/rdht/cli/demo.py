@@ -7,9 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rdht.cli.common import (
-    add_number,
-)
+from rdht.cli.common import add_number
 
 DT_S = 1e-3
 RMS_WINDOW_S = 0.2  # the transient every loop here is compared over

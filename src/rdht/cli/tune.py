@@ -5,13 +5,7 @@ from __future__ import annotations
 import json
 import sys
 
-from rdht.cli.common import (
-    UserError,
-    add_json_flag,
-    add_number,
-    check_out_path,
-    same_file,
-)
+from rdht.cli.common import UserError, add_json_flag, add_number, check_out_path, same_file
 
 
 def _plant(args):
