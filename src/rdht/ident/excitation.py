@@ -187,17 +187,10 @@ def chirp(
     # phase -90 deg: the chirp starts at zero (no step at t = 0)
     u = bias + amplitude * signal.chirp(t, f0=f0_hz, t1=t[-1], f1=f1_hz, method="linear", phi=-90.0)
     return Excitation(
-        t_s=t,
-        value=u,
-        kind="chirp",
-        description={
-            "f0_hz": f0_hz,
-            "f1_hz": f1_hz,
-            "duration_s": duration_s,
-            "amplitude": amplitude,
-            "bias": bias,
-            "fs_hz": fs_hz,
-        },
+        t,
+        u,
+        "chirp",
+        dict(f0_hz=f0_hz, f1_hz=f1_hz, duration_s=duration_s, amplitude=amplitude, bias=bias, fs_hz=fs_hz),
     )
 
 
@@ -221,16 +214,7 @@ def step(
     _check_peak(amplitude, bias)
     u = bias + amplitude * (t >= t_step_s - 1e-12)
     return Excitation(
-        t_s=t,
-        value=u,
-        kind="step",
-        description={
-            "amplitude": amplitude,
-            "t_step_s": t_step_s,
-            "bias": bias,
-            "duration_s": duration_s,
-            "fs_hz": fs_hz,
-        },
+        t, u, "step", dict(amplitude=amplitude, t_step_s=t_step_s, bias=bias, duration_s=duration_s, fs_hz=fs_hz)
     )
 
 
@@ -247,14 +231,5 @@ def sine(
         raise InputError(f"freq_hz must be below the Nyquist frequency {fs_hz / 2:g} Hz, got {freq_hz!r}")
     u = bias + amplitude * np.sin(2 * np.pi * freq_hz * t)
     return Excitation(
-        t_s=t,
-        value=u,
-        kind="sine",
-        description={
-            "amplitude": amplitude,
-            "freq_hz": freq_hz,
-            "bias": bias,
-            "duration_s": duration_s,
-            "fs_hz": fs_hz,
-        },
+        t, u, "sine", dict(amplitude=amplitude, freq_hz=freq_hz, bias=bias, duration_s=duration_s, fs_hz=fs_hz)
     )
