@@ -56,6 +56,7 @@ const studio = {
   twin: null,
   hri: null,
   certified: null,
+  refused: false, // the last design request had a refused field
   delay: null, // the delay range of a design (asked after it is drawn: the slowest part)
   baselineDelay: null,
   timings: [], // ms from a field's input to the redraw of the plots and numbers (performance.now())
@@ -235,6 +236,8 @@ async function sendDesign() {
     res = { error: "the studio server does not answer (was it stopped?)" };
   }
   const tf1 = performance.now();
+  studio.refused = !!res.errors;
+  if (!studio.certified) drawCertified(); // none is asked for while a value is refused
   if (res.errors) {
     showErrors(res.errors);
   } else if (res.error) {
@@ -359,7 +362,11 @@ function drawCertified() {
   const hi = Number(s.max);
   track.classList.toggle("none", !c);
   if (!c) {
-    $("cert-label").textContent = studio.state.measured ? "certificate: …" : "no measured FRF: no certificate";
+    $("cert-label").textContent = !studio.state.measured
+      ? "no measured FRF: no certificate"
+      : studio.refused
+        ? "certificate: none while a value is refused"
+        : "certificate: …";
     return;
   }
   const band = (a, b, cls) => {
