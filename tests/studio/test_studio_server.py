@@ -102,7 +102,11 @@ def test_files_go_only_inside_the_folder_links_resolved(studio, measured_dir, tm
         res = save(studio.port, name)
         assert "error" in res and "outside" in res["error"], name
     assert list(outside.iterdir()) == [] and not (measured_dir.parent / "up.json").exists()
-    # the refusal is printed in the terminal too
+    # the refusal is printed in the terminal too (before the reply; a thread reads the terminal,
+    # so the line may reach the list a moment after the reply: waited for, bounded)
+    end = time.monotonic() + 30
+    while not any("outside" in line for line in studio.stderr_lines) and time.monotonic() < end:
+        time.sleep(0.05)
     assert any("outside" in line for line in studio.stderr_lines)
     # inside: a sub-folder, and a wrong extension refused
     (measured_dir / "sub").mkdir(exist_ok=True)
