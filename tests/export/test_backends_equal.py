@@ -189,7 +189,7 @@ def test_c_float_within_1e5_of_the_limit(name, c_builds):
     u_py, f_py, e_py = drive(ref, script)
     u_c, f_c, e_c = drive(c_builds[name, "float"], script)
     assert e_c == e_py
-    # single precision: the issue's bound, 1e-5 of the torque limit, per sample
+    # single precision: the required bound, 1e-5 of the torque limit, per sample
     assert np.max(np.abs(u_c - u_py)) <= 1e-5 * ref.torque_limit
     assert np.array_equal(f_c, f_py)
 
@@ -214,7 +214,7 @@ def test_c_open_loop_random_stream_bit_identical(c_builds):
 
 
 def test_c_compiles_cleanly_without_contraction_flag_too(tmp_path):
-    """-std=c99 -Wall -Wextra -Werror -pedantic, as the issue asks (and the header comment says
+    """-std=c99 -Wall -Wextra -Werror -pedantic, the flags a firmware build uses (and the header comment says
     why the tests add -ffp-contract=off)."""
     ctl = controllers()["design-smith"]
     for prec in cexport.PRECISIONS:
@@ -286,8 +286,9 @@ def test_c_compile_errors_are_reported(tmp_path):
 
 import sys  # noqa: E402
 
+from st_interpreter import InterpretedController, STError, STFloatingPointError, STFunctionBlock  # noqa: E402
+
 from rdht.export import st as stexport  # noqa: E402
-from rdht.export.st_interpreter import InterpretedController, STError, STFloatingPointError, STFunctionBlock  # noqa: E402
 
 N_ST = 2_000  # the interpreter walks a tree per statement: fewer samples, every path still covered
 _BLARK_SCRIPT = """
@@ -306,7 +307,7 @@ def st_dir(tmp_path_factory):
 
 def _start_blark():
     """TwinCAT-grammar syntax check of a generated .TcPOU with blark (a test-only extra). Its
-    Earley parser takes 10-20 s, so it starts in a subprocess when this module is collected and
+    Earley parser is slow, so it starts in a subprocess when the module's first test runs and
     runs beside the other tests; the last test of the module collects it."""
     import importlib.util
     import tempfile
@@ -323,7 +324,23 @@ def _start_blark():
     ), d
 
 
-_BLARK = _start_blark()
+_BLARK = None  # (process, folder), set by _blark_beside_the_module
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _blark_beside_the_module():
+    """Starts the blark check with the module's first test, in the one process that runs this
+    module (started at import, every process that collected the module paid for a parse whose
+    result only one of them read); stops it if its test did not run."""
+    global _BLARK
+    _BLARK = _start_blark()
+    yield
+    if _BLARK is not None and _BLARK[0].poll() is None:
+        import shutil
+
+        _BLARK[0].kill()
+        _BLARK[0].communicate()
+        shutil.rmtree(_BLARK[1], ignore_errors=True)
 
 
 def test_st_files_written(st_dir):
