@@ -52,7 +52,7 @@ _EXPORTS = {
     **_from("rdht.ident.identify", "IdentifyResult", "identify_log", "plant_file"),
     **_from("rdht.model.plantfile", "PlantFile", "load_plant"),
     # controller files
-    **_from("rdht.control.ctlfile", "load_controller", "save_controller"),
+    **_from("rdht.control.ctlfile", "save_controller"),
     # the workflow: identify, tune, certify, export
     **_from(
         "rdht.workflow",
@@ -66,6 +66,7 @@ _EXPORTS = {
         "export_controller",
         "export_files",
         "identify_plant",
+        "load_controller",
         "save_refusal",
         "tune_report",
     ),

@@ -9,7 +9,6 @@ __all__ = [
     "KbPid",
     "ParallelPid",
     "TorqueController",
-    "load_controller",
     "save_controller",
     "target_model",
     "tune",
@@ -21,7 +20,7 @@ def __getattr__(name: str):
     """A public name, imported from its module on first use."""
     if name == "TorqueController":
         from rdht.control import controller as home
-    elif name in ("load_controller", "save_controller"):
+    elif name == "save_controller":
         from rdht.control import ctlfile as home
     elif name in __all__:
         from rdht.control import tuning as home

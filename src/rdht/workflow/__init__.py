@@ -26,7 +26,7 @@ from rdht.workflow.certify import (
     save_refusal,
     structure_max_target,
 )
-from rdht.workflow.export import EXPORT_TARGETS, export_controller, export_files
+from rdht.workflow.export import EXPORT_TARGETS, export_controller, export_files, load_controller
 from rdht.workflow.plant import (
     DEFAULT_FIT_BAND_HZ,
     DEFAULT_FRF_BAND_HZ,
@@ -58,6 +58,7 @@ __all__ = [
     "export_files",
     "identification_text",
     "identify_plant",
+    "load_controller",
     "loop_robustness",
     "model_robust_maximum",
     "options_text",

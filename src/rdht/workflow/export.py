@@ -5,10 +5,18 @@ from __future__ import annotations
 
 from rdht._validate import InputError
 
-__all__ = ["EXPORT_TARGETS", "export_controller", "export_files"]
+__all__ = ["EXPORT_TARGETS", "export_controller", "export_files", "load_controller"]
 
 #: what a controller can be exported as
 EXPORT_TARGETS = ("c", "st", "fmu")
+
+
+def load_controller(path, design_only: bool = False):
+    """The controller a ctl.json holds (:meth:`rdht.control.controller.TorqueController.load`);
+    ``design_only``: without its compiled kernel, enough to export it."""
+    from rdht.control.controller import TorqueController
+
+    return TorqueController.load(path, design_only=design_only)
 
 
 def export_files(ctl, target: str, *, precision: str = "double", fmi: str = "3", name: str = "ctl") -> dict:
