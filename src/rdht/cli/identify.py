@@ -8,13 +8,20 @@ import sys
 
 from rdht import _files
 from rdht._validate import InputError
-from rdht.cli.common import UserError, check_out_path, finite, same_file
+from rdht.cli.common import (
+    UserError,
+    add_band,
+    add_columns,
+    add_json_flag,
+    add_number,
+    check_band,
+    check_out_path,
+    same_file,
+)
 
 
 def _cmd_identify(args) -> int:
-    band = tuple(args.band)
-    if not (0 <= band[0] < band[1]):
-        raise UserError(f"--band must be two frequencies LOW HIGH with 0 <= LOW < HIGH, got {band[0]:g} {band[1]:g}")
+    band = check_band(args.band, "--band")
     if args.input == args.output:
         raise UserError(f"--input and --output must name different columns, both are {args.input!r}")
     if args.fs is not None and not args.fs > 0:
@@ -61,7 +68,6 @@ def _cmd_identify(args) -> int:
             "the FRF is biased where they cluster",
             file=sys.stderr,
         )
-    fit, cont = res.fit, res.fit_continuous
     out = res.as_dict()
     out["source"] = args.log
     out["source_sha256"] = res.source["sha256"]
@@ -70,7 +76,7 @@ def _cmd_identify(args) -> int:
 
         plot_frf = res.coherence_frf if res.coherence_frf is not None else res.frf
         with _files.atomic_path(args.plot) as tmp:  # a unique temporary name, then a rename
-            plots.save(plots.bode_fit(plot_frf, fit, title=os.path.basename(args.log)), tmp)
+            plots.save(plots.bode_fit(plot_frf, res.fit, title=os.path.basename(args.log)), tmp)
         out["plot"] = args.plot
     if args.save:
         found.plant_file.save(args.save)
@@ -78,29 +84,7 @@ def _cmd_identify(args) -> int:
     if args.json:
         print(json.dumps(out, indent=2, allow_nan=False))
         return 0
-    p = fit.plant
-    print(
-        f"{args.log}: {fit.n_points} FRF points in {band[0]:g}-{band[1]:g} Hz, model {fit.model}"
-        + (f", {res.periods_used} periods of {out['period_s']:g} s averaged" if res.period_samples else "")
-    )
-    print(f"  w    = {p.freq_hz:.4f} +/- {fit.freq_hz_std:.4f} Hz")
-    print(f"  zeta = {p.zeta:.5f} +/- {fit.zeta_std:.5f}")
-    print(f"  tau  = {p.delay_s * 1e3:.4f} +/- {fit.delay_s_std * 1e3:.4f} ms ({fit.model} convention)")
-    if fit.gain_std > 0:
-        print(f"  gain = {p.gain:.4f} +/- {fit.gain_std:.4f}")
-    print(f"  std of complex error: {fit.residual_std:.4g}")
-    if cont is not None:
-        print(
-            f"  continuous model (the paper's convention, includes the hold's half sample): "
-            f"w = {cont.plant.freq_hz:.4f} Hz, zeta = {cont.plant.zeta:.5f}, tau = {cont.plant.delay_s * 1e3:.4f} ms"
-        )
-    if res.low_coherence_bands_hz:
-        print("  low coherence (< 0.9): " + ", ".join(f"{a:.3g}-{b:.3g} Hz" for a, b in res.low_coherence_bands_hz))
-    print(f"  fit quality: {res.fit_quality}" + (": " + "; ".join(res.reasons) if res.reasons else ""))
-    if args.plot:
-        print(f"  plot: {args.plot}")
-    if args.save:
-        print(f"  plant file: {args.save}")
+    print(workflow.identification_text(found, args.log, plot=args.plot, saved=args.save))
     return 0
 
 
@@ -113,25 +97,13 @@ def poor_fit_message(exc) -> str:
 
 
 def register(sub) -> None:
+    """Register ``rdht identify`` and its flags on the subcommand parsers ``sub``."""
     p = sub.add_parser("identify", help="FRF and second-order-plus-delay fit from a log")
     p.add_argument("log", help="log file (.csv with header, .mat, .npz) or FRF file (freq_hz, re, im)")
-    p.add_argument("--input", default="T_d", help="input column (default T_d)")
-    p.add_argument("--output", default="T_p", help="output column (default T_p)")
-    p.add_argument(
-        "--band",
-        nargs=2,
-        type=finite("--band"),
-        default=[1.0, 80.0],
-        metavar=("LOW", "HIGH"),
-        help="fit band in Hz (default 1 80)",
-    )
+    add_columns(p)
+    add_band(p, "--band", default=[1.0, 80.0], help="fit band in Hz (default 1 80)")
     p.add_argument("--time-column", default="t", help="time column in s (default t)")
-    p.add_argument(
-        "--fs",
-        type=finite("--fs"),
-        default=None,
-        help="sample rate in Hz if there is no time column (with one, they must agree)",
-    )
+    add_number(p, "--fs", default=None, help="sample rate in Hz if there is no time column (with one, they must agree)")
     p.add_argument(
         "--model",
         choices=["sampled", "continuous"],
@@ -141,13 +113,8 @@ def register(sub) -> None:
         "sampled for logs, continuous for FRF files",
     )
     p.add_argument("--free-gain", action="store_true", help="fit the static gain too")
-    p.add_argument(
-        "--segment-s",
-        type=finite("--segment-s"),
-        default=None,
-        help="Welch segment length in s (default: whole record)",
-    )
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_number(p, "--segment-s", default=None, help="Welch segment length in s (default: whole record)")
+    add_json_flag(p)
     p.add_argument("--plot", default=None, help="write a Bode plot of data and fit with coherence (.png)")
     p.add_argument(
         "--save",

@@ -4,27 +4,27 @@ the fastest target it certifies (per controller structure)."""
 from __future__ import annotations
 
 import json
-import math
 
-from rdht.cli.common import UserError, check_out_path, finite
+from rdht.cli.common import (
+    UserError,
+    add_band,
+    add_columns,
+    add_json_flag,
+    add_number,
+    check_band,
+    check_out_path,
+    check_positive,
+)
 
 
 def _cmd_robust(args) -> int:
-    import numpy as np
 
-    band = tuple(args.band)
-    if not (0 <= band[0] < band[1]):
-        raise UserError(f"--band must be two frequencies LOW HIGH with 0 <= LOW < HIGH, got {band[0]:g} {band[1]:g}")
-    fband = tuple(args.frf_band)
-    if not (0 < fband[0] < fband[1]):
-        raise UserError(
-            f"--frf-band must be two frequencies LOW HIGH with 0 < LOW < HIGH, got {fband[0]:g} {fband[1]:g}"
-        )
-    for flag, value, low in (("--target-zeta", args.target_zeta, 0.0), ("--dt-ms", args.dt_ms, 0.0)):
-        if not value > low:
-            raise UserError(f"{flag} must be > {low:g}, got {value:g}")
-    if args.target_freq_hz is not None and not args.target_freq_hz > 0:
-        raise UserError(f"--target-freq-hz must be > 0, got {args.target_freq_hz:g}")
+    band = check_band(args.band, "--band")
+    fband = check_band(args.frf_band, "--frf-band", open_low=True)
+    check_positive(args.target_zeta, "--target-zeta")
+    check_positive(args.dt_ms, "--dt-ms")
+    if args.target_freq_hz is not None:
+        check_positive(args.target_freq_hz, "--target-freq-hz")
     if not args.safety >= 1.0:
         raise UserError(f"--safety must be >= 1 (the index must stay below 1 / safety), got {args.safety:g}")
     if not args.delay_error_ms >= 0:
@@ -70,7 +70,6 @@ def _cmd_robust(args) -> int:
             )
         except workflow.PoorFitError as exc:
             raise UserError(poor_fit_message(exc)) from None
-    model, frf = cert.model, cert.error
     out = cert.to_dict()
     out["source"] = args.log
     if args.plot:
@@ -82,105 +81,47 @@ def _cmd_robust(args) -> int:
         print(json.dumps(out, indent=2))
         return 0
 
-    top = cert.designs[0].max_target.search_hz[1]
-
-    def hz(x):
-        if x is None or not math.isfinite(x):
-            return "none"
-        return f"none below {top:g} Hz" if x >= top else f"{x:.2f} Hz"
-
-    print(
-        f"{args.log}: model w = {model.freq_hz:.3f} Hz, zeta = {model.zeta:.4f}, tau = "
-        f"{model.delay_s * 1e3:.3f} ms (sampled); FRF {frf.freq_hz[0]:.3g}-{frf.freq_hz[-1]:.3g} Hz"
-    )
-    i = int(np.argmax(np.abs(cert.error.error)))
-    print(
-        f"  model error |dM| up to {abs(cert.error.error[i]):.3f} at {frf.freq_hz[i]:.1f} Hz; band "
-        f"{args.sigmas:g} sigma of the H1 estimate, delay uncertainty {args.delay_error_ms:g} ms"
-    )
-    print(f"  certified: index = max |T0 F| |dM| <= 1/{args.safety:g} (small gain; xi_t = {args.target_zeta:g})")
-    for d in cert.designs:
-        line = f"  {d.structure:<15s} max w_t {hz(d.max_target.max_target_freq_hz)}"
-        if d.at_target is not None:
-            line += (
-                f"; at w_t = {d.at_target.target_freq_hz:g} Hz index {d.at_target.index:.3f} "
-                f"(tightest at {d.at_target.tightest_freq_hz:.1f} Hz)"
-            )
-        sets = d.max_target.intervals
-        line += "; certified " + (", ".join(f"{a:.2f}-{b:.2f} Hz" for a, b in sets) if sets else "none")
-        line += f"; estimated onset (a point estimate, not certified) {hz(d.estimated_onset_hz)}"
-        print(line)
-    if args.plot:
-        print(f"  plot: {args.plot}")
+    print(workflow.certificate_text(cert, args.log, plot=args.plot))
     return 0
 
 
 def register(sub) -> None:
+    """Register ``rdht robust`` and its flags on the subcommand parsers ``sub``."""
     p = sub.add_parser("robust", help="robustness certificate and the fastest safe target, from a measured FRF")
     p.add_argument(
         "log",
         help="log file (.csv with header, .mat, .npz), FRF file (freq_hz, re, im[, coherence]) or "
         "plant.json from 'rdht identify --save' (certified from the FRF it stores)",
     )
-    p.add_argument("--input", default="T_d", help="input column (default T_d)")
-    p.add_argument("--output", default="T_p", help="output column (default T_p)")
-    p.add_argument("--target-zeta", type=finite("--target-zeta"), required=True, help="closed-loop damping xi_t")
-    p.add_argument(
-        "--target-freq-hz",
-        type=finite("--target-freq-hz"),
-        default=25.0,
-        help="target whose index is reported, Hz (default 25, the paper's)",
-    )
-    p.add_argument(
-        "--band",
-        nargs=2,
-        type=finite("--band"),
-        default=[1.0, 80.0],
-        metavar=("LOW", "HIGH"),
-        help="fit band in Hz (default 1 80)",
-    )
-    p.add_argument(
+    add_columns(p)
+    add_number(p, "--target-zeta", required=True, help="closed-loop damping xi_t")
+    add_number(p, "--target-freq-hz", default=25.0, help="target whose index is reported, Hz (default 25, the paper's)")
+    add_band(p, "--band", default=[1.0, 80.0], help="fit band in Hz (default 1 80)")
+    add_band(
+        p,
         "--frf-band",
-        nargs=2,
-        type=finite("--frf-band"),
         default=[1.0, 100.0],
-        metavar=("LOW", "HIGH"),
         help="band in Hz where the FRF is trusted as a measurement (default 1 100, the chirp's)",
     )
-    p.add_argument(
-        "--delay-error-ms",
-        type=finite("--delay-error-ms"),
-        default=0.0,
-        help="uncertainty of the model delay, ms (default 0)",
-    )
-    p.add_argument(
-        "--safety",
-        type=finite("--safety"),
-        default=1.2,
-        help="safety factor: certified while index <= 1/safety (default 1.2)",
-    )
-    p.add_argument(
-        "--sigmas",
-        type=finite("--sigmas"),
-        default=2.0,
-        help="confidence band of the FRF, in standard errors (default 2)",
-    )
+    add_number(p, "--delay-error-ms", default=0.0, help="uncertainty of the model delay, ms (default 0)")
+    add_number(p, "--safety", default=1.2, help="safety factor: certified while index <= 1/safety (default 1.2)")
+    add_number(p, "--sigmas", default=2.0, help="confidence band of the FRF, in standard errors (default 2)")
     p.add_argument(
         "--averages", type=int, default=None, help="spectral averages behind an FRF file's coherence (default: 1)"
     )
-    p.add_argument(
+    add_number(
+        p,
         "--dt-ms",
-        type=finite("--dt-ms"),
         default=1.0,
         help="sample period of the loop, ms, for an FRF file (default 1; a log gives its own)",
     )
     p.add_argument("--time-column", default="t", help="time column in s (default t)")
-    p.add_argument("--fs", type=finite("--fs"), default=None, help="sample rate in Hz if there is no time column")
+    add_number(p, "--fs", default=None, help="sample rate in Hz if there is no time column")
     p.add_argument(
         "--allow-poor-fit",
         action="store_true",
         help="certify from a fit that cannot be trusted (as 'rdht identify' refuses it) instead of exiting with code 2",
     )
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_json_flag(p)
     p.add_argument("--plot", default=None, help="write the certificate's figure (.png)")
     p.set_defaults(func=_cmd_robust)

@@ -8,10 +8,12 @@ import traceback
 from rdht import _files
 from rdht.cli.common import (
     UserError,
+    add_number,
     add_twin_argument,
     check_hose_cm,
     check_out_path,
-    finite,
+    check_positive,
+    check_rt_priority,
     non_negative_int,
     same_file,
     twin_params,
@@ -47,49 +49,7 @@ def _cmd_run(args) -> int:
     from rdht.run import runner as rn
     from rdht.run.setpoints import parse_setpoint
 
-    if args.open_loop and args.ctl is not None:
-        raise UserError(
-            f"--open-loop sends the setpoint as the motor command and takes no controller file, got {args.ctl}"
-        )
-    if not args.open_loop and args.ctl is None:
-        raise UserError("give a controller file (ctl.json from 'rdht tune --save') or --open-loop")
-    if args.log:
-        check_out_path(args.log, (".csv",), "--log")
-    if args.stats_json:
-        check_out_path(args.stats_json, (".json",), "--stats-json")
-    _check_outputs(args)
-    if not (args.watchdog_ms > 0):
-        raise UserError(f"--watchdog-ms must be > 0, got {args.watchdog_ms:g}")
-    if not (args.connect_timeout > 0):
-        raise UserError(f"--connect-timeout must be > 0 s, got {args.connect_timeout:g}")
-    if args.watchdog_ms * 1e-3 > rn.MAX_WAIT_S:
-        raise UserError(f"--watchdog-ms must be at most {rn.MAX_WAIT_S * 1e3:g} ms, got {args.watchdog_ms:g}")
-    if args.connect_timeout > rn.MAX_WAIT_S:
-        raise UserError(f"--connect-timeout must be at most {rn.MAX_WAIT_S:g} s, got {args.connect_timeout:g}")
-    from rdht.run.protocol import COMMAND_WINDOW_S
-
-    if args.io.startswith("udp:") and 2 * args.watchdog_ms * 1e-3 >= COMMAND_WINDOW_S:
-        print(
-            f"rdht run: warning: --watchdog-ms {args.watchdog_ms:g} is not under half the protocol's command "
-            f"window ({COMMAND_WINDOW_S * 1e3:g} ms): after a watchdog trip, a device with that window may not "
-            "apply the safe stop (it answers a measurement as old as the watchdog)",
-            file=sys.stderr,
-        )
-    if not (args.max_saturation_ms > 0):
-        raise UserError(f"--max-saturation-ms must be > 0, got {args.max_saturation_ms:g}")
-    if args.duration is not None and not (args.duration > 0):
-        raise UserError(f"--duration must be > 0 s, got {args.duration:g}")
-    if args.torque_limit is not None and not args.open_loop:
-        raise UserError(
-            "--torque-limit applies to --open-loop only; a controller's limit is the torque_limit_nm "
-            f"of its file ({args.ctl})"
-        )
-    if args.torque_limit is None:
-        args.torque_limit = MOTOR_PEAK_TORQUE_NM
-    if not (0 < args.torque_limit <= rn.MAX_TORQUE_NM):  # the bound a controller's limit has
-        raise UserError(f"--torque-limit must be > 0 Nm and <= {rn.MAX_TORQUE_NM:g} Nm, got {args.torque_limit:g}")
-    if not 0 <= args.rt_priority <= 99:
-        raise UserError(f"--rt-priority must lie in 0-99 (0: no real-time request), got {args.rt_priority}")
+    _check_flags(args, rn)
     try:
         io = rn.parse_io(args.io)
     except ValueError as exc:
@@ -107,43 +67,14 @@ def _cmd_run(args) -> int:
             device = rn.parse_device(args.device)
         except ValueError as exc:
             raise UserError(f"--device: {exc}") from None
-    if args.open_loop:
-        law = rn.OpenLoop(args.torque_limit, 1e-3)
-    else:
-        from rdht.control.controller import TorqueController
-
-        law = rn.ClosedLoop(TorqueController.load(args.ctl))
-        if adapt is not None:
-            from rdht.run.adaptation import AdaptiveLaw
-
-            law = AdaptiveLaw(args.ctl, adapt, log_path=args.log, delay_includes_link=True)
+    law = _control_law(args, adapt, rn)
     if args.duration is None and not args.setpoint.startswith("file:"):
         raise UserError("--duration is needed (only a file: setpoint has a length of its own)")
     try:
         sp = parse_setpoint(args.setpoint, args.duration, law.dt)
     except ValueError as exc:
         raise UserError(f"--setpoint: {exc}") from None
-    if io.kind == "udp":
-        link = rn.UdpLink(io.host, io.port, device=device)
-    else:
-        from rdht.twin.live import LiveTwin
-
-        # twin:HOSE_CM replaces the twin file's hose length; plain "twin" keeps it
-        hose_cm = io.hose_cm if args.io.partition(":")[2] else None
-        params = twin_params(args, hose_cm, "--io twin:HOSE_CM")
-        if args.scenario is not None:
-            from dataclasses import replace
-
-            from rdht.twin.scenarios import ScenarioTwin, resolve
-
-            # the scenario's events act on this twin (--io, --twin): its hose is the twin's
-            sc = resolve(args.scenario)
-            sc = replace(sc, base=params, hose_cm=params.transmission.hose_length_m * 100.0)
-            link = ScenarioTwin(sc, seed=args.seed)
-        else:
-            link = LiveTwin(params, seed=args.seed)
-        if abs(link.dt - law.dt) > 1e-12:
-            raise UserError(f"the controller runs at {law.dt:g} s, the twin at {link.dt:g} s")
+    link = _link(args, io, device, law, rn)
     try:
         runner = rn.Runner(
             law,
@@ -175,6 +106,91 @@ def _cmd_run(args) -> int:
             if adapt is not None:
                 law.stop()  # idempotent: the runner's statistics have stopped it already
         return _report(args, stats)
+
+
+def _check_flags(args, rn) -> None:
+    """The flags that need no file read: the controller or --open-loop, the outputs, the
+    watchdog, timeouts, limits and priority (``args.torque_limit`` defaulted to the motor's
+    peak); the warning of a watchdog too long for the protocol's command window."""
+    if args.open_loop and args.ctl is not None:
+        raise UserError(
+            f"--open-loop sends the setpoint as the motor command and takes no controller file, got {args.ctl}"
+        )
+    if not args.open_loop and args.ctl is None:
+        raise UserError("give a controller file (ctl.json from 'rdht tune --save') or --open-loop")
+    if args.log:
+        check_out_path(args.log, (".csv",), "--log")
+    if args.stats_json:
+        check_out_path(args.stats_json, (".json",), "--stats-json")
+    _check_outputs(args)
+    check_positive(args.watchdog_ms, "--watchdog-ms")
+    check_positive(args.connect_timeout, "--connect-timeout", "s")
+    if args.watchdog_ms * 1e-3 > rn.MAX_WAIT_S:
+        raise UserError(f"--watchdog-ms must be at most {rn.MAX_WAIT_S * 1e3:g} ms, got {args.watchdog_ms:g}")
+    if args.connect_timeout > rn.MAX_WAIT_S:
+        raise UserError(f"--connect-timeout must be at most {rn.MAX_WAIT_S:g} s, got {args.connect_timeout:g}")
+    from rdht.run.protocol import COMMAND_WINDOW_S
+
+    if args.io.startswith("udp:") and 2 * args.watchdog_ms * 1e-3 >= COMMAND_WINDOW_S:
+        print(
+            f"rdht run: warning: --watchdog-ms {args.watchdog_ms:g} is not under half the protocol's command "
+            f"window ({COMMAND_WINDOW_S * 1e3:g} ms): after a watchdog trip, a device with that window may not "
+            "apply the safe stop (it answers a measurement as old as the watchdog)",
+            file=sys.stderr,
+        )
+    check_positive(args.max_saturation_ms, "--max-saturation-ms")
+    if args.duration is not None:
+        check_positive(args.duration, "--duration", "s")
+    if args.torque_limit is not None and not args.open_loop:
+        raise UserError(
+            "--torque-limit applies to --open-loop only; a controller's limit is the torque_limit_nm "
+            f"of its file ({args.ctl})"
+        )
+    if args.torque_limit is None:
+        args.torque_limit = MOTOR_PEAK_TORQUE_NM
+    if not (0 < args.torque_limit <= rn.MAX_TORQUE_NM):  # the bound a controller's limit has
+        raise UserError(f"--torque-limit must be > 0 Nm and <= {rn.MAX_TORQUE_NM:g} Nm, got {args.torque_limit:g}")
+    check_rt_priority(args.rt_priority)
+
+
+def _control_law(args, adapt, rn):
+    """What computes the command: the open-loop setpoint, the controller of --ctl, or that
+    controller adapted (--adapt)."""
+    if args.open_loop:
+        return rn.OpenLoop(args.torque_limit, 1e-3)
+    from rdht.control.controller import TorqueController
+
+    law = rn.ClosedLoop(TorqueController.load(args.ctl))  # the file checked, also when adapted
+    if adapt is None:
+        return law
+    from rdht.run.adaptation import AdaptiveLaw
+
+    return AdaptiveLaw(args.ctl, adapt, log_path=args.log, delay_includes_link=True)
+
+
+def _link(args, io, device, law, rn):
+    """The device the run talks to: UDP, or the twin in real time (its file, hose and scenario)."""
+    if io.kind == "udp":
+        return rn.UdpLink(io.host, io.port, device=device)
+    from rdht.twin.live import LiveTwin
+
+    # twin:HOSE_CM replaces the twin file's hose length; plain "twin" keeps it
+    hose_cm = io.hose_cm if args.io.partition(":")[2] else None
+    params = twin_params(args, hose_cm, "--io twin:HOSE_CM")
+    if args.scenario is not None:
+        from dataclasses import replace
+
+        from rdht.twin.scenarios import ScenarioTwin, resolve
+
+        # the scenario's events act on this twin (--io, --twin): its hose is the twin's
+        sc = resolve(args.scenario)
+        sc = replace(sc, base=params, hose_cm=params.transmission.hose_length_m * 100.0)
+        link = ScenarioTwin(sc, seed=args.seed)
+    else:
+        link = LiveTwin(params, seed=args.seed)
+    if abs(link.dt - law.dt) > 1e-12:
+        raise UserError(f"the controller runs at {law.dt:g} s, the twin at {link.dt:g} s")
+    return link
 
 
 def _report(args, stats: dict) -> int:
@@ -229,6 +245,7 @@ def _adapt_line(a: dict) -> str:
 
 
 def register(sub) -> None:
+    """Register ``rdht run`` and its flags on the subcommand parsers ``sub``."""
     p = sub.add_parser(
         "run",
         help="run the controller (or an open-loop experiment) on a bench over UDP or on the twin",
@@ -249,38 +266,48 @@ def register(sub) -> None:
         required=True,
         help="step:AMPL[@T0], sine:FREQ_HZ:AMPL[:BIAS], chirp:F0:F1:AMPL[:BIAS] or file:PATH.csv (Nm, s, Hz)",
     )
-    p.add_argument("--duration", type=finite("--duration"), default=None, help="s (default: a file setpoint's length)")
+    add_number(p, "--duration", default=None, help="s (default: a file setpoint's length)")
     p.add_argument("--open-loop", action="store_true", help="send the setpoint as the motor command (identification)")
     p.add_argument("--log", default=None, help="CSV log: t, seq, setpoint, T_p, T_o, command, fault, latency_us")
     p.add_argument("--stats-json", default=None, help="write the statistics as JSON")
+    _add_safety_arguments(p)
     p.add_argument(
-        "--watchdog-ms",
-        type=finite("--watchdog-ms"),
-        default=20.0,
-        help="stop when no measurement arrives for this long, ms (default 20)",
+        "--seed",
+        type=non_negative_int("--seed"),
+        default=0,
+        help="twin: seed of the sensor errors and noise (default 0)",
     )
+    add_twin_argument(p)
+    _add_adapt_arguments(p)
+    p.set_defaults(func=_cmd_run)
+
+
+def _add_safety_arguments(p) -> None:
+    """The flags that stop a run: the watchdog, the device's address, the connection timeout,
+    the saturation time, the open-loop torque limit and the real-time priority."""
+    add_number(p, "--watchdog-ms", default=20.0, help="stop when no measurement arrives for this long, ms (default 20)")
     p.add_argument(
         "--device",
         default=None,
         help="udp: HOST:PORT the device's measurements come from; datagrams from any other address are "
         "counted and ignored (default: the first address a measurement comes from)",
     )
-    p.add_argument(
+    add_number(
+        p,
         "--connect-timeout",
-        type=finite("--connect-timeout"),
         default=10.0,
         help="udp: stop when the device's first measurement has not arrived after this long, s (default 10)",
     )
-    p.add_argument(
+    add_number(
+        p,
         "--max-saturation-ms",
-        type=finite("--max-saturation-ms"),
         default=50.0,
         help="closed loop: stop when the command has been at the torque limit for this long in all, ms; "
         "a stretch as long within the limit starts the count again (default 50)",
     )
-    p.add_argument(
+    add_number(
+        p,
         "--torque-limit",
-        type=finite("--torque-limit"),
         default=None,
         help=f"open loop only: command limit, Nm (default {MOTOR_PEAK_TORQUE_NM:g}, the motor's peak)",
     )
@@ -290,28 +317,20 @@ def register(sub) -> None:
         default=50,
         help="SCHED_FIFO priority to ask for, 1-99 (default 50; 0: no SCHED_FIFO, no mlockall)",
     )
-    p.add_argument(
-        "--seed",
-        type=non_negative_int("--seed"),
-        default=0,
-        help="twin: seed of the sensor errors and noise (default 0)",
-    )
-    add_twin_argument(p)
+
+
+def _add_adapt_arguments(p) -> None:
+    """The adaptive predictor's flags and the twin's scenario."""
     p.add_argument(
         "--adapt",
         action="store_true",
         help="adaptive predictor: estimate the plant beside the loop and install certified designs "
         "(same target) bumplessly; needs a controller designed from a plant and a target",
     )
-    p.add_argument(
-        "--adapt-window",
-        type=finite("--adapt-window"),
-        default=None,
-        help="with --adapt: estimation window, s (0.48-60, default 2)",
-    )
-    p.add_argument(
+    add_number(p, "--adapt-window", default=None, help="with --adapt: estimation window, s (0.48-60, default 2)")
+    add_number(
+        p,
         "--adapt-dither",
-        type=finite("--adapt-dither"),
         default=None,
         help="with --adapt: RMS of a 2-80 Hz multisine added to the setpoint, Nm (0-2, default 0)",
     )
@@ -321,4 +340,3 @@ def register(sub) -> None:
         help="with --io twin: the twin's parameters follow a scenario: posture, warmup, delay-step, "
         "steady, or a scenario file (.json)",
     )
-    p.set_defaults(func=_cmd_run)

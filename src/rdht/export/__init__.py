@@ -4,7 +4,7 @@ in :mod:`rdht.control.equations` (through :mod:`rdht.codegen`), with the exact c
 designed controller; and
 the C as an FMI co-simulation FMU (:mod:`rdht.export.fmu`)."""
 
-__all__ = ["TARGETS"]
+__all__ = ["TARGETS", "c", "fmu", "st"]
 
-#: the targets of ``rdht export --target``
+#: the export targets, as ``rdht export --target`` names them
 TARGETS = ("c", "st", "fmu")

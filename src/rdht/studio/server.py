@@ -10,6 +10,8 @@ Endpoints (JSON in and out)::
 
     GET  /api/state        the source, measured FRF and fit, fields' ranges and defaults
     POST /api/design       {fields} -> design, Bode, steps, robustness, certificate, warnings
+    POST /api/delay_range  {fields} -> the true delays the loop survives, w off by 10 % (slow:
+                           asked after the design is drawn)
     POST /api/certified    {target_zeta, dt_ms, structure} -> certified target intervals
     POST /api/twin         {fields, hose_cm} -> setpoint and input-disturbance steps on the twin
     POST /api/hri          {fields, human} -> passivity of the port and the stable region with a
@@ -96,16 +98,20 @@ class StudioServer(ThreadingHTTPServer):
 
     @property
     def port(self) -> int:
+        """The port it listens on (the system's choice for port 0)."""
         return self.server_address[1]
 
     @property
     def url(self) -> str:
+        """The page's address, http://127.0.0.1:PORT/."""
         return f"http://{HOST}:{self.port}/"
 
     def allowed_hosts(self) -> set[str]:
+        """The Host headers it answers: its own address by number and as localhost."""
         return {f"{HOST}:{self.port}", f"localhost:{self.port}"}
 
     def open_source(self, path: str) -> None:
+        """Load another source (``path``, already checked to lie inside the folder) and serve it."""
         src = session.load_source(path)
         with self._swap:
             self.studio = session.Studio(src)
@@ -119,7 +125,7 @@ class _Handler(BaseHTTPRequestHandler):
     disable_nagle_algorithm = True
 
     def log_message(self, format, *args):
-        pass  # no line per request in the terminal
+        """No line per request in the terminal."""
 
     # -- guards ----------------------------------------------------------------------------
     def _host_ok(self) -> bool:
@@ -160,6 +166,7 @@ class _Handler(BaseHTTPRequestHandler):
 
     # -- GET -------------------------------------------------------------------------------
     def do_GET(self) -> None:
+        """The page, its scripts and styles, and ``/api/state``."""
         if not self._host_ok():
             return
         path = self.path.split("?", 1)[0]
@@ -178,6 +185,7 @@ class _Handler(BaseHTTPRequestHandler):
 
     # -- POST ------------------------------------------------------------------------------
     def do_POST(self) -> None:
+        """The JSON endpoints: the body read (bounded), routed, answered."""
         if not self._host_ok() or not self._origin_ok():
             return
         try:
@@ -197,6 +205,7 @@ class _Handler(BaseHTTPRequestHandler):
             return
         route = {
             "/api/design": self._design,
+            "/api/delay_range": self._delay_range,
             "/api/certified": self._certified,
             "/api/twin": self._twin,
             "/api/hri": self._hri,
@@ -222,11 +231,19 @@ class _Handler(BaseHTTPRequestHandler):
         return session.parse_settings(req.get("fields", req), plant)
 
     def _design(self, req: dict) -> dict:
+        return self._refused_in_place(req, self.server.studio.design)
+
+    def _delay_range(self, req: dict) -> dict:
+        return self._refused_in_place(req, self.server.studio.delay_range)
+
+    def _refused_in_place(self, req: dict, compute) -> dict:
+        """``compute(settings)``, or the refused fields' reasons (a library refusal too, shown
+        beside the field it names)."""
         st, errors = self._settings(req)
         if st is None:
             return {"errors": errors}
         try:
-            return self.server.studio.design(st)
+            return compute(st)
         except InputError as exc:
             return {"errors": {_field_of(str(exc)): str(exc)}}
 

@@ -8,6 +8,47 @@ const COLORS = { loop: "#1f5fa8", target: "#2a9d3a", baseline: "#888", twin: "#e
 
 const $ = (id) => document.getElementById(id);
 
+// the design fields: id, label (static markup), and the slider's name for assistive technology
+const FIELD_SPECS = [
+  ["target_freq_hz", "target frequency w<sub>t</sub>, Hz", "target frequency"],
+  ["target_zeta", "target damping ξ<sub>t</sub>", "target damping"],
+  ["structure", "structure", null],
+  ["dt_ms", "sample period, ms", "sample period"],
+  ["torque_limit_nm", "torque limit, Nm", "torque limit"],
+];
+
+function el(tag, attrs, parent) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) e.setAttribute(k, v);
+  if (parent) parent.appendChild(e);
+  return e;
+}
+
+// each field: its label, a number box and a slider (a select for the structure), the certified
+// targets' track under the target slider, and the line that says why a value is refused
+function buildFields() {
+  const box = $("design-fields");
+  const before = $("design-reason");
+  for (const [f, label, aria] of FIELD_SPECS) {
+    const div = el("div", { class: "field", "data-field": f });
+    el("label", { for: f }, div).innerHTML = label;
+    if (aria === null) {
+      el("select", { id: f }, div);
+    } else {
+      el("input", { id: f, type: "number", step: "any" }, div);
+      el("input", { id: f + "-slider", type: "range", "aria-label": aria + " slider" }, div);
+    }
+    if (f === "target_freq_hz") {
+      const row = el("div", { class: "cert-row" }, div);
+      el("div", { id: "cert-track", class: "cert-track" }, row);
+      el("span", { id: "cert-label", class: "cert-label" }, row);
+    }
+    el("div", { class: "reason", id: f + "-reason" }, div);
+    if (f === "structure") el("div", { class: "status", id: "structure-choice" }, div);
+    box.insertBefore(div, before);
+  }
+}
+
 const studio = {
   state: null,
   design: null,
@@ -15,16 +56,22 @@ const studio = {
   twin: null,
   hri: null,
   certified: null,
-  timings: [], // ms from a field's input to the redraw of everything (performance.now())
+  refused: false, // the last design request had a refused field
+  delay: null, // the delay range of a design (asked after it is drawn: the slowest part)
+  baselineDelay: null,
+  timings: [], // ms from a field's input to the redraw of the plots and numbers (performance.now())
+  delayTimings: [], // ms from a field's input to the delay range shown
   breakdown: [], // per timed redraw: the request (server compute + transfer) and the drawing, ms
   inflight: false,
   pending: false,
   inputT0: null,
   pendingCert: false,
   certAgain: false,
+  pendingDelay: false,
+  delayAgain: false,
   plots: {},
   idle() {
-    return !this.inflight && !this.pending;
+    return !this.inflight && !this.pending && !this.pendingDelay;
   },
 };
 window.studio = studio;
@@ -139,8 +186,10 @@ async function load(stateObj) {
   studio.state = st;
   studio.design = null;
   studio.baseline = null;
+  studio.baselineDelay = null;
   studio.twin = null;
   studio.certified = null;
+  studio.delay = null;
   showSource(st);
   drawWarnings([]);
   document.querySelector("#numbers tbody").innerHTML = "";
@@ -187,6 +236,8 @@ async function sendDesign() {
     res = { error: "the studio server does not answer (was it stopped?)" };
   }
   const tf1 = performance.now();
+  studio.refused = !!res.errors;
+  if (!studio.certified) drawCertified(); // none is asked for while a value is refused
   if (res.errors) {
     showErrors(res.errors);
   } else if (res.error) {
@@ -204,10 +255,52 @@ async function sendDesign() {
     studio.timings.push(end - t0);
     studio.breakdown.push({ request_ms: tf1 - tf0, draw_ms: end - tf1 });
   }
+  // the delay range of what is drawn, unless another move is already waiting
+  if (!studio.pending && !res.errors && !res.error && !delayFor(studio.design)) requestDelay(t0);
   studio.inflight = false;
   if (wantCert && !res.errors) requestCertified();
   if (studio.pending) sendDesign();
   else $("busy").hidden = true;
+}
+
+// the same loop: the delay range does not depend on the torque limit
+const sameLoop = (a, b) => ["target_freq_hz", "target_zeta", "structure", "dt_ms"].every((k) => a[k] === b[k]);
+
+function delayFor(d) {
+  if (!d) return null;
+  if (studio.delay && sameLoop(studio.delay.settings, d.settings)) return studio.delay;
+  if (d === studio.baseline) return studio.baselineDelay;
+  return null;
+}
+
+async function requestDelay(t0) {
+  // one search at a time; a design drawn meanwhile asks again when it ends
+  if (studio.pendingDelay) {
+    studio.delayAgain = true;
+    return;
+  }
+  studio.pendingDelay = true;
+  try {
+    const res = await api("/api/delay_range", { fields: fields() });
+    const d = studio.design;
+    if (!res.errors && !res.error && d && sameLoop(res.settings, d.settings)) {
+      studio.delay = res;
+      if (studio.baseline && !studio.baselineDelay && sameLoop(res.settings, studio.baseline.settings)) studio.baselineDelay = res;
+      drawNumbers();
+      await new Promise((r) => requestAnimationFrame(() => r()));
+      if (t0 !== null) studio.delayTimings.push(performance.now() - t0);
+    } else if (d && !delayFor(d)) {
+      studio.delayAgain = true; // the fields moved on meanwhile
+    }
+  } catch (e) {
+    // the design request reports a server that does not answer
+  } finally {
+    studio.pendingDelay = false;
+    if (studio.delayAgain) {
+      studio.delayAgain = false;
+      if (studio.design && !delayFor(studio.design)) requestDelay(null);
+    }
+  }
 }
 
 async function requestCertified() {
@@ -269,7 +362,11 @@ function drawCertified() {
   const hi = Number(s.max);
   track.classList.toggle("none", !c);
   if (!c) {
-    $("cert-label").textContent = studio.state.measured ? "certificate: …" : "no measured FRF: no certificate";
+    $("cert-label").textContent = !studio.state.measured
+      ? "no measured FRF: no certificate"
+      : studio.refused
+        ? "certificate: none while a value is refused"
+        : "certificate: …";
     return;
   }
   const band = (a, b, cls) => {
@@ -302,23 +399,23 @@ function drawDesign() {
   const bodeX = d.bode.freq_hz;
   const xlim = [bodeX[0], bodeX[bodeX.length - 1]];
   const base = (get, lbl) => (b ? Object.assign({ color: COLORS.baseline, dash: "5 3", label: lbl || "baseline" }, get(b)) : null);
-  studio.plots.cl_mag.draw({
-    xlim,
-    series: [
-      { x: bodeX, y: d.bode.target_mag_db, color: COLORS.target, width: 2.6, label: "G_t" },
-      base((x) => ({ x: x.bode.freq_hz, y: x.bode.loop_mag_db })),
-      { x: bodeX, y: d.bode.loop_mag_db, color: COLORS.loop, label: "loop" },
-    ],
-    ylim: clampRange(d.bode.loop_mag_db, -60, 20),
-  });
-  studio.plots.cl_phase.draw({
-    xlim,
-    series: [
-      { x: bodeX, y: d.bode.target_phase_deg, color: COLORS.target, width: 2.6, label: "G_t" },
-      base((x) => ({ x: x.bode.freq_hz, y: x.bode.loop_phase_deg })),
-      { x: bodeX, y: d.bode.loop_phase_deg, color: COLORS.loop, label: "loop" },
-    ],
-  });
+  // the closed loop against G_t (8), and the pinned baseline's, for one quantity of the Bode plot
+  const againstTarget = (plot, key, extra) =>
+    studio.plots[plot].draw(
+      Object.assign(
+        {
+          xlim,
+          series: [
+            { x: bodeX, y: d.bode["target_" + key], color: COLORS.target, width: 2.6, label: "G_t" },
+            base((x) => ({ x: x.bode.freq_hz, y: x.bode["loop_" + key] })),
+            { x: bodeX, y: d.bode["loop_" + key], color: COLORS.loop, label: "loop" },
+          ],
+        },
+        extra,
+      ),
+    );
+  againstTarget("cl_mag", "mag_db", { ylim: clampRange(d.bode.loop_mag_db, -60, 20) });
+  againstTarget("cl_phase", "phase_deg");
   studio.plots.d_mag.draw({
     xlim,
     series: [
@@ -385,20 +482,21 @@ function drawWarnings(list) {
 
 const num = (x, p = 4) => (x === null || x === undefined ? "–" : Number(x).toPrecision(p));
 
-function rows(d) {
+function rows(d, dr) {
+  // dr: the delay range of d, or null while it is being computed
   const r = d.robustness;
   const c = d.certificate;
-  const plus = r.delay_max_searched ? "+" : "";
   const set = c && c.set;
+  const freq = (k) => (dr.stable_with_freq_error[k] ? "stable" : "UNSTABLE");
   return [
     ["kp", num(d.gains.kp)],
     ["ki, 1/s", num(d.gains.ki)],
     ["kd, s", num(d.gains.kd)],
     ["Tf, ms", num(d.gains.Tf * 1e3)],
     ["c0 / r_i / r_f", `${num(d.gains.c0, 3)} / ${num(d.gains.r_i, 3)} / ${num(d.gains.r_f, 3)}`],
-    ["true delay survived, ms", `${r.delay_min_ms.toFixed(2)} – ${r.delay_max_ms.toFixed(2)}${plus}`, "delay"],
+    ["true delay survived, ms", dr ? `${dr.delay_min_ms.toFixed(2)} – ${dr.delay_max_ms.toFixed(2)}${dr.delay_max_searched ? "+" : ""}` : "…", "delay"],
     ["model delay, ms", r.delay_model_ms.toFixed(3)],
-    ["w −10 % / +10 %", `${r.stable_with_freq_error["-10%"] ? "stable" : "UNSTABLE"} / ${r.stable_with_freq_error["+10%"] ? "stable" : "UNSTABLE"}`, "freq"],
+    ["w −10 % / +10 %", dr ? `${freq("-10%")} / ${freq("+10%")}` : "…", "freq"],
     ["phase margin (delay-free)", r.phase_margin_deg === null ? "–" : `${r.phase_margin_deg.toFixed(1)}° at ${r.crossover_hz.toFixed(1)} Hz`],
     ["robust index at w_t", c && c.at_target ? `${c.at_target.index.toFixed(3)} (≤ ${(1 / c.safety).toFixed(3)})` : "–", c && !c.certified ? "bad" : ""],
     ["certified max w_t, Hz", set && set.max_target_freq_hz !== null ? set.max_target_freq_hz.toFixed(2) : c ? "…" : "no FRF"],
@@ -410,8 +508,8 @@ function rows(d) {
 function drawNumbers() {
   const body = document.querySelector("#numbers tbody");
   body.innerHTML = "";
-  const cur = rows(studio.design);
-  const base = studio.baseline ? rows(studio.baseline) : null;
+  const cur = rows(studio.design, delayFor(studio.design));
+  const base = studio.baseline ? rows(studio.baseline, delayFor(studio.baseline)) : null;
   $("baseline-head").textContent = studio.baseline
     ? `baseline (${studio.baseline.settings.target_freq_hz} Hz, ${studio.baseline.settings.structure})`
     : "baseline";
@@ -448,11 +546,13 @@ function wire() {
   $("pin-btn").addEventListener("click", () => {
     if (!studio.design) return;
     studio.baseline = studio.design;
+    studio.baselineDelay = delayFor(studio.design);
     $("unpin-btn").disabled = false;
     drawDesign();
   });
   $("unpin-btn").addEventListener("click", () => {
     studio.baseline = null;
+    studio.baselineDelay = null;
     $("unpin-btn").disabled = true;
     if (studio.design) drawDesign();
   });
@@ -584,5 +684,6 @@ async function openFile() {
   load(res);
 }
 
+buildFields();
 wire();
 load();
