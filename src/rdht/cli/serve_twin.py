@@ -69,6 +69,7 @@ def _cmd_serve_twin(args) -> int:
 
 
 def register(sub) -> None:
+    """Register ``rdht serve-twin`` and its flags on the subcommand parsers ``sub``."""
     from rdht.run.protocol import COMMAND_WINDOW_S
 
     p = sub.add_parser("serve-twin", help="play the twin as a bench device speaking the rdht run protocol")
