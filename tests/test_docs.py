@@ -85,3 +85,42 @@ def test_ctlfile_schema_shows_version_2():
     """Was a bug (src/rdht/control/ctlfile.py:7): the schema headed 'version 2' shows "version": 1."""
     schema = ctlfile.__doc__.split("::", 1)[1]
     assert '"version": 2' in schema
+
+
+def _undocumented(src):
+    """Public definitions (module, class, function, method; a name without a leading underscore
+    inside public parents) of the package below ``src`` that have no docstring. The generated
+    kernel is left out: its text is the code generator's, checked against it elsewhere."""
+    import ast
+    import pathlib
+
+    missing = []
+    for path in sorted(pathlib.Path(src).rglob("*.py")):
+        if path.name == "_kernel_generated.py":
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        if not ast.get_docstring(tree):
+            missing.append(f"{path.name}: module")
+        stack = [(tree, "")]
+        while stack:
+            node, prefix = stack.pop()
+            for child in ast.iter_child_nodes(node):
+                if isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+                    if child.name.startswith("_"):
+                        continue
+                    if not ast.get_docstring(child):
+                        missing.append(f"{path.name}:{child.lineno} {prefix}{child.name}")
+                    if isinstance(child, ast.ClassDef):
+                        stack.append((child, f"{prefix}{child.name}."))
+    return missing
+
+
+def test_every_public_definition_has_a_docstring():
+    import pathlib
+
+    assert _undocumented(pathlib.Path(__file__).resolve().parents[1] / "src" / "rdht") == []
+
+
+def test_the_docstring_check_sees_a_missing_one(tmp_path):
+    (tmp_path / "m.py").write_text('"""Doc."""\n\nclass A:\n    """Doc."""\n\n    def f(self):\n        pass\n')
+    assert _undocumented(tmp_path) == ["m.py:6 A.f"]
