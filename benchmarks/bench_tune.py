@@ -1,7 +1,7 @@
 """``rdht tune`` (with its robustness report) as a user runs it: a fresh process, timed
 wall-clock, idle and with two busy background processes; baseline in the same run: a bare
 ``python -c "import numpy"`` process (the interpreter + numpy floor no command can beat), and
-for comparison the two heavy imports ``rdht tune`` no longer makes (tests/test_import_cost.py
+for comparison the two heavy imports ``rdht tune`` no longer makes (tests/cli/test_tune_import_cost.py
 checks it): numba (the controller's compiled kernel is built on first use, and a design-only
 controller never uses it) and scipy.signal (the disturbance step of the side-by-side table is
 an FFT of the loop's transfer function, not ``lfilter``).

@@ -4,10 +4,10 @@ plants whose unmodelled dynamics the SOPDT fit misses?
 
 27 random plants: the paper's 32 Hz first mode times an antiresonance-resonance pair at 40-90 Hz,
 or plus a second mode at 50-100 Hz sharing 5-30 % of the gain, each "measured" as an H1 FRF whose
-noise its coherence implies (tests/test_robust.py's constructors), fitted, certified per
+noise its coherence implies (tests/control/test_robust.py's constructors), fitted, certified per
 structure, and compared with the exact onset of the sampled loop on the true plant. Not a speed
 benchmark and not run by the test suite (a few seconds; needs the test extras, pip install
-'.[test]', for the tests' plant constructors); tests/test_robust.py runs five of these plants
+'.[test]', for the tests' plant constructors); tests/control/test_robust.py runs five of these plants
 per structure.
 
     python studies/robust_synthetic.py

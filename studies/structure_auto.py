@@ -6,7 +6,7 @@ sentence about the structures.
 56 random plants: a main mode of 20-45 Hz, zeta 0.04-0.2, a delay of 1.5-6 ms, and in two of
 three a close antiresonance-resonance pair (zeta 0.02-0.06) at 1.2-2.8 x the main mode with the
 resonance 5-30 % above the antiresonance, which the SOPDT fit misses. Each is "measured" as an
-H1 FRF whose noise its coherence implies (tests/test_robust.py's constructor), fitted (the
+H1 FRF whose noise its coherence implies (tests/control/test_robust.py's constructor), fitted (the
 design model), and designed for a target of 0.3, 0.5, 0.7 or 0.85 x the model's frequency (in
 turn). Per design, on the model: the true-delay range survived (to its real edge), the relative
 frequency error survived (2 % grid to +/- 50 %), the 2 % settling of a 1 Nm input-disturbance

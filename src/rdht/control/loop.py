@@ -477,7 +477,7 @@ class LoopTransfer:
         polynomials carry, and each is that close to the exact response of the same float
         coefficients: the polynomials carry the design's near pole-zero cancellations next to
         poles near the unit circle (double pairs with F = N / D^2), so their evaluation order
-        shows at that level (tests/test_import_cost.py states the tolerances).
+        shows at that level (tests/cli/test_tune_import_cost.py states the tolerances).
 
         H = num / den on N points of the unit circle (the FFT of the q polynomials,
         H_k = fft(num)_k / fft(den)_k), inverse FFT: the impulse response h aliased with period

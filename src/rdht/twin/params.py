@@ -87,7 +87,7 @@ class TransmissionParams:
     fluid_density_kg_m3: float = 998.0  # [datasheet] water, 20 C
     fluid_viscosity_pa_s: float = 1.0e-3  # [datasheet] water, 20 C
     # segments of the distributed line per metre of hose: enough that the four lowest modes
-    # converge to < 1 % (tests/test_twin.py checks n against 2n), and few enough that a
+    # converge to < 1 % (tests/twin/test_twin.py checks n against 2n), and few enough that a
     # segment's own frequency lets the leapfrog run at four substeps per sample; per metre,
     # so that frequency (and the integration step it needs) does not depend on the hose length
     line_segments_per_metre: float = 7.0

@@ -87,7 +87,7 @@ def disturbance_notes(runs) -> list[str]:
         f"({sm['settling_s'] / fs['settling_s']:.1f}x): what is left there is the twin's mismatch to the "
         "model (a later, steeper onset through the hose line, its 82 Hz link mode), not the plant's mode.",
         "Setpoint steps: with the exact model (y = yd) F never acts and both structures give G_t "
-        "exactly (tests/test_structures.py: overshoot within 1 point, RMS <= 0.003). On the twin the "
+        "exactly (tests/control/test_structures.py: overshoot within 1 point, RMS <= 0.003). On the twin the "
         "fitted model is not exact, so even the paper's structure misses those bounds, and F, which "
         "acts on y - yd, moves the filtered structure's step further from G_t.",
     ]
