@@ -2,6 +2,7 @@ import importlib.metadata
 import math
 import os
 import pathlib
+import signal
 import subprocess
 import sys
 import tempfile
@@ -12,6 +13,13 @@ from hypothesis import settings
 
 from rdht.ident import excitation
 from rdht.model.plant import PlantModel
+
+# Several tests stop real processes with SIGINT, as a user's Ctrl-C does. A suite started in the
+# background of a non-interactive shell (or under nohup) inherits SIGINT ignored, and an ignored
+# signal stays ignored across exec: every child would then ignore the Ctrl-C under test. A handler
+# (not SIG_IGN) here makes each child start with the default disposition, as in a terminal.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 settings.register_profile("ci", max_examples=60, deadline=None, derandomize=True)
 settings.load_profile("ci")
