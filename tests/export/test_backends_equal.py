@@ -21,7 +21,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from rdht.control.controller import TorqueController  # noqa: E402
-from rdht.control.equations import Biquad  # noqa: E402
+from rdht.control.filters import Biquad  # noqa: E402
 from rdht.control.tuning import DiscretePid  # noqa: E402
 from rdht.model.plant import PlantModel  # noqa: E402
 

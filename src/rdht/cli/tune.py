@@ -129,7 +129,7 @@ def register(sub) -> None:
     )
     add_number(p, "--target-zeta", required=True, help="closed-loop damping ratio, in [0.1, 10]")
     add_number(p, "--dt-ms", default=1.0, help="sample period, ms, in [0.001, 1000] (default 1)")
-    from rdht.control.equations import STRUCTURES
+    from rdht.control.structures import STRUCTURES
 
     p.add_argument(
         "--structure",

@@ -50,10 +50,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-# Biquad and ErrorFilter (F's sections, in the coefficients below) and the structure registry
-# live in rdht.control.filters and rdht.control.structures; importable from here as before
+# Biquad and ErrorFilter (F's sections, in the coefficients below) live in rdht.control.filters;
+# the structure registry, which supplies F, in rdht.control.structures
 from rdht.control.filters import Biquad, ErrorFilter
-from rdht.control.structures import STRUCTURES, register_structure  # noqa: F401
 
 # ---------------------------------------------------------------------------------------------
 # expressions

@@ -62,7 +62,7 @@ def field_limits(plant_freq_hz: float) -> dict:
     """The page's fields: their range (what is accepted, in the page's units) and the sliders'
     span (a comfortable part of it)."""
     from rdht.control.controller import DT_RANGE_S, MAX_TORQUE_NM, TARGET_ZETA_RANGE
-    from rdht.control.equations import STRUCTURES
+    from rdht.control.structures import STRUCTURES
 
     return {
         "target_freq_hz": {"min": 0.0, "min_open": True, "max": None, "slider": [1.0, CERT_SEARCH_HZ[1]], "step": 0.1},
@@ -111,7 +111,7 @@ def parse_settings(d: dict, plant: PlantModel | None = None) -> tuple[Settings |
         The settings (SI), or None and one sentence per refused field, keyed by the field.
     """
     from rdht.control.controller import DT_RANGE_S, MAX_TORQUE_NM, TARGET_ZETA_RANGE, check_sampling
-    from rdht.control.equations import STRUCTURES
+    from rdht.control.structures import STRUCTURES
 
     if not isinstance(d, dict):
         return None, {"request": "the request must be a JSON object of the fields"}
