@@ -148,7 +148,12 @@ def test_an_unreadable_file_shows_the_clis_error_in_the_terminal_and_on_the_page
     assert line.startswith("rdht: error: ") and "\n" not in line
     s = StudioProcess([name], tmp_path)
     try:
-        assert line in s.stderr_lines  # the terminal: the same sentence as the CLI's
+        # the terminal: the same sentence as the CLI's (a thread reads the terminal, so the line
+        # may reach the list a moment after the server answers: waited for, bounded)
+        end = time.monotonic() + 30
+        while line not in s.stderr_lines and time.monotonic() < end:
+            time.sleep(0.05)
+        assert line in s.stderr_lines
         open_page(browser, s.url)
         err = browser.find_element("id", "error")
         assert err.get_attribute("hidden") is None
