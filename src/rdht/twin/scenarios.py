@@ -445,22 +445,7 @@ class SegmentedRun:
         self.starts, self.packs, n_ring = _packs(scenario, clamped(params), gains, offsets, self.dt)
         self.x, _ = physics.initial_state(self.packs[0])
         self.ring = np.zeros(n_ring)
-        self.k0 = round(settle_s / self.dt)
-        if self.k0 > 0:
-            m = self.k0
-            physics.run(
-                self.packs[0],
-                self.x,
-                self.ring,
-                0,
-                np.full(m, float(settle_command_nm)),
-                np.zeros(m),
-                np.zeros(m + 1),
-                np.zeros((m, 3)),
-                False,
-                np.zeros(1),
-                np.zeros((m, physics.N_CHANNELS)),
-            )
+        self.k0 = physics.settle(self.packs[0], self.x, self.ring, settle_command_nm, round(settle_s / self.dt))
 
     def noise(self, n: int) -> np.ndarray:
         """The sensors' noise of ``n`` samples (pressure A, B in Pa, load cell in N), seeded."""
