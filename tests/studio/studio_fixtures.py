@@ -88,6 +88,17 @@ class StudioProcess:
         for line in stream:
             sink.append(line.rstrip("\n"))
 
+    def wait_for_stderr(self, found, timeout_s: float = 30.0) -> bool:
+        """Whether a terminal line for which ``found(line)`` holds arrives within ``timeout_s``:
+        a thread reads the terminal, so a line printed before a reply may reach the list a
+        moment after it."""
+        end = time.monotonic() + timeout_s
+        while not any(found(line) for line in self.stderr_lines):
+            if time.monotonic() > end:
+                return False
+            time.sleep(0.05)
+        return True
+
     def stop(self) -> int:
         """Ctrl-C (SIGINT), as a user stops it; the exit code."""
         if self.proc.poll() is None:

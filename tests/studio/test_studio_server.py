@@ -102,12 +102,8 @@ def test_files_go_only_inside_the_folder_links_resolved(studio, measured_dir, tm
         res = save(studio.port, name)
         assert "error" in res and "outside" in res["error"], name
     assert list(outside.iterdir()) == [] and not (measured_dir.parent / "up.json").exists()
-    # the refusal is printed in the terminal too (before the reply; a thread reads the terminal,
-    # so the line may reach the list a moment after the reply: waited for, bounded)
-    end = time.monotonic() + 30
-    while not any("outside" in line for line in studio.stderr_lines) and time.monotonic() < end:
-        time.sleep(0.05)
-    assert any("outside" in line for line in studio.stderr_lines)
+    # the refusal is printed in the terminal too (waited for, bounded)
+    assert studio.wait_for_stderr(lambda text: "outside" in text)
     # inside: a sub-folder, and a wrong extension refused
     (measured_dir / "sub").mkdir(exist_ok=True)
     assert save(studio.port, "sub/ctl.json")["saved"] == str((measured_dir / "sub" / "ctl.json").resolve())
@@ -148,12 +144,7 @@ def test_an_unreadable_file_shows_the_clis_error_in_the_terminal_and_on_the_page
     assert line.startswith("rdht: error: ") and "\n" not in line
     s = StudioProcess([name], tmp_path)
     try:
-        # the terminal: the same sentence as the CLI's (a thread reads the terminal, so the line
-        # may reach the list a moment after the server answers: waited for, bounded)
-        end = time.monotonic() + 30
-        while line not in s.stderr_lines and time.monotonic() < end:
-            time.sleep(0.05)
-        assert line in s.stderr_lines
+        assert s.wait_for_stderr(lambda text: text == line)  # the terminal: the CLI's sentence
         open_page(browser, s.url)
         err = browser.find_element("id", "error")
         assert err.get_attribute("hidden") is None
