@@ -472,7 +472,7 @@ class Studio:
             "certificate": index,
             "warnings": warnings,
             "structure": ctl.structure,
-            "structure_options": dict(ctl._structure_options),
+            "structure_options": ctl.structure_options,
             "structure_choice": ctl.structure_choice,
         }
         return out
@@ -660,7 +660,7 @@ class Studio:
         if c.certificate is not None:
             source = c.source
             mt = workflow.structure_max_target(
-                c.certificate, ctl.structure, ctl._structure_options, st.target_zeta, st.dt_s
+                c.certificate, ctl.structure, ctl.structure_options, st.target_zeta, st.dt_s
             )
             sets = list(mt.intervals)
         return workflow.save_refusal(

@@ -330,9 +330,7 @@ def save_refusal(
     low_ok, high_ok = stable_with_freq_error
     if low_ok and high_ok:
         return None
-    top = model_robust_maximum(
-        plant, target_zeta, controller.dt, controller.structure, dict(controller._structure_options)
-    )
+    top = model_robust_maximum(plant, target_zeta, controller.dt, controller.structure, controller.structure_options)
     return (
         f"the target {f:g} Hz is above the model's robust maximum "
         + ("(none)" if top is None else f"{top:.2f} Hz")

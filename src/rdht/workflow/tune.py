@@ -150,7 +150,7 @@ class TuneReport:
             "saved": saved,
             "structure": ctl.structure,
             "structure_requested": self.structure_requested,
-            "structure_options": dict(ctl._structure_options),
+            "structure_options": ctl.structure_options,
             "structure_choice": ctl.structure_choice,
         }
         chosen_dict = self.chosen.to_dict()
@@ -444,7 +444,7 @@ def tune_report(
     ctl = TorqueController.design(
         plant, target_freq_hz, target_zeta, dt=dt_s, structure=structure, certificate=c.certificate, design_only=True
     )
-    options = dict(ctl._structure_options)
+    options = ctl.structure_options
     if structure == "auto" and robust_out is not None and ctl.structure != "smith":
         robust_out, robust_warn = certificate_summary(c, ctl.structure, target_freq_hz, target_zeta, dt_s, options)
     side, unavailable, chosen, labels = _side_by_side(plant, ctl, target_freq_hz)
@@ -528,7 +528,7 @@ def _side_by_side(plant, ctl, target_freq_hz: float):
             side.append(S.summarize(plant, ctl.pid, name, target_freq_hz=target_freq_hz))
         except InputError as exc:  # a structure this plant has no design for (not the chosen one:
             unavailable[name] = str(exc)  # the controller was designed with it)
-    options = dict(ctl._structure_options)
+    options = ctl.structure_options
     per_plant = ctl.structure != "smith" and options not in ({}, default_structure_options(ctl.structure))
     if per_plant:
         side.append(
