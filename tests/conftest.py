@@ -1,18 +1,28 @@
+import contextlib
+import glob
 import importlib.metadata
 import math
 import os
 import pathlib
+import shutil
 import signal
 import subprocess
 import sys
 import tempfile
 
-import numpy as np
-import pytest
-from hypothesis import settings
+# One BLAS thread per process, set before numpy is first imported (here, for the controller, the
+# xdist workers it starts and every subprocess of a test): xdist already runs one worker per
+# core, and a second BLAS thread per worker only oversubscribes the cores (the eigenvalue
+# problems of the stability tests slow down many times over on a busy machine).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from rdht.ident import excitation
-from rdht.model.plant import PlantModel
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
+
+from rdht.ident import excitation  # noqa: E402
+from rdht.model.plant import PlantModel  # noqa: E402
 
 # Several tests stop real processes with SIGINT, as a user's Ctrl-C does. A suite started in the
 # background of a non-interactive shell (or under nohup) inherits SIGINT ignored, and an ignored
@@ -26,16 +36,16 @@ settings.load_profile("ci")
 
 ZETA_T = math.sqrt(2.0) / 2.0
 
-#: one short run through every numba-compiled entry point (the controller kernel and its reset,
-#: prime and delay taps, the closed-loop simulator, the twin's batch run, open and closed loop,
-#: and its per-sample sense/advance), so that each is compiled into numba's on-disk cache once
-_WARM_NUMBA = """
+#: short runs through every numba-compiled entry point, in two parts compiled by two processes
+#: side by side (the controller kernel and its reset and prime taps with the closed-loop
+#: simulator; the twin's batch run, open and closed loop, and its per-sample sense/advance), so
+#: that each is compiled into numba's on-disk cache once
+_WARM_NUMBA = (
+    """
 import numpy as np
 from rdht.control import analysis
 from rdht.control.controller import TorqueController
 from rdht.model.plant import PlantModel
-from rdht.twin.bench import Bench, clamped
-from rdht.twin.live import LiveTwin
 
 plant = PlantModel.from_table1(150)
 ctl = TorqueController.design(plant, 25.0, 0.7071)
@@ -43,11 +53,21 @@ ctl.step(1.0, 0.0)
 ctl.reset()
 ctl.prime(0.5)
 analysis.simulate_loop(ctl, plant, np.ones(50))
+""",
+    """
+import numpy as np
+from rdht.control.controller import TorqueController
+from rdht.model.plant import PlantModel
+from rdht.twin.bench import Bench, clamped
+from rdht.twin.live import LiveTwin
+
+ctl = TorqueController.design(PlantModel.from_table1(150), 25.0, 0.7071, design_only=True)
 bench = Bench.with_hose(1.5, noise=False)
 bench.chirp(0.0, 100.0, 0.05, 0.5)
 bench.run(clamped(bench.params), controller=ctl, setpoint=np.ones(50), settle_s=0.01)
 LiveTwin(settle_s=0.01).tick(0.0)
-"""
+""",
+)
 
 
 def _package_copies() -> list[pathlib.Path]:
@@ -64,58 +84,119 @@ def _package_copies() -> list[pathlib.Path]:
     return copies
 
 
-#: the on-disk cache index of each compiled entry point, beside its module (numba's default place)
-_NUMBA_INDEXES = (
-    "control/__pycache__/_kernel_generated.step-*.nbi",
-    "control/__pycache__/_kernel_generated.reset-*.nbi",
-    "control/__pycache__/_kernel_generated.prime-*.nbi",
-    "control/__pycache__/kernel._delay_taps-*.nbi",
-    "control/__pycache__/analysis._closed_loop-*.nbi",
-    "twin/__pycache__/physics.run-*.nbi",
-    "twin/__pycache__/physics.sense-*.nbi",
-)
+def _same_sources(root: pathlib.Path, other: pathlib.Path) -> bool:
+    """Whether the package under ``other`` holds exactly the Python sources of the one under
+    ``root`` (a non-editable install of this tree: its numba cache can be this tree's)."""
+    mine = {p.relative_to(root) for p in (root / "rdht").rglob("*.py")}
+    theirs = {p.relative_to(other) for p in (other / "rdht").rglob("*.py")}
+    return mine == theirs and all((root / p).read_bytes() == (other / p).read_bytes() for p in mine)
 
 
-def _cache_filled(root: pathlib.Path) -> bool:
-    """Whether numba's cache beside the copy under ``root`` holds every entry point (a stale entry
-    is recompiled on demand, as without the warm-up)."""
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return False  # elsewhere, under a name derived from the path: warm up, cheap when filled
-    return all(any((root / "rdht").glob(pattern)) for pattern in _NUMBA_INDEXES)
+def _share_numba_cache(root: pathlib.Path, other: pathlib.Path) -> None:
+    """Copy numba's cache files beside the package under ``root`` to the same places under
+    ``other``, whose sources are the same bytes.
+
+    numba names a cache entry by module, function and line, and keys it by the sha256 of the
+    module's source and the function's bytecode, not by the file's path: an entry compiled for
+    one copy is valid for the other, and one that is not is recompiled on demand. The index goes
+    last and by rename, so a reader never sees an index naming data not yet copied."""
+    for index in (root / "rdht").rglob("__pycache__/*.nbi"):
+        target = other / index.parent.relative_to(root)
+        dest = target / index.name
+        if dest.is_file() and dest.read_bytes() == index.read_bytes():
+            continue
+        target.mkdir(exist_ok=True)
+        base = index.name.removesuffix(".nbi")
+        for f in [*index.parent.glob(f"{glob.escape(base)}.*.nbc"), index]:
+            part = target / f"{f.name}.{os.getpid()}.part"
+            shutil.copyfile(f, part)
+            os.replace(part, target / f.name)
+
+
+class _NumbaWarmUp:
+    """The warm-up's processes, started before the tests are collected and awaited before the
+    first test runs (see :func:`pytest_sessionstart`)."""
+
+    def __init__(self):
+        self.cwd = tempfile.TemporaryDirectory()  # a neutral folder: no src/ on the path by accident
+        self.procs: list[subprocess.Popen] = []
+        self.shared: list[tuple[pathlib.Path, pathlib.Path]] = []
+        copies = _package_copies()
+        warm = copies[:1]
+        for other in copies[1:]:
+            if os.environ.get("NUMBA_CACHE_DIR") or not _same_sources(copies[0], other):
+                warm.append(other)  # its cache is elsewhere or not the same code: compiled itself
+            else:
+                self.shared.append((copies[0], other))
+        for root in warm:
+            env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
+            for code in _WARM_NUMBA:
+                self.procs.append(
+                    subprocess.Popen(
+                        [sys.executable, "-c", code],
+                        cwd=self.cwd.name,
+                        env=env,
+                        stdout=subprocess.DEVNULL,
+                        stderr=subprocess.DEVNULL,
+                    )
+                )
+
+    def finish(self, timeout_s: float = 600.0) -> None:
+        """Wait for every process (killed after ``timeout_s``), then share the cache."""
+        for proc in self.procs:
+            try:
+                proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        if all(proc.returncode == 0 for proc in self.procs):
+            for root, other in self.shared:
+                with contextlib.suppress(OSError):  # a read-only install: its tests compile on demand
+                    _share_numba_cache(root, other)
+        self.procs, self.shared = [], []
+        self.cwd.cleanup()
+
+
+_WARM_UP: list[_NumbaWarmUp] = []
 
 
 def pytest_sessionstart(session):
-    """Fill numba's on-disk cache once, for each copy of the package, before any test runs.
+    """Fill numba's on-disk cache, for each copy of the package, while the tests are collected.
 
     On a fresh clone the cache is empty: each xdist worker, and the first console-script
     subprocesses, would otherwise compile the same functions at the same time. Here the
-    controller process (or the only process without xdist) compiles each copy in a subprocess,
-    the copies in parallel, and the workers start with a warm cache. A copy whose cache is
-    already filled is skipped. A failure here fails no test: the tests compile on
-    demand as before, and report any real error themselves.
+    controller process (or the only process without xdist) starts the compilation of src/ in
+    two subprocesses and returns; the workers collect meanwhile, and the first test starts
+    only when the compilation is done (:func:`_await_warm_up`). The installed copy, when it is
+    the same code, gets src/'s cache files (:func:`_share_numba_cache`); a different copy is
+    compiled beside src/. A filled cache costs the processes their imports. A failure here fails
+    no test: the tests compile on demand as before, and report any real error themselves.
     """
     config = session.config
     if hasattr(config, "workerinput") or config.option.collectonly or os.environ.get("NUMBA_DISABLE_JIT") == "1":
         return
-    with tempfile.TemporaryDirectory() as cwd:  # a neutral folder: no src/ on the path by accident
-        procs = []
-        for root in (r for r in _package_copies() if not _cache_filled(r)):
-            env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
-            procs.append(
-                subprocess.Popen(
-                    [sys.executable, "-c", _WARM_NUMBA],
-                    cwd=cwd,
-                    env=env,
-                    stdout=subprocess.DEVNULL,
-                    stderr=subprocess.DEVNULL,
-                )
-            )
-        for proc in procs:
-            try:
-                proc.wait(timeout=600)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+    _WARM_UP.append(_NumbaWarmUp())
+
+
+def _await_warm_up() -> None:
+    while _WARM_UP:
+        _WARM_UP.pop().finish()
+
+
+def pytest_collection_finish(session):
+    """Without xdist: the tests are collected, the cache must be filled before the first runs."""
+    _await_warm_up()
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_node_collection_finished(node, ids):
+    """With xdist: the controller schedules no test before the cache is filled."""
+    _await_warm_up()
+
+
+def pytest_sessionfinish(session):
+    """A session that ends before its tests (a collection error) still waits for its warm-up."""
+    _await_warm_up()
 
 
 @pytest.fixture(scope="session")

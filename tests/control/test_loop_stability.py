@@ -15,31 +15,50 @@ from rdht.model.plant import PlantModel
 
 def closed_loop_eigenvalues(ctl: TorqueController, true: PlantModel) -> np.ndarray:
     """Eigenvalues of the loop (setpoint 0) as one state-space system: the controller's states,
-    the plant's two and its delay line h_j = u[k - j], j = 1..d+1. Independent of the polynomial
-    algebra under test: only matrices from the kernel's coefficients and the plant's sampling."""
+    the plant's two and the commands older than the controller's own delay line. Independent of
+    the polynomial algebra under test: only matrices from the kernel's coefficients and the
+    plant's sampling.
+
+    The plant reads its input u[k - j] from the controller's delay line (its last d + 1 states
+    hold u[k - 1] .. u[k - d - 1]) and from the extra states h_j = u[k - j], j > d + 1. A second
+    copy of the same line for the plant would add only a nilpotent block (the two copies'
+    difference is shifted out in d + 1 samples), which changes no eigenvalue but the 0s; left
+    in, LAPACK returns that defective block as a ring of radius eps**(1/d), near 1 at long delay
+    lines, and the matrix twice the size."""
     a, b, c, d = ctl.linear_state_space()
     dp = true.discretize(ctl.dt)
     nd = dp.delay_samples
     n = a.shape[0]
-    m = n + 2 + nd + 1
-    ip, ih = slice(n, n + 2), n + 2
+    line = ctl.coefficients["d"] + 1  # the controller's delay line: its last `line` states
+    first = n - line
+    # the documented layout: u[k - 1] is loaded with the command u = C x + D (r, y), and each
+    # older entry with the one before it (the realisation is only valid if it is so)
+    np.testing.assert_array_equal(a[first], c[0])
+    np.testing.assert_array_equal(b[first], d[0])
+    np.testing.assert_array_equal(a[first + 1 :], np.eye(n)[first : n - 1])
+    np.testing.assert_array_equal(b[first + 1 :], 0.0)
+    h = max(line, nd + 1)
+    m = n + 2 + h - line
+    ip = slice(n, n + 2)
     y = np.zeros(m)
     y[ip] = dp.c
     u = np.zeros(m)
     u[:n] = c[0]
     u += d[0, 1] * y  # u[k] = C x + D_y y[k]
+    eye = np.eye(m)
+
+    def past(j):  # u[k - j] as a row of the state
+        if j == 0:
+            return u
+        return eye[first + j - 1] if j <= line else eye[n + 2 + j - line - 1]
+
     big = np.zeros((m, m))
     big[:n, :n] = a
     big[:n] += np.outer(b[:, 1], y)
-
-    def past(j):  # u[k - j] as a row of the state
-        return u if j == 0 else np.eye(m)[ih + j - 1]
-
     big[ip, ip] = dp.phi
     big[ip] += np.outer(dp.gamma_a, past(nd + 1)) + np.outer(dp.gamma_b, past(nd))
-    big[ih] = u
-    for j in range(2, nd + 2):
-        big[ih + j - 1, ih + j - 2] = 1.0
+    for j in range(line + 1, h + 1):
+        big[n + 2 + j - line - 1] = past(j - 1)
     return np.linalg.eigvals(big)
 
 
