@@ -72,15 +72,17 @@ LiveTwin(settle_s=0.01).tick(0.0)
 
 def _package_copies() -> list[pathlib.Path]:
     """The source folders of the rdht copies the suite runs: src/ (imported in process) and the
-    installed distribution (run by the console-script tests), when that is a separate copy."""
+    installed distribution (run by the console-script tests), when that is a separate copy.
+
+    Every distribution named rdht on the path is looked at: an install from this tree leaves
+    its egg-info in src/, which is found first and locates src/ itself."""
     src = pathlib.Path(__file__).resolve().parents[1] / "src"
     copies = [src]
-    try:
-        installed = pathlib.Path(importlib.metadata.distribution("rdht").locate_file("rdht/__init__.py"))
-    except importlib.metadata.PackageNotFoundError:
-        return copies
-    if installed.is_file() and installed.resolve().parent != (src / "rdht").resolve():
-        copies.append(installed.resolve().parents[1])
+    for dist in importlib.metadata.distributions(name="rdht"):
+        installed = pathlib.Path(dist.locate_file("rdht/__init__.py"))
+        root = installed.resolve().parents[1] if installed.is_file() else None
+        if root is not None and root not in copies and installed.resolve().parent != (src / "rdht").resolve():
+            copies.append(root)
     return copies
 
 
