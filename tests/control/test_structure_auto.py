@@ -2,6 +2,7 @@
 rdht tune's --structure auto / filtered_smith warning / --force rule, and the certificate's
 certified target intervals."""
 
+import functools
 import json
 import math
 import sys
@@ -29,15 +30,26 @@ CASES = [
 ]
 
 
+@functools.cache
+def _design(plant, f_t, structure="smith"):
+    """The design-only controller for a case, designed once for the tests that read it (they
+    only read it: no step, no retune)."""
+    return TorqueController.design(plant, f_t, 0.7071, dt=DT, structure=structure, design_only=True)
+
+
+@functools.cache
+def _case_robustness(plant, f_t, structure="smith"):
+    return _robustness(_design(plant, f_t, structure), plant, f_t)
+
+
 def _robustness(ctl, plant, f_t):
     return structures.robustness(ctl.pid, ctl.config.error_filter, plant, target_freq_hz=f_t)
 
 
 @pytest.mark.parametrize("plant,f_t", CASES)
 def test_auto_is_never_less_robust_than_smith_and_settles_no_slower(plant, f_t):
-    auto = TorqueController.design(plant, f_t, 0.7071, dt=DT, structure="auto", design_only=True)
-    smith = TorqueController.design(plant, f_t, 0.7071, dt=DT, design_only=True)
-    ra, rs = _robustness(auto, plant, f_t), _robustness(smith, plant, f_t)
+    auto, smith = _design(plant, f_t, "auto"), _design(plant, f_t)
+    ra, rs = _case_robustness(plant, f_t, "auto"), _case_robustness(plant, f_t)
     # the delay edges to the scan's 1e-5 s tolerance of the choice
     assert ra.delay_max_s >= rs.delay_max_s - 1e-5 and ra.delay_min_s <= rs.delay_min_s + 1e-5
     assert (ra.stable_freq_minus_10 or not rs.stable_freq_minus_10) and (
@@ -64,10 +76,8 @@ def test_auto_keeps_the_papers_loop_where_no_F_is_as_robust():
     """36.5 Hz, zeta 0.065, 22 Hz target: the old rule survives 0-12 ms against smith's 0-21 ms
     (the issue's first row); no F of the grid is as robust, so auto keeps smith and says why."""
     plant, f_t = CASES[1]
-    old = TorqueController.design(plant, f_t, 0.7071, dt=DT, structure="filtered_smith", design_only=True)
-    smith = TorqueController.design(plant, f_t, 0.7071, dt=DT, design_only=True)
-    assert _robustness(old, plant, f_t).delay_max_s < _robustness(smith, plant, f_t).delay_max_s - 5e-3
-    auto = TorqueController.design(plant, f_t, 0.7071, dt=DT, structure="auto", design_only=True)
+    assert _case_robustness(plant, f_t, "filtered_smith").delay_max_s < _case_robustness(plant, f_t).delay_max_s - 5e-3
+    auto = _design(plant, f_t, "auto")
     assert auto.structure == "smith" and "less robust than smith" in auto.structure_choice["reason"]
 
 

@@ -89,25 +89,39 @@ def test_noise_free_chirp_has_no_leakage_floor():
     assert off.freq_hz_std > 1e-4  # without the leakage term the noise-free fit keeps a floor
 
 
-def test_the_fit_modules_do_not_import_numba():
-    """rdht.ident.fit and rdht.ident.identify on their own (the package's __init__, which
-    imports the controller, is not executed here; see the next test)."""
-    code = (
-        "import importlib.util, sys, types\n"
-        "spec = importlib.util.find_spec('rdht')\n"
-        "m = types.ModuleType('rdht'); m.__path__ = list(spec.submodule_search_locations)\n"
-        "sys.modules['rdht'] = m\n"
-        "import rdht.ident.fit, rdht.ident.identify\n"
-        "print('numba' in sys.modules)"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "False"
+#: one fresh interpreter answers both import questions: first rdht.ident.fit and
+#: rdht.ident.identify on their own (the package's __init__, which imports the controller, not
+#: executed), then, with every rdht module forgotten and numba still not loaded (else the first
+#: answer is already True), ``import rdht.ident.fit`` through the package
+_IMPORTS = (
+    "import importlib.util, sys, types\n"
+    "spec = importlib.util.find_spec('rdht')\n"
+    "m = types.ModuleType('rdht'); m.__path__ = list(spec.submodule_search_locations)\n"
+    "sys.modules['rdht'] = m\n"
+    "import rdht.ident.fit, rdht.ident.identify\n"
+    "alone = 'numba' in sys.modules\n"
+    "for name in [n for n in sys.modules if n == 'rdht' or n.startswith('rdht.')]:\n"
+    "    del sys.modules[name]\n"
+    "import rdht.ident.fit\n"
+    "print(alone, 'numba' in sys.modules)"
+)
 
 
-def test_importing_the_fit_does_not_load_numba():
-    code = "import sys, rdht.ident.fit; print('numba' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "False"
+@pytest.fixture(scope="module")
+def numba_loaded():
+    """``(by the fit modules alone, by import rdht.ident.fit)``: whether numba was imported."""
+    out = subprocess.run([sys.executable, "-c", _IMPORTS], capture_output=True, text=True, check=True).stdout
+    alone, through_package = out.split()
+    return alone == "True", through_package == "True"
+
+
+def test_the_fit_modules_do_not_import_numba(numba_loaded):
+    """rdht.ident.fit and rdht.ident.identify on their own (see the next test for the package)."""
+    assert numba_loaded[0] is False
+
+
+def test_importing_the_fit_does_not_load_numba(numba_loaded):
+    assert numba_loaded[1] is False
 
 
 def test_the_fit_calls_no_matrix_exponential(monkeypatch):

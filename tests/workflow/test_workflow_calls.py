@@ -51,7 +51,19 @@ def _cli(capsys, argv, cwd) -> tuple[str, str]:
     return cap.out, cap.err
 
 
+#: the reports already computed, by (folder, structure, target): a report is a frozen result of
+#: pure design math, so the tests that read the same one share it
+_REPORTS: dict = {}
+
+
 def _report(cwd, structure: str, target_hz: float = 25.0) -> workflow.TuneReport:
+    key = (str(cwd), structure, target_hz)
+    if key not in _REPORTS:
+        _REPORTS[key] = _fresh_report(cwd, structure, target_hz)
+    return _REPORTS[key]
+
+
+def _fresh_report(cwd, structure: str, target_hz: float) -> workflow.TuneReport:
     here = os.getcwd()
     os.chdir(cwd)
     try:
