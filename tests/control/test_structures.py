@@ -319,16 +319,25 @@ def test_tune_text_and_bad_structure(capsys):
     assert "invalid choice: 'dob'" in capsys.readouterr().err
 
 
-def test_tune_warns_above_the_robust_maximum(tmp_path, capsys):
+@pytest.fixture(scope="module")
+def twin_chirp(tmp_path_factory):
+    """The 150 cm twin's 8 s chirp (seed 2) as a log file, written once; a test that changes the
+    log works on its own copy."""
+    from rdht.twin import Bench, paper_bench
+
+    log = tmp_path_factory.mktemp("twin_chirp") / "chirp.csv"
+    Bench(paper_bench(1.5), seed=2).chirp(0.0, 100.0, 8.0, 0.5).to_csv(log)
+    return log
+
+
+def test_tune_warns_above_the_robust_maximum(twin_chirp, capsys):
     """With the twin's chirp as --frf: no warning at 20 Hz, a warning at 45 Hz, which the chirp
     does not certify for the filtered structure (its certified maximum is 30-40 Hz)."""
     import json
 
     from rdht.cli import main
-    from rdht.twin import Bench, paper_bench
 
-    log = tmp_path / "chirp.csv"
-    Bench(paper_bench(1.5), seed=2).chirp(0.0, 100.0, 8.0, 0.5).to_csv(log)
+    log = twin_chirp
     base = [
         "tune",
         "--freq-hz",
@@ -359,16 +368,16 @@ def test_tune_warns_above_the_robust_maximum(tmp_path, capsys):
     assert "exceeds the robust maximum" in cap.err and "filtered_smith" in cap.err
 
 
-def test_tune_takes_the_frf_from_a_version_1_plant_files_source_when_its_sha256_matches(tmp_path, capsys):
+def test_tune_takes_the_frf_from_a_version_1_plant_files_source_when_its_sha256_matches(twin_chirp, tmp_path, capsys):
     import json
+    import shutil
 
     from rdht.cli import main
     from rdht.ident.identify import file_sha256
     from rdht.model.plantfile import PlantFile
-    from rdht.twin import Bench, paper_bench
 
     log = tmp_path / "chirp.csv"
-    Bench(paper_bench(1.5), seed=2).chirp(0.0, 100.0, 8.0, 0.5).to_csv(log)
+    shutil.copyfile(twin_chirp, log)  # this test removes its log
     source = {"path": str(log), "input": "T_d", "output": "T_p", "sha256": file_sha256(str(log))}
     d = PlantFile(PlantModel(32.76, 0.089, 3.09e-3), "sampled", DT, source=source).to_dict()
     d["version"] = 1  # as rdht 0.3 wrote it: no stored FRF

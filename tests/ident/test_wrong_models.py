@@ -4,6 +4,7 @@ files whose numbers no fit can use."""
 
 from __future__ import annotations
 
+import functools
 import json
 
 import numpy as np
@@ -43,6 +44,19 @@ def _twin_log(path, hose_m=1.5, seed=2, gain=1.0):
     return path
 
 
+@pytest.fixture(scope="module")
+def twin_log(tmp_path_factory):
+    """``twin_log(hose_m=1.5, seed=2, gain=1.0)``: the path of that twin chirp log, written once
+    per module for the tests that only read it."""
+    folder = tmp_path_factory.mktemp("twin_logs")
+
+    @functools.cache
+    def make(hose_m=1.5, seed=2, gain=1.0):
+        return _twin_log(folder / f"log_{hose_m}_{seed}_{gain}.csv", hose_m=hose_m, seed=seed, gain=gain)
+
+    return make
+
+
 def _gain_reasons(res):
     return [r for r in res.reasons if STATIC_GAIN_REASON in r]
 
@@ -50,8 +64,8 @@ def _gain_reasons(res):
 # -- the sample rate --------------------------------------------------------------------------------
 
 
-def test_a_rate_that_contradicts_the_time_column_is_an_error_naming_both(tmp_path, capsys):
-    log = _twin_log(tmp_path / "log.csv")
+def test_a_rate_that_contradicts_the_time_column_is_an_error_naming_both(twin_log, capsys):
+    log = twin_log()
     assert main(["identify", str(log), "--fs", "2000"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err
@@ -61,8 +75,8 @@ def test_a_rate_that_contradicts_the_time_column_is_an_error_naming_both(tmp_pat
     assert "contradicts the time column" in capsys.readouterr().err
 
 
-def test_a_rate_is_still_taken_for_a_log_without_a_time_column(tmp_path):
-    log = _twin_log(tmp_path / "log.csv")
+def test_a_rate_is_still_taken_for_a_log_without_a_time_column(twin_log, tmp_path):
+    log = twin_log()
     d = np.genfromtxt(log, delimiter=",", names=True)
     path = tmp_path / "no_time.csv"
     with open(path, "w") as fh:
@@ -76,8 +90,8 @@ def test_a_rate_is_still_taken_for_a_log_without_a_time_column(tmp_path):
 
 
 @pytest.mark.parametrize("hose_m", [1.0, 1.5, 2.0])
-def test_a_static_gain_of_1_5_makes_the_fit_poor_and_free_gain_repairs_it(tmp_path, hose_m):
-    log = _twin_log(tmp_path / "g15.csv", hose_m=hose_m, gain=1.5)
+def test_a_static_gain_of_1_5_makes_the_fit_poor_and_free_gain_repairs_it(twin_log, hose_m):
+    log = twin_log(hose_m=hose_m, gain=1.5)
     res = identify_log(log)
     assert res.fit_quality == "poor"
     (reason,) = _gain_reasons(res)
@@ -89,8 +103,8 @@ def test_a_static_gain_of_1_5_makes_the_fit_poor_and_free_gain_repairs_it(tmp_pa
     assert free.fit_quality == "good", free.reasons  # the gain is fitted: nothing to check
 
 
-def test_identify_refuses_a_wrong_static_gain_and_suggests_free_gain(tmp_path, capsys):
-    log = _twin_log(tmp_path / "g15.csv", gain=1.5)
+def test_identify_refuses_a_wrong_static_gain_and_suggests_free_gain(twin_log, tmp_path, capsys):
+    log = twin_log(gain=1.5)
     assert main(["identify", str(log), "--save", str(tmp_path / "plant.json")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and STATIC_GAIN_REASON in err
@@ -101,8 +115,8 @@ def test_identify_refuses_a_wrong_static_gain_and_suggests_free_gain(tmp_path, c
 
 
 @pytest.mark.parametrize("hose_m, seed", [(1.0, 0), (1.5, 1), (1.5, 7), (2.0, 3)])
-def test_the_static_gain_check_does_not_fire_on_the_twins_ordinary_logs(tmp_path, hose_m, seed):
-    res = identify_log(_twin_log(tmp_path / "log.csv", hose_m=hose_m, seed=seed))
+def test_the_static_gain_check_does_not_fire_on_the_twins_ordinary_logs(twin_log, hose_m, seed):
+    res = identify_log(twin_log(hose_m=hose_m, seed=seed))
     assert res.fit_quality == "good", res.reasons
     ratio, std = res.fit.extra["static_gain_ratio"], res.fit.extra["static_gain_ratio_std"]
     assert abs(ratio - 1.0) - GAIN_TOLERANCE < GAIN_SIGMAS * std
