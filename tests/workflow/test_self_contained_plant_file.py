@@ -155,6 +155,14 @@ def _skip_lines(err):
     return [ln for ln in err.splitlines() if "certification was skipped" in ln]
 
 
+def _not_certified(capsys, plant) -> list[str]:
+    """The skip notes of ``rdht tune --plant PLANT --json``, asserted to have certified nothing."""
+    capsys.readouterr()
+    out, err = _tune_json(capsys, plant)
+    assert out["robust"] is None
+    return _skip_lines(err)
+
+
 def test_a_version_1_file_certifies_from_its_log_found_beside_it_from_another_folder(
     plain, tmp_path, capsys, monkeypatch
 ):
@@ -172,10 +180,7 @@ def test_a_version_1_file_whose_log_was_replaced_is_not_certified_and_says_why(p
     _, plant = plain
     other = _chirp(tmp_path / "log.csv", hose_m=2.0, seed=5)
     v1 = _version_1(plant, tmp_path / "plant_v1.json", other)  # the stored sha256 is the original log's
-    capsys.readouterr()
-    out, err = _tune_json(capsys, v1)
-    assert out["robust"] is None
-    assert _skip_lines(err) == [
+    assert _not_certified(capsys, v1) == [
         f"rdht: note: {v1}: the robustness certification was skipped: {other} is not the log it was "
         "identified from (its sha256 differs from the stored one)"
     ]
@@ -185,20 +190,14 @@ def test_a_version_1_file_whose_log_is_gone_is_not_certified_and_says_why(plain,
     _, plant = plain
     v1 = _version_1(plant, tmp_path / "plant_v1.json", "gone.csv")
     monkeypatch.chdir(tmp_path)
-    capsys.readouterr()
-    out, err = _tune_json(capsys, v1)
-    assert out["robust"] is None
-    (line,) = _skip_lines(err)
+    (line,) = _not_certified(capsys, v1)
     assert "its source log gone.csv is not found" in line
 
 
 def test_a_version_1_log_that_the_defaults_cannot_read_is_not_certified_and_says_why(renamed, tmp_path, capsys):
     log, plant = renamed  # read with --time-column time: a version 1 file does not say so
     v1 = _version_1(plant, tmp_path / "plant_v1.json", log)
-    capsys.readouterr()
-    out, err = _tune_json(capsys, v1)
-    assert out["robust"] is None
-    (line,) = _skip_lines(err)
+    (line,) = _not_certified(capsys, v1)
     assert "cannot be read" in line and "no time column 't'" in line
 
 
@@ -245,10 +244,7 @@ def test_a_plant_written_without_an_frf_says_so(tmp_path, capsys):
 
     path = tmp_path / "by_hand.json"
     PlantFile(PlantModel(32.0, 0.08, 3e-3), "sampled", 1e-3).save(path)
-    capsys.readouterr()
-    out, err = _tune_json(capsys, path)
-    assert out["robust"] is None
-    assert _skip_lines(err) == [
+    assert _not_certified(capsys, path) == [
         f"rdht: note: {path}: the robustness certification was skipped: it stores no measured FRF (a plant "
         "written by hand?)"
     ]
