@@ -23,8 +23,8 @@ def closed_loop_eigenvalues(ctl: TorqueController, true: PlantModel) -> np.ndarr
     hold u[k - 1] .. u[k - d - 1]) and from the extra states h_j = u[k - j], j > d + 1. A second
     copy of the same line for the plant would add only a nilpotent block (the two copies'
     difference is shifted out in d + 1 samples), which changes no eigenvalue but the 0s; left
-    in, LAPACK returns that defective block as a ring of radius eps**(1/d), near 1 at long delay
-    lines, and the matrix twice the size."""
+    in, it doubles the matrix, and LAPACK can return that defective block as a ring of radius up
+    to eps**(1/d), which nears 1 at long delay lines (see the next test)."""
     a, b, c, d = ctl.linear_state_space()
     dp = true.discretize(ctl.dt)
     nd = dp.delay_samples
@@ -60,6 +60,54 @@ def closed_loop_eigenvalues(ctl: TorqueController, true: PlantModel) -> np.ndarr
     for j in range(line + 1, h + 1):
         big[n + 2 + j - line - 1] = past(j - 1)
     return np.linalg.eigvals(big)
+
+
+def _with_its_own_delay_line(ctl: TorqueController, true: PlantModel) -> np.ndarray:
+    """The same loop with a second delay line for the plant, h_j = u[k - j], j = 1..d+1: the
+    plainest realisation, too large for the short sample periods."""
+    a, b, c, d = ctl.linear_state_space()
+    dp = true.discretize(ctl.dt)
+    nd = dp.delay_samples
+    n = a.shape[0]
+    m = n + 2 + nd + 1
+    ip, ih = slice(n, n + 2), n + 2
+    y = np.zeros(m)
+    y[ip] = dp.c
+    u = np.zeros(m)
+    u[:n] = c[0]
+    u += d[0, 1] * y
+    big = np.zeros((m, m))
+    big[:n, :n] = a
+    big[:n] += np.outer(b[:, 1], y)
+    rows = [u, *np.eye(m)[ih : ih + nd + 1]]  # u[k - j] for j = 0..nd+1
+    big[ip, ip] = dp.phi
+    big[ip] += np.outer(dp.gamma_a, rows[nd + 1]) + np.outer(dp.gamma_b, rows[nd])
+    big[ih] = u
+    for j in range(2, nd + 2):
+        big[ih + j - 1, ih + j - 2] = 1.0
+    return np.linalg.eigvals(big)
+
+
+@pytest.mark.parametrize("structure", ["smith", "filtered_smith"])
+def test_the_shared_delay_line_changes_only_the_zero_eigenvalues(structure):
+    """closed_loop_eigenvalues against the plainest realisation, at sample periods where it is
+    small: the same spectral radius (to 1e-8, at 1 and 0.1 ms), and at 1 ms the same eigenvalues
+    away from 0 (the plainest one's nilpotent block comes out as a ring whose radius grows with
+    the delay line: small at d = 3, below the 0.3 under which the two are not compared). The
+    eigenvalues to 1e-5: the plant pair is a triple root of the loop with the exact model (the
+    plant, the predictor's model and the PID's cancelling zeros), which rounding splits by
+    ~eps**(1/3) in either realisation."""
+    for dt in (1e-3, 1e-4):
+        plant = PlantModel(32.0, 0.08, 3.75e-3 - dt / 2)
+        ctl = TorqueController.design(plant, 25.0, 0.7, dt=dt, structure=structure, design_only=True)
+        for true in (plant, PlantModel(28.0, 0.12, plant.delay_s), PlantModel(32.0, 0.08, plant.delay_s + 5e-3)):
+            got, ref = closed_loop_eigenvalues(ctl, true), _with_its_own_delay_line(ctl, true)
+            assert got.size < ref.size
+            assert abs(np.max(np.abs(got)) - np.max(np.abs(ref))) < 1e-8
+            if dt == 1e-3:
+                big_got = np.sort_complex(got[np.abs(got) > 0.3])
+                big_ref = np.sort_complex(ref[np.abs(ref) > 0.3])
+                np.testing.assert_allclose(big_got, big_ref, atol=1e-5)
 
 
 def _radius(ctl, true):
