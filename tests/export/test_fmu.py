@@ -29,7 +29,16 @@ from rdht.model.plant import PlantModel  # noqa: E402
 PLANT = PlantModel.from_table1(150)
 STRUCTURES = ("smith", "filtered_smith")
 VERSIONS = ("3", "2")
-N_OPEN_LOOP = 100_000
+#: samples of the open-loop stream through simulate_fmu: the shortest stream that still takes
+#: every path of the kernel a 100,000-sample one takes (what
+#: test_the_short_streams_take_every_path_the_long_one_takes shows, line by line and branch by
+#: branch), in three consecutive calls (the first, a middle and the last)
+N_OPEN_LOOP = 6_000
+#: samples of the one plain simulate_fmu call over a whole table (its cost per step grows with
+#: the table); the same coverage test shows it too takes the long stream's paths
+N_WHOLE_TABLE = 5_000
+#: the long stream the short ones are compared with
+N_LONG = 100_000
 
 
 @pytest.fixture(scope="module")
@@ -229,9 +238,9 @@ def input_table(r, y, reset, dt, t0=0.0):
 
 
 #: samples per simulate_fmu call: FMPy binary-searches the table's time column, a strided view
-#: it copies on every step, so one call over a table of n rows costs O(n) per step; 100,000
-#: steps go through one FMU instance as consecutive calls (initialize once, terminate once)
-CHUNK = 10_000
+#: it copies on every step, so one call over a table of n rows costs O(n) per step; the
+#: stream goes through one FMU instance as consecutive calls (initialize once, terminate once)
+CHUNK = 2_000
 
 
 def simulate_in_chunks(path, r, y, reset, dt):
@@ -267,25 +276,42 @@ def simulate_in_chunks(path, r, y, reset, dt):
     return np.concatenate(commands), np.concatenate(faults)
 
 
-@pytest.mark.parametrize("fmi", VERSIONS)
-@pytest.mark.parametrize("structure", STRUCTURES)
-def test_simulate_fmu_equals_the_kernel_bit_for_bit(fmus, ctl_files, structure, fmi):
-    ctl = TorqueController.load(ctl_files[structure])
-    dt = ctl.dt
-    n = N_OPEN_LOOP
-    r, y, reset = open_loop_inputs(n, seed=3)
-    u_py = np.empty(n)
-    f_py = np.empty(n, dtype=int)
-    for k in range(n):
+def kernel_commands(ctl, r, y, reset):
+    """(command, fault) of the Python kernel after each sample of the stream, a reset before
+    the samples that ask for one."""
+    u = np.empty(r.size)
+    f = np.empty(r.size, dtype=int)
+    for k in range(r.size):
         if reset[k]:
             ctl.reset()
-        u_py[k] = ctl.step(r[k], y[k])
-        f_py[k] = ctl.fault
+        u[k] = ctl.step(r[k], y[k])
+        f[k] = ctl.fault
+    return u, f
+
+
+@pytest.fixture(scope="module")
+def open_loop_reference(ctl_files):
+    """{structure: (setpoint, measurement, reset, command, fault)}: the open-loop stream and
+    the Python kernel's answer to it, computed once for both FMI versions."""
+    out = {}
+    for s, path in ctl_files.items():
+        r, y, reset = open_loop_inputs(N_OPEN_LOOP, seed=3)
+        out[s] = (r, y, reset, *kernel_commands(TorqueController.load(path), r, y, reset))
+    return out
+
+
+@pytest.mark.parametrize("fmi", VERSIONS)
+@pytest.mark.parametrize("structure", STRUCTURES)
+def test_simulate_fmu_equals_the_kernel_bit_for_bit(fmus, ctl_files, open_loop_reference, structure, fmi):
+    ctl = TorqueController.load(ctl_files[structure])
+    r, y, reset, u_py, f_py = open_loop_reference[structure]
+    n = N_OPEN_LOOP
     # the stream reaches saturation and both input fault bits, and comes back from them
     assert np.any(np.abs(u_py) == ctl.torque_limit) and np.any(f_py & 1) and np.any(f_py & 2)
     assert np.count_nonzero(~np.isfinite(r)) > 5 and np.count_nonzero(~np.isfinite(y)) > 40
+    assert n > 2 * CHUNK  # a first, a middle and a last call
 
-    command, fault = simulate_in_chunks(fmus[structure, fmi], r, y, reset, dt)
+    command, fault = simulate_in_chunks(fmus[structure, fmi], r, y, reset, ctl.dt)
     assert command.size == n + 1
     assert command[0] == 0.0 and fault[0] == 0  # at rest after initialization
     # the output at t_k+1 is the sample of the inputs at t_k: same IEEE operations, same order
@@ -297,13 +323,9 @@ def test_one_simulate_fmu_call_over_a_whole_table(fmus, ctl_files):
     """The plain call, one table for the whole run (shorter: its cost per step grows with the
     table), gives the same commands."""
     ctl = TorqueController.load(ctl_files["smith"])
-    n = 15_000
+    n = N_WHOLE_TABLE
     r, y, reset = open_loop_inputs(n, seed=8)
-    u_py = []
-    for a, b, z in zip(r, y, reset, strict=True):
-        if z:
-            ctl.reset()
-        u_py.append(ctl.step(a, b))
+    u_py, _ = kernel_commands(ctl, r, y, reset)
     res = simulate_fmu(
         str(fmus["smith", "3"]),
         stop_time=n * ctl.dt,
@@ -312,6 +334,99 @@ def test_one_simulate_fmu_call_over_a_whole_table(fmus, ctl_files):
         output=["command"],
     )
     assert res.size == n + 1 and np.array_equal(res["command"][1:], u_py)
+
+
+#: a program that feeds the controller C a stream of (setpoint, measurement, reset) doubles
+#: from stdin as the FMU's doStep does (a reset first where asked) and writes each command
+_COVERAGE_DRIVER = """#include <stdio.h>
+#include "rdht_ctl.h"
+int main(void)
+{
+    double in[3];
+    double u;
+    rdht_ctl_t c;
+    rdht_ctl_init(&c);
+    while (fread(in, sizeof in[0], 3, stdin) == 3) {
+        if (in[2] != 0.0) {
+            rdht_ctl_reset(&c);
+        }
+        u = rdht_ctl_step(&c, in[0], in[1]);
+        fwrite(&u, sizeof u, 1, stdout);
+    }
+    return 0;
+}
+"""
+
+
+def _coverage_build(fmu_path, d):
+    """The FMU's own rdht_ctl.c (from its sources/) built with gcov instrumentation into the
+    driver program, in folder ``d``; returns the program's path."""
+    import pathlib
+
+    d = pathlib.Path(d)
+    with zipfile.ZipFile(fmu_path) as zf:
+        for name in ("rdht_ctl.c", "rdht_ctl.h"):
+            (d / name).write_bytes(zf.read(f"sources/{name}"))
+    (d / "driver.c").write_text(_COVERAGE_DRIVER)
+    cc = fmuexport.find_compiler()
+    flags = ["-std=c99", "-O0", "-ffp-contract=off"]
+    subprocess.run([*cc, *flags, "--coverage", "-c", "rdht_ctl.c", "-o", "rdht_ctl.o"], cwd=d, check=True)
+    subprocess.run([*cc, *flags, "-c", "driver.c", "-o", "driver.o"], cwd=d, check=True)
+    subprocess.run([*cc, "--coverage", "driver.o", "rdht_ctl.o", "-o", "driver"], cwd=d, check=True)
+    return d / "driver"
+
+
+def _paths_taken(driver, r, y, reset):
+    """(lines executed, branches taken, commands) of rdht_ctl.c over one stream, as gcov
+    counts them: lines by number, branches as (line, index)."""
+    import json
+
+    d = driver.parent
+    (d / "rdht_ctl.gcda").unlink(missing_ok=True)  # counts of this stream only
+    stream = np.column_stack([r, y, reset.astype(float)]).astype("<f8").tobytes()
+    out = subprocess.run([str(driver)], input=stream, capture_output=True, check=True, cwd=d).stdout
+    report = subprocess.run(["gcov", "-b", "-j", "-t", "rdht_ctl.c"], cwd=d, check=True, capture_output=True).stdout
+    (f,) = [f for f in json.loads(report)["files"] if f["file"] == "rdht_ctl.c"]
+    lines = {ln["line_number"] for ln in f["lines"] if ln["count"] > 0}
+    branches = {(ln["line_number"], i) for ln in f["lines"] for i, b in enumerate(ln["branches"]) if b["count"] > 0}
+    return lines, branches, np.frombuffer(out, dtype="<f8")
+
+
+@pytest.mark.skipif(shutil.which("gcov") is None, reason="gcov (it comes with gcc) is not installed")
+@pytest.mark.parametrize("structure", STRUCTURES)
+def test_the_short_streams_take_every_path_the_long_one_takes(fmus, open_loop_reference, structure, tmp_path):
+    """Why the bit-for-bit tests above check with N_OPEN_LOOP (and N_WHOLE_TABLE) samples what
+    100,000 would: bit-identity holds operation by operation, so a longer stream adds to the
+    check only the code paths it takes that a shorter one does not. The FMU's rdht_ctl.c,
+    built with gcov and driven by each stream, executes the same lines and takes the same
+    branches for the short streams as for the 100,000-sample one: input faults and the
+    bumpless restart after them, the error clip and saturation both ways, the resets, the
+    delay line's wrap."""
+    driver = _coverage_build(fmus[structure, "3"], tmp_path)
+    long_lines, long_branches, _ = _paths_taken(driver, *open_loop_inputs(N_LONG, seed=3))
+    r, y, reset, u_py, _ = open_loop_reference[structure]
+    lines, branches, u_c = _paths_taken(driver, r, y, reset)
+    assert np.array_equal(u_c, u_py)  # the instrumented build computes the commands compared above
+    assert lines == long_lines, sorted(long_lines - lines)
+    assert branches == long_branches, sorted(long_branches - branches)
+    whole_lines, whole_branches, _ = _paths_taken(driver, *open_loop_inputs(N_WHOLE_TABLE, seed=8))
+    assert whole_lines == long_lines, sorted(long_lines - whole_lines)
+    assert whole_branches == long_branches, sorted(long_branches - whole_branches)
+    # and those paths are the ones that matter: each of these statements runs
+    text = (tmp_path / "rdht_ctl.c").read_text().splitlines()
+    step = text.index(next(t for t in text if t.startswith("double rdht_ctl_step(")))
+    ran = {text[i - 1].strip() for i in lines if i > step}
+    for stmt in (
+        "flt = (flt + 1);",  # setpoint fault
+        "flt = (flt + 2);",  # measurement fault
+        "c->i = ((c->u - (c->k.c0 * err)) - c->f);",  # the bumpless restart after a fault
+        "uu = c->k.u_max;",  # saturation, both ways
+        "uu = (-c->k.u_max);",
+        "uu = c->k.safe;",  # the safe output on a fault
+        "c->head = 0;",  # the delay line wraps
+        "jb = (jb + c->k.nb);",
+    ):
+        assert stmt in ran, stmt
 
 
 # --- the low-level API: an FMU instance as the controller of the digital twin ------------------
