@@ -657,9 +657,8 @@ def test_missing_compiler_is_one_sentence_naming_what_to_install(ctl_files, tmp_
     assert not out.exists()  # the directory the export would have created is not left behind
 
 
-def test_a_failing_compiler_leaves_the_old_fmu_and_nothing_else(ctl_files, tmp_path, monkeypatch):
-    ok = main(["export", str(ctl_files["smith"]), "--target", "fmu", "--out", str(tmp_path)])
-    assert ok == 0
+def test_a_failing_compiler_leaves_the_old_fmu_and_nothing_else(fmus, ctl_files, tmp_path, monkeypatch):
+    shutil.copy(fmus["smith", "3"], tmp_path / "ctl_smith.fmu")  # the FMU an earlier export wrote
     old = (tmp_path / "ctl_smith.fmu").read_bytes()
     monkeypatch.setenv("CC", shutil.which("false"))
     with pytest.raises(RuntimeError, match="failed"):

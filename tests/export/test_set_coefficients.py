@@ -38,9 +38,16 @@ def _py_state(s):
     return st, ring
 
 
-def test_set_coefficients_in_c_is_the_python_retune_bit_for_bit():
+@pytest.fixture(scope="module")
+def designed_c():
+    """The designed controller's C, compiled once for the module and never stepped: each test
+    takes a copy (the same library, the state and coefficients of a fresh instance)."""
+    return cexport.CompiledController(TorqueController.design(PLANT, 25.0, 0.7071), "double")
+
+
+def test_set_coefficients_in_c_is_the_python_retune_bit_for_bit(designed_c):
     py = TorqueController.design(PLANT, 25.0, 0.7071)
-    c = cexport.CompiledController(py, "double")
+    c = designed_c.copy()
     a, b = _stream(300, 0), _stream(600, 1)
     assert _run(py, a) == _run(c, a)
     py.retune(17.5, 0.7071)
@@ -70,9 +77,9 @@ def test_set_coefficients_in_c_is_the_adaptive_install_bit_for_bit():
 
 
 @pytest.mark.parametrize("change", [{"nb": 99}, {"d": 40}, {"d": -1}, {"c0": math.nan}, {"phi01": math.inf}], ids=str)
-def test_a_refused_set_changes_nothing_in_c(change):
+def test_a_refused_set_changes_nothing_in_c(change, designed_c):
     py = TorqueController.design(PLANT, 25.0, 0.7071)
-    c = cexport.CompiledController(py, "double")
+    c = designed_c.copy()
     _run(c, _stream(50, 4))
     before = _c_state(c)
     assert c.set_coefficients(dict(py.coefficients, **change)) == 1
