@@ -4,6 +4,8 @@ Python it writes computes what the IR says."""
 
 import math
 
+import pytest
+
 from rdht.codegen.c import CEmitter
 from rdht.codegen.python import PythonEmitter, const_name
 from rdht.codegen.st import STEmitter
@@ -30,68 +32,76 @@ PROC = eq.Procedure(
 )
 
 
-def test_python_back_end():
-    lines = PythonEmitter(PROC).statements(PROC.body, "")
-    assert lines == [
-        "ok = (setpoint == setpoint) and (setpoint <= REAL_MAX) and (setpoint >= -REAL_MAX)",
-        "if not ok:",
-        "    w = 0.5",
-        "else:",
-        "    w = (-(s[P_C0] * setpoint)) + 2.0",
-        "if ok:",
-        "    s[RING + 1] = w",
-        "if int(s[P_D]) != 0:",
-        "    for _j in range(int(s[P_NB])):",
-        "        s[RING + _j] = w",
-        "s[S_U] = s[RING + 1]",
-    ]
+#: what each back end writes for PROC's body: the same operations in the same order
+WRITTEN = {
+    "python": (
+        lambda: PythonEmitter(PROC),
+        [
+            "ok = (setpoint == setpoint) and (setpoint <= REAL_MAX) and (setpoint >= -REAL_MAX)",
+            "if not ok:",
+            "    w = 0.5",
+            "else:",
+            "    w = (-(s[P_C0] * setpoint)) + 2.0",
+            "if ok:",
+            "    s[RING + 1] = w",
+            "if int(s[P_D]) != 0:",
+            "    for _j in range(int(s[P_NB])):",
+            "        s[RING + _j] = w",
+            "s[S_U] = s[RING + 1]",
+        ],
+    ),
+    "c": (
+        lambda: CEmitter(PROC, "float"),
+        [
+            "ok = (setpoint == setpoint) && (setpoint <= 3.40282347e+38f) && (setpoint >= -3.40282347e+38f);",
+            "if (!ok) {",
+            "    w = 0.5f;",
+            "} else {",
+            "    w = ((-(c->k.c0 * setpoint)) + 2.0f);",
+            "}",
+            "if (ok) {",
+            "    c->ring[1] = w;",
+            "}",
+            "if (c->k.d != 0) {",
+            "    for (j = 0; j < RDHT_CTL_NB; ++j) {",
+            "        c->ring[j] = w;",
+            "    }",
+            "}",
+            "c->u = c->ring[1];",
+        ],
+    ),
+    "st": (
+        lambda: STEmitter(PROC),
+        [
+            "t_ok := FALSE;",
+            "IF fSetpoint = fSetpoint THEN",
+            "    IF (fSetpoint <= 1.7976931348623157E308) AND (fSetpoint >= (-1.7976931348623157E308)) THEN",
+            "        t_ok := TRUE;",
+            "    END_IF;",
+            "END_IF;",
+            "IF NOT t_ok THEN",
+            "    t_w := 0.5;",
+            "ELSE",
+            "    t_w := ((-(K_C0 * fSetpoint)) + 2.0);",
+            "END_IF;",
+            "IF t_ok THEN",
+            "    s_ring[1] := t_w;",
+            "END_IF;",
+            "IF K_D <> 0 THEN",
+            "    FOR t_j := 0 TO (K_NB - 1) DO",
+            "        s_ring[t_j] := t_w;",
+            "    END_FOR;",
+            "END_IF;",
+            "s_u := s_ring[1];",
+        ],
+    ),
+}
 
 
-def test_c_back_end():
-    lines = CEmitter(PROC, "float").statements(PROC.body, "")
-    assert lines == [
-        "ok = (setpoint == setpoint) && (setpoint <= 3.40282347e+38f) && (setpoint >= -3.40282347e+38f);",
-        "if (!ok) {",
-        "    w = 0.5f;",
-        "} else {",
-        "    w = ((-(c->k.c0 * setpoint)) + 2.0f);",
-        "}",
-        "if (ok) {",
-        "    c->ring[1] = w;",
-        "}",
-        "if (c->k.d != 0) {",
-        "    for (j = 0; j < RDHT_CTL_NB; ++j) {",
-        "        c->ring[j] = w;",
-        "    }",
-        "}",
-        "c->u = c->ring[1];",
-    ]
-
-
-def test_st_back_end():
-    lines = STEmitter(PROC).statements(PROC.body, "")
-    assert lines == [
-        "t_ok := FALSE;",
-        "IF fSetpoint = fSetpoint THEN",
-        "    IF (fSetpoint <= 1.7976931348623157E308) AND (fSetpoint >= (-1.7976931348623157E308)) THEN",
-        "        t_ok := TRUE;",
-        "    END_IF;",
-        "END_IF;",
-        "IF NOT t_ok THEN",
-        "    t_w := 0.5;",
-        "ELSE",
-        "    t_w := ((-(K_C0 * fSetpoint)) + 2.0);",
-        "END_IF;",
-        "IF t_ok THEN",
-        "    s_ring[1] := t_w;",
-        "END_IF;",
-        "IF K_D <> 0 THEN",
-        "    FOR t_j := 0 TO (K_NB - 1) DO",
-        "        s_ring[t_j] := t_w;",
-        "    END_FOR;",
-        "END_IF;",
-        "s_u := s_ring[1];",
-    ]
+@pytest.mark.parametrize("back_end", list(WRITTEN))
+def test_each_back_end_writes_every_node_in_its_syntax(back_end):
+    emitter, expected = WRITTEN[back_end]
+    assert emitter().statements(PROC.body, "") == expected
 
 
 def test_the_python_written_computes_what_the_ir_says():

@@ -488,22 +488,24 @@ class FmuController:
         """A second instance of the FMU in this one's state, carried over as a serialized FMU
         state (the standard's way to move a state between instances)."""
         new = FmuController(self.path, self.unzipdir, self.md)
-        if self.fmi3:
-            st = self.fmu.getFMUState()
-            blob = self.fmu.serializeFMUState(st)
-            self.fmu.freeFMUState(st)
-            st2 = new.fmu.deserializeFMUState(blob)
-            new.fmu.setFMUState(st2)
-            new.fmu.freeFMUState(st2)
-        else:
-            st = self.fmu.getFMUstate()
-            blob = self.fmu.serializeFMUstate(st)
-            self.fmu.freeFMUstate(st)
-            st2 = new.fmu.deSerializeFMUstate(blob)
-            new.fmu.setFMUstate(st2)
-            new.fmu.freeFMUstate(st2)
+        get, serialize, free, _, _ = new._state_api(self.fmu)
+        _, _, free_new, deserialize, install = new._state_api(new.fmu)
+        st = get()
+        blob = serialize(st)
+        free(st)
+        st2 = deserialize(blob)
+        install(st2)
+        free_new(st2)
         new.k = self.k
         return new
+
+    def _state_api(self, fmu):
+        """get, serialize, free, deserialize and set of an FMU state, as the version spells them."""
+        if self.fmi3:
+            names = ("getFMUState", "serializeFMUState", "freeFMUState", "deserializeFMUState", "setFMUState")
+        else:
+            names = ("getFMUstate", "serializeFMUstate", "freeFMUstate", "deSerializeFMUstate", "setFMUstate")
+        return [getattr(fmu, n) for n in names]
 
     def close(self):
         self.fmu.terminate()
