@@ -368,7 +368,7 @@ def _coverage_build(fmu_path, d):
         for name in ("rdht_ctl.c", "rdht_ctl.h"):
             (d / name).write_bytes(zf.read(f"sources/{name}"))
     (d / "driver.c").write_text(_COVERAGE_DRIVER)
-    cc = fmuexport.find_compiler()
+    cc = [shutil.which("gcc")]  # gcov reads GCC's coverage data (clang writes LLVM's)
     flags = ["-std=c99", "-O0", "-ffp-contract=off"]
     subprocess.run([*cc, *flags, "--coverage", "-c", "rdht_ctl.c", "-o", "rdht_ctl.o"], cwd=d, check=True)
     subprocess.run([*cc, *flags, "-c", "driver.c", "-o", "driver.o"], cwd=d, check=True)
@@ -392,7 +392,7 @@ def _paths_taken(driver, r, y, reset):
     return lines, branches, np.frombuffer(out, dtype="<f8")
 
 
-@pytest.mark.skipif(shutil.which("gcov") is None, reason="gcov (it comes with gcc) is not installed")
+@pytest.mark.skipif(not (shutil.which("gcc") and shutil.which("gcov")), reason="needs gcc and its gcov")
 @pytest.mark.parametrize("structure", STRUCTURES)
 def test_the_short_streams_take_every_path_the_long_one_takes(fmus, open_loop_reference, structure, tmp_path):
     """Why the bit-for-bit tests above check with N_OPEN_LOOP (and N_WHOLE_TABLE) samples what
