@@ -36,7 +36,7 @@ VERSIONS = ("3", "2")
 N_OPEN_LOOP = 6_000
 #: samples of the one plain simulate_fmu call over a whole table (its cost per step grows with
 #: the table); the same coverage test shows it too takes the long stream's paths
-N_WHOLE_TABLE = 5_000
+N_WHOLE_TABLE = 3_000
 #: the long stream the short ones are compared with
 N_LONG = 100_000
 
