@@ -1,17 +1,13 @@
 """A stopped run keeps its log and statistics: a second signal while they are written is
-noted and changes nothing (real processes, real signals, the files read back); outputs that
-would overwrite one another are refused; a failed log write leaves no partial file."""
+noted and changes nothing (here in process and deterministically; with real processes and real
+signals in tests/run/test_udp_device.py); outputs that would overwrite one another are
+refused; a failed log write leaves no partial file."""
 
 import json
 import os
 import signal
-import subprocess
-import threading
-import time
 
-import numpy as np
 import pytest
-from udp_harness import PY, wait_line, write_ctl
 
 from rdht.cli import main
 from rdht.ident.io import read_log
@@ -21,85 +17,8 @@ from rdht.run.runner import EXIT_SIGINT, OpenLoop, Runner
 from rdht.run.setpoints import parse_setpoint
 from rdht.twin.live import LiveTwin
 
-RUN_S = 8.0  # run time before the first signal: some 8000 log rows, tens of ms to write
-WAIT_S = 60.0  # a bound on each wait below, not a measurement
 
-
-def _second_signal_while_writing(tmp, ctl, first, second):
-    """``rdht run --io twin`` stopped by ``first``; ``second`` sent as soon as a temporary file
-    of the log, its sidecar or the statistics appears (they are being written), and again
-    while one is there."""
-    tmp.mkdir()
-    log, stats = tmp / "run.csv", tmp / "stats.json"
-    argv = ["run", str(ctl), "--io", "twin", "--setpoint", "sine:2:1:0.5", "--duration", "600"]
-    argv += ["--log", str(log), "--stats-json", str(stats), "--rt-priority", "0"]
-    proc = subprocess.Popen(
-        [*PY, *argv], stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
-    wait_line(proc.stderr, "in real time")  # the loop runs
-    time.sleep(RUN_S)
-    proc.send_signal(first)
-    sent_during_write = 0
-    t0 = time.monotonic()
-    while proc.poll() is None and time.monotonic() - t0 < WAIT_S:
-        if any(".tmp." in name for name in os.listdir(tmp)):
-            proc.send_signal(second)
-            sent_during_write += 1
-            time.sleep(0.002)
-        else:
-            time.sleep(0.0002)
-    out, err = proc.communicate(timeout=WAIT_S)
-    return {
-        "rc": proc.returncode,
-        "out": out,
-        "err": err,
-        "sent_during_write": sent_during_write,
-        "files": sorted(os.listdir(tmp)),
-        "stats": json.loads(stats.read_text()) if stats.exists() else None,
-        "log": log,
-    }
-
-
-CASES = {
-    "int_int": (signal.SIGINT, signal.SIGINT),
-    "int_term": (signal.SIGINT, signal.SIGTERM),
-}
-
-
-@pytest.fixture(scope="module")
-def twice(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("signals")
-    ctl = write_ctl(tmp / "ctl.json")
-    out = {}
-    threads = [
-        threading.Thread(target=lambda k=k, s=s: out.__setitem__(k, _second_signal_while_writing(tmp / k, ctl, *s)))
-        for k, s in CASES.items()
-    ]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    return out
-
-
-@pytest.mark.parametrize("case", list(CASES))
-def test_a_second_signal_while_the_log_is_written_loses_nothing(twice, case):
-    r = twice[case]
-    second = signal.Signals(CASES[case][1]).name.lower()
-    assert r["sent_during_write"] >= 1, "the log was written before the test could signal"
-    # the first signal decides the stop; the second was noted while finishing and ignored
-    assert r["rc"] == EXIT_SIGINT, r["err"]
-    stats = r["stats"]
-    assert stats["stop"]["reason"] == "sigint"
-    assert second in stats["stop"]["signals_while_finishing"]
-    # the log, its sidecar and the statistics, complete; no temporary file left
-    assert r["files"] == ["run.csv", "run.csv.units.json", "stats.json"]
-    rows = read_log(r["log"], ["seq", "command"])
-    assert rows["seq"].size == stats["counts"]["samples"] > 1000
-    np.testing.assert_array_equal(rows["seq"], np.arange(rows["seq"].size))
-
-
-# -- the same in process, deterministically ------------------------------------------------------
+# -- in process, deterministically ---------------------------------------------------------------
 @pytest.mark.parametrize("signum, name", [(signal.SIGINT, "sigint"), (signal.SIGTERM, "sigterm")])
 def test_signals_while_finishing_are_noted_and_ignored(tmp_path, monkeypatch, signum, name):
     log, stats_path = tmp_path / "run.csv", tmp_path / "stats.json"

@@ -1,13 +1,17 @@
-"""rdht run against a device on 127.0.0.1: rdht serve-twin or a scripted device as a second
-real process (or the test itself), real signals, logs read back after the stop. The runner is
-bound to its device: a second sender is counted and never answered, the safe stop goes to the
-device, a forged command does not move the device nor lock the runner out, and what queued
-before the loop is not answered late. The scenarios start together (they mostly wait on the
-clock) and the tests check their results; no timing is asserted except that the watchdog
-trips within its span by the runner's own account and within seconds of wall clock."""
+"""rdht run against a device on 127.0.0.1: rdht serve-twin as a second real process beside the
+runner's, or a scripted device (the test itself) beside a runner in this process; real signals,
+logs read back after the stop. The runner is bound to its device: a second sender is counted
+and never answered, the safe stop goes to the device, a forged command does not move the
+device nor lock the runner out, and what queued before the loop is not answered late. A stopped
+run keeps its log and statistics: a second signal while they are written is noted and changes
+nothing. The scenarios start together (they mostly wait on the clock), each run as long as
+the checks that read it need, and the tests check their results; no timing is asserted except
+that the watchdog trips within its span by the runner's own account and within seconds of
+wall clock."""
 
 import json
 import math
+import os
 import signal
 import socket
 import struct
@@ -18,28 +22,36 @@ import numpy as np
 import pytest
 from udp_harness import (
     CONNECT_TIMEOUT,
+    Emulator,
     ScriptedDevice,
     command,
     finish,
     free_udp_port,
     measurement,
     nothing_received,
-    start_emulator,
+    run_in_process,
     start_runner,
-    stop_emulator,
-    wait_ticks,
     write_ctl,
 )
 
 from rdht.ident.io import read_log
 from rdht.run.runner import EXIT_NO_DEVICE, EXIT_SIGINT, EXIT_WATCHDOG, FLAG_LOST, FLAG_STOP
 
+# samples before SIGINT: some 4000 log rows, which take tens of ms to write (the window in
+# which the second signals are sent)
+SIGINT_TICKS = 4000
+WAIT_S = 60.0  # a bound on each wait below, not a measurement
 
-# -- scenarios (each in its own thread, all at once) ---------------------------------------------
+
+# -- scenarios with two processes (each in its own thread, all at once) ---------------------------
 def scenario_step(tmp, ctl):
-    """2 s step run; meanwhile another socket sends junk and one well-formed measurement whose
-    seq is 5 ahead of the device's."""
-    run, port, log, stats = start_runner(
+    """The device first (it binds, then sends into the void while the runner starts up), then a
+    2 s step run; meanwhile another socket sends junk and one well-formed measurement whose seq
+    is 5 ahead of the device's."""
+    port = free_udp_port()
+    emu = Emulator(tmp, "step", port).started()
+    emu.wait_ticks(100)  # sending before the runner exists
+    run, _port, log, stats = start_runner(
         tmp,
         "step",
         str(ctl),
@@ -50,9 +62,11 @@ def scenario_step(tmp, ctl):
         "--watchdog-ms",
         "2000",
         *CONNECT_TIMEOUT,
+        io=f"udp:127.0.0.1:{port}",
     )
-    emu, rec, _ = start_emulator(tmp, "step", port)
-    tick = wait_ticks(emu, 300)  # after real measurements: the first measurement's sender is the device
+    # the loop listens; 300 ticks later real measurements were answered: the first
+    # measurement's sender is the device
+    tick = emu.wait_ticks(emu.tick + 300)
     other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     other.bind(("127.0.0.1", 0))
     # "tick N" is printed after measurement N-1 was sent: the device's seq + 5 from a second host
@@ -61,13 +75,14 @@ def scenario_step(tmp, ctl):
     for i in range(5):
         other.sendto(b"RDHM" + bytes(10), ("127.0.0.1", port))  # wrong size
         other.sendto(struct.pack("<4sIddd", b"JUNK", 1, 0.0, 0.0, 0.0), ("127.0.0.1", port))  # wrong magic
-        # right size and magic, seq implausibly far ahead (emulator seq is small)
+        # right size and magic, seq implausibly far ahead of the device's
         other.sendto(measurement(1_000_000_000 + i, 50.0), ("127.0.0.1", port))
         for key in ("size", "magic", "jump"):
             sent[key] += 1
         time.sleep(0.05)
     rc, out, err = finish(run)
-    record = stop_emulator(emu, rec)
+    emu.wait_ticks(emu.tick + 100)  # the emulator's next ticks take the safe command in
+    record = emu.stop()
     quiet = nothing_received(other)
     other.close()
     return {
@@ -83,8 +98,10 @@ def scenario_step(tmp, ctl):
 
 
 def scenario_drop_then_kill(tmp, ctl):
-    """5 % of the datagrams dropped both ways for a while, then the emulator is killed."""
-    run, port, log, stats = start_runner(
+    """5 % of the datagrams dropped both ways for some 1500 samples, then the emulator is killed."""
+    port = free_udp_port()
+    emu = Emulator(tmp, "drop", port, "--drop", "0.05", "--seed", "3")
+    run, _port, log, stats = start_runner(
         tmp,
         "drop",
         str(ctl),
@@ -95,22 +112,46 @@ def scenario_drop_then_kill(tmp, ctl):
         "--watchdog-ms",
         "200",
         *CONNECT_TIMEOUT,
+        io=f"udp:127.0.0.1:{port}",
     )
-    emu, _rec, _ = start_emulator(tmp, "drop", port, "--drop", "0.05", "--seed", "3")
-    wait_ticks(emu, 1500)
-    emu.kill()
+    emu.started()
+    emu.wait_ticks(emu.tick + 1500)  # the loop listens: ticks from here on are its samples
+    emu.proc.kill()
     t_kill = time.monotonic()
     rc, _out, err = finish(run)
     wall = time.monotonic() - t_kill
-    emu.communicate()
+    emu.wait()
     return {"rc": rc, "err": err, "wall_s": wall, "stats": json.loads(stats.read_text()), "log": log}
 
 
+def _second_signals_while_writing(proc, directory):
+    """SIGINT and SIGTERM in turn, sent as soon as a temporary file of the log, its sidecar or
+    the statistics appears in ``directory`` (they are being written), and again while one is
+    there; the names of the signals so sent."""
+    sent = []
+    turn = [signal.SIGINT, signal.SIGTERM]
+    t0 = time.monotonic()
+    while proc.poll() is None and time.monotonic() - t0 < WAIT_S:
+        if any(".tmp." in name for name in os.listdir(directory)):
+            sig = turn[len(sent) % 2]
+            proc.send_signal(sig)
+            sent.append(signal.Signals(sig).name.lower())
+            time.sleep(0.002)
+        else:
+            time.sleep(0.0002)
+    return sent
+
+
 def scenario_sigint(tmp, ctl):
-    """SIGINT in the middle of a run, just after a forged command reached the device: one
-    datagram with seq = the device's current + 2**31 - 1 and 12 Nm."""
-    run, port, log, stats = start_runner(
-        tmp,
+    """SIGINT in the middle of a run, some 4000 samples in, after a forged command reached the
+    device: one datagram with seq = the device's current + 2**31 - 1 and 12 Nm; then second
+    signals while the log and statistics are written."""
+    port = free_udp_port()
+    emu = Emulator(tmp, "int", port)
+    own = tmp / "int"  # the runner's files alone: the temporary ones are watched for
+    own.mkdir()
+    run, _port, log, stats = start_runner(
+        own,
         "int",
         str(ctl),
         "--setpoint",
@@ -120,64 +161,71 @@ def scenario_sigint(tmp, ctl):
         "--watchdog-ms",
         "2000",
         *CONNECT_TIMEOUT,
+        io=f"udp:127.0.0.1:{port}",
     )
-    emu, rec, emu_addr = start_emulator(tmp, "int", port)
-    tick = wait_ticks(emu, 400)
+    emu_addr = emu.started().address
+    tick = emu.wait_ticks(emu.tick + 400)
     # "tick N" is printed after measurement N-1 was sent: the device applied up to N-2 by then
     forged = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     forged.sendto(command(tick - 2 + 2**31 - 1, 12.0), emu_addr)
     forged.close()
-    tick = wait_ticks(emu, tick + 200)  # the runner's next 200 commands, on the device or not
+    emu.wait_ticks(tick + SIGINT_TICKS)  # the runner's next commands, on the device or not
     run.send_signal(signal.SIGINT)
+    sent = _second_signals_while_writing(run, own)
     rc, _out, err = finish(run)
-    t = int(emu.stdout.readline().split()[1])
-    wait_ticks(emu, t + 100)  # the emulator's next ticks take the safe command in
-    record = stop_emulator(emu, rec)
-    return {"rc": rc, "err": err, "stats": json.loads(stats.read_text()), "log": log, "record": record}
+    emu.wait_ticks(emu.tick + 100)  # the emulator's next ticks take the safe command in
+    record = emu.stop()
+    return {
+        "rc": rc,
+        "err": err,
+        "stats": json.loads(stats.read_text()) if stats.exists() else None,
+        "log": log,
+        "record": record,
+        "sent_during_write": sent,
+        "files": sorted(os.listdir(own)),
+    }
+
+
+# -- scenarios with the runner in this process and the test as the device ------------------------
+def _udp_argv(ctl, log, stats, *args):
+    return ["run", str(ctl), "--io", "udp:127.0.0.1:0", "--log", str(log), "--stats-json", str(stats), *args]
 
 
 def scenario_scripted(tmp, ctl):
     """The test is the device: every kind of bad datagram, in lockstep, answers checked; a
     second socket sends the measurement the device would send 5 samples later."""
-    run, port, log, stats = start_runner(
-        tmp,
-        "script",
-        str(ctl),
-        "--setpoint",
-        "step:1.0",
-        "--duration",
-        "0.03",
-        "--watchdog-ms",
-        "5000",
-        "--rt-priority",
-        "0",
-        *CONNECT_TIMEOUT,
-    )
-    dev = ScriptedDevice()
-    dev.dest = dest = ("127.0.0.1", port)
-    other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    other.bind(("127.0.0.1", 0))
-    answers = []
-    for s in (0, 1, 2):
-        dev.meas(s)
+    log, stats = tmp / "script.csv", tmp / "script.json"
+    argv = _udp_argv(ctl, log, stats, "--setpoint", "step:1.0", "--duration", "0.03", "--watchdog-ms", "5000")
+    argv += ["--rt-priority", "0", *CONNECT_TIMEOUT]
+
+    def device(port):
+        dev = ScriptedDevice()
+        dev.dest = dest = ("127.0.0.1", port)
+        other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        other.bind(("127.0.0.1", 0))
+        answers = []
+        for s in (0, 1, 2):
+            dev.meas(s)
+            answers.append(dev.answer())
+        other.sendto(measurement(2 + 5, 0.0), dest)  # a second host, seq+5
+        dev.meas(2)  # duplicate
+        dev.meas(1)  # out of order
+        dev.sock.sendto(b"\x00" * 7, dest)  # wrong size
+        dev.sock.sendto(struct.pack("<4sIddd", b"RDHX", 3, 0.0, 0.0, 0.0), dest)  # wrong magic
+        dev.sock.sendto(measurement(2 + 10_000, 0.0), dest)  # seq jump
+        dev.meas(3)
+        answers.append(dev.answer())  # the next answer is seq 3: nothing above was answered
+        dev.meas(5)  # seq 4 lost
         answers.append(dev.answer())
-    other.sendto(measurement(2 + 5, 0.0), dest)  # a second host, seq+5
-    dev.meas(2)  # duplicate
-    dev.meas(1)  # out of order
-    dev.sock.sendto(b"\x00" * 7, dest)  # wrong size
-    dev.sock.sendto(struct.pack("<4sIddd", b"RDHX", 3, 0.0, 0.0, 0.0), dest)  # wrong magic
-    dev.sock.sendto(measurement(2 + 10_000, 0.0), dest)  # seq jump
-    dev.meas(3)
-    answers.append(dev.answer())  # the next answer is seq 3: nothing above was answered
-    dev.meas(5)  # seq 4 lost
-    answers.append(dev.answer())
-    dev.meas(6, tp=math.nan)  # non-finite measurement: the fault path
-    answers.append(dev.answer())
-    for s in range(7, 30):
-        dev.meas(s)
+        dev.meas(6, tp=math.nan)  # non-finite measurement: the fault path
         answers.append(dev.answer())
-    final = dev.answer()  # the safe stop's one extra command
-    rc, _out, err = finish(run)
+        for s in range(7, 30):
+            dev.meas(s)
+            answers.append(dev.answer())
+        final = dev.answer()  # the safe stop's one extra command
+        return dev, other, answers, final
+
+    rc, err, (dev, other, answers, final) = run_in_process(argv, device)
     dev.close()
     quiet = nothing_received(other)
     other.close()
@@ -196,32 +244,21 @@ def scenario_device_given(tmp, ctl):
     """``--device``: another socket sends first and is ignored; the device runs in lockstep."""
     dev = ScriptedDevice()
     host, dport = dev.address
-    run, port, _log, stats = start_runner(
-        tmp,
-        "given",
-        str(ctl),
-        "--setpoint",
-        "step:1.0",
-        "--duration",
-        "0.02",
-        "--watchdog-ms",
-        "5000",
-        "--rt-priority",
-        "0",
-        "--device",
-        f"{host}:{dport}",
-        *CONNECT_TIMEOUT,
-    )
-    dev.dest = ("127.0.0.1", port)
-    other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    other.bind(("127.0.0.1", 0))
-    other.sendto(measurement(100, 0.0), dev.dest)  # first, but not the device
-    answers = []
-    for s in range(20):
-        dev.meas(s)
-        answers.append(dev.answer())
-    final = dev.answer()
-    rc, _out, err = finish(run)
+    argv = _udp_argv(ctl, tmp / "given.csv", tmp / "given.json", "--setpoint", "step:1.0", "--duration", "0.02")
+    argv += ["--watchdog-ms", "5000", "--rt-priority", "0", "--device", f"{host}:{dport}", *CONNECT_TIMEOUT]
+
+    def device(port):
+        dev.dest = ("127.0.0.1", port)
+        other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        other.bind(("127.0.0.1", 0))
+        other.sendto(measurement(100, 0.0), dev.dest)  # first, but not the device
+        answers = []
+        for s in range(20):
+            dev.meas(s)
+            answers.append(dev.answer())
+        return other, answers, dev.answer()
+
+    rc, err, (other, answers, final) = run_in_process(argv, device)
     dev.close()
     quiet = nothing_received(other)
     other.close()
@@ -230,7 +267,7 @@ def scenario_device_given(tmp, ctl):
         "err": err,
         "answers": answers,
         "final": final,
-        "stats": json.loads(stats.read_text()),
+        "stats": json.loads((tmp / "given.json").read_text()),
         "device": f"{host}:{dport}",
         "other_received_nothing": quiet,
     }
@@ -240,79 +277,53 @@ def scenario_device_silent(tmp, ctl):
     """``--device`` that never sends while another socket does: the connect timeout stops it."""
     dev = ScriptedDevice()
     host, dport = dev.address
-    run, port, log, stats = start_runner(
-        tmp,
-        "silent",
-        str(ctl),
-        "--setpoint",
-        "step:1.0",
-        "--duration",
-        "1",
-        "--rt-priority",
-        "0",
-        "--device",
-        f"{host}:{dport}",
-        "--connect-timeout",
-        "1.5",
-    )
-    other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    other.bind(("127.0.0.1", 0))
-    for s in range(3):
-        other.sendto(measurement(s, 0.0), ("127.0.0.1", port))
-    rc, _out, err = finish(run)
+    log, stats = tmp / "silent.csv", tmp / "silent.json"
+    argv = _udp_argv(ctl, log, stats, "--setpoint", "step:1.0", "--duration", "1", "--rt-priority", "0")
+    argv += ["--device", f"{host}:{dport}", "--connect-timeout", "1.5"]
+
+    def device(port):
+        other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        other.bind(("127.0.0.1", 0))
+        for s in range(3):
+            other.sendto(measurement(s, 0.0), ("127.0.0.1", port))
+        return other
+
+    rc, err, other = run_in_process(argv, device)
     quiet = nothing_received(other) and nothing_received(dev.sock)
     dev.close()
     other.close()
     return {"rc": rc, "err": err, "stats": json.loads(stats.read_text()), "log": log, "quiet": quiet}
 
 
-def scenario_device_first(tmp, ctl):
-    """The device sends before the runner is ready (it binds, then starts up): what queued in
-    between is discarded, not answered in a late burst."""
-    port = free_udp_port()
-    emu, rec, _ = start_emulator(tmp, "first", port)
-    wait_ticks(emu, 100)  # sending (into the void) before the runner exists
-    run, _port, _log, stats = start_runner(
-        tmp,
-        "first",
-        str(ctl),
-        "--setpoint",
-        "step:0.5",
-        "--duration",
-        "1",
-        *CONNECT_TIMEOUT,
-        io=f"udp:127.0.0.1:{port}",
-    )
-    rc, _out, err = finish(run)
-    t = int(emu.stdout.readline().split()[1])
-    wait_ticks(emu, t + 100)
-    record = stop_emulator(emu, rec)
-    return {"rc": rc, "err": err, "stats": json.loads(stats.read_text()), "record": record}
-
-
-SCENARIOS = {
+PROCESSES = {
     "step": scenario_step,
     "drop": scenario_drop_then_kill,
     "sigint": scenario_sigint,
+}
+IN_PROCESS = {
     "scripted": scenario_scripted,
     "given": scenario_device_given,
     "silent": scenario_device_silent,
-    "first": scenario_device_first,
 }
+
+
+def _outcome(f, *args):
+    try:
+        return f(*args)
+    except Exception as exc:  # reported by the test of that scenario
+        return exc
 
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("udp")
     ctl = write_ctl(tmp / "ctl.json")
-    with ThreadPoolExecutor(len(SCENARIOS)) as ex:
-        futures = {name: ex.submit(f, tmp, ctl) for name, f in SCENARIOS.items()}
-        out = {}
-        for name, fut in futures.items():
-            try:
-                out[name] = fut.result()
-            except Exception as exc:  # reported by the test of that scenario
-                out[name] = exc
+    with ThreadPoolExecutor(len(PROCESSES)) as ex:
+        futures = {name: ex.submit(_outcome, f, tmp, ctl) for name, f in PROCESSES.items()}
+        # meanwhile the in-process runs, one after the other in the main thread (the runner's
+        # signal handlers are the main thread's)
+        out = {name: _outcome(f, tmp, ctl) for name, f in IN_PROCESS.items()}
+        out.update({name: fut.result() for name, fut in futures.items()})
     return out
 
 
@@ -471,7 +482,7 @@ def test_a_silent_device_ends_the_run_at_the_connect_timeout(results):
 
 
 def test_what_queued_before_the_loop_is_not_answered_late(results):
-    r = get(results, "first")
+    r = get(results, "step")  # the device was sending before the runner started
     assert r["rc"] == 0, r["err"]
     rec = r["record"]
     # ticks from sending a measurement to receiving its command, for every command of the run;
@@ -486,3 +497,21 @@ def test_what_queued_before_the_loop_is_not_answered_late(results):
     # between binding and the loop takes longer than a sample period): those were discarded
     assert r["stats"]["counts"]["discarded_at_start"] >= 1
     assert rec["commands_stale"] == 0 and rec["commands_unsolicited"] == 0
+
+
+# -- a second signal while the files are written -------------------------------------------------
+@pytest.mark.parametrize("second", ["sigint", "sigterm"])
+def test_a_second_signal_while_the_log_is_written_loses_nothing(results, second):
+    r = get(results, "sigint")
+    assert second in r["sent_during_write"], f"the log was written before the test could send {second}"
+    # the first signal decides the stop; the second was noted while finishing and ignored
+    assert r["rc"] == EXIT_SIGINT, r["err"]
+    stats = r["stats"]
+    assert stats["stop"]["reason"] == "sigint"
+    assert second in stats["stop"]["signals_while_finishing"]
+    # the log, its sidecar and the statistics, complete; no temporary file left
+    assert r["files"] == ["int.csv", "int.csv.units.json", "int.json"]
+    rows = read_log(r["log"], ["seq", "command"])
+    assert rows["seq"].size == stats["counts"]["samples"] > 1000
+    # every sample's row, in order (a lost sample has its row too): the device's seqs, one by one
+    np.testing.assert_array_equal(rows["seq"], rows["seq"][0] + np.arange(rows["seq"].size))

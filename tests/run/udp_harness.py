@@ -1,22 +1,27 @@
 """Processes for the cross-process tests of rdht run: the runner and rdht serve-twin started as
-real processes on 127.0.0.1, and a scripted device (the test itself speaking the protocol).
-Every wait is bounded; nothing here measures time."""
+real processes on 127.0.0.1, the runner in this process beside a scripted device (the test
+itself speaking the protocol). Every wait is bounded; nothing here measures time."""
 
+import contextlib
+import io
 import json
 import math
+import re
 import signal
 import socket
 import struct
 import subprocess
 import sys
+import threading
 import time
 
 from rdht import TorqueController
+from rdht.cli import main
 from rdht.model.plant import PlantModel
 
 PY = [sys.executable, "-m", "rdht"]
 START_TIMEOUT_S = 60.0  # imports on a loaded machine; a bound, not a measurement
-# the runner waits this long for the device's first measurement: the emulator is started after
+# the runner waits this long for the device's first measurement: the emulator is started beside
 # the runner and imports for a while (a bound, not a measurement)
 CONNECT_TIMEOUT = ["--connect-timeout", "120"]
 
@@ -41,7 +46,8 @@ def wait_line(stream, text):
 
 
 def start_runner(tmp, name, *args, io="udp:127.0.0.1:0"):
-    """``rdht run ... --io IO`` with a log and statistics; returns (process, port, log, stats)."""
+    """``rdht run ... --io IO`` with a log and statistics, once its loop listens; returns
+    (process, port, log, stats)."""
     log, stats = tmp / f"{name}.csv", tmp / f"{name}.json"
     proc = subprocess.Popen(
         [*PY, "run", *args, "--io", io, "--log", str(log), "--stats-json", str(stats)],
@@ -55,44 +61,80 @@ def start_runner(tmp, name, *args, io="udp:127.0.0.1:0"):
     return proc, port, log, stats
 
 
-def start_emulator(tmp, name, port, *args):
-    """``rdht serve-twin`` sending to ``port``; returns (process, record path, its own address)."""
-    # SCHED_FIFO when permitted, so a loaded machine does not starve the device's clock (the
-    # tests hold without it: they follow the emulator's ticks, not the wall clock)
-    rec = tmp / f"{name}.rec.json"
-    proc = subprocess.Popen(
-        [
-            *PY,
-            "serve-twin",
-            "--port",
-            str(port),
-            "--record-last",
-            str(rec),
-            "--rt-priority",
-            "60",
-            "--progress-every",
-            "100",
-            *args,
-        ],
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    line = wait_line(proc.stderr, "sending measurements")
-    host, eport = line.split(" from udp:")[1].split(" ")[0].rsplit(":", 1)
-    return proc, rec, (host, int(eport))
+class Emulator:
+    """``rdht serve-twin`` sending to ``port`` as a process. A thread reads its progress lines
+    (``tick N``, printed after measurement N-1 was sent), so that the test can wait on the
+    device's clock and knows the device's latest tick at any moment."""
 
+    def __init__(self, tmp, name, port, *args):
+        # SCHED_FIFO when permitted, so a loaded machine does not starve the device's clock (the
+        # tests hold without it: they follow the emulator's ticks, not the wall clock)
+        self.rec = tmp / f"{name}.rec.json"
+        self.proc = subprocess.Popen(
+            [
+                *PY,
+                "serve-twin",
+                "--port",
+                str(port),
+                "--record-last",
+                str(self.rec),
+                "--rt-priority",
+                "60",
+                "--progress-every",
+                "100",
+                *args,
+            ],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        self.address = None
+        self.tick = 0
+        self._ended = False
+        self._changed = threading.Condition()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
 
-def wait_ticks(proc, n):
-    """Block until the emulator has sent ``n`` ticks (its progress lines on stdout); returns
-    the tick count of the line that said so."""
-    while True:
-        line = proc.stdout.readline()
-        if not line:
-            raise AssertionError("the emulator ended early")
-        if line.startswith("tick ") and int(line.split()[1]) >= n:
-            return int(line.split()[1])
+    def _read(self):
+        for line in self.proc.stdout:
+            if line.startswith("tick "):
+                with self._changed:
+                    self.tick = int(line.split()[1])
+                    self._changed.notify_all()
+        with self._changed:
+            self._ended = True
+            self._changed.notify_all()
+
+    def started(self):
+        """Wait until it sends measurements; its own address is then known. Returns self."""
+        line = wait_line(self.proc.stderr, "sending measurements")
+        host, port = line.split(" from udp:")[1].split(" ")[0].rsplit(":", 1)
+        self.address = (host, int(port))
+        return self
+
+    def wait_ticks(self, n):
+        """Block until the emulator has sent ``n`` ticks; returns its latest tick by then."""
+        with self._changed:
+            if not self._changed.wait_for(lambda: self.tick >= n or self._ended, START_TIMEOUT_S + n * 1e-3):
+                raise AssertionError(f"the emulator did not reach tick {n} (at {self.tick})")
+            if self.tick < n:
+                raise AssertionError(f"the emulator ended early, at tick {self.tick}")
+            return self.tick
+
+    def stop(self):
+        """SIGTERM, then its record (the emulator ends cleanly, exit 0)."""
+        self.proc.send_signal(signal.SIGTERM)
+        rc, err = self.wait()
+        assert rc == 0, err
+        return json.loads(self.rec.read_text())
+
+    def wait(self, timeout=180):
+        """Wait for the process to end; (exit code, the rest of its stderr)."""
+        err = self.proc.stderr.read()
+        self.proc.wait(timeout)
+        self._reader.join(timeout)
+        return self.proc.returncode, err
 
 
 def finish(proc, timeout=180):
@@ -100,11 +142,48 @@ def finish(proc, timeout=180):
     return proc.returncode, out, err
 
 
-def stop_emulator(proc, rec):
-    proc.send_signal(signal.SIGTERM)
-    rc, _out, err = finish(proc)
-    assert rc == 0, err
-    return json.loads(rec.read_text())
+class _Listening(io.StringIO):
+    """The stderr of an in-process run: says when the runner's loop listens, and on which port
+    (the line is printed once the loop is about to read the device's first measurement)."""
+
+    def __init__(self):
+        super().__init__()
+        self.port = None
+        self.ready = threading.Event()
+
+    def write(self, s):
+        n = super().write(s)
+        if not self.ready.is_set():
+            m = re.search(r"listening on udp:127\.0\.0\.1:(\d+)", self.getvalue())
+            if m:
+                self.port = int(m.group(1))
+                self.ready.set()
+        return n
+
+
+def run_in_process(argv, device):
+    """``rdht run ARGV`` in this process (in the main thread, which holds the signal handlers)
+    with ``device(port)`` in a thread once the loop listens; returns (exit code, stderr,
+    ``device``'s result). An exception of ``device`` is raised here."""
+    err = _Listening()
+    result = {}
+
+    def play():
+        try:
+            if not err.ready.wait(START_TIMEOUT_S):
+                raise AssertionError("the runner never listened")
+            result["value"] = device(err.port)
+        except BaseException as exc:  # raised in the caller's thread, below
+            result["error"] = exc
+
+    th = threading.Thread(target=play, daemon=True)
+    th.start()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        rc = main(argv)
+    th.join(START_TIMEOUT_S)
+    if "error" in result:
+        raise result["error"]
+    return rc, err.getvalue(), result.get("value")
 
 
 def free_udp_port():
