@@ -2,8 +2,6 @@
 by rdht identify, and the identified plant compared with the offline twin's."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -13,7 +11,10 @@ from rdht.ident.excitation import chirp, write_columns
 from rdht.twin.bench import Bench, clamped
 from rdht.twin.params import paper_bench
 
-DURATION_S = 3.0
+# the shortest record rdht identify takes for a band from 2 Hz (two periods of its lowest
+# frequency): the two fits compared below see the same noise either way, and agree to a few
+# hundredths of the bounds at this length as at any longer one
+DURATION_S = 2.0
 BAND = ["2", "80"]
 
 
@@ -23,34 +24,13 @@ def _identify(path, input_col, capsys):
 
 
 def test_open_loop_chirp_through_the_twin_identifies_the_twin(tmp_path, capsys):
+    # in this process: what crosses a boundary here is the log file, read back by rdht identify
+    # (the runner's console script and exit codes are tests/run/test_udp_device.py's)
     log = tmp_path / "run.csv"
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "rdht",
-            "run",
-            "--open-loop",
-            "--io",
-            "twin:150",
-            "--setpoint",
-            "chirp:1:100:0.5",
-            "--duration",
-            str(DURATION_S),
-            "--seed",
-            "5",
-            "--log",
-            str(log),
-            "--stats-json",
-            str(tmp_path / "stats.json"),
-            "--rt-priority",
-            "0",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stderr
+    argv = ["run", "--open-loop", "--io", "twin:150", "--setpoint", "chirp:1:100:0.5", "--duration", str(DURATION_S)]
+    argv += ["--seed", "5", "--log", str(log), "--stats-json", str(tmp_path / "stats.json"), "--rt-priority", "0"]
+    assert main(argv) == 0, capsys.readouterr().err
+    capsys.readouterr()
     run = _identify(log, "command", capsys)
 
     # the same chirp on the offline twin (same seed): the run's device applies each command one

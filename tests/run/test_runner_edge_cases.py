@@ -54,7 +54,8 @@ def test_the_longest_wait_is_accepted_and_one_beyond_is_refused():
 # -- the safe stop on a lossy link ---------------------------------------------------------------
 def _device_thread(port, out):
     """A device: sends seq 0, 1, ... (every 50 ms until the runner's loop answers the first,
-    what queued before the loop being discarded), then in lockstep; keeps every datagram."""
+    what queued before the loop being discarded), then in lockstep until the safe stop comes;
+    keeps every datagram, the stop's copies too."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     seq = 0
@@ -68,17 +69,15 @@ def _device_thread(port, out):
             except TimeoutError:
                 if seq > 400:  # 20 s: a bound, not a measurement
                     return
-        sock.settimeout(2.0)  # then lockstep until the runner falls silent
-        while True:
+        sock.settimeout(2.0)  # then lockstep until the runner stops
+        while out["got"][-1][3] != FLAG_STOP:
             sock.sendto(measurement(out["got"][-1][1] + 1, 0.0), ("127.0.0.1", port))
             out["got"].append(struct.unpack("<4sIdI", sock.recvfrom(64)[0]))
-            while True:  # the stop's copies follow the last answer without a measurement
-                sock.settimeout(0.2)
-                try:
-                    out["got"].append(struct.unpack("<4sIdI", sock.recvfrom(64)[0]))
-                except TimeoutError:
-                    break
-            sock.settimeout(2.0)
+        # the stop's copies are sent one after the other, without a measurement between; any
+        # copy beyond them would come as promptly
+        sock.settimeout(0.2)
+        while True:
+            out["got"].append(struct.unpack("<4sIdI", sock.recvfrom(64)[0]))
     except (TimeoutError, OSError):
         pass
     finally:
@@ -88,14 +87,15 @@ def _device_thread(port, out):
 def _run_against(device, device_args, law, sp, link, **runner_kwargs):
     """Run ``law`` over ``link`` against ``device(port, *device_args, out)`` in a thread (it
     appends what it receives to ``out["got"]``); the statistics and ``out``. The link is
-    closed afterwards, and the thread is given a bounded time to end."""
-    out = {"got": []}
+    closed afterwards, ``out["done"]`` set, and the thread is given a bounded time to end."""
+    out = {"got": [], "done": threading.Event()}
     th = threading.Thread(target=device, args=(link.address[1], *device_args, out), daemon=True)
     try:
         th.start()
         stats = Runner(law, sp, link, rt_priority=0, status=False, connect_timeout_s=30.0, **runner_kwargs).run()
     finally:
         link.close()
+        out["done"].set()
     th.join(30.0)
     return stats, out
 
@@ -196,11 +196,13 @@ def test_a_safe_stop_that_could_not_be_sent_is_not_a_completed_run(capsys):
 
 
 def _blind_device(port, n, out):
-    """A device that sends ``n`` measurements, 2 ms apart (the first ones may be discarded as
-    queued before the loop), and expects nothing back."""
+    """A device that sends measurements 2 ms apart (the first ones may be discarded as queued
+    before the loop) until the run has ended, and expects nothing back."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        for s in range(n * 50):  # resends until the runner has taken n (a bound, 5 s at most)
+        for s in range(n * 50):  # until the runner has taken n (a bound, 5 s at most)
+            if out["done"].is_set():
+                break
             sock.sendto(measurement(s, 0.0), ("127.0.0.1", port))
             time.sleep(0.002)
     except OSError:
@@ -273,7 +275,7 @@ def _lossy_device(port, out):
                 if seq > 800:  # 20 s: a bound, not a measurement
                     return
         sock.settimeout(2.0)
-        while True:
+        while out["got"][-1][3] != FLAG_STOP:  # lockstep until the runner stops
             sock.sendto(measurement(out["got"][-1][1] + 2, 0.0), ("127.0.0.1", port))
             out["got"].append(struct.unpack("<4sIdI", sock.recvfrom(64)[0]))
     except (TimeoutError, OSError):
