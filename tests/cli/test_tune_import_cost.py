@@ -21,51 +21,91 @@ TUNE = tune_argv(freq_hz="32.77", zeta="0.0889", delay_ms="3.09")[1:]  # after "
 HEAVY = ("scipy", "numba", "matplotlib")
 
 
-def _imported(argv) -> tuple[set[str], subprocess.CompletedProcess]:
-    """Top-level names of every module a fresh ``python -X importtime ARGV`` process imports
-    (importtime lists each module once, when it is first imported), and the process."""
+# One fresh process runs every command whose check is the same (it imports no scipy, numba or
+# matplotlib), one after the other through rdht.cli.main, with a marker line on stderr before
+# each: every module -X importtime lists is attributed to the command that imported it first,
+# and a command passes only if no heavy module was imported before its end (so an earlier
+# command cannot hide one it would import itself).
+_COMMANDS = {
+    "tune:text": ["tune", *TUNE],
+    "tune:json": ["tune", *TUNE, "--json"],
+    "tune:filtered_smith": ["tune", *TUNE, "--structure", "filtered_smith", "--json"],
+    "tune:save": ["tune", *TUNE, "--save", "{tmp}/ctl.json"],
+    # export reads ctl.json and generates code from the coefficients: no compiled kernel
+    "export:ctl": ["tune", *TUNE, "--structure", "filtered_smith", "--save", "{tmp}/fs.json"],
+    **{
+        f"export:{t}": ["export", "{tmp}/fs.json", "--target", t, "--out", f"{{tmp}}/out_{t}"]
+        for t in ("c", "st", "fmu")
+    },
+}
+_MARK = "rdht-test: command "
+_SCRIPT = f"""
+import contextlib, io, json, sys
+from rdht.cli import main
+results = {{}}
+for name, argv in json.loads(sys.argv[1]).items():
+    print({_MARK!r} + name, file=sys.stderr, flush=True)
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        rc = main(argv)
+    results[name] = {{"rc": rc, "stdout": out.getvalue()}}
+print({_MARK!r} + "end", file=sys.stderr, flush=True)
+print(json.dumps(results))
+"""
+
+
+@pytest.fixture(scope="module")
+def imports(tmp_path_factory):
+    """{command: (top-level names imported by the end of that command, its exit code, its
+    stdout)} from one fresh ``python -X importtime`` process running them all in turn."""
+    tmp = tmp_path_factory.mktemp("imports")
+    commands = {k: [a.format(tmp=tmp) for a in argv] for k, argv in _COMMANDS.items()}
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
     out = subprocess.run(
-        [sys.executable, "-X", "importtime", *argv], capture_output=True, text=True, check=True, env=env
+        [sys.executable, "-X", "importtime", "-c", _SCRIPT, json.dumps(commands)],
+        capture_output=True,
+        text=True,
+        check=True,
+        env=env,
     )
-    names = set()
+    results = json.loads(out.stdout)
+    names, by_end = set(), {}
+    current = None
     for line in out.stderr.splitlines():
-        if line.startswith("import time:") and line.count("|") == 2:
+        if line.startswith(_MARK):
+            if current is not None:
+                by_end[current] = set(names)
+            current = line[len(_MARK) :]
+        elif line.startswith("import time:") and line.count("|") == 2:
             names.add(line.rsplit("|", 1)[1].strip().split(".")[0])
-    return names, out
+    assert current == "end" and set(by_end) == set(commands), out.stderr[-2000:]
+    return {k: (by_end[k], results[k]["rc"], results[k]["stdout"]) for k in commands}, tmp
 
 
-@pytest.mark.parametrize(
-    "extra",
-    [[], ["--json"], ["--structure", "filtered_smith", "--json"], ["--save", "CTL"]],
-    ids=["text", "json", "filtered_smith", "save"],
-)
-def test_rdht_tune_imports_neither_scipy_nor_numba(tmp_path, extra):
-    extra = [str(tmp_path / "ctl.json") if a == "CTL" else a for a in extra]
-    names, out = _imported(["-m", "rdht", "tune", *TUNE, *extra])
+@pytest.mark.parametrize("variant", ["text", "json", "filtered_smith", "save"])
+def test_rdht_tune_imports_neither_scipy_nor_numba(imports, variant):
+    by_command, _ = imports
+    names, rc, stdout = by_command[f"tune:{variant}"]
+    assert rc == 0
     assert "rdht" in names and "numpy" in names  # the check sees the imports at all
     assert not names & set(HEAVY), f"rdht tune imported {sorted(names & set(HEAVY))}"
-    if "--json" in extra:
-        want = extra[extra.index("--structure") + 1] if "--structure" in extra else "smith"
-        assert json.loads(out.stdout)["structure"] == want
-    else:
-        assert "delay-free loop C*P_p0: phase margin" in out.stdout
+    if variant in ("json", "filtered_smith"):
+        want = "filtered_smith" if variant == "filtered_smith" else "smith"
+        assert json.loads(stdout)["structure"] == want
+    elif variant == "text":
+        assert "delay-free loop C*P_p0: phase margin" in stdout
 
 
 @pytest.mark.parametrize("target", ["c", "st", "fmu"])
-def test_rdht_export_imports_neither_scipy_nor_numba(tmp_path, target):
+def test_rdht_export_imports_neither_scipy_nor_numba(imports, target):
     """Export reads ctl.json and generates code from the coefficients: no compiled kernel."""
-    ctl = tmp_path / "ctl.json"
-    subprocess.run(
-        [sys.executable, "-m", "rdht", "tune", *TUNE, "--structure", "filtered_smith", "--save", str(ctl)],
-        check=True,
-        capture_output=True,
-        env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)},
-    )
-    names, _ = _imported(["-m", "rdht", "export", str(ctl), "--target", target, "--out", str(tmp_path / "out")])
+    by_command, tmp = imports
+    assert by_command["export:ctl"][1] == 0
+    names, rc, _ = by_command[f"export:{target}"]
+    assert rc == 0
     assert "rdht" in names and "numpy" in names
     assert not names & set(HEAVY), f"rdht export imported {sorted(names & set(HEAVY))}"
-    assert any((tmp_path / "out").iterdir())
+    assert any((tmp / f"out_{target}").iterdir())
 
 
 def test_a_controller_that_runs_still_loads_numba_and_its_kernel():
