@@ -1,6 +1,8 @@
 """``rdht hri`` and ``rdht bench hri-chirp``: the JSON contract, the port-chirp log and its units,
 and the one-sentence refusals."""
 
+import contextlib
+import io
 import json
 import os
 
@@ -25,6 +27,16 @@ def chirp_log(ctl, tmp_path_factory):
     path = str(tmp_path_factory.mktemp("hri_log") / "hri.csv")
     assert main(["bench", "hri-chirp", ctl, "--duration", "6", "--out", path]) == 0
     return path
+
+
+@pytest.fixture(scope="module")
+def twin_report(ctl):
+    """``rdht hri CTL --json --grid 3``: the report on the twin's own output side (read by the
+    tests that compare a file's output side with it)."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["hri", ctl, "--json", "--grid", "3"]) == 0
+    return json.loads(out.getvalue())
 
 
 def _error(capsys):
@@ -105,7 +117,7 @@ def test_plant_and_port_frf_together_are_refused(ctl, chirp_log, capsys, tmp_pat
     assert not os.path.exists(tmp_path / "x.png")
 
 
-def test_plant_file_and_output_side_file(ctl, tmp_path, capsys):
+def test_plant_file_and_output_side_file(ctl, twin_report, tmp_path, capsys):
     from rdht.model.plant import PlantModel
     from rdht.model.plantfile import PlantFile
 
@@ -118,9 +130,7 @@ def test_plant_file_and_output_side_file(ctl, tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert "side.json" in out["source"] and "plant.json" in out["source"]
     # more damping at the output than the twin's viscous 0.02: the effective damping is higher
-    assert main(["hri", ctl, "--json", "--grid", "3"]) == 0
-    twin = json.loads(capsys.readouterr().out)
-    assert out["min_real_part"] > twin["min_real_part"]
+    assert out["min_real_part"] > twin_report["min_real_part"]
     side.write_text(json.dumps({**d, "stiffnes": 1.0}))
     assert main(["hri", ctl, "--output-side", str(side)]) == 2
     assert "unknown key 'stiffnes'" in _error(capsys)
@@ -144,7 +154,7 @@ def test_hri_chirp_refuses_bad_flags(ctl, tmp_path, capsys, flags, match):
     assert not out.exists()
 
 
-def test_output_side_file_with_the_motor_side_is_the_twins(ctl, tmp_path, capsys):
+def test_output_side_file_with_the_motor_side_is_the_twins(ctl, twin_report, tmp_path, capsys):
     # the twin's own output side written as a file (the motor side given, the transmission
     # solved) reproduces the default report exactly; without a stiffness or a motor side it is
     # refused in one sentence
@@ -158,10 +168,8 @@ def test_output_side_file_with_the_motor_side_is_the_twins(ctl, tmp_path, capsys
     side.write_text(json.dumps(d))
     assert main(["hri", ctl, "--output-side", str(side), "--json", "--grid", "3"]) == 0
     from_file = json.loads(capsys.readouterr().out)
-    assert main(["hri", ctl, "--json", "--grid", "3"]) == 0
-    default = json.loads(capsys.readouterr().out)
-    assert from_file["min_real_part"] == default["min_real_part"]
-    assert from_file["stable_region"] == default["stable_region"]
+    assert from_file["min_real_part"] == twin_report["min_real_part"]
+    assert from_file["stable_region"] == twin_report["stable_region"]
     del d["motor_inertia_kgm2"]
     side.write_text(json.dumps(d))
     assert main(["hri", ctl, "--output-side", str(side)]) == 2
