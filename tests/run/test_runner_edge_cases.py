@@ -52,10 +52,11 @@ def test_the_longest_wait_is_accepted_and_one_beyond_is_refused():
 
 
 # -- the safe stop on a lossy link ---------------------------------------------------------------
-def _device_thread(port, out):
-    """A device: sends seq 0, 1, ... (every 50 ms until the runner's loop answers the first,
-    what queued before the loop being discarded), then in lockstep until the safe stop comes;
-    keeps every datagram, the stop's copies too."""
+def _lockstep_device(port, stride, out):
+    """A device: sends seq 0, ``stride``, 2 ``stride``, ... (every 50 ms until the runner's loop
+    answers the first, what queued before the loop being discarded), then in lockstep, its seq
+    advancing by ``stride`` (2: every other measurement lost), until the safe stop comes; keeps
+    every datagram, the stop's copies too."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     seq = 0
@@ -63,15 +64,15 @@ def _device_thread(port, out):
         sock.settimeout(0.05)
         while not out["got"]:
             sock.sendto(measurement(seq, 0.0), ("127.0.0.1", port))
-            seq += 1
+            seq += stride
             try:
                 out["got"].append(struct.unpack("<4sIdI", sock.recvfrom(64)[0]))
             except TimeoutError:
-                if seq > 400:  # 20 s: a bound, not a measurement
+                if seq > 400 * stride:  # 20 s: a bound, not a measurement
                     return
         sock.settimeout(2.0)  # then lockstep until the runner stops
         while out["got"][-1][3] != FLAG_STOP:
-            sock.sendto(measurement(out["got"][-1][1] + 1, 0.0), ("127.0.0.1", port))
+            sock.sendto(measurement(out["got"][-1][1] + stride, 0.0), ("127.0.0.1", port))
             out["got"].append(struct.unpack("<4sIdI", sock.recvfrom(64)[0]))
         # the stop's copies are sent one after the other, without a measurement between; any
         # copy beyond them would come as promptly
@@ -106,7 +107,7 @@ def test_the_safe_stop_survives_the_loss_of_one_datagram():
     # applies a command for the seq it already applied again, so a copy changes nothing)
     n = 20
     sp = parse_setpoint("step:3", n * 1e-3, 1e-3)
-    stats, out = _run_against(_device_thread, (), OpenLoop(5.0, 1e-3), sp, UdpLink("127.0.0.1", 0), watchdog_s=5.0)
+    stats, out = _run_against(_lockstep_device, (1,), OpenLoop(5.0, 1e-3), sp, UdpLink("127.0.0.1", 0), watchdog_s=5.0)
     assert stats["stop"]["reason"] == "completed" and stats["counts"]["samples"] == n
     answers = [g for g in out["got"] if g[3] != FLAG_STOP]
     stops = [g for g in out["got"] if g[3] == FLAG_STOP]
@@ -260,36 +261,12 @@ def test_an_ipv6_listening_address_is_printed_as_udp_io_takes_it(capsys):
 
 
 # -- saturation on a link that loses samples -----------------------------------------------------
-def _lossy_device(port, out):
-    """A device whose every other measurement is lost (seq 0, 2, 4, ...), in lockstep."""
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    seq = 0
-    try:
-        sock.settimeout(0.05)
-        while not out["got"]:  # until the loop is up (what queued before it is discarded)
-            sock.sendto(measurement(seq, 0.0), ("127.0.0.1", port))
-            seq += 2
-            try:
-                out["got"].append(struct.unpack("<4sIdI", sock.recvfrom(64)[0]))
-            except TimeoutError:
-                if seq > 800:  # 20 s: a bound, not a measurement
-                    return
-        sock.settimeout(2.0)
-        while out["got"][-1][3] != FLAG_STOP:  # lockstep until the runner stops
-            sock.sendto(measurement(out["got"][-1][1] + 2, 0.0), ("127.0.0.1", port))
-            out["got"].append(struct.unpack("<4sIdI", sock.recvfrom(64)[0]))
-    except (TimeoutError, OSError):
-        pass
-    finally:
-        sock.close()
-
-
 def test_a_lost_sample_after_a_command_at_the_limit_is_time_at_the_limit():
     # the device holds the last command while samples are lost: at the limit, that is time at
     # the limit. Only the answered samples counted, so with every other sample lost the device
     # sat at the limit for twice --max-saturation-ms before the stop
     sp = parse_setpoint("step:0", 0.5, 1e-3)
-    stats, _ = _run_against(_lossy_device, (), _AtTheLimit(), sp, UdpLink("127.0.0.1", 0))
+    stats, _ = _run_against(_lockstep_device, (2,), _AtTheLimit(), sp, UdpLink("127.0.0.1", 0))
     c = stats["counts"]
     assert stats["stop"]["reason"] == "saturation"
     assert c["lost"] == c["answered"] - 1  # every other sample, from the first answered on

@@ -43,6 +43,13 @@ SIGINT_TICKS = 4000
 WAIT_S = 60.0  # a bound on each wait below, not a measurement
 
 
+def _bound_socket():
+    """A second host on 127.0.0.1."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    return sock
+
+
 # -- scenarios with two processes (each in its own thread, all at once) ---------------------------
 def scenario_step(tmp, ctl):
     """The device first (it binds, then sends into the void while the runner starts up), then a
@@ -67,8 +74,7 @@ def scenario_step(tmp, ctl):
     # the loop listens; 300 ticks later real measurements were answered: the first
     # measurement's sender is the device
     tick = emu.wait_ticks(emu.tick + 300)
-    other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    other.bind(("127.0.0.1", 0))
+    other = _bound_socket()
     # "tick N" is printed after measurement N-1 was sent: the device's seq + 5 from a second host
     other.sendto(measurement(tick - 1 + 5, 0.0), ("127.0.0.1", port))
     sent = {"ahead": 1, "size": 0, "magic": 0, "jump": 0}
@@ -191,18 +197,33 @@ def _udp_argv(ctl, log, stats, *args):
     return ["run", str(ctl), "--io", "udp:127.0.0.1:0", "--log", str(log), "--stats-json", str(stats), *args]
 
 
+def _lockstep(argv, stats, dev, other, device):
+    """The run in this process with ``device(port)`` (returning its answers and the safe stop's
+    command) as the device; the sockets closed after it, and whether ``other`` received nothing."""
+    rc, err, (answers, final) = run_in_process(argv, device)
+    dev.close()
+    quiet = nothing_received(other)
+    other.close()
+    return {
+        "rc": rc,
+        "err": err,
+        "answers": answers,
+        "final": final,
+        "stats": json.loads(stats.read_text()),
+        "other_received_nothing": quiet,
+    }
+
+
 def scenario_scripted(tmp, ctl):
     """The test is the device: every kind of bad datagram, in lockstep, answers checked; a
     second socket sends the measurement the device would send 5 samples later."""
     log, stats = tmp / "script.csv", tmp / "script.json"
     argv = _udp_argv(ctl, log, stats, "--setpoint", "step:1.0", "--duration", "0.03", "--watchdog-ms", "5000")
     argv += ["--rt-priority", "0", *CONNECT_TIMEOUT]
+    dev, other = ScriptedDevice(), _bound_socket()
 
     def device(port):
-        dev = ScriptedDevice()
         dev.dest = dest = ("127.0.0.1", port)
-        other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        other.bind(("127.0.0.1", 0))
         answers = []
         for s in (0, 1, 2):
             dev.meas(s)
@@ -222,22 +243,9 @@ def scenario_scripted(tmp, ctl):
         for s in range(7, 30):
             dev.meas(s)
             answers.append(dev.answer())
-        final = dev.answer()  # the safe stop's one extra command
-        return dev, other, answers, final
+        return answers, dev.answer()  # and the safe stop's one extra command
 
-    rc, err, (dev, other, answers, final) = run_in_process(argv, device)
-    dev.close()
-    quiet = nothing_received(other)
-    other.close()
-    return {
-        "rc": rc,
-        "err": err,
-        "answers": answers,
-        "final": final,
-        "stats": json.loads(stats.read_text()),
-        "log": log,
-        "other_received_nothing": quiet,
-    }
+    return {**_lockstep(argv, stats, dev, other, device), "log": log}
 
 
 def scenario_device_given(tmp, ctl):
@@ -246,31 +254,18 @@ def scenario_device_given(tmp, ctl):
     host, dport = dev.address
     argv = _udp_argv(ctl, tmp / "given.csv", tmp / "given.json", "--setpoint", "step:1.0", "--duration", "0.02")
     argv += ["--watchdog-ms", "5000", "--rt-priority", "0", "--device", f"{host}:{dport}", *CONNECT_TIMEOUT]
+    other = _bound_socket()
 
     def device(port):
         dev.dest = ("127.0.0.1", port)
-        other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        other.bind(("127.0.0.1", 0))
         other.sendto(measurement(100, 0.0), dev.dest)  # first, but not the device
         answers = []
         for s in range(20):
             dev.meas(s)
             answers.append(dev.answer())
-        return other, answers, dev.answer()
+        return answers, dev.answer()
 
-    rc, err, (other, answers, final) = run_in_process(argv, device)
-    dev.close()
-    quiet = nothing_received(other)
-    other.close()
-    return {
-        "rc": rc,
-        "err": err,
-        "answers": answers,
-        "final": final,
-        "stats": json.loads((tmp / "given.json").read_text()),
-        "device": f"{host}:{dport}",
-        "other_received_nothing": quiet,
-    }
+    return {**_lockstep(argv, tmp / "given.json", dev, other, device), "device": f"{host}:{dport}"}
 
 
 def scenario_device_silent(tmp, ctl):
@@ -280,15 +275,13 @@ def scenario_device_silent(tmp, ctl):
     log, stats = tmp / "silent.csv", tmp / "silent.json"
     argv = _udp_argv(ctl, log, stats, "--setpoint", "step:1.0", "--duration", "1", "--rt-priority", "0")
     argv += ["--device", f"{host}:{dport}", "--connect-timeout", "1.5"]
+    other = _bound_socket()
 
     def device(port):
-        other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        other.bind(("127.0.0.1", 0))
         for s in range(3):
             other.sendto(measurement(s, 0.0), ("127.0.0.1", port))
-        return other
 
-    rc, err, other = run_in_process(argv, device)
+    rc, err, _ = run_in_process(argv, device)
     quiet = nothing_received(other) and nothing_received(dev.sock)
     dev.close()
     other.close()
