@@ -9,6 +9,8 @@ from rdht.run.runner import OpenLoop, Runner
 from rdht.run.setpoints import parse_setpoint
 from rdht.twin.live import LiveTwin
 
+_TWIN = ["run", "--open-loop", "--io", "twin", "--setpoint", "step:1"]
+
 
 @pytest.mark.parametrize(
     "argv, match",
@@ -19,25 +21,25 @@ from rdht.twin.live import LiveTwin
             "--open-loop sends the setpoint as the motor command and takes no controller file",
         ),
         (["run", "--open-loop", "--io", "serial:x", "--setpoint", "step:1", "--duration", "1"], "--io: io 'serial:x'"),
-        (["run", "--open-loop", "--io", "twin", "--setpoint", "step:1"], "--duration is needed"),
+        (_TWIN, "--duration is needed"),
         (
             ["run", "--open-loop", "--io", "twin", "--setpoint", "pulse:1", "--duration", "1"],
             "--setpoint: setpoint 'pulse:1'",
         ),
         (
-            ["run", "--open-loop", "--io", "twin", "--setpoint", "step:1", "--duration", "1", "--watchdog-ms", "0"],
+            [*_TWIN, "--duration", "1", "--watchdog-ms", "0"],
             "--watchdog-ms must be > 0",
         ),
         (
-            ["run", "--open-loop", "--io", "twin", "--setpoint", "step:1", "--duration", "-1"],
+            [*_TWIN, "--duration", "-1"],
             "--duration must be > 0 s",
         ),
         (
-            ["run", "--open-loop", "--io", "twin", "--setpoint", "step:1", "--duration", "1", "--rt-priority", "120"],
+            [*_TWIN, "--duration", "1", "--rt-priority", "120"],
             "--rt-priority must lie in 0-99",
         ),
         (
-            ["run", "--open-loop", "--io", "twin", "--setpoint", "step:1", "--duration", "1", "--torque-limit", "0"],
+            [*_TWIN, "--duration", "1", "--torque-limit", "0"],
             "--torque-limit must be > 0 Nm",
         ),
         (
@@ -45,22 +47,11 @@ from rdht.twin.live import LiveTwin
             "reaches 30 Nm, beyond the torque limit 19.6 Nm",
         ),
         (
-            ["run", "--open-loop", "--io", "twin", "--setpoint", "step:1", "--duration", "1", "--log", "x.txt"],
+            [*_TWIN, "--duration", "1", "--log", "x.txt"],
             "--log x.txt: the file name must end in .csv",
         ),
         (
-            [
-                "run",
-                "--open-loop",
-                "--io",
-                "twin",
-                "--setpoint",
-                "step:1",
-                "--duration",
-                "1",
-                "--stats-json",
-                "/no/dir/s.json",
-            ],
+            [*_TWIN, "--duration", "1", "--stats-json", "/no/dir/s.json"],
             "--stats-json /no/dir/s.json: directory /no/dir does not exist",
         ),
         (["run", "missing.json", "--io", "twin", "--setpoint", "step:1", "--duration", "1"], "missing.json"),

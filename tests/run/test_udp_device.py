@@ -50,6 +50,13 @@ def _bound_socket():
     return sock
 
 
+def _closed(sock):
+    """Close ``sock`` (once its sender has ended); whether it received nothing."""
+    quiet = nothing_received(sock)
+    sock.close()
+    return quiet
+
+
 # -- scenarios with two processes (each in its own thread, all at once) ---------------------------
 def scenario_step(tmp, ctl):
     """The device first (it binds, then sends into the void while the runner starts up), then a
@@ -89,8 +96,6 @@ def scenario_step(tmp, ctl):
     rc, out, err = finish(run)
     emu.wait_ticks(emu.tick + 100)  # the emulator's next ticks take the safe command in
     record = emu.stop()
-    quiet = nothing_received(other)
-    other.close()
     return {
         "rc": rc,
         "out": out,
@@ -99,7 +104,7 @@ def scenario_step(tmp, ctl):
         "log": log,
         "record": record,
         "sent": sent,
-        "other_received_nothing": quiet,
+        "other_received_nothing": _closed(other),
     }
 
 
@@ -202,15 +207,13 @@ def _lockstep(argv, stats, dev, other, device):
     command) as the device; the sockets closed after it, and whether ``other`` received nothing."""
     rc, err, (answers, final) = run_in_process(argv, device)
     dev.close()
-    quiet = nothing_received(other)
-    other.close()
     return {
         "rc": rc,
         "err": err,
         "answers": answers,
         "final": final,
         "stats": json.loads(stats.read_text()),
-        "other_received_nothing": quiet,
+        "other_received_nothing": _closed(other),
     }
 
 
