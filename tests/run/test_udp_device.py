@@ -94,8 +94,7 @@ def scenario_step(tmp, ctl):
             sent[key] += 1
         time.sleep(0.05)
     rc, out, err = finish(run)
-    emu.wait_ticks(emu.tick + 100)  # the emulator's next ticks take the safe command in
-    record = emu.stop()
+    record = emu.stop()  # after its next ticks took the safe command in
     return {
         "rc": rc,
         "out": out,
@@ -184,8 +183,7 @@ def scenario_sigint(tmp, ctl):
     run.send_signal(signal.SIGINT)
     sent = _second_signals_while_writing(run, own)
     rc, _out, err = finish(run)
-    emu.wait_ticks(emu.tick + 100)  # the emulator's next ticks take the safe command in
-    record = emu.stop()
+    record = emu.stop()  # after its next ticks took the safe command in
     return {
         "rc": rc,
         "err": err,

@@ -122,8 +122,10 @@ class Emulator:
                 raise AssertionError(f"the emulator ended early, at tick {self.tick}")
             return self.tick
 
-    def stop(self):
-        """SIGTERM, then its record (the emulator ends cleanly, exit 0)."""
+    def stop(self, after_ticks=100):
+        """SIGTERM once it has sent ``after_ticks`` more ticks (they take in what it received
+        before, the runner's safe stop among it), then its record (it ends cleanly, exit 0)."""
+        self.wait_ticks(self.tick + after_ticks)
         self.proc.send_signal(signal.SIGTERM)
         rc, err = self.wait()
         assert rc == 0, err
