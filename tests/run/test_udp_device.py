@@ -37,9 +37,9 @@ from udp_harness import (
 from rdht.ident.io import read_log
 from rdht.run.runner import EXIT_NO_DEVICE, EXIT_SIGINT, EXIT_WATCHDOG, FLAG_LOST, FLAG_STOP
 
-# samples before SIGINT: some 4000 log rows, which take tens of ms to write (the window in
-# which the second signals are sent)
-SIGINT_TICKS = 4000
+# samples after the forged command and before SIGINT: some 3000 log rows, which take tens of ms
+# to write (the window in which the second signals are sent, a few ms apart)
+SIGINT_TICKS = 2600
 WAIT_S = 60.0  # a bound on each wait below, not a measurement
 
 
@@ -153,7 +153,7 @@ def _second_signals_while_writing(proc, directory):
 
 
 def scenario_sigint(tmp, ctl):
-    """SIGINT in the middle of a run, some 4000 samples in, after a forged command reached the
+    """SIGINT in the middle of a run, some 3000 samples in, after a forged command reached the
     device: one datagram with seq = the device's current + 2**31 - 1 and 12 Nm; then second
     signals while the log and statistics are written."""
     port = free_udp_port()
