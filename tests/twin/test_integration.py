@@ -1,5 +1,5 @@
 """The twin's time integration: converged at its default substeps, and the kernel's
-line bookkeeping (lines kept in the work rows over a run) equal to stepping tick by tick."""
+line bookkeeping (the lines' views made once per run) equal to stepping tick by tick."""
 
 import math
 from dataclasses import replace
@@ -29,8 +29,8 @@ def test_table1_fit_is_converged_at_the_default_substeps(hose_m):
 
 
 def test_a_run_equals_its_ticks_one_by_one():
-    """physics.run keeps the lines in its work rows for the whole run and writes them back at
-    its end; per-tick advance() copies them in and out every tick: same arithmetic, so the
+    """physics.run makes the lines' views of the state once for the whole run; per-tick
+    advance() makes them every tick: same arithmetic, so the
     same state and log to rounding (a closed loop would amplify any difference in the
     bookkeeping, an open loop shows it directly)."""
     params = paper_bench(1.5)

@@ -105,7 +105,11 @@ PARAM_FIELDS = (
     "damp",
     "cog_cp",
     "cog_sp",
-    # reciprocals the substep loop multiplies by: Dahl break-away angles, the tip's node mass
+    # reciprocals the substep loop multiplies by: the nodes' compliances (proximal, interior,
+    # distal), Dahl break-away angles, the tip's node mass
+    "inv_c_prox",
+    "inv_c_int",
+    "inv_c_dist",
     "inv_thc_m",
     "inv_thc_o",
     "inv_m_tip",
@@ -251,6 +255,7 @@ def pack(
     p[P.h_i] = h / p[P.i_seg]
     p[P.damp] = 1.0 / (1.0 + h * p[P.r_seg] / p[P.i_seg])
     p[P.cog_cp], p[P.cog_sp] = math.cos(m.cogging_compensation_phase_rad), math.sin(m.cogging_compensation_phase_rad)
+    p[P.inv_c_prox], p[P.inv_c_int], p[P.inv_c_dist] = 1.0 / p[P.c_prox], 1.0 / p[P.c_int], 1.0 / p[P.c_dist]
     p[P.inv_thc_m] = 1.0 / m.friction_break_away_rad
     p[P.inv_thc_o] = 1.0 / t.output_friction_break_away_rad
     p[P.inv_m_tip] = 0.0 if pinned else 1.0 / p[P.m_tip]
@@ -326,21 +331,10 @@ def distal_pressures(p, x):
     qb = va + n + 1
     vb = qb + n
     aer = p[P.aer]
-    inv_c = 1.0 / p[P.c_dist]
+    inv_c = p[P.inv_c_dist]
     beta, p0 = p[P.beta_dist], p[P.p0]
     pa = p0 + (x[va + n] + beta * (x[qa + n - 1] - aer * x[X.omega_o])) * inv_c
     pb = p0 + (x[vb + n] + beta * (x[qb + n - 1] + aer * x[X.omega_o])) * inv_c
-    return max(pa, 0.0), max(pb, 0.0)
-
-
-@njit(cache=True, nogil=True)
-def _distal_pressures_work(p, qe, vol, omega_o):
-    """:func:`distal_pressures` from the lines in the work rows (see :func:`workspace`)."""
-    n = int(p[P.n_seg])
-    aer, inv_c = p[P.aer], 1.0 / p[P.c_dist]
-    beta, p0 = p[P.beta_dist], p[P.p0]
-    pa = p0 + (vol[n] + beta * (qe[n] - aer * omega_o)) * inv_c
-    pb = p0 + (vol[2 * n + 2] + beta * (qe[2 * n + 2] + aer * omega_o)) * inv_c
     return max(pa, 0.0), max(pb, 0.0)
 
 
@@ -355,98 +349,75 @@ def load_cell_force(p, x, th_ref, w_ref):
     return p[P.k_lc] * (b * x[X.theta_o] - y) + p[P.c_lc] * (b * x[X.omega_o] - v)
 
 
-# --- the lines' work layout -------------------------------------------------------------------
-# Inside one call of :func:`advance` both lines live in one padded layout, so each substep is two
-# plain loops over both sides at once (which the compiler vectorises): nodes j = 0..n are side A's
-# (proximal to distal), j = n + 1 a gap, j = n + 2..2n + 2 side B's; flows qe[j] enter node j and
-# qe[j + 1] leave it, with the pistons' volume rates in the end slots (qe[0] = w_in, qe[n + 1] =
-# w_out, qe[n + 2] = -w_in, qe[2n + 3] = -w_out). The gap node has 1/C = 0 and no loss, so the
-# flows across it (which land in the piston slots, rewritten before each use) carry nothing.
-# Rows of the work array: flows, volumes, pressures, 1/C per node, loss time per node.
-W_Q, W_V, W_P, W_INVC, W_BETA = 0, 1, 2, 3, 4
-N_WORK_ROWS = 5
-
-
-@njit(cache=True, nogil=True)
-def workspace(p):
-    """The lines' work array for :func:`advance_in` (its constant rows filled from ``p``)."""
-    n = int(p[P.n_seg])
-    w = np.zeros((N_WORK_ROWS, 2 * n + 4))
-    inv_ci = 1.0 / p[P.c_int]
-    for j in range(2 * n + 3):
-        w[W_INVC, j] = inv_ci
-        w[W_BETA, j] = p[P.beta_int]
-    for j0 in (0, n + 2):
-        w[W_INVC, j0] = 1.0 / p[P.c_prox]
-        w[W_BETA, j0] = p[P.beta_prox]
-        w[W_INVC, j0 + n] = 1.0 / p[P.c_dist]
-        w[W_BETA, j0 + n] = p[P.beta_dist]
-    w[W_INVC, n + 1] = 0.0
-    w[W_BETA, n + 1] = 0.0
-    return w
+# --- the lines, stepped in place -------------------------------------------------------------
+# Each substep passes once over both lines' nodes, proximal to distal, sides A and B side by side
+# (two independent chains for the processor to overlap): a node's volume drifts with the flows
+# around it, its pressure follows, and the flow between it and the node before is updated from
+# the two pressures. The flows read by a node are the old ones (each flow is rewritten one node
+# later), so the pass is the two-stage update (all volumes, then all flows) in one sweep, reading
+# and writing the state ``x`` through views, with no work arrays and no passes over the segments
+# beyond the one. The interior nodes share one compliance and loss time (scalars, not arrays);
+# the end nodes, with the cylinders' and the pistons' flows, are taken apart from the loop.
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _line_substep(qe, vol, pr, invc, beta, m, hh, twice, p0, h_i, damp):
-    """One substep of both lines, in two vectorisable passes over the nodes: each node's
-    volume drifts by ``hh`` (twice in a row when ``twice``: the second half step of one
-    substep and the first of the next, which see the same flows) and its pressure
-    p = max(0, p0 + (V + beta dV/dt) / C) follows; then each flow is updated from the pressure
-    difference across it, friction implicit (``damp`` = 1 / (1 + h R / I), ``h_i`` = h / I)."""
-    for j in range(m):
-        d = qe[j] - qe[j + 1]
-        v = vol[j] + hh * d
-        if twice:
-            v = v + hh * d
-        vol[j] = v
-        x = p0 + (v + beta[j] * d) * invc[j]
-        pr[j] = x if x > 0.0 else 0.0
-    for j in range(1, m):
-        qe[j] = (qe[j] + h_i * (pr[j - 1] - pr[j])) * damp
+def _node(vol, d, c, beta, inv_c, p0):
+    """A node's volume after a drift of ``c`` with the net inflow ``d`` (m^3/s), and its pressure
+    p = max(0, p0 + (V + beta dV/dt) / C) (``inv_c`` = 1 / C)."""
+    v = vol + c * d
+    y = p0 + (v + beta * d) * inv_c
+    return v, (y if y > 0.0 else 0.0)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _drift(qe, vol, m, hh):
-    """The volumes' half step with the flows as they are."""
-    for j in range(m):
-        vol[j] += hh * (qe[j] - qe[j + 1])
+def _lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, p0, h_i, damp, ends, mid):
+    """One substep of both lines in place (flows ``q_*``, node volumes ``v_*``): each node's
+    volume drifts by ``c`` (half a step, or a whole one where the second half of a substep and
+    the first of the next see the same flows), its pressure follows, then each flow is updated
+    from the pressure difference across it, friction implicit (``damp`` = 1 / (1 + h R / I),
+    ``h_i`` = h / I). The pistons move ``w_in``, ``w_out`` (m^3/s) into side A's ends and out
+    of side B's. ``ends`` = (1/C, beta) of the proximal and distal nodes, ``mid`` those of the
+    interior ones. Returns the pressures (Pa) at the proximal and distal nodes of A and B."""
+    ic_p, be_p, ic_d, be_d = ends
+    ic_i, be_i = mid
+    fa, fb = q_a[0], q_b[0]
+    xa, pa = _node(v_a[0], w_in - fa, c, be_p, ic_p, p0)
+    xb, pb = _node(v_b[0], -w_in - fb, c, be_p, ic_p, p0)
+    v_a[0], v_b[0] = xa, xb
+    pa0, pb0 = pa, pb
+    for j in range(1, n):
+        ga, gb = q_a[j], q_b[j]
+        xa, ya = _node(v_a[j], fa - ga, c, be_i, ic_i, p0)
+        xb, yb = _node(v_b[j], fb - gb, c, be_i, ic_i, p0)
+        v_a[j], v_b[j] = xa, xb
+        q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
+        q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
+        pa, pb, fa, fb = ya, yb, ga, gb
+    xa, ya = _node(v_a[n], fa - w_out, c, be_d, ic_d, p0)
+    xb, yb = _node(v_b[n], fb + w_out, c, be_d, ic_d, p0)
+    v_a[n], v_b[n] = xa, xb
+    q_a[n - 1] = (fa + h_i * (pa - ya)) * damp
+    q_b[n - 1] = (fb + h_i * (pb - yb)) * damp
+    return pa0, pb0, ya, yb
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _drift(q, vol, n, w_in, w_out, hh):
+    """One line's volumes' half step with its flows as they are (pistons ``w_in``, ``w_out``)."""
+    vol[0] += hh * (w_in - q[0])
+    for j in range(1, n):
+        vol[j] += hh * (q[j - 1] - q[j])
+    vol[n] += hh * (q[n - 1] - w_out)
 
 
 @njit(cache=True, nogil=True)
-def _lines_to_work(x, qe, vol, n):
-    """Copy both lines' flows and volumes from the state ``x`` into the padded work rows."""
+def _line_views(x, n):
+    """Views of ``x``'s flows and volumes of side A, then of side B (see :func:`line_offsets`)."""
     qa = N_SCALAR_STATE
     va = qa + n
     qb = va + n + 1
     vb = qb + n
-    for k in range(n):
-        qe[1 + k] = x[qa + k]
-        qe[n + 3 + k] = x[qb + k]
-    for k in range(n + 1):
-        vol[k] = x[va + k]
-        vol[n + 2 + k] = x[vb + k]
-    vol[n + 1] = 0.0
-
-
-@njit(cache=True, nogil=True)
-def _work_to_lines(qe, vol, x, n):
-    """Copy both lines' flows and volumes from the padded work rows back into ``x``."""
-    qa = N_SCALAR_STATE
-    va = qa + n
-    qb = va + n + 1
-    vb = qb + n
-    for k in range(n):
-        x[qa + k] = qe[1 + k]
-        x[qb + k] = qe[n + 3 + k]
-    for k in range(n + 1):
-        x[va + k] = vol[k]
-        x[vb + k] = vol[n + 2 + k]
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _set_pistons(qe, n, m, w_in, w_out):
-    """The pistons' volume rates in the end slots of both lines (side B moves oppositely)."""
-    qe[0], qe[n + 1], qe[n + 2], qe[m] = w_in, w_out, -w_in, -w_out
+    return x[qa:va], x[va:qb], x[qb:vb], x[vb : vb + n + 1]
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -486,39 +457,30 @@ def _substep_command(a, u0, u1, edge):
 def advance(p, x, ring, th_ref0, th_ref1):
     """Integrate one sample period. The command for each substep comes from ``ring`` with the
     command-path delay; the reference tip angle moves linearly from th_ref0 to th_ref1."""
-    advance_in(p, x, ring, th_ref0, th_ref1, workspace(p))
-
-
-@njit(cache=True, nogil=True)
-def advance_in(p, x, ring, th_ref0, th_ref1, work):
-    """:func:`advance` with the lines' work array (from :func:`workspace`) given."""
-    n = int(p[P.n_seg])
-    qe, vol = work[W_Q], work[W_V]
-    _lines_to_work(x, qe, vol, n)
-    _step_work(p, x, ring, th_ref0, th_ref1, qe, vol, work[W_P], work[W_INVC], work[W_BETA])
-    _work_to_lines(qe, vol, x, n)
+    q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
+    _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def _step_work(p, x, ring, th_ref0, th_ref1, qe, vol, pr, invc, beta):
-    """One sample period with the lines' flows and volumes in the work rows ``qe``, ``vol``
-    (not in ``x``, whose scalar state it advances; the rows are passed, not sliced here, so
-    that a tick creates no array views): drift-kick-drift per substep (half a step of positions and
-    volumes with the current velocities and flows, a full step of velocities and flows with
-    the forces there, half a step of positions and volumes with the new ones; a volume's
-    second half is taken with the next substep's first, see :func:`_line_substep`)."""
+def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b):
+    """One sample period (:func:`advance`) with the lines' views of ``x`` given (made once per
+    run, not per tick): drift-kick-drift per substep (half a step of positions and volumes with
+    the current velocities and flows, a full step of velocities and flows with the forces there,
+    half a step of positions and volumes with the new ones; a volume's second half is taken with
+    the next substep's first, see :func:`_lines_substep`)."""
     nsub = int(p[P.n_sub])
     h = p[P.h]
     hh = 0.5 * h
     inv_nsub = 1.0 / nsub
     n = int(p[P.n_seg])
-    m = 2 * n + 3
     aer, b = p[P.aer], p[P.lever]
     decay, decay_avg = p[P.decay], p[P.decay_avg]
     pinned = p[P.pinned] > 0.0
     k_lc, c_lc, k_env, c_env = p[P.k_lc], p[P.c_lc], p[P.k_env], p[P.c_env]
     w_ref = (th_ref1 - th_ref0) * p[P.inv_dt]
     p0, h_i, damp = p[P.p0], p[P.h_i], p[P.damp]
+    ends = (p[P.inv_c_prox], p[P.beta_prox], p[P.inv_c_dist], p[P.beta_dist])
+    mid = (p[P.inv_c_int], p[P.beta_int])
     cog_a, cog_n, cog_g = p[P.cog_a], p[P.cog_n], p[P.cog_g]
     lim, b_m, b_o = p[P.tlim], p[P.b_m], p[P.b_o]
     fc_m, fc_o0, mu_o = p[P.fc_m], p[P.fc_o], p[P.mu_o]
@@ -535,6 +497,7 @@ def _step_work(p, x, ring, th_ref0, th_ref1, qe, vol, pr, invc, beta):
     s_cmp = cog_g * cog_a * (s_cog * p[P.cog_cp] + c_cog * p[P.cog_sp])
     c_cmp = cog_g * cog_a * (c_cog * p[P.cog_cp] - s_cog * p[P.cog_sp])
     a0, u0, u1, edge = _delayed_commands(ring, tick, p[P.d_sub], nsub)
+    c = hh  # the volumes' first drift of the sample is a half step, later ones a whole
     for i in range(nsub):
         u = _substep_command(a0 + i, u0, u1, edge)
         th_ref = th_ref0 + (th_ref1 - th_ref0) * ((i + 0.5) * inv_nsub)
@@ -542,8 +505,8 @@ def _step_work(p, x, ring, th_ref0, th_ref1, qe, vol, pr, invc, beta):
         th_m += hh * wm
         th_o += hh * wo
         tip_p += hh * tip_v  # (stays 0 when pinned)
-        _set_pistons(qe, n, m, aer * wm, aer * wo)
-        _line_substep(qe, vol, pr, invc, beta, m, hh, i > 0, p0, h_i, damp)
+        pa0, pb0, pan, pbn = _lines_substep(q_a, v_a, q_b, v_b, n, aer * wm, aer * wo, c, p0, h_i, damp, ends, mid)
+        c = h
         # motor: drive current loop on command + cogging compensation, saturated; the current
         # loop's exact response over the substep, its average drives the rotor
         dth = cog_n * (th_m - th0)
@@ -551,9 +514,9 @@ def _step_work(p, x, ring, th_ref0, th_ref1, qe, vol, pr, invc, beta):
         tm_avg = tq_m + (cmd - tq_m) * decay_avg
         tq_m += (cmd - tq_m) * decay
         cog = cog_a * (s_cog + c_cog * dth)
-        w_m += h_jm * (tm_avg + cog - aer * (pr[0] - pr[n + 2]) - b_m * wm - fr_m)
+        w_m += h_jm * (tm_avg + cog - aer * (pa0 - pb0) - b_m * wm - fr_m)
         # output pulley + link against the load cell; what holds the tip behind it
-        t_dist = aer * (pr[n] - pr[m - 1])
+        t_dist = aer * (pan - pbn)
         if pinned:
             y, v = b * th_ref, b * w_ref
         else:
@@ -571,8 +534,8 @@ def _step_work(p, x, ring, th_ref0, th_ref1, qe, vol, pr, invc, beta):
         tip_p += hh * tip_v
         tick += 1.0
     # the volumes' last half step, with the last velocities
-    _set_pistons(qe, n, m, aer * w_m, aer * w_o)
-    _drift(qe, vol, m, hh)
+    _drift(q_a, v_a, n, aer * w_m, aer * w_o, hh)
+    _drift(q_b, v_b, n, -aer * w_m, -aer * w_o, hh)
     x[X.theta_m], x[X.omega_m], x[X.torque_m], x[X.fric_m] = th_m, w_m, tq_m, fr_m
     x[X.theta_o], x[X.omega_o], x[X.accel_o], x[X.fric_o] = th_o, w_o, ac_o, fr_o
     x[X.tip_pos], x[X.tip_vel], x[X.tick] = tip_p, tip_v, tick
@@ -625,14 +588,10 @@ def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, 
     nring = ring.size
     head = k0 % nring  # where the ring stores this tick's command
     dt = p[P.dt]
-    # the lines stay in the work array for the whole run, back in ``x`` at its end
-    work = workspace(p)
-    n_seg = int(p[P.n_seg])
-    qe, vol, pr, invc, beta = work[W_Q], work[W_V], work[W_P], work[W_INVC], work[W_BETA]
-    _lines_to_work(x, qe, vol, n_seg)
+    q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
     for k in range(n):
         w_ref = (theta_ref[k + 1] - theta_ref[k]) / dt
-        pa, pb = _distal_pressures_work(p, qe, vol, x[X.omega_o])
+        pa, pb = distal_pressures(p, x)
         m = _measure(p, x, pa, pb, theta_ref[k], w_ref, noise[k, 0], noise[k, 1], noise[k, 2])
         log[k, C_TP], log[k, C_TO], log[k, C_PA], log[k, C_PB], log[k, C_THM] = m[0], m[1], m[2], m[3], m[4]
         log[k, C_TP_TRUE], log[k, C_THO], log[k, C_TO_TRUE], log[k, C_TM] = m[5], m[6], m[7], m[8]
@@ -643,8 +602,7 @@ def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, 
         log[k, C_TD] = u
         ring[head] = u
         head = head + 1 if head + 1 < nring else 0
-        _step_work(p, x, ring, theta_ref[k], theta_ref[k + 1], qe, vol, pr, invc, beta)
-    _work_to_lines(qe, vol, x, n_seg)
+        _step(p, x, ring, theta_ref[k], theta_ref[k + 1], q_a, v_a, q_b, v_b)
 
 
 def settle(p: np.ndarray, x: np.ndarray, ring: np.ndarray, command: float, n_samples: int) -> int:
