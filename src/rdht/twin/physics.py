@@ -285,7 +285,7 @@ def state_by_name(p: np.ndarray, x: np.ndarray) -> dict:
     return d
 
 
-_THIRD = 1.0 / 3.0
+_SIXTH, _TWENTYFOURTH = 1.0 / 6.0, 1.0 / 24.0
 # floating-point freedoms for the substep loop: contraction to fused multiply-adds,
 # reassociation, reciprocals (no assumption that values are finite: a diverging run must
 # still show up as inf / nan)
@@ -312,30 +312,15 @@ def _dahl_step(f, dtheta, f_c, inv_theta_c):
     (``inv_theta_c`` = 1 / theta_c)."""
     if f_c <= 0.0:
         return 0.0
-    if dtheta == 0.0:
-        return f
     a = abs(dtheta) * inv_theta_c
-    # exp(-a); for the small steps of a substep its Taylor polynomial to a^4 (relative error
-    # below a^5 / 120, < 3e-11 at a < 0.02) needs no division
-    e = 1.0 - a * (1.0 - 0.5 * a * (1.0 - _THIRD * a * (1.0 - 0.25 * a))) if a < 0.02 else math.exp(-a)
     target = f_c if dtheta > 0.0 else -f_c
-    return target - (target - f) * e
-
-
-@njit(cache=True, nogil=True)
-def distal_pressures(p, x):
-    """Pressures at the two distal nodes (the sensors' place), Pa."""
-    n = int(p[P.n_seg])
-    qa = N_SCALAR_STATE
-    va = qa + n
-    qb = va + n + 1
-    vb = qb + n
-    aer = p[P.aer]
-    inv_c = p[P.inv_c_dist]
-    beta, p0 = p[P.beta_dist], p[P.p0]
-    pa = p0 + (x[va + n] + beta * (x[qa + n - 1] - aer * x[X.omega_o])) * inv_c
-    pb = p0 + (x[vb + n] + beta * (x[qb + n - 1] + aer * x[X.omega_o])) * inv_c
-    return max(pa, 0.0), max(pb, 0.0)
+    if a < 0.02:
+        # f + (target - f) (1 - exp(-a)), 1 - exp(-a) by its Taylor polynomial to a^4 (relative
+        # error below a^4 / 120, < 2e-9 at a < 0.02), grouped by powers of a^2 so that the
+        # friction, on the rotor's chain from one substep to the next, waits for few roundings
+        a2 = a * a
+        return f + (target - f) * (a - a2 * ((0.5 - a * _SIXTH) + a2 * _TWENTYFOURTH))
+    return target - (target - f) * math.exp(-a)
 
 
 @njit(cache=True, nogil=True)
@@ -420,6 +405,26 @@ def _line_views(x, n):
     return x[qa:va], x[va:qb], x[qb:vb], x[vb : vb + n + 1]
 
 
+@njit(cache=True, nogil=True)
+def distal_pressures(p, x):
+    """Pressures at the two distal nodes (the sensors' place), Pa."""
+    q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
+    return _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o], 0.0)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _distal(p, q_a, v_a, q_b, v_b, omega_o, pending):
+    """:func:`distal_pressures` from the lines' views, with the volumes' drift ``pending`` (s;
+    0: none) not yet taken (see :func:`run`)."""
+    n = q_a.size
+    w_out = p[P.aer] * omega_o
+    beta, inv_c, p0 = p[P.beta_dist], p[P.inv_c_dist], p[P.p0]
+    d_a, d_b = q_a[n - 1] - w_out, q_b[n - 1] + w_out
+    pa = p0 + (v_a[n] + pending * d_a + beta * d_a) * inv_c
+    pb = p0 + (v_b[n] + pending * d_b + beta * d_b) * inv_c
+    return max(pa, 0.0), max(pb, 0.0)
+
+
 @njit(cache=True, nogil=True, inline="always")
 def _delayed_commands(ring, tick, d_sub, nsub):
     """The command the drive sees over one sample: the delayed staircase switches at most
@@ -458,16 +463,18 @@ def advance(p, x, ring, th_ref0, th_ref1):
     """Integrate one sample period. The command for each substep comes from ``ring`` with the
     command-path delay; the reference tip angle moves linearly from th_ref0 to th_ref1."""
     q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
-    _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b)
+    _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, 0.5 * p[P.h], True)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b):
+def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, c_first, finish):
     """One sample period (:func:`advance`) with the lines' views of ``x`` given (made once per
     run, not per tick): drift-kick-drift per substep (half a step of positions and volumes with
     the current velocities and flows, a full step of velocities and flows with the forces there,
     half a step of positions and volumes with the new ones; a volume's second half is taken with
-    the next substep's first, see :func:`_lines_substep`)."""
+    the next substep's first, see :func:`_lines_substep`). The volumes' first drift is
+    ``c_first`` (s: half a substep, or a whole one when the last half of the sample before was
+    left pending); their last half step is taken when ``finish``, else left pending."""
     nsub = int(p[P.n_sub])
     h = p[P.h]
     hh = 0.5 * h
@@ -497,7 +504,7 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b):
     s_cmp = cog_g * cog_a * (s_cog * p[P.cog_cp] + c_cog * p[P.cog_sp])
     c_cmp = cog_g * cog_a * (c_cog * p[P.cog_cp] - s_cog * p[P.cog_sp])
     a0, u0, u1, edge = _delayed_commands(ring, tick, p[P.d_sub], nsub)
-    c = hh  # the volumes' first drift of the sample is a half step, later ones a whole
+    c = c_first
     for i in range(nsub):
         u = _substep_command(a0 + i, u0, u1, edge)
         th_ref = th_ref0 + (th_ref1 - th_ref0) * ((i + 0.5) * inv_nsub)
@@ -533,9 +540,9 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b):
         th_o += hh * w_o
         tip_p += hh * tip_v
         tick += 1.0
-    # the volumes' last half step, with the last velocities
-    _drift(q_a, v_a, n, aer * w_m, aer * w_o, hh)
-    _drift(q_b, v_b, n, -aer * w_m, -aer * w_o, hh)
+    if finish:  # the volumes' last half step, with the last velocities
+        _drift(q_a, v_a, n, aer * w_m, aer * w_o, hh)
+        _drift(q_b, v_b, n, -aer * w_m, -aer * w_o, hh)
     x[X.theta_m], x[X.omega_m], x[X.torque_m], x[X.fric_m] = th_m, w_m, tq_m, fr_m
     x[X.theta_o], x[X.omega_o], x[X.accel_o], x[X.fric_o] = th_o, w_o, ac_o, fr_o
     x[X.tip_pos], x[X.tip_vel], x[X.tick] = tip_p, tip_v, tick
@@ -589,9 +596,13 @@ def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, 
     head = k0 % nring  # where the ring stores this tick's command
     dt = p[P.dt]
     q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
+    # between two ticks of the run the volumes' last half step of the one is taken with the first
+    # of the next (the flows are the same); the sensors read the distal nodes as if it were taken
+    hh = 0.5 * p[P.h]
+    pending = 0.0
     for k in range(n):
         w_ref = (theta_ref[k + 1] - theta_ref[k]) / dt
-        pa, pb = distal_pressures(p, x)
+        pa, pb = _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o], pending)
         m = _measure(p, x, pa, pb, theta_ref[k], w_ref, noise[k, 0], noise[k, 1], noise[k, 2])
         log[k, C_TP], log[k, C_TO], log[k, C_PA], log[k, C_PB], log[k, C_THM] = m[0], m[1], m[2], m[3], m[4]
         log[k, C_TP_TRUE], log[k, C_THO], log[k, C_TO_TRUE], log[k, C_TM] = m[5], m[6], m[7], m[8]
@@ -602,7 +613,8 @@ def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, 
         log[k, C_TD] = u
         ring[head] = u
         head = head + 1 if head + 1 < nring else 0
-        _step(p, x, ring, theta_ref[k], theta_ref[k + 1], q_a, v_a, q_b, v_b)
+        _step(p, x, ring, theta_ref[k], theta_ref[k + 1], q_a, v_a, q_b, v_b, hh + pending, k == n - 1)
+        pending = hh
 
 
 def settle(p: np.ndarray, x: np.ndarray, ring: np.ndarray, command: float, n_samples: int) -> int:
