@@ -491,8 +491,10 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, c_first, finish):
     cog_a, cog_n, cog_g = p[P.cog_a], p[P.cog_n], p[P.cog_g]
     lim, b_m, b_o = p[P.tlim], p[P.b_m], p[P.b_o]
     fc_m, fc_o0, mu_o = p[P.fc_m], p[P.fc_o], p[P.mu_o]
-    ith_m, ith_o, inv_mt = p[P.inv_thc_m], p[P.inv_thc_o], p[P.inv_m_tip]
-    h_jm, inv_jo = p[P.h_jm], p[P.inv_jo]
+    inv_mt, h_jm, inv_jo = p[P.inv_m_tip], p[P.h_jm], p[P.inv_jo]
+    # the Dahl updates take the velocity for the displacement and h / theta_c for 1 / theta_c
+    # (the same a = |h w| / theta_c, one product fewer between two substeps)
+    hth_m, hth_o = h * p[P.inv_thc_m], h * p[P.inv_thc_o]
     # the scalar state in locals for the substeps (stored back at the end)
     th_m, w_m, tq_m, fr_m = x[X.theta_m], x[X.omega_m], x[X.torque_m], x[X.fric_m]
     th_o, w_o, ac_o, fr_o = x[X.theta_o], x[X.omega_o], x[X.accel_o], x[X.fric_o]
@@ -511,7 +513,8 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, c_first, finish):
         wm, wo = w_m, w_o
         th_m += hh * wm
         th_o += hh * wo
-        tip_p += hh * tip_v  # (stays 0 when pinned)
+        if not pinned:
+            tip_p += hh * tip_v
         pa0, pb0, pan, pbn = _lines_substep(q_a, v_a, q_b, v_b, n, aer * wm, aer * wo, c, p0, h_i, damp, ends, mid)
         c = h
         # motor: drive current loop on command + cogging compensation, saturated; the current
@@ -533,12 +536,12 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, c_first, finish):
         w_o += h * ac_o
         if not pinned:
             tip_v += h * (f_lc - k_env * (y - b * th_ref) - c_env * (v - b * w_ref)) * inv_mt
-        fr_m = _dahl_step(fr_m, h * w_m, fc_m, ith_m)
-        fr_o = _dahl_step(fr_o, h * w_o, fc_o0 + mu_o * abs(t_dist), ith_o)
+            tip_p += hh * tip_v
+        fr_m = _dahl_step(fr_m, w_m, fc_m, hth_m)
+        fr_o = _dahl_step(fr_o, w_o, fc_o0 + mu_o * abs(t_dist), hth_o)
         # the second half step of positions with the new velocities
         th_m += hh * w_m
         th_o += hh * w_o
-        tip_p += hh * tip_v
         tick += 1.0
     if finish:  # the volumes' last half step, with the last velocities
         _drift(q_a, v_a, n, aer * w_m, aer * w_o, hh)
@@ -586,7 +589,7 @@ def sense(p, x, th_ref, w_ref, noise, out):
     out[C_TP_TRUE], out[C_THO], out[C_TO_TRUE], out[C_TM] = m[5], m[6], m[7], m[8]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, log):
     """Run ``commands.size`` ticks. Open loop: T_d = commands[k]. Closed loop: T_d from the
     controller kernel ``ctl`` on (setpoint[k], measured T_p). Writes ``log[k, channel]``.
