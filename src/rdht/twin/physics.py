@@ -127,19 +127,10 @@ P = namedtuple("ParamIndex", PARAM_FIELDS)(*range(len(PARAM_FIELDS)))
 N_PARAMS = len(PARAM_FIELDS)
 
 # scalar state; the two lines follow (per side: n_seg flows, then n_seg + 1 node volumes)
-STATE_FIELDS = (
-    "theta_m",
-    "omega_m",
-    "torque_m",
-    "fric_m",
-    "theta_o",
-    "omega_o",
-    "accel_o",
-    "fric_o",
-    "tip_pos",
-    "tip_vel",
-    "tick",
-)
+# (motor angle, speed, torque, friction; output angle, speed, acceleration, friction; then the
+# tip's position and velocity and the substep count)
+_DRIVE_STATE = ("theta_m", "omega_m", "torque_m", "fric_m", "theta_o", "omega_o", "accel_o", "fric_o")
+STATE_FIELDS = (*_DRIVE_STATE, "tip_pos", "tip_vel", "tick")
 X = namedtuple("StateIndex", STATE_FIELDS)(*range(len(STATE_FIELDS)))
 N_SCALAR_STATE = len(STATE_FIELDS)
 
@@ -201,67 +192,90 @@ def pack(
     )
     n_sub = max(params.substeps, math.ceil(params.sample_period_s / h_max))
     h = params.sample_period_s / n_sub
-    p = np.zeros(N_PARAMS)
-    p[P.jm] = params.motor_side_inertia_kg_m2
-    p[P.tau_i] = m.current_loop_time_constant_s
-    p[P.tlim] = m.torque_limit_nm
-    p[P.cog_a] = m.cogging_amplitude_nm
-    p[P.cog_n] = m.cogging_periods_per_rev
-    p[P.cog_g] = m.cogging_compensation_gain
-    p[P.cog_p] = m.cogging_compensation_phase_rad
-    p[P.fc_m] = m.coulomb_friction_nm + t.input_coulomb_friction_nm
-    p[P.b_m] = m.viscous_friction_nm_s_rad
-    p[P.thc_m] = m.friction_break_away_rad
-    p[P.aer] = t.torque_per_pa_m3
-    p[P.n_seg] = n
-    p[P.i_seg] = t.hose_inertance_kg_m4 / n
-    p[P.r_seg] = t.hose_resistance_pa_s_m3 / n
-    c_seg = t.hose_compliance_m3_pa / n
-    p[P.c_prox] = t.input_side_compliance_m3_pa + 0.5 * c_seg
-    p[P.c_int] = c_seg
-    p[P.c_dist] = t.output_side_compliance_m3_pa + 0.5 * c_seg
-    p[P.beta_prox] = t.input_side_loss_s
-    p[P.beta_int] = t.hose_wall_loss_s
-    p[P.beta_dist] = t.output_side_loss_s
-    p[P.p0] = t.preload_pa
-    p[P.fc_o] = t.output_coulomb_friction_nm + o.bearing_coulomb_friction_nm
-    p[P.mu_o] = t.output_friction_per_nm
-    p[P.b_o] = t.output_viscous_friction_nm_s_rad
-    p[P.thc_o] = t.output_friction_break_away_rad
-    p[P.jo] = o.link_inertia_kg_m2
-    p[P.lever] = o.lever_m
-    p[P.k_lc] = o.load_cell_stiffness_n_m
-    p[P.c_lc] = o.load_cell_damping_n_s_m
     pinned = math.isinf(tip_mass_kg)
-    p[P.pinned] = 1.0 if pinned else 0.0
-    p[P.m_tip] = 0.0 if pinned else o.handle_mass_kg + tip_mass_kg
-    p[P.k_env] = tip_stiffness_n_m
-    p[P.c_env] = tip_damping_n_s_m
-    p[P.gain_a], p[P.gain_b] = sensor_gains
-    p[P.off_a], p[P.off_b] = sensor_offsets_pa
-    p[P.q_p] = s.pressure_range_pa / 2**s.pressure_bits
-    p[P.p_range] = s.pressure_range_pa
-    p[P.q_lc] = 3.0 * s.load_cell_capacity_n / 2**s.load_cell_bits  # +/- 150 % span
-    p[P.lc_cap] = 1.5 * s.load_cell_capacity_n
-    p[P.q_enc] = 2 * math.pi / 2**s.encoder_bits
-    p[P.dt] = params.sample_period_s
-    p[P.n_sub] = n_sub
+    m_tip = 0.0 if pinned else o.handle_mass_kg + tip_mass_kg
     d_sub = t.command_delay_s / h  # in substeps, fractional
-    p[P.d_sub] = d_sub
-    p[P.n_ring] = int(d_sub) // n_sub + 4
     tau_i = m.current_loop_time_constant_s
-    p[P.decay] = 1.0 - math.exp(-h / tau_i)
-    p[P.decay_avg] = 1.0 - tau_i / h * p[P.decay]
-    p[P.h_i] = h / p[P.i_seg]
-    p[P.damp] = 1.0 / (1.0 + h * p[P.r_seg] / p[P.i_seg])
-    p[P.cog_cp], p[P.cog_sp] = math.cos(m.cogging_compensation_phase_rad), math.sin(m.cogging_compensation_phase_rad)
-    p[P.inv_c_prox], p[P.inv_c_int], p[P.inv_c_dist] = 1.0 / p[P.c_prox], 1.0 / p[P.c_int], 1.0 / p[P.c_dist]
-    p[P.inv_thc_m] = 1.0 / m.friction_break_away_rad
-    p[P.inv_thc_o] = 1.0 / t.output_friction_break_away_rad
-    p[P.inv_m_tip] = 0.0 if pinned else 1.0 / p[P.m_tip]
-    p[P.inv_q_p], p[P.inv_q_lc], p[P.inv_q_enc] = 1.0 / p[P.q_p], 1.0 / p[P.q_lc], 1.0 / p[P.q_enc]
-    p[P.h], p[P.inv_dt] = h, 1.0 / params.sample_period_s
-    p[P.h_jm], p[P.inv_jo] = h / p[P.jm], 1.0 / p[P.jo]
+    decay = 1.0 - math.exp(-h / tau_i)
+    i_seg, r_seg = t.hose_inertance_kg_m4 / n, t.hose_resistance_pa_s_m3 / n
+    q_p = s.pressure_range_pa / 2**s.pressure_bits
+    q_lc = 3.0 * s.load_cell_capacity_n / 2**s.load_cell_bits  # +/- 150 % span
+    q_enc = 2 * math.pi / 2**s.encoder_bits
+    values = {
+        # motor and drive
+        "jm": params.motor_side_inertia_kg_m2,
+        "tau_i": tau_i,
+        "tlim": m.torque_limit_nm,
+        "cog_a": m.cogging_amplitude_nm,
+        "cog_n": m.cogging_periods_per_rev,
+        "cog_g": m.cogging_compensation_gain,
+        "cog_p": m.cogging_compensation_phase_rad,
+        "fc_m": m.coulomb_friction_nm + t.input_coulomb_friction_nm,
+        "b_m": m.viscous_friction_nm_s_rad,
+        "thc_m": m.friction_break_away_rad,
+        # transmission
+        "aer": t.torque_per_pa_m3,
+        "n_seg": n,
+        "i_seg": i_seg,
+        "r_seg": r_seg,
+        "c_prox": c_p,
+        "c_int": c_seg,
+        "c_dist": c_d,
+        "beta_prox": t.input_side_loss_s,
+        "beta_int": t.hose_wall_loss_s,
+        "beta_dist": t.output_side_loss_s,
+        "p0": t.preload_pa,
+        # output side friction
+        "fc_o": t.output_coulomb_friction_nm + o.bearing_coulomb_friction_nm,
+        "mu_o": t.output_friction_per_nm,
+        "b_o": t.output_viscous_friction_nm_s_rad,
+        "thc_o": t.output_friction_break_away_rad,
+        # link, load cell, what holds the tip
+        "jo": o.link_inertia_kg_m2,
+        "lever": o.lever_m,
+        "k_lc": o.load_cell_stiffness_n_m,
+        "c_lc": o.load_cell_damping_n_s_m,
+        "m_tip": m_tip,
+        "pinned": 1.0 if pinned else 0.0,
+        "k_env": tip_stiffness_n_m,
+        "c_env": tip_damping_n_s_m,
+        # sensors
+        "gain_a": sensor_gains[0],
+        "gain_b": sensor_gains[1],
+        "off_a": sensor_offsets_pa[0],
+        "off_b": sensor_offsets_pa[1],
+        "q_p": q_p,
+        "p_range": s.pressure_range_pa,
+        "q_lc": q_lc,
+        "lc_cap": 1.5 * s.load_cell_capacity_n,
+        "q_enc": q_enc,
+        # timing
+        "dt": params.sample_period_s,
+        "n_sub": n_sub,
+        "d_sub": d_sub,
+        "n_ring": int(d_sub) // n_sub + 4,
+        # derived for the substep loop
+        "decay": decay,
+        "decay_avg": 1.0 - tau_i / h * decay,
+        "h_i": h / i_seg,
+        "damp": 1.0 / (1.0 + h * r_seg / i_seg),
+        "cog_cp": math.cos(m.cogging_compensation_phase_rad),
+        "cog_sp": math.sin(m.cogging_compensation_phase_rad),
+        "inv_c_prox": 1.0 / c_p,
+        "inv_c_int": 1.0 / c_seg,
+        "inv_c_dist": 1.0 / c_d,
+        "inv_thc_m": 1.0 / m.friction_break_away_rad,
+        "inv_thc_o": 1.0 / t.output_friction_break_away_rad,
+        "inv_m_tip": 0.0 if pinned else 1.0 / m_tip,
+        "inv_q_p": 1.0 / q_p,
+        "inv_q_lc": 1.0 / q_lc,
+        "inv_q_enc": 1.0 / q_enc,
+        "h": h,
+        "inv_dt": 1.0 / params.sample_period_s,
+        "h_jm": h / params.motor_side_inertia_kg_m2,
+        "inv_jo": 1.0 / o.link_inertia_kg_m2,
+    }
+    p = np.array([values[name] for name in PARAM_FIELDS], dtype=float)
     return p
 
 
