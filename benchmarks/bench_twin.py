@@ -3,8 +3,10 @@ against the same loop run as pure Python (numba disabled, in a subprocess, on a 
 record and scaled per tick), in the same run, idle and with two busy background processes.
 Target: >= 3000x faster than real time on one core (the idle run; the loaded run shares the
 core with busy processes and is shown beside it), so a calibration's many runs stay short.
-Compile time is measured separately: a fresh process
-with an empty numba cache (compile) and one with the cache filled (load).
+Where a tick's CPU time goes is shown beside it: the compiled loop alone (``physics.run`` on
+prepared arrays, without Bench.run's noise draws and log arrays), with the controller kernel and
+open loop. Compile time is measured separately: a fresh process with an empty numba cache
+(compile) and one with the cache filled (load).
 
     python benchmarks/bench_twin.py
 """
@@ -42,8 +44,23 @@ for _ in range(int(sys.argv[2])):
     bench.run(clamped(bench.params), controller=ctl, setpoint=sp, settle_s=0.0)
     runs.append(time.perf_counter() - t2)
     cpu.append(time.thread_time() - c2)
-best = min(runs)
-print(json.dumps({"import_s": import_s, "first_call_s": first_s, "run_s": best, "runs_s": runs, "cpu_s": cpu,
+# where the time goes: the compiled loop alone (physics.run on prepared arrays, no noise draws or
+# log allocation), closed loop (twin + controller kernel) and open loop (twin alone)
+from rdht.twin import physics
+cond = clamped(bench.params)
+p = physics.pack(bench.params, cond.mass_kg, cond.damping_n_s_m, cond.stiffness_n_m)
+n = sp.size
+zeros3, ref, log = np.zeros((n, 3)), np.zeros(n + 1), np.zeros((physics.N_CHANNELS, n)).T
+kernel_cpu = {"closed": [], "open": []}
+for _ in range(int(sys.argv[2])):
+    for mode in kernel_cpu:
+        x, ring = physics.initial_state(p)
+        state = ctl.state.copy()
+        c2 = time.thread_time()
+        physics.run(p, x, ring, 0, sp, sp, ref, zeros3, mode == "closed", state, log)
+        kernel_cpu[mode].append(time.thread_time() - c2)
+print(json.dumps({"import_s": import_s, "first_call_s": first_s, "run_s": min(runs), "runs_s": runs, "cpu_s": cpu,
+                  "kernel_closed_cpu_s": kernel_cpu["closed"], "kernel_open_cpu_s": kernel_cpu["open"],
                   "seconds": seconds}))
 """
 
@@ -57,8 +74,9 @@ def child(seconds: float, env_extra: dict, repeat: int = 3) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def _measure(cache: str, repeat: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(compiled s per tick, pure-Python s per tick, compiled CPU s per tick), over ``repeat`` runs."""
+def _measure(cache: str, repeat: int) -> tuple[np.ndarray, ...]:
+    """(compiled s per tick, pure-Python s per tick, compiled CPU s per tick, and the CPU s per
+    tick of the compiled loop alone, closed and open loop), over ``repeat`` runs."""
     warm = child(100.0, {"NUMBA_CACHE_DIR": cache}, repeat)
     py = child(0.5, {"NUMBA_DISABLE_JIT": "1"}, max(2, repeat // 2))
     per_tick = warm["seconds"] * 1000
@@ -66,6 +84,8 @@ def _measure(cache: str, repeat: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
         np.array(warm["runs_s"]) / per_tick,
         np.array(py["runs_s"]) / (py["seconds"] * 1000),
         np.array(warm["cpu_s"]) / per_tick,
+        np.array(warm["kernel_closed_cpu_s"]) / per_tick,
+        np.array(warm["kernel_open_cpu_s"]) / per_tick,
     )
 
 
@@ -74,9 +94,9 @@ def main(repeat: int = 3, n_load: int = 2) -> list[Row]:
     with tempfile.TemporaryDirectory() as cache:
         cold_i = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1)
         cached_i = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1)
-        c_i, p_i, u_i = _measure(cache, repeat)
+        c_i, p_i, u_i, kc_i, ko_i = _measure(cache, repeat)
         with cpu_load(n_load):
-            c_l, p_l, u_l = _measure(cache, repeat)
+            c_l, p_l, u_l, kc_l, ko_l = _measure(cache, repeat)
             cached_l = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1)
     rt_i, rt_l = 1e-3 / c_i, 1e-3 / c_l
     # "on one core": the run's own CPU time (thread_time), which other processes on a shared
@@ -89,6 +109,10 @@ def main(repeat: int = 3, n_load: int = 2) -> list[Row]:
         speed,
         Row("compiled twin + controller, real-time factor (wall clock)", "x", rt_i, rt_l),
         Row("compiled, per 1 kHz tick", "ns", c_i, c_l, scale=1e9),
+        # where a tick's CPU time goes: the compiled loop alone, with and without the controller
+        # (the rest of Bench.run is its noise draws and log arrays)
+        Row("  of which the compiled loop, twin + controller (CPU)", "ns", kc_i, kc_l, scale=1e9),
+        Row("  of which the twin alone, open loop (CPU)", "ns", ko_i, ko_l, scale=1e9),
         Row("baseline: same loop in pure Python, per tick", "us", p_i, p_l, scale=1e6),
         Row("pure Python / compiled (speed ratio)", "x", np.median(p_i) / c_i, np.median(p_l) / c_l),
         Row("numba compile, empty cache (first call)", "s", np.array([cold_i["first_call_s"]]), np.array([])),
