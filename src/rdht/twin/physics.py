@@ -480,7 +480,7 @@ def advance(p, x, ring, th_ref0, th_ref1):
     _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, 0.5 * p[P.h], True)
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, forceinline=True)
 def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, c_first, finish):
     """One sample period (:func:`advance`) with the lines' views of ``x`` given (made once per
     run, not per tick): drift-kick-drift per substep (half a step of positions and volumes with
@@ -488,7 +488,9 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, c_first, finish):
     half a step of positions and volumes with the new ones; a volume's second half is taken with
     the next substep's first, see :func:`_lines_substep`). The volumes' first drift is
     ``c_first`` (s: half a substep, or a whole one when the last half of the sample before was
-    left pending); their last half step is taken when ``finish``, else left pending."""
+    left pending); their last half step is taken when ``finish``, else left pending. Inlined
+    into its callers by the compiler (``forceinline``: its floating-point freedoms stay its own),
+    so that a tick passes no array structures through a call."""
     nsub = int(p[P.n_sub])
     h = p[P.h]
     hh = 0.5 * h
