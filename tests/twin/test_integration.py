@@ -61,3 +61,21 @@ def test_bench_channels_are_contiguous_rows():
     for name in ("T_d", "T_p", "T_o", "p_A"):
         assert log[name].flags.c_contiguous
     assert not np.array_equal(log["T_p"], log["T_o"])
+
+
+@pytest.mark.parametrize("a", [0.0, 1e-9, 1e-4, 3e-3, 0.0199, 0.02, 0.05, 1.0, 30.0])
+@pytest.mark.parametrize("f", [-0.3, 0.0, 0.2])
+def test_dahl_step_is_the_exact_exponential_update(a, f):
+    """The Dahl update per step (exact: f_c sign(dtheta) - (f_c sign(dtheta) - f) exp(-a), with
+    a = |dtheta| / theta_c) in both of its branches: below a = 0.02 its Taylor polynomial of
+    1 - exp(-a) to a^4 leaves at most a^5 / 120 of |target - f| (plus rounding: 1e-15 of f_c),
+    above it exp itself; both directions of motion, and a resting step leaves f as it is."""
+    f_c, theta_c = 0.27, 0.05
+    for sign in (1.0, -1.0):
+        dtheta = sign * a * theta_c
+        target = math.copysign(f_c, dtheta) if dtheta != 0.0 else -f_c
+        exact = target - (target - f) * math.exp(-a)
+        bound = (a**5 / 120.0 if a < 0.02 else 0.0) * abs(target - f) + 1e-15 * f_c
+        assert abs(physics._dahl(f, dtheta, f_c, theta_c) - exact) <= bound
+    assert physics._dahl(f, 0.0, f_c, theta_c) == f
+    assert physics._dahl(f, 1e-3, 0.0, theta_c) == 0.0  # no friction: nothing to carry
