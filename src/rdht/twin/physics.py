@@ -423,19 +423,18 @@ def _line_views(x, n):
 def distal_pressures(p, x):
     """Pressures at the two distal nodes (the sensors' place), Pa."""
     q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
-    return _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o], 0.0)
+    return _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o])
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _distal(p, q_a, v_a, q_b, v_b, omega_o, pending):
-    """:func:`distal_pressures` from the lines' views, with the volumes' drift ``pending`` (s;
-    0: none) not yet taken (see :func:`run`)."""
+def _distal(p, q_a, v_a, q_b, v_b, omega_o):
+    """:func:`distal_pressures` from the lines' views."""
     n = q_a.size
     w_out = p[P.aer] * omega_o
     beta, inv_c, p0 = p[P.beta_dist], p[P.inv_c_dist], p[P.p0]
     d_a, d_b = q_a[n - 1] - w_out, q_b[n - 1] + w_out
-    pa = p0 + (v_a[n] + pending * d_a + beta * d_a) * inv_c
-    pb = p0 + (v_b[n] + pending * d_b + beta * d_b) * inv_c
+    pa = p0 + (v_a[n] + beta * d_a) * inv_c
+    pb = p0 + (v_b[n] + beta * d_b) * inv_c
     return max(pa, 0.0), max(pb, 0.0)
 
 
@@ -477,18 +476,17 @@ def advance(p, x, ring, th_ref0, th_ref1):
     """Integrate one sample period. The command for each substep comes from ``ring`` with the
     command-path delay; the reference tip angle moves linearly from th_ref0 to th_ref1."""
     q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
-    _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, 0.5 * p[P.h], True)
+    _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, forceinline=True)
-def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, c_first, finish):
+def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b):
     """One sample period (:func:`advance`) with the lines' views of ``x`` given (made once per
     run, not per tick): drift-kick-drift per substep (half a step of positions and volumes with
     the current velocities and flows, a full step of velocities and flows with the forces there,
     half a step of positions and volumes with the new ones; a volume's second half is taken with
-    the next substep's first, see :func:`_lines_substep`). The volumes' first drift is
-    ``c_first`` (s: half a substep, or a whole one when the last half of the sample before was
-    left pending); their last half step is taken when ``finish``, else left pending. Inlined
+    the next substep's first, see :func:`_lines_substep`; the sample's last half step is taken
+    at its end, so that a run and its ticks one by one compute the same bits). Inlined
     into its callers by the compiler (``forceinline``: its floating-point freedoms stay its own),
     so that a tick passes no array structures through a call."""
     nsub = int(p[P.n_sub])
@@ -522,7 +520,7 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, c_first, finish):
     s_cmp = cog_g * cog_a * (s_cog * p[P.cog_cp] + c_cog * p[P.cog_sp])
     c_cmp = cog_g * cog_a * (c_cog * p[P.cog_cp] - s_cog * p[P.cog_sp])
     a0, u0, u1, edge = _delayed_commands(ring, tick, p[P.d_sub], nsub)
-    c = c_first
+    c = hh  # the volumes' first drift of the sample is a half step, later ones a whole
     for i in range(nsub):
         u = _substep_command(a0 + i, u0, u1, edge)
         th_ref = th_ref0 + (th_ref1 - th_ref0) * ((i + 0.5) * inv_nsub)
@@ -559,9 +557,9 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, c_first, finish):
         th_m += hh * w_m
         th_o += hh * w_o
         tick += 1.0
-    if finish:  # the volumes' last half step, with the last velocities
-        _drift(q_a, v_a, n, aer * w_m, aer * w_o, hh)
-        _drift(q_b, v_b, n, -aer * w_m, -aer * w_o, hh)
+    # the volumes' last half step, with the last velocities
+    _drift(q_a, v_a, n, aer * w_m, aer * w_o, hh)
+    _drift(q_b, v_b, n, -aer * w_m, -aer * w_o, hh)
     x[X.theta_m], x[X.omega_m], x[X.torque_m], x[X.fric_m] = th_m, w_m, tq_m, fr_m
     x[X.theta_o], x[X.omega_o], x[X.accel_o], x[X.fric_o] = th_o, w_o, ac_o, fr_o
     x[X.tip_pos], x[X.tip_vel], x[X.tick] = tip_p, tip_v, tick
@@ -615,13 +613,9 @@ def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, 
     head = k0 % nring  # where the ring stores this tick's command
     dt = p[P.dt]
     q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
-    # between two ticks of the run the volumes' last half step of the one is taken with the first
-    # of the next (the flows are the same); the sensors read the distal nodes as if it were taken
-    hh = 0.5 * p[P.h]
-    pending = 0.0
     for k in range(n):
         w_ref = (theta_ref[k + 1] - theta_ref[k]) / dt
-        pa, pb = _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o], pending)
+        pa, pb = _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o])
         m = _measure(p, x, pa, pb, theta_ref[k], w_ref, noise[k, 0], noise[k, 1], noise[k, 2])
         log[k, C_TP], log[k, C_TO], log[k, C_PA], log[k, C_PB], log[k, C_THM] = m[0], m[1], m[2], m[3], m[4]
         log[k, C_TP_TRUE], log[k, C_THO], log[k, C_TO_TRUE], log[k, C_TM] = m[5], m[6], m[7], m[8]
@@ -632,8 +626,7 @@ def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, 
         log[k, C_TD] = u
         ring[head] = u
         head = head + 1 if head + 1 < nring else 0
-        _step(p, x, ring, theta_ref[k], theta_ref[k + 1], q_a, v_a, q_b, v_b, hh + pending, k == n - 1)
-        pending = hh
+        _step(p, x, ring, theta_ref[k], theta_ref[k + 1], q_a, v_a, q_b, v_b)
 
 
 def settle(p: np.ndarray, x: np.ndarray, ring: np.ndarray, command: float, n_samples: int) -> int:
