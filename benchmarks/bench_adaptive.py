@@ -4,10 +4,12 @@ period jitter and late ticks, ``rdht run`` over UDP against ``rdht serve-twin``:
 latency and late answers) with and without ``--adapt``, run back to back in the same
 conditions; idle and with two CPU-bound background processes (started and stopped here).
 
-Targets: estimation < 5 % of one core at 1 kHz; runner latency p99.9 unchanged
-within noise (the ratio adapt / fixed next to the ratio of two fixed runs, the noise).
+Targets: estimation < 5 % of one core at 1 kHz; runner latency p99.9 unchanged within noise.
+The fixed and adaptive runs alternate (several of each, the order swapped every pair) so that a
+machine whose load changes meanwhile weighs on both alike; each figure is reported as the
+median and range over its runs, with the load average before them.
 
-    python benchmarks/bench_adaptive.py [--seconds 10] [--json out.json]
+    python benchmarks/bench_adaptive.py [--seconds 10] [--pairs 3] [--json out.json]
 """
 
 from __future__ import annotations
@@ -107,6 +109,7 @@ def main() -> int:
     """Measure, print the figures against their targets, and write the JSON."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0, help="length of each run, s (default 10)")
+    ap.add_argument("--pairs", type=int, default=3, help="fixed/adapt pairs per condition, alternating (default 3)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     from rdht import PlantModel, TorqueController
@@ -119,14 +122,12 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         TorqueController.design(PlantModel(32.77, 0.089, 3.086e-3), 25.0, 0.7071).save(os.path.join(tmp, "ctl.json"))
         for cond in ("idle", "loaded"):
-            ctx = cpu_load(n=2) if cond == "loaded" else _null()
-            with ctx:
-                res[cond] = {
-                    "fixed_a": runner(args.seconds, False, tmp, f"{cond}_fa"),
-                    "adapt": runner(args.seconds, True, tmp, f"{cond}_ad"),
-                    "fixed_b": runner(args.seconds, False, tmp, f"{cond}_fb"),
-                }
-    print(f"bench_adaptive: {args.seconds:g} s per run, {os.cpu_count()} CPUs, {time.perf_counter() - t0:.0f} s in all")
+            with cpu_load(n=2) if cond == "loaded" else _null():
+                res[cond] = interleaved(args.seconds, args.pairs, tmp, cond)
+    print(
+        f"bench_adaptive: {args.seconds:g} s per run, {args.pairs} fixed/adapt pairs per condition (alternating "
+        f"fixed-adapt, adapt-fixed, ...), {os.cpu_count()} CPUs, {time.perf_counter() - t0:.0f} s in all"
+    )
     for cond in ("idle", "loaded"):
         e = res[f"estimation_{cond}"]
         ok = e["core_fraction_median"] < 0.05
@@ -134,43 +135,55 @@ def main() -> int:
             f"{cond}: estimation {100 * e['core_fraction_median']:.2f} % of one core (median; max "
             f"{100 * e['core_fraction_max']:.2f} %) at a {e['hop_s']:g} s hop: target < 5 %: {'ok' if ok else 'MISSED'}"
         )
-        r = res[cond]
-        for key in ("period_jitter_us",):
-            fa, ad, fb = (r[x]["twin"][key] for x in ("fixed_a", "adapt", "fixed_b"))
-            noise = fb["p99.9"] / max(fa["p99.9"], 1e-9)
-            ratio = ad["p99.9"] / max(0.5 * (fa["p99.9"] + fb["p99.9"]), 1e-9)
-            print(
-                f"  rdht run --io twin {key} p99.9: fixed {fa['p99.9']:.1f} / {fb['p99.9']:.1f} us, adapt "
-                f"{ad['p99.9']:.1f} us: adapt / fixed {ratio:.2f}x (fixed / fixed {noise:.2f}x, the noise)"
-            )
-        fa, ad, fb = (r[x]["udp"].get("latency_us") for x in ("fixed_a", "adapt", "fixed_b"))
-        if not all(isinstance(v, dict) and v.get("p99.9") is not None for v in (fa, ad, fb)):
-            print("  rdht run udp receive-to-send latency: a run's stats hold no latency figures (no answers timed)")
-        else:
-            _print_latency(fa, ad, fb)
-        late = {x: r[x]["twin"]["late_fraction"] for x in ("fixed_a", "adapt", "fixed_b")}
-        print(
-            f"  twin ticks late: fixed {100 * late['fixed_a']:.3f} % / {100 * late['fixed_b']:.3f} %, "
-            f"adapt {100 * late['adapt']:.3f} %"
-        )
-        a = r["adapt"]["twin"].get("adaptation", {})
-        print(
-            f"  adaptation in the adapt run: {json.dumps({k: a.get(k) for k in ('updates', 'fallbacks', 'rejected', 'estimates', 'status')})}"
-        )
+        _print_condition(res[cond])
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(res, fh, indent=1)
     return 0
 
 
-def _print_latency(fa: dict, ad: dict, fb: dict) -> None:
-    """The UDP receive-to-send p99.9 of the fixed, adaptive and second fixed run, and the ratios."""
-    mean_fixed = max(0.5 * (fa["p99.9"] + fb["p99.9"]), 1e-9)
+def interleaved(seconds: float, pairs: int, tmp: str, cond: str) -> dict:
+    """``pairs`` fixed and adaptive runs in alternating order (fixed first in even pairs, adaptive
+    first in odd ones), so that a load that changes over the benchmark falls on both alike; the
+    1-minute load average before each run."""
+    out = {"fixed": [], "adapt": [], "load_average": []}
+    for i in range(pairs):
+        for mode in ("fixed", "adapt") if i % 2 == 0 else ("adapt", "fixed"):
+            out["load_average"].append(os.getloadavg()[0])
+            out[mode].append(runner(seconds, mode == "adapt", tmp, f"{cond}_{mode}_{i}"))
+    return out
+
+
+def _figures(run: dict) -> dict:
+    """The deadline figures of one runner() result (None where a run timed nothing)."""
+    lat = run["udp"].get("latency_us") or {}
+    return {
+        "twin_jitter_p99.9_us": run["twin"]["period_jitter_us"]["p99.9"],
+        "twin_late_%": 100 * run["twin"]["late_fraction"],
+        "udp_latency_p99_us": lat.get("p99"),
+        "udp_latency_p99.9_us": lat.get("p99.9"),
+        "udp_late_%": 100 * run["udp"]["late_fraction"],
+    }
+
+
+def _print_condition(r: dict) -> None:
+    """Median [min-max] over the runs of each figure, fixed against adaptive, and the load."""
+    figs = {mode: [_figures(x) for x in r[mode]] for mode in ("fixed", "adapt")}
+    la = r["load_average"]
+    rt = r["fixed"][0]["udp"]["realtime"]
     print(
-        f"  rdht run udp receive-to-send latency p99.9: fixed {fa['p99.9']:.1f} / {fb['p99.9']:.1f} us, "
-        f"adapt {ad['p99.9']:.1f} us: adapt / fixed {ad['p99.9'] / mean_fixed:.2f}x "
-        f"(fixed / fixed {fb['p99.9'] / max(fa['p99.9'], 1e-9):.2f}x)"
+        f"  load average (1 min) before the runs {min(la):.1f}-{max(la):.1f}; the loop's real-time set-up: "
+        f"SCHED_FIFO {rt['sched_fifo']}, mlockall {rt['mlockall']}, slice {rt.get('slice_us')} us"
     )
+    for key in figs["fixed"][0]:
+        cells = []
+        for mode in ("fixed", "adapt"):
+            v = np.array([f[key] for f in figs[mode] if f[key] is not None], float)
+            cells.append("-" if v.size == 0 else f"{np.median(v):.3g} [{v.min():.3g}-{v.max():.3g}]")
+        print(f"  {key:22s} fixed {cells[0]:28s} adapt {cells[1]}")
+    a = [x["twin"].get("adaptation", {}) for x in r["adapt"]]
+    keys = ("updates", "fallbacks", "estimates", "windows_skipped", "estimator_policy", "status")
+    print(f"  adaptation in the adapt runs (twin): {json.dumps([{k: x.get(k) for k in keys} for x in a])}")
 
 
 class _null:

@@ -55,9 +55,17 @@ from rdht.control import equations as eq
 from rdht.control import kernel
 from rdht.model.plant import DiscretePlant, PlantModel
 
-#: FIR length of the r -> u stage, samples: covers the closed loop's impulse response (the
-#: target loop settles in a few of its periods; a mismatched loop rings longer)
+#: shortest FIR of the r -> u stage, samples (the target loop settles within it)
 FIR_TAPS = 120
+#: the r -> u FIR covers this many time constants 1 / (zeta omega) of the plant's resonance: a
+#: loop whose model is wrong rings at the plant's own poles (the controller's zeros no longer
+#: cancel them), and a shorter FIR leaves the tail of that ringing in the "noise" of stage 2,
+#: where it is correlated with r and biases the fit (the frequency low); e^-5.5 of the tail's
+#: amplitude is left out
+RING_TIME_CONSTANTS = 5.5
+#: at most one FIR tap per this many samples of the stretch it is fitted on (its estimation
+#: error, which stage 2 sees as part of u_r, grows with taps / samples)
+SAMPLES_PER_TAP = 5
 #: largest relative standard error of the frequency, damping and gain, and standard error of
 #: the delay in samples, for an estimate to count as informative
 INFORMATIVE_FREQ_REL_STD = 0.015
@@ -240,6 +248,28 @@ def _usable_span(n: int, breaks, taps: int) -> tuple[int, int]:
     return best
 
 
+def stage_one_taps(model: PlantModel, dt_s: float, n_samples: int) -> int:
+    """Length of the r -> u FIR for a window of ``n_samples`` around a plant near ``model``:
+    :data:`RING_TIME_CONSTANTS` time constants of its resonance, at least :data:`FIR_TAPS`, at
+    most one tap per :data:`SAMPLES_PER_TAP` samples."""
+    tc = _time_constant_samples(model.freq_hz, model.zeta, dt_s)
+    return int(max(FIR_TAPS, min(math.ceil(RING_TIME_CONSTANTS * tc), n_samples // SAMPLES_PER_TAP)))
+
+
+def _time_constant_samples(freq_hz: float, zeta: float, dt_s: float) -> float:
+    """The decay time 1 / (zeta omega) of a resonance, samples."""
+    return 1.0 / (max(zeta, 1e-3) * 2.0 * math.pi * freq_hz * dt_s)
+
+
+def _stretch_taps(n: int, breaks) -> int:
+    """The longest FIR each stretch between ``breaks`` of a window of ``n`` samples can
+    determine (as :func:`_usable_span` requires: two fitted samples per tap, the first stretch
+    also holding the FIR's first taps - 1 samples)."""
+    cuts = sorted({0, n, *(int(b) for b in breaks if 0 < b < n)})
+    lengths = [b - a for a, b in itertools.pairwise(cuts)]
+    return min([(lengths[0] + 1) // 3, *(m // 2 for m in lengths[1:])])
+
+
 def _unit_response(freq_hz: float, zeta: float, delay_s: float, dt_s: float, x: np.ndarray):
     """(response of the unit-gain sampled plant to x from rest, its two free responses)."""
     from scipy.signal import lfilter
@@ -289,7 +319,7 @@ def _newey_west_lags(freq_hz: float, zeta: float, dt_s: float, n: int) -> int:
     """How far the residuals stay correlated, samples: three time constants of the plant's
     resonance, 1 / (zeta omega) (an output error left by a slightly wrong model rings as the
     plant does), within [20, n / 8]."""
-    tc = 1.0 / (max(zeta, 1e-3) * 2.0 * math.pi * freq_hz * dt_s)
+    tc = _time_constant_samples(freq_hz, zeta, dt_s)
     return int(min(max(20, round(3.0 * tc)), max(20, n // 8)))
 
 
@@ -391,7 +421,7 @@ def estimate_closed_loop(
     dt_s: float,
     start: PlantModel,
     *,
-    fir_taps: int = FIR_TAPS,
+    fir_taps: int | None = None,
     instrument: bool = True,
     max_delay_s: float = 0.05,
     breaks=(),
@@ -408,8 +438,9 @@ def estimate_closed_loop(
     start : PlantModel
         Where the search starts (e.g. the installed model); the search looks at frequencies
         within -30/+30 % and delays within -3/+4 samples of it before polishing.
-    fir_taps : int
-        Length of the r -> u FIR of stage 1, samples.
+    fir_taps : int, optional
+        Length of the r -> u FIR of stage 1, samples; default :func:`stage_one_taps` of
+        ``start`` and the window.
     instrument : bool
         True (default): the two-stage estimate through r. False: the naive output-error fit
         from u itself (biased in closed loop; for comparison only).
@@ -434,13 +465,16 @@ def estimate_closed_loop(
     r_ac = r - r.mean()
     if not float(np.sqrt(np.mean(r_ac * r_ac))) > 1e-6:
         return refuse("the setpoint is constant over the window (no excitation); add a dither")
-    taps = int(fir_taps)
+    taps = stage_one_taps(start, dt_s, n) if fir_taps is None else int(fir_taps)
     if instrument and breaks:
-        a, b = _usable_span(n, breaks, taps)
+        # the stretches are judged at the shortest FIR; a longer one is cut to what they hold
+        a, b = _usable_span(n, breaks, min(taps, FIR_TAPS) if fir_taps is None else taps)
         if b - a < 4 * FIR_TAPS:
             return refuse("the design changed too often within the window to separate its stretches")
         r, u, y, n = r[a:b], u[a:b], y[a:b], b - a
         breaks = [k - a for k in breaks if a < k < b]
+        if fir_taps is None:
+            taps = min(taps, stage_one_taps(start, dt_s, n), _stretch_taps(n, breaks))
     if instrument:
         x, yy = _instrumented_input(r, u, taps, breaks), y[taps - 1 :]
     else:
@@ -1116,6 +1150,14 @@ class Adaptation:
             **{f"window_{k}": v for k, v in raw.as_dict().items() if f"window_{k}" in LOG_COLUMNS},
             "windows_combined": len(self.fusion) if raw.informative else 0,
         }
+
+    def installed_at(self, t_s: float) -> None:
+        """The design the last :meth:`update` returned came into force at ``t_s`` (s: the time
+        of its first sample), not at the end of the window it was estimated on (a loop in
+        another process installs it a few samples later): where later windows split stage 1."""
+        if not self.installs:
+            raise RuntimeError("installed_at without a design returned by update")
+        self.installs[-1] = float(t_s)
 
     def install(self, coeffs: dict) -> None:
         """Install what :meth:`update` returned (between two samples, same thread as step)."""

@@ -32,9 +32,10 @@ from rdht.control.adaptive import LOG_COLUMNS, Adaptation, AdaptiveController, A
 
 #: status words shared with the estimator: posted design sequence number, the design acknowledged
 #: by the 1 ms path, stop request, counters (updates, rejected, fallbacks, starved, estimates),
-#: whether the last estimate was informative, the installed target (Hz)
-_SEQ, _ACK, _STOP, _UPD, _REJ, _FB, _STARVED, _NEST, _INFORMATIVE, _TARGET, _READY = range(11)
-_NSTATUS = 11
+#: whether the last estimate was informative, the installed target (Hz), estimator ready, the
+#: sample at which the 1 ms path installed the acknowledged design
+_SEQ, _ACK, _STOP, _UPD, _REJ, _FB, _STARVED, _NEST, _INFORMATIVE, _TARGET, _READY, _AT = range(12)
+_NSTATUS = 12
 _NP = len(eq.PARAMS)
 _INT_PARAMS = tuple(i for i, n in enumerate(eq.PARAMS) if eq.FIELDS[n].type == "int")
 
@@ -110,15 +111,15 @@ class AdaptiveLaw:
         from rdht.control import kernel
 
         ks = kernel.step
-        d = self._dither
-        nd = d.size
+        d = self._dither.tolist()  # Python floats: the sum with the setpoint allocates no numpy scalar
+        nd = len(d)
         state = {"k": 0}
         install = self._install
 
         def step(setpoint: float, measurement: float) -> float:
-            if status[_SEQ] != status[_ACK]:  # a design posted by the estimator: install it first
-                install(box, status)
             k = state["k"]
+            if status[_SEQ] != status[_ACK]:  # a design posted by the estimator: install it first
+                install(box, status, k)
             r = setpoint + d[k % nd]
             u = ks(s, r, measurement)
             i = k & mask
@@ -136,10 +137,11 @@ class AdaptiveLaw:
         by :meth:`attach`)."""
         raise RuntimeError("AdaptiveLaw.step before attach() or start()")
 
-    def _install(self, box, status) -> None:
+    def _install(self, box, status, k: int) -> None:
         vals = box.tolist()
         coeffs = {n: (int(vals[i]) if i in _INT_PARAMS else vals[i]) for i, n in enumerate(eq.PARAMS)}
         set_coefficients(self.controller.state, coeffs)
+        status[_AT] = k  # sample k is the first under the new design: where the estimator's stage 1 splits
         status[_ACK] = status[_SEQ]
 
     def fault(self) -> int:
@@ -239,74 +241,128 @@ def adapt_log_path(log_path: str) -> str:
 
 def _estimator_main(shm_name, n_ring, ctl_path, settings, csv_path, summary_path, includes_link) -> None:
     """The estimator process: read the ring every hop, estimate, decide, post, log."""
-    with contextlib.suppress(OSError):
-        # a little below the 1 ms path (which has SCHED_FIFO when permitted, and then preempts
-        # this process whatever its nice value); more would starve it on a loaded machine
-        os.nice(3)
+    policy = _background_policy()
     from rdht.control.controller import TorqueController
 
     shm = shared_memory.SharedMemory(name=shm_name)
     try:
         buf = np.ndarray((3 * n_ring + 1 + _NSTATUS + _NP,), dtype=np.float64, buffer=shm.buf)
         n = n_ring
-        r_ring, u_ring, y_ring = buf[:n], buf[n : 2 * n], buf[2 * n : 3 * n]
+        rings = (buf[:n], buf[n : 2 * n], buf[2 * n : 3 * n])
         head = buf[3 * n : 3 * n + 1]
         status = buf[3 * n + 1 : 3 * n + 1 + _NSTATUS]
         box = buf[3 * n + 1 + _NSTATUS :]
         base = TorqueController.load(ctl_path)
         ctl = AdaptiveController(base, base.model.delay_s + settings.max_extra_delay_s)
         ad = Adaptation(ctl, settings)
-        dt = ctl.dt
+        _warm_up(base, settings)
         status[_TARGET] = ad.supervisor.installed_target_hz
-        rows_written = 0
-        fh = None
-        if csv_path is not None:
-            tmp = csv_path + ".tmp"
-            fh = open(tmp, "w", encoding="utf-8")  # noqa: SIM115 - closed and renamed below
-            fh.write(",".join(LOG_COLUMNS) + "\n")
+        log = _AdaptCsv(csv_path)
         status[_READY] = 1.0
-        next_k = ad.window
-        while status[_STOP] == 0.0:
-            k = int(head[0])
-            if k < next_k:
-                time.sleep(min(0.05, (next_k - k) * dt))
-                continue
-            idx = np.arange(k - ad.window, k) & (n - 1)
-            r, u, y = r_ring[idx], u_ring[idx], y_ring[idx]
-            if int(head[0]) - k > n - ad.window:  # overwritten while copying (never, by sizing)
-                next_k = int(head[0]) + ad.hop
-                continue
-            coeffs = ad.update(k * dt, r, u, y)
-            if coeffs is not None:
-                while status[_ACK] != status[_SEQ] and status[_STOP] == 0.0:
-                    time.sleep(0.001)  # the previous design not installed yet
-                box[:] = [coeffs[p] for p in eq.PARAMS]
-                status[_SEQ] += 1.0
-            sup = ad.supervisor
-            status[_UPD], status[_REJ], status[_FB], status[_STARVED] = (
-                sup.updates,
-                sup.rejected,
-                sup.fallbacks,
-                sup.starved,
-            )
-            status[_NEST] = len(ad.rows)
-            status[_INFORMATIVE] = 1.0 if ad.last.informative else 0.0
-            status[_TARGET] = sup.installed_target_hz
-            if fh is not None:
-                for row in ad.rows[rows_written:]:
-                    fh.write(",".join(_csv(row[c]) for c in LOG_COLUMNS) + "\n")
-                fh.flush()
-                rows_written = len(ad.rows)
-            next_k = k + ad.hop
-        if fh is not None:
-            fh.close()
-            os.replace(csv_path + ".tmp", csv_path)
+        skipped = _estimate_while_running(ad, rings, head, status, box, n, log)
+        log.close(ad.rows)
         summary = ad.summary(delay_includes_link=includes_link)
-        summary["adapt_log"] = csv_path
+        summary.update(adapt_log=csv_path, estimator_policy=policy, windows_skipped=skipped)
         with open(summary_path, "w", encoding="utf-8") as out:
             json.dump(summary, out, allow_nan=False, default=_none)
     finally:
         shm.close()
+
+
+def _estimate_while_running(ad: Adaptation, rings, head, status, box, n: int, log=None) -> int:
+    """The estimator's loop until the stop request: the windows end on a grid of one hop
+    (from the first full window), the newest due one taken when it has fallen behind (the
+    ones passed over are counted and returned). A posted design is waited for until the 1 ms
+    path has installed it, and the sample it did so at splits the later windows' stage 1."""
+    dt, hop, win = ad.controller.dt, ad.hop, ad.window
+    next_k, skipped = win, 0
+    while status[_STOP] == 0.0:
+        k_head = int(head[0])
+        if k_head < next_k:
+            time.sleep(min(0.05, (next_k - k_head) * dt))
+            continue
+        behind = (k_head - next_k) // hop
+        skipped += behind
+        k = next_k + behind * hop
+        idx = np.arange(k - win, k) & (n - 1)
+        r, u, y = (ring[idx] for ring in rings)
+        next_k = k + hop
+        if int(head[0]) - k > n - win:  # overwritten while copying (only when starved for seconds)
+            skipped += 1
+            continue
+        coeffs = ad.update(k * dt, r, u, y)
+        if coeffs is not None:
+            box[:] = [coeffs[p] for p in eq.PARAMS]
+            status[_SEQ] += 1.0
+            while status[_ACK] != status[_SEQ] and status[_STOP] == 0.0:
+                time.sleep(0.001)
+            if status[_ACK] == status[_SEQ]:
+                ad.installed_at(status[_AT] * dt)
+        _post_status(ad, status)
+        if log is not None:
+            log.write(ad.rows)
+    return skipped
+
+
+def _post_status(ad: Adaptation, status) -> None:
+    sup = ad.supervisor
+    status[_UPD], status[_REJ], status[_FB], status[_STARVED] = sup.updates, sup.rejected, sup.fallbacks, sup.starved
+    status[_NEST] = len(ad.rows)
+    status[_INFORMATIVE] = 1.0 if ad.last.informative else 0.0
+    status[_TARGET] = sup.installed_target_hz
+
+
+class _AdaptCsv:
+    """``<log>.adapt.csv``, written under a temporary name and renamed when complete."""
+
+    def __init__(self, path: str | None) -> None:
+        self.path, self.written, self.fh = path, 0, None
+        if path is not None:
+            self.fh = open(path + ".tmp", "w", encoding="utf-8")  # noqa: SIM115 - closed and renamed in close
+            self.fh.write(",".join(LOG_COLUMNS) + "\n")
+
+    def write(self, rows) -> None:
+        """Append the rows not written yet."""
+        if self.fh is None:
+            return
+        for row in rows[self.written :]:
+            self.fh.write(",".join(_csv(row[c]) for c in LOG_COLUMNS) + "\n")
+        self.fh.flush()
+        self.written = len(rows)
+
+    def close(self, rows) -> None:
+        """The last rows, then the rename."""
+        if self.fh is not None:
+            self.write(rows)
+            self.fh.close()
+            os.replace(self.path + ".tmp", self.path)
+
+
+def _background_policy() -> str:
+    """Run this process in the background of the 1 ms path: SCHED_BATCH (its wake-ups never
+    preempt the loop) at nice 3 (a share of the CPU that a loaded machine still grants it:
+    SCHED_IDLE or nice 19 would starve the estimate, and with it the fallback, whenever other
+    work runs; the loop itself wakes on a short time slice, see :mod:`rdht.run.realtime`).
+    Returns what was obtained."""
+    got = []
+    with contextlib.suppress(OSError, AttributeError):
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+        got.append("SCHED_BATCH")
+    with contextlib.suppress(OSError):
+        os.nice(3)
+        got.append("nice 3")
+    return ", ".join(got) or "unchanged"
+
+
+def _warm_up(base, settings: AdaptSettings) -> None:
+    """One estimate and decision on a synthetic window before the loop starts, on a copy: the
+    first one imports the optimiser and the certificate and faults in their pages, which would
+    otherwise happen, a burst of CPU and page faults, beside the running loop."""
+    ad = Adaptation(AdaptiveController(base, base.model.delay_s + settings.max_extra_delay_s), settings)
+    rng = np.random.default_rng(0)
+    r = np.repeat(rng.uniform(-1.0, 1.0, ad.window // 200 + 1), 200)[: ad.window]
+    y = base.model.discretize(base.dt).simulate(r) + 1e-3 * rng.standard_normal(r.size)
+    ad.update(ad.window * base.dt, r, r, y)
 
 
 def _none(x):
