@@ -949,6 +949,12 @@ class Fusion:
         self._members = members
         return self._combine(members, t_s)
 
+    def current(self, t_s: float) -> Estimate | None:
+        """The combination of the stretch at ``t_s`` (s) without a new window (None when the
+        stretch is empty): the plant's estimate while a window determines nothing."""
+        members = [(t, e) for t, e in self._members if t_s - t + self.window_s <= self.span_s + 1e-9]
+        return self._combine(members, float(t_s)) if members else None
+
     def mark(self, t_s: float) -> None:
         """A change (or a window that determined nothing) seen in the window ending at ``t_s``:
         the stretch restarts, and combines again only windows that begin after ``t_s``."""
@@ -1099,7 +1105,8 @@ class Adaptation:
         self.rows: list[dict] = []
         self.installs: list[float] = []  # when a design returned by update was installed, s
         self.cpu_s = 0.0  # CPU time spent in update (this thread), s
-        self.last: Estimate | None = None
+        self.last: Estimate | None = None  # the plant's estimate after the last update
+        self.last_raw: Estimate | None = None  # the last window's own
         self.last_decision: Decision | None = None
 
     def update(self, t_s: float, r, u, y) -> dict | None:
@@ -1119,12 +1126,15 @@ class Adaptation:
                 est = self.fusion.add(t_s, raw)
                 if self.fusion.held_out and not sup.certifies(raw):
                     est = raw  # a window that disagrees: the certificate is judged on it alone
+                before = (sup.model, sup.installed_target_hz)
+                dec = sup.decide(est)
             else:
-                self.fusion.mark(t_s)
-                est = raw
-            before = (sup.model, sup.installed_target_hz)
-            dec = sup.decide(est)
-        self.last, self.last_decision = est, dec
+                # a window that determines nothing says nothing of a change either: the plant's
+                # estimate stays the combination so far, and the design is kept
+                est = self.fusion.current(t_s) or raw
+                before = (sup.model, sup.installed_target_hz)
+                dec = sup.decide(raw)
+        self.last, self.last_raw, self.last_decision = est, raw, dec
         coeffs = None
         if (dec.model, dec.target_freq_hz) != before:
             coeffs, _ = self.controller.design_coefficients(dec.model, dec.target_freq_hz)
@@ -1193,7 +1203,7 @@ class Adaptation:
                 "target_freq_hz": sup.installed_target_hz,
             },
             "final_estimate": final,
-            "status": (self.last.reason if (self.last is not None and not self.last.informative) else "ok"),
+            "status": (self.last_raw.reason if (self.last_raw is not None and not self.last_raw.informative) else "ok"),
         }
 
 

@@ -308,7 +308,7 @@ def _post_status(ad: Adaptation, status) -> None:
     sup = ad.supervisor
     status[_UPD], status[_REJ], status[_FB], status[_STARVED] = sup.updates, sup.rejected, sup.fallbacks, sup.starved
     status[_NEST] = len(ad.rows)
-    status[_INFORMATIVE] = 1.0 if ad.last.informative else 0.0
+    status[_INFORMATIVE] = 1.0 if ad.last_raw.informative else 0.0
     status[_TARGET] = sup.installed_target_hz
 
 
