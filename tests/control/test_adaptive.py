@@ -34,18 +34,25 @@ def closed_loop(true, design, n, seed, noise_rms, pole, square_hz=0.5, switch=No
     v = lfilter([1.0 - pole], [1.0, -pole], rng.standard_normal(n))
     v *= noise_rms / np.std(v)
     r = np.resize(A.dither(0.1, DT), n) + 0.5 * np.sign(np.sin(2 * np.pi * square_hz * DT * np.arange(n)))
-    x = np.zeros(2)
-    u, y = np.zeros(n), np.zeros(n)
+    # the state update in plain floats (the loop is the test's cost; numpy's 2 x 2 products
+    # would be most of it)
+    (p00, p01), (p10, p11) = dp.phi.tolist()
+    c0, c1 = dp.c.tolist()
+    (a0, a1), (b0, b1) = dp.gamma_a.tolist(), dp.gamma_b.tolist()
+    x0 = x1 = 0.0
+    u, y = [0.0] * n, [0.0] * n
     d = dp.delay_samples
+    rl, vl = r.tolist(), v.tolist()
+    step = ctl.step
     for k in range(n):
         if switch is not None and k == switch[0]:
             ctl.install(switch[1], 25.0)
-        y[k] = dp.c @ x + v[k]
-        u[k] = ctl.step(float(r[k]), float(y[k]))
+        y[k] = yk = c0 * x0 + c1 * x1 + vl[k]
+        u[k] = step(rl[k], yk)
         ua = u[k - d - 1] if k - d - 1 >= 0 else 0.0
         ub = u[k - d] if k - d >= 0 else 0.0
-        x = dp.phi @ x + dp.gamma_a * ua + dp.gamma_b * ub
-    return r, u, y
+        x0, x1 = p00 * x0 + p01 * x1 + a0 * ua + b0 * ub, p10 * x0 + p11 * x1 + a1 * ua + b1 * ub
+    return r, np.array(u), np.array(y)
 
 
 @pytest.fixture(scope="module")

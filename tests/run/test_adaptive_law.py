@@ -1,9 +1,5 @@
-"""rdht run --adapt's control law: the 1 ms path records and installs what the estimator posts;
-the estimator process runs beside it and reports."""
-
-import csv
-import os
-import time
+"""rdht run --adapt's control law: the 1 ms path records and installs what the estimator posts
+(the estimator process beside the loop, end to end: tests/run/test_run_adapt.py)."""
 
 import numpy as np
 import pytest
@@ -65,38 +61,6 @@ def test_a_posted_design_is_installed_between_two_samples_as_install_does(ctl_pa
         assert law.controller.coefficients == ref.coefficients
     finally:
         law.stop()
-
-
-def test_the_estimator_process_runs_beside_the_loop_and_reports(ctl_path, tmp_path):
-    from rdht.twin import scenarios as S
-    from rdht.twin.adaptive_sim import ordinary_setpoint
-
-    log = str(tmp_path / "run.csv")
-    law = RA.AdaptiveLaw(ctl_path, RA.check_adapt_args(1.0, 0.05), log_path=log)
-    twin = S.ScenarioTwin(S.PRESETS["steady"], seed=0)
-    sp = ordinary_setpoint(4.0, 1e-3, seed=2)
-    law.start()
-    try:
-        u, t0 = 0.0, time.perf_counter()
-        for k in range(sp.size):
-            tp, _ = twin.tick(u)
-            u = law.step(float(sp[k]), float(tp))
-            if k % 100 == 99:  # about real time, so the estimator sees the windows as they come
-                time.sleep(max(0.0, (k + 1) * 1e-3 - (time.perf_counter() - t0)))
-        time.sleep(0.5)
-    finally:
-        summary = law.stop()
-    assert summary["estimates"] >= 1
-    assert {"updates", "rejected", "fallbacks", "final_estimate"} <= set(summary)
-    fe = summary["final_estimate"]
-    assert fe["delay_includes_link"] is True
-    # the twin's command path (3.07 ms) plus the runner's one-tick link: ~4.1 ms
-    assert 3.6 < fe["delay_ms_sampled"] < 4.6
-    assert abs(fe["freq_hz"] / 32.7 - 1) < 0.05
-    with open(RA.adapt_log_path(log), newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    assert len(rows) == summary["estimates"] and set(rows[0]) == set(A.LOG_COLUMNS)
-    assert not os.path.exists(RA.adapt_log_path(log) + ".tmp")
 
 
 @pytest.mark.parametrize(

@@ -2,12 +2,11 @@
 
 import csv
 import json
-import subprocess
-import sys
 
 import pytest
 
 from rdht.cli import main
+from rdht.control.adaptive import LOG_COLUMNS
 from rdht.control.controller import TorqueController
 from rdht.model.plant import PlantModel
 
@@ -27,8 +26,8 @@ def _scenario(tmp_path, **change):
         "version": 1,
         "name": "test-delay-step",
         "hose_cm": 150,
-        "duration_s": 8.0,
-        "events": [{"t_s": 3.0, "set": {"extra_delay_ms": 2.0}}],
+        "duration_s": 5.0,
+        "events": [{"t_s": 2.5, "set": {"extra_delay_ms": 2.0}}],
     }
     d.update(change)
     p = tmp_path / "sc.json"
@@ -37,28 +36,31 @@ def _scenario(tmp_path, **change):
 
 
 def test_adapt_on_the_twin_follows_a_delay_step_and_reports(ctl_json, tmp_path):
+    # one run checks the estimator process beside the loop end to end: its estimates on the
+    # steady plant, the update after the step, the stats and the sidecar log
     log, stats = tmp_path / "run.csv", tmp_path / "stats.json"
-    args = f"run {ctl_json} --io twin:150 --scenario {_scenario(tmp_path)} --setpoint step:1@0.2 --duration 8"
+    args = f"run {ctl_json} --io twin:150 --scenario {_scenario(tmp_path)} --setpoint step:1@0.2 --duration 5"
     args += f" --adapt --adapt-window 1.0 --adapt-dither 0.1 --log {log} --stats-json {stats} --rt-priority 0"
-    proc = subprocess.run(
-        [sys.executable, "-m", "rdht", *args.split()],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stderr
+    assert main(args.split()) == 0
     st = json.loads(stats.read_text())
     ad = st["adaptation"]
     assert {"updates", "rejected", "fallbacks", "final_estimate"} <= set(ad)
     fe = ad["final_estimate"]
     assert fe["delay_includes_link"] is True
-    # 3.07 ms of the twin + 2 ms of the step + the runner's one-tick link: ~6.1 ms, to +/- 0.4
-    # sample (a 1 s window on a loaded machine)
-    assert abs(fe["delay_ms_sampled"] - 6.1) < 0.4
-    assert ad["updates"] >= 1 and ad["fallbacks"] == 0
     with open(tmp_path / "run.adapt.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == ad["estimates"] and float(rows[-1]["design_delay_ms_sampled"]) > 5.0
+    assert len(rows) == ad["estimates"] and set(rows[0]) == set(LOG_COLUMNS)
+    assert not (tmp_path / "run.adapt.csv.tmp").exists()
+    # before the step (the window ending at 2.5 s): the twin's command path (3.07 ms) plus the
+    # runner's one-tick link, ~4.1 ms, and its 32.7 Hz, to +/- 0.5 sample and 5 %
+    before = next(r for r in rows if float(r["t_s"]) == 2.5)
+    assert before["informative"] == "1"
+    assert 3.6 < float(before["delay_ms_sampled"]) < 4.6
+    assert abs(float(before["freq_hz"]) / 32.7 - 1) < 0.05
+    # after it: + 2 ms, ~6.1 ms, to +/- 0.4 sample (1 s windows), and a design that has it
+    assert abs(fe["delay_ms_sampled"] - 6.1) < 0.4
+    assert ad["updates"] >= 1 and ad["fallbacks"] == 0
+    assert float(rows[-1]["design_delay_ms_sampled"]) > 5.0
 
 
 @pytest.mark.parametrize(

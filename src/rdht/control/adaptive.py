@@ -451,9 +451,14 @@ def estimate_closed_loop(
         r -> u map per stretch between them (a stretch too short for its own map is left out
         by trimming the window).
     """
+    r, u, y, dt_s = _check_window(r, u, y, dt_s, 4 * FIR_TAPS)
+    with _blas_single_threaded():
+        return _estimate(r, u, y, dt_s, start, fir_taps, instrument, max_delay_s, breaks)
+
+
+def _estimate(r, u, y, dt_s, start, fir_taps, instrument, max_delay_s, breaks) -> Estimate:
     from scipy.optimize import least_squares
 
-    r, u, y, dt_s = _check_window(r, u, y, dt_s, 4 * FIR_TAPS)
     n = r.size
 
     def refuse(reason: str) -> Estimate:
@@ -544,9 +549,12 @@ class AdaptiveController:
         The certified design to start from (structure "smith", designed from a target).
     max_delay_s : float
         Longest predictor delay a later design may have, s (the delay line's memory).
+    design_only : bool
+        True: the compiled kernel is not loaded and :meth:`step` refuses (what designs and
+        decides beside a loop that runs elsewhere needs, without loading the compiler).
     """
 
-    def __init__(self, controller, max_delay_s: float) -> None:
+    def __init__(self, controller, max_delay_s: float, design_only: bool = False) -> None:
         from rdht.control.controller import TorqueController
 
         if not isinstance(controller, TorqueController):
@@ -574,14 +582,16 @@ class AdaptiveController:
         for name in eq.PARAMS:
             s[eq.INDEX[name]] = coeffs[name]
         kernel.reset(s, compiled=False)
-        kernel.warm(s)
         self._s = s
+        if design_only:
+            return
+        kernel.warm(s)
         ks = kernel.step
         self.step = lambda setpoint, measurement: ks(s, setpoint, measurement)
 
-    def step(self, setpoint: float, measurement: float) -> float:  # pragma: no cover - per instance
-        """One sample (the compiled kernel on this controller's array)."""
-        return self.step(setpoint, measurement)
+    def step(self, setpoint: float, measurement: float) -> float:
+        """One sample (the compiled kernel on this controller's array, bound per instance)."""
+        raise RuntimeError("a design_only AdaptiveController does not step")
 
     @property
     def state(self) -> np.ndarray:

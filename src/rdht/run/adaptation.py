@@ -241,7 +241,6 @@ def adapt_log_path(log_path: str) -> str:
 
 def _estimator_main(shm_name, n_ring, ctl_path, settings, csv_path, summary_path, includes_link) -> None:
     """The estimator process: read the ring every hop, estimate, decide, post, log."""
-    policy = _background_policy()
     from rdht.control.controller import TorqueController
 
     shm = shared_memory.SharedMemory(name=shm_name)
@@ -252,12 +251,14 @@ def _estimator_main(shm_name, n_ring, ctl_path, settings, csv_path, summary_path
         head = buf[3 * n : 3 * n + 1]
         status = buf[3 * n + 1 : 3 * n + 1 + _NSTATUS]
         box = buf[3 * n + 1 + _NSTATUS :]
-        base = TorqueController.load(ctl_path)
-        ctl = AdaptiveController(base, base.model.delay_s + settings.max_extra_delay_s)
+        # the design work only: the compiled kernel runs in the loop's process, not here
+        base = TorqueController.load(ctl_path, design_only=True)
+        ctl = AdaptiveController(base, base.model.delay_s + settings.max_extra_delay_s, design_only=True)
         ad = Adaptation(ctl, settings)
         _warm_up(base, settings)
         status[_TARGET] = ad.supervisor.installed_target_hz
         log = _AdaptCsv(csv_path)
+        policy = _background_policy()  # after the start-up, which the loop waits for
         status[_READY] = 1.0
         skipped = _estimate_while_running(ad, rings, head, status, box, n, log)
         log.close(ad.rows)
@@ -358,7 +359,7 @@ def _warm_up(base, settings: AdaptSettings) -> None:
     """One estimate and decision on a synthetic window before the loop starts, on a copy: the
     first one imports the optimiser and the certificate and faults in their pages, which would
     otherwise happen, a burst of CPU and page faults, beside the running loop."""
-    ad = Adaptation(AdaptiveController(base, base.model.delay_s + settings.max_extra_delay_s), settings)
+    ad = Adaptation(AdaptiveController(base, base.model.delay_s + settings.max_extra_delay_s, True), settings)
     rng = np.random.default_rng(0)
     r = np.repeat(rng.uniform(-1.0, 1.0, ad.window // 200 + 1), 200)[: ad.window]
     y = base.model.discretize(base.dt).simulate(r) + 1e-3 * rng.standard_normal(r.size)
