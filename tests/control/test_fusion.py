@@ -136,14 +136,28 @@ def test_a_confirmed_change_restarts_and_mixed_windows_are_not_combined():
     assert len(fu) == 2
 
 
-def test_a_window_that_determines_nothing_marks_a_restart():
+def test_a_marked_change_restarts():
     fu = A.Fusion(WINDOW_S, DT)
     _feed(fu, [(30.0, 3e-3)] * 5)
     fu.mark(5.0)
-    assert len(fu) == 0
+    assert len(fu) == 0 and fu.current(5.5) is None
     assert fu.add(5.5, _est(30.0, 3e-3)).freq_hz_std == pytest.approx(0.005 * 30.0)  # one window, its floor
     with pytest.raises(InputError, match="only informative estimates"):
         fu.add(6.0, _est(30.0, 3e-3, informative=False))
+
+
+def test_a_window_that_determines_nothing_keeps_the_stretch_and_readies_a_restart():
+    fu = A.Fusion(WINDOW_S, DT)
+    _feed(fu, [(30.0, 3e-3)] * 5)
+    kept = fu.current(4.5)
+    fu.undetermined(4.5)
+    assert len(fu) == 5 and kept.freq_hz == pytest.approx(30.0)
+    # a window that agrees goes on combining
+    assert fu.add(5.0, _est(30.0, 3e-3)).freq_hz == pytest.approx(30.0) and len(fu) == 6
+    # after another that determined nothing, one that disagrees restarts at once (no hold-out)
+    fu.undetermined(5.5)
+    out = fu.add(6.0, _est(27.0, 3e-3))
+    assert not fu.held_out and len(fu) == 1 and out.freq_hz == 27.0
 
 
 def test_a_drift_is_followed_without_lag():

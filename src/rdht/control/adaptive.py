@@ -741,6 +741,11 @@ class Supervisor:
         How many informative estimates in a row must move the plant (hysteresis) before a
         still-certified design is replaced (overlapping windows share data: a run of windows
         confirms a move only when its first and last share none).
+
+    Attributes
+    ----------
+    updates, rejected, fallbacks, starved : int
+        How many estimates so far led to each action (:class:`Decision`).
     """
 
     model: PlantModel
@@ -752,10 +757,6 @@ class Supervisor:
     min_target_hz: float = 5.0
     max_delay_s: float = math.inf
     installed_target_hz: float = field(default=math.nan)
-    updates: int = 0
-    rejected: int = 0
-    fallbacks: int = 0
-    starved: int = 0
     confirm: int = 2
 
     def __post_init__(self) -> None:
@@ -763,6 +764,8 @@ class Supervisor:
             self.installed_target_hz = float(self.target_freq_hz)
         if not (isinstance(self.confirm, int) and self.confirm >= 1):
             raise InputError(f"confirm must be an integer >= 1, got {self.confirm!r}")
+        # what the supervisor has done so far (counters, not parameters)
+        self.updates = self.rejected = self.fallbacks = self.starved = 0
         self._streak = self._streak_large = 0
 
     def _index(self, est: Estimate, model: PlantModel, wt: float) -> float:
@@ -965,9 +968,16 @@ class Fusion:
         members = [(t, e) for t, e in self._members if t_s - t + self.window_s <= self.span_s + 1e-9]
         return self._combine(members, float(t_s)) if members else None
 
+    def undetermined(self, t_s: float) -> None:
+        """The window ending at ``t_s`` determined nothing: the stretch is kept, but as its
+        data may hold a change (a loop that rings after one), it counts as the first window of
+        a change: the next window that disagrees with the stretch restarts it at once."""
+        if self._members:
+            self._pending = float(t_s)
+
     def mark(self, t_s: float) -> None:
-        """A change (or a window that determined nothing) seen in the window ending at ``t_s``:
-        the stretch restarts, and combines again only windows that begin after ``t_s``."""
+        """A change seen in the window ending at ``t_s``: the stretch restarts, and combines
+        again only windows that begin after ``t_s``."""
         self._clean_from = float(t_s) + self.window_s
         self._members = []
         self._pending = None
@@ -1142,6 +1152,7 @@ class Adaptation:
                 # a window that determines nothing says nothing of a change either: the plant's
                 # estimate stays the combination so far, and the design is kept
                 est = self.fusion.current(t_s) or raw
+                self.fusion.undetermined(t_s)
                 before = (sup.model, sup.installed_target_hz)
                 dec = sup.decide(raw)
         self.last, self.last_raw, self.last_decision = est, raw, dec
