@@ -204,11 +204,17 @@ def _fir_normal_equations(r: np.ndarray, u: np.ndarray, taps: int) -> tuple[np.n
 def _fir_fit(r: np.ndarray, u: np.ndarray, taps: int) -> np.ndarray:
     """FIR h (``taps`` taps) and offset c of u[k] = sum_j h_j r[k - j] + c by least squares
     (normal equations, Cholesky), over k >= taps - 1."""
-    from scipy.linalg import cho_factor, cho_solve
+    from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
     gram, rhs = _fir_normal_equations(r, u, taps)
     gram[np.diag_indices_from(gram)] *= 1.0 + 1e-9  # keeps an exactly periodic r solvable
-    return cho_solve(cho_factor(gram, lower=False, overwrite_a=True), rhs)
+    try:
+        return cho_solve(cho_factor(gram, lower=False, overwrite_a=False), rhs)
+    except LinAlgError:
+        # an r with next to nothing in some band (a smooth setpoint against a long FIR): the
+        # FIR is not determined there, and the minimum-norm solution leaves that part at zero
+        full = np.triu(gram) + np.triu(gram, 1).T
+        return np.linalg.lstsq(full, rhs, rcond=1e-12)[0]
 
 
 def _fir_apply(coef: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -218,16 +224,19 @@ def _fir_apply(coef: np.ndarray, r: np.ndarray) -> np.ndarray:
     return lfilter(coef[:taps], [1.0], r)[taps - 1 :] + coef[taps]
 
 
-def _instrumented_input(r: np.ndarray, u: np.ndarray, taps: int, breaks=()) -> np.ndarray:
+def _instrumented_input(r: np.ndarray, u: np.ndarray, taps: int, breaks=(), stretch_taps=None) -> np.ndarray:
     """u_r = G_ru r over k >= taps - 1, one FIR fitted per stretch between two ``breaks``
     (samples where the controller's design changed: r -> u is another map on each side), on
     the window itself (its estimation error leaves a bias of the order taps / samples; see the
-    module docstring)."""
+    module docstring). ``stretch_taps``: each stretch's own FIR length (default ``taps``; the
+    first one's is ``taps``, where u_r starts)."""
     edges = [taps - 1, *(b for b in breaks if taps - 1 < b < r.size), r.size]
+    lengths = list(stretch_taps) if stretch_taps is not None else [taps] * (len(edges) - 1)
     parts = []
-    for a, b in itertools.pairwise(edges):
-        rs = r[a - taps + 1 : b]
-        parts.append(_fir_apply(_fir_fit(rs, u[a - taps + 1 : b], taps), rs))
+    for (a, b), t in zip(itertools.pairwise(edges), lengths, strict=True):
+        t = min(int(t), a + 1)
+        rs = r[a - t + 1 : b]
+        parts.append(_fir_apply(_fir_fit(rs, u[a - t + 1 : b], t), rs))
     return np.concatenate(parts)
 
 
@@ -261,13 +270,13 @@ def _time_constant_samples(freq_hz: float, zeta: float, dt_s: float) -> float:
     return 1.0 / (max(zeta, 1e-3) * 2.0 * math.pi * freq_hz * dt_s)
 
 
-def _stretch_taps(n: int, breaks) -> int:
+def _stretch_taps(n: int, breaks) -> list[int]:
     """The longest FIR each stretch between ``breaks`` of a window of ``n`` samples can
     determine (as :func:`_usable_span` requires: two fitted samples per tap, the first stretch
-    also holding the FIR's first taps - 1 samples)."""
+    also holding the FIR's first taps - 1 samples), stretch by stretch."""
     cuts = sorted({0, n, *(int(b) for b in breaks if 0 < b < n)})
     lengths = [b - a for a, b in itertools.pairwise(cuts)]
-    return min([(lengths[0] + 1) // 3, *(m // 2 for m in lengths[1:])])
+    return [(lengths[0] + 1) // 3, *(m // 2 for m in lengths[1:])]
 
 
 def _unit_response(freq_hz: float, zeta: float, delay_s: float, dt_s: float, x: np.ndarray):
@@ -479,9 +488,15 @@ def _estimate(r, u, y, dt_s, start, fir_taps, instrument, max_delay_s, breaks) -
         r, u, y, n = r[a:b], u[a:b], y[a:b], b - a
         breaks = [k - a for k in breaks if a < k < b]
         if fir_taps is None:
-            taps = min(taps, stage_one_taps(start, dt_s, n), _stretch_taps(n, breaks))
+            taps = min(taps, stage_one_taps(start, dt_s, n))
+    per_stretch = None
+    if instrument and breaks and fir_taps is None:
+        # each stretch as long a FIR as it can determine: the one under a design that no longer
+        # matches the plant rings longest, and is the one before the change
+        per_stretch = [min(taps, m) for m in _stretch_taps(n, breaks)]
+        taps = per_stretch[0]
     if instrument:
-        x, yy = _instrumented_input(r, u, taps, breaks), y[taps - 1 :]
+        x, yy = _instrumented_input(r, u, taps, breaks, per_stretch), y[taps - 1 :]
     else:
         x, yy = u, y
     skip = int(min(max_delay_s / dt_s, start.delay_s / dt_s + 8)) + 4
