@@ -51,9 +51,10 @@ def test_adapt_on_the_twin_follows_a_delay_step_and_reports(ctl_json, tmp_path):
         rows = list(csv.DictReader(fh))
     assert len(rows) == ad["estimates"] and set(rows[0]) == set(LOG_COLUMNS)
     assert not (tmp_path / "run.adapt.csv.tmp").exists()
-    # before the step (the window ending at 2.5 s): the twin's command path (3.07 ms) plus the
-    # runner's one-tick link, ~4.1 ms, and its 32.7 Hz, to +/- 0.5 sample and 5 %
-    before = next(r for r in rows if float(r["t_s"]) == 2.5)
+    # before the step (the last window ending by 2.5 s: a loaded machine may have the estimator
+    # pass over some): the twin's command path (3.07 ms) plus the runner's one-tick link,
+    # ~4.1 ms, and its 32.7 Hz, to +/- 0.5 sample and 5 %
+    before = [r for r in rows if float(r["t_s"]) <= 2.5][-1]
     assert before["informative"] == "1"
     assert 3.6 < float(before["delay_ms_sampled"]) < 4.6
     assert abs(float(before["freq_hz"]) / 32.7 - 1) < 0.05

@@ -9,7 +9,10 @@ method (Van den Hof & Schrama, Automatica 29(6), 1993):
 
 1. the map r -> u is estimated as an FIR filter by linear least squares, and the part of u
    explained by r, u_r = G_ru r, is formed: it is a function of r only, uncorrelated with the
-   noise;
+   noise. The FIR covers the ring-down of the plant's resonance (:func:`stage_one_taps`): when
+   the installed design no longer matches the plant, the controller's zeros no longer cancel
+   the plant's lightly damped poles, r -> u rings at them, and a tail left out of u_r would
+   stay in stage 2's residual correlated with r (a bias, the frequency low);
 2. equation (2), sampled exactly (fractional delay, :class:`~rdht.model.plant.DiscretePlant`),
    is fitted from u_r to the measured y by output error: frequency, damping and delay by
    nonlinear least squares, the gain, two initial conditions and an offset projected out
@@ -723,7 +726,8 @@ class Decision:
     ``action``: "keep" (nothing to do), "update" (a new design at the target installed),
     "fallback" (the installed design was no longer certified: the fastest certified lower
     target installed), "rejected" (the plant moved but no design at the target is certified on
-    the estimate), "starved" (not enough excitation: the certified design is kept)."""
+    the estimate), "starved" (not enough excitation: the certified design is kept), "ended"
+    (a window estimated after the loop had ended: nothing decided)."""
 
     action: str
     model: PlantModel
@@ -1144,32 +1148,36 @@ class Adaptation:
         self.last_raw: Estimate | None = None  # the last window's own
         self.last_decision: Decision | None = None
 
-    def update(self, t_s: float, r, u, y) -> dict | None:
+    def update(self, t_s: float, r, u, y, decide: bool = True) -> dict | None:
         """One estimate on the window (r, u, y) ending at ``t_s``, combined with the windows
         before it on the same plant (:class:`Fusion`); the coefficients of a new design to
         install, or None. A design change inside the window (an earlier install) splits its
-        stage 1 (``breaks`` of :func:`estimate_closed_loop`)."""
+        stage 1 (``breaks`` of :func:`estimate_closed_loop`). ``decide`` False: estimate only
+        (a window estimated after the loop has ended; its row's action is "ended")."""
         import time
 
         t_cpu = time.thread_time()
         sup, dt = self.supervisor, self.controller.dt
         n = len(r)
         breaks = [round(n - (t_s - ti) / dt) for ti in self.installs if 0 < n - (t_s - ti) / dt < n]
+        before = (sup.model, sup.installed_target_hz)
         with _blas_single_threaded():
             raw = estimate_closed_loop(r, u, y, dt, sup.model, max_delay_s=self.max_delay_s, breaks=breaks)
             if raw.informative:
                 est = self.fusion.add(t_s, raw)
                 if self.fusion.held_out and not sup.certifies(raw):
                     est = raw  # a window that disagrees: the certificate is judged on it alone
-                before = (sup.model, sup.installed_target_hz)
-                dec = sup.decide(est)
+                judged = est
             else:
                 # a window that determines nothing says nothing of a change either: the plant's
                 # estimate stays the combination so far, and the design is kept
                 est = self.fusion.current(t_s) or raw
                 self.fusion.undetermined(t_s)
-                before = (sup.model, sup.installed_target_hz)
-                dec = sup.decide(raw)
+                judged = raw
+            if decide:
+                dec = sup.decide(judged)
+            else:
+                dec = Decision("ended", *before, math.nan, "the loop had ended: estimated, nothing decided")
         self.last, self.last_raw, self.last_decision = est, raw, dec
         coeffs = None
         if (dec.model, dec.target_freq_hz) != before:

@@ -7,9 +7,12 @@ Between two samples it looks at one mailbox word; when the estimator has posted 
 it installs it there (:func:`rdht.control.adaptive.set_coefficients`, bumpless).
 
 The estimator is a separate process (its own interpreter: the estimate's numerics never hold
-the 1 ms path's GIL), slightly niced, that only reads the ring: every hop it copies the last window,
-estimates, decides (:class:`rdht.control.adaptive.Adaptation`), posts a design when one is
-certified, and writes the ``<log>.adapt.csv`` rows. At the end it writes its summary, the
+the 1 ms path's GIL) that only reads the ring. It starts up (imports, a first estimate on a
+synthetic window) before the loop starts, then runs beside it (SCHED_BATCH):
+the windows end on a grid of one hop; it copies the window, estimates, decides
+(:class:`rdht.control.adaptive.Adaptation`), posts a design when one is certified, waits until
+the 1 ms path has installed it and takes the sample it did so at as the design change within
+later windows, and writes the ``<log>.adapt.csv`` rows. At the end it writes its summary, the
 ``"adaptation"`` section of stats.json.
 """
 
@@ -260,38 +263,66 @@ def _estimator_main(shm_name, n_ring, ctl_path, settings, csv_path, summary_path
         log = _AdaptCsv(csv_path)
         policy = _background_policy()  # after the start-up, which the loop waits for
         status[_READY] = 1.0
-        skipped = _estimate_while_running(ad, rings, head, status, box, n, log)
+        skipped, drained = _estimate_while_running(ad, rings, head, status, box, n, log)
         log.close(ad.rows)
         summary = ad.summary(delay_includes_link=includes_link)
-        summary.update(adapt_log=csv_path, estimator_policy=policy, windows_skipped=skipped)
+        summary.update(
+            adapt_log=csv_path,
+            estimator_policy=policy,
+            windows_skipped=skipped,
+            windows_after_the_loop=drained,
+        )
         with open(summary_path, "w", encoding="utf-8") as out:
             json.dump(summary, out, allow_nan=False, default=_none)
     finally:
         shm.close()
 
 
-def _estimate_while_running(ad: Adaptation, rings, head, status, box, n: int, log=None) -> int:
-    """The estimator's loop until the stop request: the windows end on a grid of one hop
-    (from the first full window), the newest due one taken when it has fallen behind (the
-    ones passed over are counted and returned). A posted design is waited for until the 1 ms
-    path has installed it, and the sample it did so at splits the later windows' stage 1."""
+#: how far behind the newest samples the estimator may fall and still take the due windows in
+#: order, s (beyond, it jumps to the newest one: an estimate that old no longer guards the loop)
+MAX_LAG_S = 2.0
+#: after the stop request, how long the estimator may go on with the windows that were due
+#: (the run's end, when it was behind), s
+DRAIN_S = 10.0
+
+
+def _estimate_while_running(ad: Adaptation, rings, head, status, box, n: int, log=None) -> tuple[int, int]:
+    """The estimator's loop until the stop request: the windows end on a grid of one hop (from
+    the first full window), taken in order while it is at most :data:`MAX_LAG_S` behind, else
+    the newest due one (those passed over are counted and returned); after the stop request,
+    the windows still due and in the ring, for at most :data:`DRAIN_S`. A posted design is
+    waited for until the 1 ms path has installed it, and the sample it did so at splits the
+    later windows' stage 1 (the windows after the stop request are estimated only). Returns the
+    number of windows passed over and of those estimated after the stop request."""
     dt, hop, win = ad.controller.dt, ad.hop, ad.window
-    next_k, skipped = win, 0
-    while status[_STOP] == 0.0:
+    lag_max = round(MAX_LAG_S / dt)
+    next_k, skipped, drain_until, drained = win, 0, None, 0
+    while True:
+        if drain_until is None and status[_STOP] != 0.0:
+            drain_until = time.monotonic() + DRAIN_S
         k_head = int(head[0])
         if k_head < next_k:
+            if drain_until is not None:
+                break
             time.sleep(min(0.05, (next_k - k_head) * dt))
             continue
-        behind = (k_head - next_k) // hop
+        if drain_until is not None:
+            if time.monotonic() > drain_until:
+                break
+            drained += 1
+        behind = (k_head - next_k) // hop if k_head - next_k > lag_max else 0
         skipped += behind
         k = next_k + behind * hop
-        idx = np.arange(k - win, k) & (n - 1)
-        r, u, y = (ring[idx] for ring in rings)
         next_k = k + hop
-        if int(head[0]) - k > n - win:  # overwritten while copying (only when starved for seconds)
+        if k_head - k > n - win:  # overwritten already (only when starved for seconds)
             skipped += 1
             continue
-        coeffs = ad.update(k * dt, r, u, y)
+        idx = np.arange(k - win, k) & (n - 1)
+        r, u, y = (ring[idx] for ring in rings)
+        if int(head[0]) - k > n - win:  # overwritten while copying
+            skipped += 1
+            continue
+        coeffs = ad.update(k * dt, r, u, y, decide=drain_until is None)
         if coeffs is not None:
             box[:] = [coeffs[p] for p in eq.PARAMS]
             status[_SEQ] += 1.0
@@ -302,7 +333,7 @@ def _estimate_while_running(ad: Adaptation, rings, head, status, box, n: int, lo
         _post_status(ad, status)
         if log is not None:
             log.write(ad.rows)
-    return skipped
+    return skipped, drained
 
 
 def _post_status(ad: Adaptation, status) -> None:
@@ -340,19 +371,17 @@ class _AdaptCsv:
 
 
 def _background_policy() -> str:
-    """Run this process in the background of the 1 ms path: SCHED_BATCH (its wake-ups never
-    preempt the loop) at nice 3 (a share of the CPU that a loaded machine still grants it:
-    SCHED_IDLE or nice 19 would starve the estimate, and with it the fallback, whenever other
-    work runs; the loop itself wakes on a short time slice, see :mod:`rdht.run.realtime`).
+    """Run this process beside the 1 ms path: SCHED_BATCH (its wake-ups never preempt the
+    loop; the loop itself has SCHED_FIFO or, refused that, a short time slice that preempts
+    any ordinary process, see :mod:`rdht.run.realtime`), at the ordinary nice value: the
+    estimate needs a few per cent of a core in real time, and a lower priority (nice, or
+    SCHED_IDLE) starves it, and with it the fallback, whenever other work loads the machine.
     Returns what was obtained."""
-    got = []
-    with contextlib.suppress(OSError, AttributeError):
+    try:
         os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
-        got.append("SCHED_BATCH")
-    with contextlib.suppress(OSError):
-        os.nice(3)
-        got.append("nice 3")
-    return ", ".join(got) or "unchanged"
+    except (OSError, AttributeError):
+        return "unchanged"
+    return "SCHED_BATCH"
 
 
 def _warm_up(base, settings: AdaptSettings) -> None:
