@@ -87,8 +87,21 @@ def runner(seconds: float, adapt: bool, tmp: str, tag: str) -> dict:
     with open(stats) as fh:
         out["twin"] = json.load(fh)
     stats = os.path.join(tmp, f"udp_{tag}.json")
+    # a loaded machine may take longer than the default 10 s to start the emulated device
     run = subprocess.Popen(
-        [*RDHT, "run", ctl, "--io", "udp:127.0.0.1:0", *common, "--stats-json", stats, *extra],
+        [
+            *RDHT,
+            "run",
+            ctl,
+            "--io",
+            "udp:127.0.0.1:0",
+            *common,
+            "--stats-json",
+            stats,
+            "--connect-timeout",
+            "60",
+            *extra,
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
