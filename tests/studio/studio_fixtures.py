@@ -1,9 +1,13 @@
-"""Fixtures of the studio tests: a measured plant (a chirp on the twin, identified by the real
-CLI), ``rdht studio`` as a real process on 127.0.0.1, and headless Chromium driven by Selenium.
+"""Fixtures of the studio tests: a measured plant (a chirp on the twin, identified by the CLI),
+the server ``rdht studio`` runs, served in this process on 127.0.0.1 (and, for the tests of the
+process itself, ``rdht studio`` as a real process), and headless Chromium driven by Selenium.
 
 Not a conftest.py: a second module named ``conftest`` would shadow tests/conftest.py for the
 tests that import from it. The test modules import the fixtures from here (their functions
 are named apart from the fixture names, so the import is not shadowed by the arguments).
+pytest gives each module that imports a fixture its own copy of it, so a session scope alone
+would build the measured plant, the server and the browser once per module: :func:`shared`
+builds each once per test process and closes it when the session ends.
 
 The browser tests skip only off CI when Chromium or its driver is missing; with CI=true a
 missing browser fails them (.ci/run installs Debian's chromium and chromium-driver).
@@ -11,8 +15,9 @@ missing browser fails them (.ci/run installs Debian's chromium and chromium-driv
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
-import queue
 import re
 import shutil
 import signal
@@ -29,30 +34,103 @@ START_TIMEOUT_S = 60.0  # a cold start imports numpy, scipy and reads the log (a
 STOP_TIMEOUT_S = 15.0
 PAGE_TIMEOUT_S = 60.0
 
-
-def rdht(args, cwd, timeout=120.0) -> subprocess.CompletedProcess:
-    """The real command line, as a user runs it (``python -m rdht``)."""
-    return subprocess.run(
-        [sys.executable, "-m", "rdht", *args], cwd=cwd, capture_output=True, text=True, timeout=timeout
-    )
+_SHARED: dict = {}
+_CLOSE = contextlib.ExitStack()
 
 
-@pytest.fixture(scope="session", name="measured_dir")
-def measured_dir_fixture(tmp_path_factory):
-    """A folder with chirp.csv (the twin's 150 cm bench, 8 s chirp 0-100 Hz) and the plant.json
-    that ``rdht identify --save`` writes for it."""
+def shared(request, key: str, make):
+    """The value of the context manager ``make()`` entered once per test process under ``key``;
+    every one entered is exited when the session ends (in the reverse order)."""
+    if key not in _SHARED:
+        if not _SHARED:
+            request.config.add_cleanup(_CLOSE.close)
+        _SHARED[key] = _CLOSE.enter_context(make())
+    return _SHARED[key]
+
+
+@contextlib.contextmanager
+def working_folder(path):
+    """``path`` as the working folder for the block, as a user's shell would have it: a plant
+    file's source log (a relative path) is looked for there, and studio writes files there."""
+    here = os.getcwd()
+    os.chdir(path)
+    try:
+        yield
+    finally:
+        os.chdir(here)
+
+
+class Ran:
+    """What an ``rdht`` command returned and printed, as :class:`subprocess.CompletedProcess`
+    has it: ``returncode``, ``stdout``, ``stderr``."""
+
+    def __init__(self, returncode: int, stdout: str, stderr: str) -> None:
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
+
+
+def rdht(args, cwd) -> Ran:
+    """``rdht ARGS`` run in ``cwd`` in this process (:func:`rdht.cli.main`, what the console
+    script calls): the exit code and what it printed. The console script as a process is what
+    the tests of ``rdht studio`` as a process and each command's own tests run."""
+    from rdht.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with working_folder(cwd), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main([str(a) for a in args])
+    return Ran(code, out.getvalue(), err.getvalue())
+
+
+def _measure(tmp_path_factory):
     from rdht.twin import Bench, paper_bench
 
     d = tmp_path_factory.mktemp("studio")
     Bench(paper_bench(1.5), seed=2).chirp(0.0, 100.0, 8.0, 0.5).to_csv(d / "chirp.csv")
     r = rdht(["identify", "chirp.csv", "--save", "plant.json"], cwd=d)
     assert r.returncode == 0, r.stderr
-    return d
+    return contextlib.nullcontext(d)
+
+
+@pytest.fixture(scope="session", name="measured_dir")
+def measured_dir_fixture(request, tmp_path_factory):
+    """A folder with chirp.csv (the twin's 150 cm bench, 8 s chirp 0-100 Hz) and the plant.json
+    that ``rdht identify --save`` writes for it. Shared by every studio test: each writes only
+    files of its own names there."""
+    return shared(request, "measured_dir", lambda: _measure(tmp_path_factory))
+
+
+class StudioThread:
+    """The server of ``rdht studio SOURCE --port 0`` started in ``cwd``
+    (:func:`rdht.cli.studio.open_studio`), served on a thread of this process: ``port``,
+    ``url``. What it prints (a file it cannot read, each save) goes to this process's stderr.
+    A context manager: it stops serving and closes its socket on exit."""
+
+    def __init__(self, source, cwd) -> None:
+        from rdht.cli.studio import open_studio
+
+        with working_folder(cwd):
+            self.server = open_studio(source, 0)
+        self.port, self.url = self.server.port, self.server.url
+        self._thread = threading.Thread(target=self.server.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
+        self._thread.start()
+
+    def __enter__(self) -> StudioThread:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.server.shutdown()
+        self._thread.join(STOP_TIMEOUT_S)
+        self.server.server_close()
+
+
+@pytest.fixture(scope="session", name="studio")
+def studio_fixture(request, measured_dir):
+    """``rdht studio plant.json``'s server on the measured plant, served in this process."""
+    return shared(request, "studio", lambda: StudioThread("plant.json", measured_dir))
 
 
 class StudioProcess:
-    """``rdht studio ARGS --port 0 --no-browser`` in ``cwd``; its address from the line it prints,
-    its terminal output collected line by line."""
+    """``rdht studio ARGS --port 0 --no-browser`` in ``cwd`` as a real process; its address from
+    the line it prints, its terminal output collected line by line."""
 
     def __init__(self, args, cwd, browser: bool = False, env=None) -> None:
         self.proc = subprocess.Popen(
@@ -64,7 +142,6 @@ class StudioProcess:
             stderr=subprocess.PIPE,
             text=True,
         )
-        self.out: queue.Queue = queue.Queue()
         self.stdout_lines: list[str] = []
         self.stderr_lines: list[str] = []
         for stream, sink in ((self.proc.stdout, self.stdout_lines), (self.proc.stderr, self.stderr_lines)):
@@ -88,17 +165,6 @@ class StudioProcess:
         for line in stream:
             sink.append(line.rstrip("\n"))
 
-    def wait_for_stderr(self, found, timeout_s: float = 30.0) -> bool:
-        """Whether a terminal line for which ``found(line)`` holds arrives within ``timeout_s``:
-        a thread reads the terminal, so a line printed before a reply may reach the list a
-        moment after it."""
-        end = time.monotonic() + timeout_s
-        while not any(found(line) for line in self.stderr_lines):
-            if time.monotonic() > end:
-                return False
-            time.sleep(0.05)
-        return True
-
     def stop(self) -> int:
         """Ctrl-C (SIGINT), as a user stops it; the exit code."""
         if self.proc.poll() is None:
@@ -113,14 +179,6 @@ class StudioProcess:
         return self.proc.returncode
 
 
-@pytest.fixture(scope="module", name="studio")
-def studio_fixture(measured_dir):
-    """``rdht studio plant.json`` serving the measured plant."""
-    s = StudioProcess(["plant.json"], measured_dir)
-    yield s
-    s.stop()
-
-
 def _need_browser() -> None:
     missing = [name for name, path in (("chromium", CHROMIUM), ("chromedriver", CHROMEDRIVER)) if path is None]
     if not missing:
@@ -131,10 +189,8 @@ def _need_browser() -> None:
     pytest.skip(why)
 
 
-@pytest.fixture(scope="module", name="browser")
-def browser_fixture():
-    """Headless Chromium (the system's), 1400x1000."""
-    _need_browser()
+@contextlib.contextmanager
+def _chromium():
     from selenium import webdriver
     from selenium.webdriver.chrome.options import Options
     from selenium.webdriver.chrome.service import Service
@@ -146,8 +202,18 @@ def browser_fixture():
     driver = webdriver.Chrome(options=opts, service=Service(CHROMEDRIVER))
     driver.set_page_load_timeout(PAGE_TIMEOUT_S)
     driver.set_script_timeout(PAGE_TIMEOUT_S)
-    yield driver
-    driver.quit()
+    try:
+        yield driver
+    finally:
+        driver.quit()
+
+
+@pytest.fixture(scope="session", name="browser")
+def browser_fixture(request):
+    """Headless Chromium (the system's), 1400x1000; one for every browser test, each of which
+    loads the page it needs (:func:`open_page`), so none sees another's page state."""
+    _need_browser()
+    return shared(request, "browser", _chromium)
 
 
 def wait_for(driver, script: str, timeout: float = PAGE_TIMEOUT_S):

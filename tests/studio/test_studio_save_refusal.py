@@ -8,7 +8,7 @@ import json
 
 import pytest
 from studio_fixtures import (  # noqa: F401 (pytest fixtures)
-    StudioProcess,
+    StudioThread,
     browser_fixture,
     open_page,
     rdht,
@@ -46,6 +46,13 @@ def hand_dir_fixture(tmp_path_factory):
     return d
 
 
+@pytest.fixture(scope="module", name="hand_studio")
+def hand_studio_fixture(hand_dir):
+    """``rdht studio plant.json``'s server in ``hand_dir``, served in this process."""
+    with StudioThread("plant.json", hand_dir) as s:
+        yield s
+
+
 def test_the_library_rule_is_tunes_on_the_60_hz_reproducer(tmp_path):
     refusal = _refusal()
     assert refusal is not None and "10 % " in refusal and "robust maximum" in refusal
@@ -69,52 +76,45 @@ def test_the_library_rule_is_tunes_on_the_60_hz_reproducer(tmp_path):
     assert workflow.save_refusal(ctl, plant, 25.0, 0.7071) is None
 
 
-def test_studio_refuses_it_without_force_and_writes_tunes_file_with_force(hand_dir):
+def test_studio_refuses_it_without_force_and_writes_tunes_file_with_force(hand_dir, hand_studio):
     from test_studio_server import request
 
     refusal = _refusal()
-    s = StudioProcess(["plant.json"], hand_dir)
-    try:
-        status, data = request(s.port, "POST", "/api/save", {"fields": FIELDS, "path": "studio.json"})
-        res = json.loads(data)
-        assert status == 200 and res == {"error": f"rdht: error: not saved: {refusal}{STUDIO_SUFFIX}"}
-        assert not (hand_dir / "studio.json").exists()
-        body = {"fields": FIELDS, "path": "studio.json", "force": "yes"}
-        status, data = request(s.port, "POST", "/api/save", body)
-        assert "force" in json.loads(data)["errors"] and not (hand_dir / "studio.json").exists()
-        status, data = request(s.port, "POST", "/api/save", {**body, "force": True})
-        res = json.loads(data)
-        assert res["saved"].endswith("studio.json") and res["refused_without_force"] == refusal
-    finally:
-        assert s.stop() == 0
+    s = hand_studio
+    status, data = request(s.port, "POST", "/api/save", {"fields": FIELDS, "path": "studio.json"})
+    res = json.loads(data)
+    assert status == 200 and res == {"error": f"rdht: error: not saved: {refusal}{STUDIO_SUFFIX}"}
+    assert not (hand_dir / "studio.json").exists()
+    body = {"fields": FIELDS, "path": "studio.json", "force": "yes"}
+    status, data = request(s.port, "POST", "/api/save", body)
+    assert "force" in json.loads(data)["errors"] and not (hand_dir / "studio.json").exists()
+    status, data = request(s.port, "POST", "/api/save", {**body, "force": True})
+    res = json.loads(data)
+    assert res["saved"].endswith("studio.json") and res["refused_without_force"] == refusal
     r = rdht(["tune", "--plant", "plant.json", *TARGET, "--force", "--save", "tuned.json"], cwd=hand_dir)
     assert r.returncode == 0, r.stderr
     assert (hand_dir / "studio.json").read_bytes() == (hand_dir / "tuned.json").read_bytes()
 
 
-def test_the_page_shows_the_refusal_and_saves_anyway_when_ticked(hand_dir, browser):
+def test_the_page_shows_the_refusal_and_saves_anyway_when_ticked(hand_dir, hand_studio, browser):
     refusal = _refusal()
-    s = StudioProcess(["plant.json"], hand_dir)
-    try:
-        open_page(browser, s.url)
-        field = browser.find_element("id", "target_freq_hz")
-        field.clear()
-        field.send_keys("60")
-        browser.execute_script("document.getElementById('target_freq_hz').dispatchEvent(new Event('change'))")
-        wait_for(browser, "window.studio.design && window.studio.design.settings.target_freq_hz === 60")
-        settled(browser)
-        path = browser.find_element("id", "save-path")
-        path.clear()
-        path.send_keys("page.json")
-        browser.find_element("id", "save-btn").click()
-        wait_for(browser, "document.getElementById('file-status').textContent.startsWith('rdht:')")
-        text = browser.find_element("id", "file-status").text
-        assert text == f"rdht: error: not saved: {refusal}{STUDIO_SUFFIX}"
-        assert not (hand_dir / "page.json").exists()
-        browser.find_element("id", "save-force").click()
-        browser.find_element("id", "save-btn").click()
-        wait_for(browser, "document.getElementById('file-status').textContent.startsWith('wrote')")
-        assert refusal in browser.find_element("id", "file-status").text
-        assert (hand_dir / "page.json").exists()
-    finally:
-        assert s.stop() == 0
+    open_page(browser, hand_studio.url)
+    field = browser.find_element("id", "target_freq_hz")
+    field.clear()
+    field.send_keys("60")
+    browser.execute_script("document.getElementById('target_freq_hz').dispatchEvent(new Event('change'))")
+    wait_for(browser, "window.studio.design && window.studio.design.settings.target_freq_hz === 60")
+    settled(browser)
+    path = browser.find_element("id", "save-path")
+    path.clear()
+    path.send_keys("page.json")
+    browser.find_element("id", "save-btn").click()
+    wait_for(browser, "document.getElementById('file-status').textContent.startsWith('rdht:')")
+    text = browser.find_element("id", "file-status").text
+    assert text == f"rdht: error: not saved: {refusal}{STUDIO_SUFFIX}"
+    assert not (hand_dir / "page.json").exists()
+    browser.find_element("id", "save-force").click()
+    browser.find_element("id", "save-btn").click()
+    wait_for(browser, "document.getElementById('file-status').textContent.startsWith('wrote')")
+    assert refusal in browser.find_element("id", "file-status").text
+    assert (hand_dir / "page.json").exists()

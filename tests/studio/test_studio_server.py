@@ -1,6 +1,7 @@
-"""``rdht studio`` as a process: 127.0.0.1 only, a foreign Host or Origin refused (DNS rebinding),
+"""``rdht studio``'s server: 127.0.0.1 only, a foreign Host or Origin refused (DNS rebinding),
 files only inside its folder (links resolved), an unreadable file's error the CLI's own on the
-page and in the terminal, a clean stop on Ctrl-C."""
+page and in the terminal; as a real process, it opens the default browser and stops cleanly on
+Ctrl-C."""
 
 from __future__ import annotations
 
@@ -14,12 +15,14 @@ import time
 import pytest
 from studio_fixtures import (  # noqa: F401 (pytest fixtures)
     StudioProcess,
+    StudioThread,
     browser_fixture,
     measured_dir_fixture,
     open_page,
     rdht,
     studio_fixture,
     wait_for,
+    working_folder,
 )
 
 FIELDS = {"target_freq_hz": 25, "target_zeta": 0.7071, "structure": "smith", "dt_ms": 1, "torque_limit_nm": 19.6}
@@ -91,7 +94,7 @@ def save(port, path):
     return json.loads(data)
 
 
-def test_files_go_only_inside_the_folder_links_resolved(studio, measured_dir, tmp_path_factory):
+def test_files_go_only_inside_the_folder_links_resolved(studio, measured_dir, tmp_path_factory, capsys):
     outside = tmp_path_factory.mktemp("outside")
     link_dir = measured_dir / "link_out"
     link_file = measured_dir / "link_file.json"
@@ -102,8 +105,8 @@ def test_files_go_only_inside_the_folder_links_resolved(studio, measured_dir, tm
         res = save(studio.port, name)
         assert "error" in res and "outside" in res["error"], name
     assert list(outside.iterdir()) == [] and not (measured_dir.parent / "up.json").exists()
-    # the refusal is printed in the terminal too (waited for, bounded)
-    assert studio.wait_for_stderr(lambda text: "outside" in text)
+    # the refusal is printed in the terminal too (before the reply is sent)
+    assert "outside" in capsys.readouterr().err
     # inside: a sub-folder, and a wrong extension refused
     (measured_dir / "sub").mkdir(exist_ok=True)
     assert save(studio.port, "sub/ctl.json")["saved"] == str((measured_dir / "sub" / "ctl.json").resolve())
@@ -112,16 +115,6 @@ def test_files_go_only_inside_the_folder_links_resolved(studio, measured_dir, tm
     assert "must end in .json" in save(studio.port, ".")["error"]
     _, data = request(studio.port, "POST", "/api/open", {"path": str(outside / "p.json")})
     assert "outside" in json.loads(data)["error"]
-
-
-def test_ctrl_c_stops_it_cleanly(measured_dir):
-    s = StudioProcess(["plant.json"], measured_dir)
-    assert request(s.port, "GET", "/api/state")[0] == 200
-    assert s.stop() == 0
-    assert s.stdout_lines[-1] == "rdht studio: stopped"
-    assert not any("Traceback" in line for line in s.stderr_lines)
-    with pytest.raises(OSError), socket.create_connection(("127.0.0.1", s.port), timeout=5):
-        pass
 
 
 BAD_FILES = {
@@ -134,7 +127,9 @@ TUNE_TAIL = ["--target-freq-hz", "25", "--target-zeta", "0.7071"]
 
 
 @pytest.mark.parametrize("name", sorted(BAD_FILES))
-def test_an_unreadable_file_shows_the_clis_error_in_the_terminal_and_on_the_page(name, measured_dir, tmp_path, browser):
+def test_an_unreadable_file_shows_the_clis_error_in_the_terminal_and_on_the_page(
+    name, measured_dir, tmp_path, browser, capsys
+):
     text, cli = BAD_FILES[name]
     if text is not None:
         (tmp_path / name).write_text(text)
@@ -142,9 +137,9 @@ def test_an_unreadable_file_shows_the_clis_error_in_the_terminal_and_on_the_page
     assert r.returncode == 2
     line = r.stderr.strip()
     assert line.startswith("rdht: error: ") and "\n" not in line
-    s = StudioProcess([name], tmp_path)
-    try:
-        assert s.wait_for_stderr(lambda text: text == line)  # the terminal: the CLI's sentence
+    capsys.readouterr()
+    with StudioThread(name, tmp_path) as s, working_folder(tmp_path):
+        assert line in capsys.readouterr().err.splitlines()  # the terminal: the CLI's sentence
         open_page(browser, s.url)
         err = browser.find_element("id", "error")
         assert err.get_attribute("hidden") is None
@@ -154,15 +149,12 @@ def test_an_unreadable_file_shows_the_clis_error_in_the_terminal_and_on_the_page
         browser.find_element("id", "open-path").send_keys("plant.json")
         browser.find_element("id", "open-btn").click()
         wait_for(browser, "window.studio.design !== null")
-    finally:
-        assert s.stop() == 0
 
 
 def test_a_log_saves_what_identify_then_tune_write(measured_dir):
     """Started on the log itself, Save writes the ctl.json of ``rdht identify --save`` followed
     by ``rdht tune --plant``; the torque limit field is the file's limit."""
-    s = StudioProcess(["chirp.csv"], measured_dir)
-    try:
+    with StudioThread("chirp.csv", measured_dir) as s:
         fields = {**FIELDS, "target_freq_hz": 28, "target_zeta": 0.9}
         status, data = request(s.port, "POST", "/api/save", {"fields": fields, "path": "from_log.json"})
         assert status == 200 and "saved" in json.loads(data)
@@ -170,8 +162,6 @@ def test_a_log_saves_what_identify_then_tune_write(measured_dir):
             s.port, "POST", "/api/save", {"fields": {**fields, "torque_limit_nm": 7.5}, "path": "limited.json"}
         )
         assert "saved" in json.loads(data)
-    finally:
-        assert s.stop() == 0
     r = rdht(
         ["tune", "--plant", "plant.json", "--target-freq-hz", "28", "--target-zeta", "0.9", "--save", "tuned.json"],
         cwd=measured_dir,
@@ -209,16 +199,24 @@ def test_port_errors_are_one_sentence(capsys):
     assert err[-1].startswith(f"rdht: error: cannot listen on 127.0.0.1:{port} (") and len(err) == 1
 
 
-def test_it_opens_the_default_browser_unless_told_not_to(measured_dir, tmp_path):
-    """Without --no-browser the address goes to the webbrowser module's default browser
-    ($BROWSER here: a command that writes what it was given)."""
+def test_as_a_process_it_opens_the_default_browser_and_stops_cleanly_on_ctrl_c(measured_dir, tmp_path):
+    """``rdht studio`` as a user runs it: without --no-browser the address goes to the
+    webbrowser module's default browser ($BROWSER here: a command that writes what it was
+    given); Ctrl-C (a real SIGINT) stops it with exit code 0 and its last line, no traceback,
+    the port closed."""
     opened = tmp_path / "opened.txt"
     cmd = f"{sys.executable} -c \"import sys; open({str(opened)!r}, 'w').write(sys.argv[1])\" %s"
     s = StudioProcess(["plant.json"], measured_dir, browser=True, env={**os.environ, "BROWSER": cmd})
     try:
         end = time.monotonic() + 30
-        while not opened.exists() and time.monotonic() < end:
+        while not (opened.exists() and opened.read_text()) and time.monotonic() < end:
             time.sleep(0.05)
         assert opened.read_text() == s.url
+        assert request(s.port, "GET", "/api/state")[0] == 200
     finally:
-        assert s.stop() == 0
+        code = s.stop()
+    assert code == 0
+    assert s.stdout_lines[-1] == "rdht studio: stopped"
+    assert not any("Traceback" in line for line in s.stderr_lines)
+    with pytest.raises(OSError), socket.create_connection(("127.0.0.1", s.port), timeout=5):
+        pass

@@ -20,22 +20,34 @@ def error_text(exc: BaseException) -> str | None:
     return None
 
 
-def _cmd_studio(args) -> int:
-    from rdht import _files
+def open_studio(source_path: str | None, port: int):
+    """The server ``rdht studio SOURCE --port PORT`` runs, listening but not yet serving.
+
+    ``source_path`` is loaded in the working folder (the folder files go into); a file it cannot
+    read has its sentence printed to stderr and shown on the page, where another file can be
+    opened. Separate from the serving loop so that the same server can be served in process.
+    """
     from rdht.studio import server, session
 
-    if not 0 <= args.port <= 65535:
-        raise UserError(f"--port must lie in 0-65535 (0: any free port), got {args.port}")
     try:
-        source = session.load_source(args.source)
+        source = session.load_source(source_path)
     except (InputError, OSError) as exc:  # shown on the page too; another file can be opened there
         text = error_text(exc)
         print(text, file=sys.stderr, flush=True)
-        source = session.Source(args.source, "none", None, None, error=text)
+        source = session.Source(source_path, "none", None, None, error=text)
     try:
-        srv = server.StudioServer(session.Studio(source), os.getcwd(), args.port, error_text=error_text)
+        return server.StudioServer(session.Studio(source), os.getcwd(), port, error_text=error_text)
     except OSError as exc:
-        raise UserError(f"cannot listen on {server.HOST}:{args.port} ({exc.strerror or exc})") from None
+        raise UserError(f"cannot listen on {server.HOST}:{port} ({exc.strerror or exc})") from None
+
+
+def _cmd_studio(args) -> int:
+    from rdht import _files
+    from rdht.studio import server
+
+    if not 0 <= args.port <= 65535:
+        raise UserError(f"--port must lie in 0-65535 (0: any free port), got {args.port}")
+    srv = open_studio(args.source, args.port)
     print(f"rdht studio: serving {srv.url} (files go into {srv.root}; Ctrl-C stops)", flush=True)
     if not args.no_browser:
         import threading
