@@ -16,7 +16,9 @@ missing browser fails them (.ci/run installs Debian's chromium and chromium-driv
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
+import json
 import os
 import re
 import shutil
@@ -78,6 +80,16 @@ def rdht(args, cwd) -> Ran:
     with working_folder(cwd), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         code = main([str(a) for a in args])
     return Ran(code, out.getvalue(), err.getvalue())
+
+
+@functools.cache
+def tune_json(cwd, *argv) -> dict:
+    """What ``rdht tune --plant plant.json ARGV --json`` prints in ``cwd``, run once per
+    arguments in a test process (tests of the page and of its computations compare with the
+    same run; none changes what it returns)."""
+    r = rdht(["tune", "--plant", "plant.json", *argv, "--json"], cwd=cwd)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
 
 
 def _measure(tmp_path_factory):

@@ -5,7 +5,6 @@ range are refused in place, Save writes the ctl.json ``rdht tune --save`` writes
 
 from __future__ import annotations
 
-import json
 import math
 import zipfile
 
@@ -13,7 +12,16 @@ import pytest
 from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.by import By
 from selenium.webdriver.common.keys import Keys
-from studio_fixtures import browser_fixture, measured_dir_fixture, open_page, rdht, settled, studio_fixture, wait_for  # noqa: F401 (pytest fixtures)
+from studio_fixtures import (  # noqa: F401 (pytest fixtures)
+    browser_fixture,
+    measured_dir_fixture,
+    open_page,
+    rdht,
+    settled,
+    studio_fixture,
+    tune_json,
+    wait_for,
+)
 
 from rdht.control import robust
 from rdht.control.tuning import tune
@@ -52,12 +60,6 @@ def type_into(driver, field: str, value: str) -> None:
     settled(driver)
 
 
-def tune_json(cwd, *extra) -> dict:
-    r = rdht(["tune", "--plant", "plant.json", *extra, "--json"], cwd=cwd)
-    assert r.returncode == 0, r.stderr
-    return json.loads(r.stdout)
-
-
 def test_page_loads_with_the_plant_file(page, measured_dir):
     assert "plant.json" in page.find_element(By.ID, "source-label").text
     assert page.find_element(By.ID, "error").get_attribute("hidden") is not None
@@ -69,7 +71,7 @@ def test_page_loads_with_the_plant_file(page, measured_dir):
         assert n >= 1, plot
     assert path_d(page, "plant_mag", "#c0392b")  # measured points
     # the numbers are rdht tune's for the defaults (25 Hz, 0.7071, smith, 1 ms)
-    out = tune_json(measured_dir, "--target-freq-hz", "25", "--target-zeta", "0.7071")
+    out = tune_json(measured_dir, "--target-freq-hz", "25", "--target-zeta", "0.7071", "--structure", "smith")
     assert float(cell(page, "kp")) == pytest.approx(out["kp"], rel=1e-3)  # shown to 4 digits
     assert float(cell(page, "ki, 1/s")) == pytest.approx(out["ki"], rel=1e-3)
     lo, hi = cell(page, "true delay survived, ms").rstrip("+").split(" – ")
@@ -103,7 +105,7 @@ def test_moving_the_target_slider_updates_plots_and_numbers(page, measured_dir):
 
 
 def test_a_target_above_the_certified_set_warns(page, measured_dir):
-    out = tune_json(measured_dir, "--target-freq-hz", "25", "--target-zeta", "0.7071")
+    out = tune_json(measured_dir, "--target-freq-hz", "25", "--target-zeta", "0.7071", "--structure", "smith")
     top = out["robust"]["max_target_freq_hz"]  # rdht tune's certificate of the source log
     assert top is not None and 25 < top < 100
     wait_for(page, "document.querySelectorAll('#cert-track .cert-band').length > 0")

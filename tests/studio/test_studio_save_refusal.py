@@ -4,6 +4,7 @@ forced save writes the file ``rdht tune --force --save`` writes."""
 
 from __future__ import annotations
 
+import functools
 import json
 
 import pytest
@@ -25,7 +26,9 @@ TUNE_SUFFIX = "; --force saves it anyway"
 STUDIO_SUFFIX = "; tick 'save anyway' to save it anyway"
 
 
+@functools.cache
 def _refusal():
+    """The library's refusal of the 60 Hz design (computed once: three tests compare with it)."""
     from rdht import workflow
     from rdht.control.controller import TorqueController
     from rdht.model.plant import PlantModel

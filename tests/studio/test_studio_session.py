@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import json
 import math
-import os
 
 import numpy as np
 import pytest
-from studio_fixtures import (
-    measured_dir_fixture,  # noqa: F401 (pytest fixtures)
+from studio_fixtures import (  # noqa: F401 (pytest fixtures)
+    measured_dir_fixture,
     rdht,
+    studio_fixture,
+    tune_json,
+    working_folder,
 )
 
 from rdht.control import analysis, robust
@@ -20,15 +22,11 @@ from rdht.studio import session
 
 
 @pytest.fixture(scope="module")
-def loaded(measured_dir):
-    """The plant.json read in its folder, where its source log (a relative path) is found, as
-    ``rdht tune --plant`` finds it."""
-    here = os.getcwd()
-    os.chdir(measured_dir)
-    try:
-        return session.Studio(session.load_source("plant.json"))
-    finally:
-        os.chdir(here)
+def loaded(studio):
+    """The computations behind the page: the served :class:`session.Studio` of
+    ``rdht studio plant.json`` started in the measured folder (where the file's source log, a
+    relative path, is found, as ``rdht tune --plant`` finds it)."""
+    return studio.server.studio
 
 
 FIELDS = {"target_freq_hz": 25, "target_zeta": 0.7071, "structure": "smith", "dt_ms": 1, "torque_limit_nm": 19.6}
@@ -92,12 +90,6 @@ def test_the_design_is_the_librarys(loaded, measured_dir):
     assert r["delay_min_ms"] <= plant.delay_s * 1e3 <= r["delay_max_ms"]
 
 
-def _tune_json(cwd, *argv) -> dict:
-    r = rdht(["tune", "--plant", "plant.json", *argv, "--json"], cwd=cwd)
-    assert r.returncode == 0, r.stderr
-    return json.loads(r.stdout)
-
-
 @pytest.mark.parametrize(
     ("target_hz", "structure"), [(25.0, "smith"), (31.0, "smith"), (25.0, "filtered_smith"), (25.0, "auto")]
 )
@@ -106,7 +98,7 @@ def test_the_delay_range_is_rdht_tunes(loaded, measured_dir, target_hz, structur
     ``rdht tune`` reports for the chosen structure: the same search, to the last digit."""
     st, _ = session.parse_settings({**FIELDS, "target_freq_hz": target_hz, "structure": structure})
     r = loaded.delay_range(st)
-    out = _tune_json(
+    out = tune_json(
         measured_dir, "--target-freq-hz", f"{target_hz:g}", "--target-zeta", "0.7071", "--structure", structure
     )
     row = next(x for x in out["structures"] if x["structure"] == out["structure"] and "label" not in x)
@@ -151,12 +143,8 @@ def test_the_certified_set_is_the_small_gain_test(loaded):
 
 
 def _studio_in(folder, name="plant.json"):
-    here = os.getcwd()
-    os.chdir(folder)  # where a version 1 file's source log (a relative path) is looked for
-    try:
+    with working_folder(folder):  # where a version 1 file's source log (a relative path) is looked for
         return session.Studio(session.load_source(name))
-    finally:
-        os.chdir(here)
 
 
 def _as_version_1(plant_json: dict) -> dict:
@@ -232,12 +220,7 @@ def test_a_poor_fit_warns_in_rdht_tunes_words(tmp_path):
     assert r.returncode == 0, r.stderr
     r = rdht(["tune", "--plant", "poor.json", "--target-freq-hz", "20", "--target-zeta", "0.7071"], cwd=tmp_path)
     tune_line = next(x for x in r.stderr.splitlines() if "fit marked poor" in x)
-    here = os.getcwd()
-    os.chdir(tmp_path)
-    try:
-        s = session.Studio(session.load_source("poor.json"))
-    finally:
-        os.chdir(here)
+    s = _studio_in(tmp_path, "poor.json")
     st, _ = session.parse_settings({**FIELDS, "target_freq_hz": 20})
     poor = [w for w in s.design(st)["warnings"] if w["kind"] == "poor_fit"]
     assert len(poor) == 1 and tune_line == f"rdht: warning: {poor[0]['text']}"

@@ -40,6 +40,8 @@ TWIN_HOSE_M = 1.5
 _DELAY_RANGE_CACHE = 256
 #: region points per axis of the interaction map (``rdht hri --grid``'s default)
 HRI_GRID = 40
+#: interaction maps kept (one per design and arm asked for)
+_HRI_CACHE = 16
 
 
 # ---------------------------------------------------------------------------------------------
@@ -287,6 +289,10 @@ class Studio:
         # the delay ranges have their own lock too: a design never waits for one
         self._robust_lock = threading.Lock()
         self._delay_ranges: dict = {}
+        # structure "auto"'s designs (its choice scans candidate filters) and the interaction
+        # reports, kept per settings: the same settings always give the same ones
+        self._auto_designs: dict = {}
+        self._interactions: dict = {}
 
     # -- the source ------------------------------------------------------------------------
     def plant(self, dt_s: float) -> PlantModel:
@@ -367,10 +373,19 @@ class Studio:
     def controller(self, st: Settings, design_only: bool = True, certificate=None):
         """The design ``rdht tune --plant SOURCE`` makes (for "auto", on the measured FRF's
         certificate when there is one: ``certificate``, or the one kept for its period)."""
+        if st.structure == "auto" and certificate is None:
+            ctl = _kept(
+                self._auto_designs,
+                (st, design_only),
+                lambda: self._design_controller(st, design_only, self._auto_certificate(st.dt_s)),
+                _DELAY_RANGE_CACHE,
+            )
+            return ctl.copy()
+        return self._design_controller(st, design_only, certificate)
+
+    def _design_controller(self, st: Settings, design_only: bool, certificate):
         from rdht.control.controller import TorqueController
 
-        if st.structure == "auto" and certificate is None:
-            certificate = self._auto_certificate(st.dt_s)
         return TorqueController.design(
             self.plant(st.dt_s),
             st.target_freq_hz,
@@ -628,23 +643,27 @@ class Studio:
         default hose (:data:`TWIN_HOSE_M`, viscous friction only), the CLI's calls and defaults."""
         from rdht.control import interaction
         from rdht.twin import human as human_ranges
-        from rdht.twin.hri import output_side
-        from rdht.twin.params import paper_bench
 
         if human not in human_ranges.ENVELOPES:
             raise InputError(f"human must be one of {', '.join(human_ranges.ENVELOPES)}, got {human!r:.40}")
         envelope = interaction.ArmEnvelope(human, **human_ranges.ENVELOPES[human])
         with self._lock:
-            ctl = self.controller(st)
-            if ctl.model is None:
-                raise InputError(f"the {st.structure} design has no predictor model to analyse the interaction on")
-            model = interaction.JointModel(ctl.model, output_side(paper_bench(TWIN_HOSE_M), math.inf))
-            report = interaction.analyze(model, ctl, envelope, n_grid=HRI_GRID)
-        report = dataclasses.replace(
+            return _kept(self._interactions, (st, human), lambda: self._interaction(st, envelope), _HRI_CACHE).to_dict()
+
+    def _interaction(self, st: Settings, envelope):
+        from rdht.control import interaction
+        from rdht.twin.hri import output_side
+        from rdht.twin.params import paper_bench
+
+        ctl = self.controller(st)
+        if ctl.model is None:
+            raise InputError(f"the {st.structure} design has no predictor model to analyse the interaction on")
+        model = interaction.JointModel(ctl.model, output_side(paper_bench(TWIN_HOSE_M), math.inf))
+        report = interaction.analyze(model, ctl, envelope, n_grid=HRI_GRID)
+        return dataclasses.replace(
             report,
             source=f"model: the design's predictor model, the twin's output side ({TWIN_HOSE_M * 100:g} cm hose)",
         )
-        return report.to_dict()
 
     # -- files -----------------------------------------------------------------------------
     def save_refusal(self, st: Settings, ctl=None, certification=None) -> str | None:
@@ -680,7 +699,9 @@ class Studio:
         unless ``force``; then it is written and the reason returned (None otherwise).
         """
         c = self.certification(st)
-        ctl = self.controller(st, certificate=c.certificate)
+        # "auto" compares its candidates on the certificate's model error only, which does not
+        # depend on the target: the kept certificate's, so the design is the one the page shows
+        ctl = self.controller(st, certificate=None if st.structure == "auto" else c.certificate)
         refusal = self.save_refusal(st, ctl, c)
         if refusal is not None and not force:
             raise InputError(f"not saved: {refusal}; tick 'save anyway' to save it anyway")
@@ -691,6 +712,16 @@ class Studio:
         """The generated code (C99, Structured Text and, where the exporter exists, an FMU) as a
         zip archive, and the names inside it."""
         return export_zip(self.controller(st))
+
+
+def _kept(cache: dict, key, make, size: int):
+    """``cache[key]``, made by ``make()`` when absent; the oldest entry dropped beyond ``size``."""
+    if key not in cache:
+        value = make()
+        if len(cache) >= size:
+            cache.pop(next(iter(cache)))
+        cache[key] = value
+    return cache[key]
 
 
 def _settings_dict(st: Settings) -> dict:
