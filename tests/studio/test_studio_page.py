@@ -9,19 +9,11 @@ import math
 import zipfile
 
 import pytest
+import studio_fixtures
 from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.by import By
 from selenium.webdriver.common.keys import Keys
-from studio_fixtures import (  # noqa: F401 (pytest fixtures)
-    browser_fixture,
-    measured_dir_fixture,
-    open_page,
-    rdht,
-    settled,
-    studio_fixture,
-    tune_json,
-    wait_for,
-)
+from studio_fixtures import browser_fixture, measured_dir_fixture, open_page, rdht, settled, studio_fixture, wait_for  # noqa: F401 (pytest fixtures)
 
 from rdht.control import robust
 from rdht.control.tuning import tune
@@ -71,7 +63,9 @@ def test_page_loads_with_the_plant_file(page, measured_dir):
         assert n >= 1, plot
     assert path_d(page, "plant_mag", "#c0392b")  # measured points
     # the numbers are rdht tune's for the defaults (25 Hz, 0.7071, smith, 1 ms)
-    out = tune_json(measured_dir, "--target-freq-hz", "25", "--target-zeta", "0.7071", "--structure", "smith")
+    out = studio_fixtures.tune_json(
+        measured_dir, "--target-freq-hz", "25", "--target-zeta", "0.7071", "--structure", "smith"
+    )
     assert float(cell(page, "kp")) == pytest.approx(out["kp"], rel=1e-3)  # shown to 4 digits
     assert float(cell(page, "ki, 1/s")) == pytest.approx(out["ki"], rel=1e-3)
     lo, hi = cell(page, "true delay survived, ms").rstrip("+").split(" – ")
@@ -105,7 +99,9 @@ def test_moving_the_target_slider_updates_plots_and_numbers(page, measured_dir):
 
 
 def test_a_target_above_the_certified_set_warns(page, measured_dir):
-    out = tune_json(measured_dir, "--target-freq-hz", "25", "--target-zeta", "0.7071", "--structure", "smith")
+    out = studio_fixtures.tune_json(
+        measured_dir, "--target-freq-hz", "25", "--target-zeta", "0.7071", "--structure", "smith"
+    )
     top = out["robust"]["max_target_freq_hz"]  # rdht tune's certificate of the source log
     assert top is not None and 25 < top < 100
     wait_for(page, "document.querySelectorAll('#cert-track .cert-band').length > 0")
