@@ -20,6 +20,7 @@ import functools
 import io
 import json
 import os
+import pathlib
 import re
 import shutil
 import signal
@@ -102,18 +103,23 @@ def _measure(tmp_path_factory):
     return contextlib.nullcontext(d)
 
 
-@pytest.fixture(scope="session", name="measured_dir")
-def measured_dir_fixture(request, tmp_path_factory):
+def measured_folder(request, tmp_path_factory):
     """A folder with chirp.csv (the twin's 150 cm bench, 8 s chirp 0-100 Hz) and the plant.json
     that ``rdht identify --save`` writes for it. Shared by every studio test: each writes only
     files of its own names there."""
     return shared(request, "measured_dir", lambda: _measure(tmp_path_factory))
 
 
+@pytest.fixture(scope="session", name="measured_dir")
+def measured_dir_fixture(request, tmp_path_factory):
+    """:func:`measured_folder`."""
+    return measured_folder(request, tmp_path_factory)
+
+
 class StudioThread:
     """The server of ``rdht studio SOURCE --port 0`` started in ``cwd``
     (:func:`rdht.cli.studio.open_studio`), served on a thread of this process: ``port``,
-    ``url``. What it prints (a file it cannot read, each save) goes to this process's stderr.
+    ``url``, ``folder`` (``cwd``). What it prints (a file it cannot read, each save) goes to this process's stderr.
     A context manager: it stops serving and closes its socket on exit."""
 
     def __init__(self, source, cwd) -> None:
@@ -121,6 +127,7 @@ class StudioThread:
 
         with working_folder(cwd):
             self.server = open_studio(source, 0)
+        self.folder = pathlib.Path(cwd)
         self.port, self.url = self.server.port, self.server.url
         self._thread = threading.Thread(target=self.server.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
         self._thread.start()
@@ -135,9 +142,9 @@ class StudioThread:
 
 
 @pytest.fixture(scope="session", name="studio")
-def studio_fixture(request, measured_dir):
-    """``rdht studio plant.json``'s server on the measured plant, served in this process."""
-    return shared(request, "studio", lambda: StudioThread("plant.json", measured_dir))
+def studio_fixture(request, tmp_path_factory):
+    """``rdht studio plant.json``'s server in :func:`measured_folder`, served in this process."""
+    return shared(request, "studio", lambda: StudioThread("plant.json", measured_folder(request, tmp_path_factory)))
 
 
 class StudioProcess:

@@ -8,7 +8,6 @@ import json
 
 from studio_fixtures import (  # noqa: F401 (pytest fixtures)
     browser_fixture,
-    measured_dir_fixture,
     open_page,
     rdht,
     studio_fixture,
@@ -27,11 +26,11 @@ def _post(studio, path, body):
     return json.loads(data)
 
 
-def test_the_endpoint_reports_what_rdht_hri_reports_for_the_saved_ctl(studio, measured_dir):
+def test_the_endpoint_reports_what_rdht_hri_reports_for_the_saved_ctl(studio):
     saved = _post(studio, "/api/save", {"fields": FIELDS, "path": "hri_ctl.json", "force": True})
     assert "saved" in saved, saved
     got = _post(studio, "/api/hri", {"fields": FIELDS, "human": "elbow"})
-    r = rdht(["hri", "hri_ctl.json", "--json"], cwd=measured_dir)
+    r = rdht(["hri", "hri_ctl.json", "--json"], cwd=studio.folder)
     assert r.returncode == 0, r.stderr
     want = json.loads(r.stdout)
     # ctl.json holds the design's numbers exactly (shortest round-trip decimals), so the same

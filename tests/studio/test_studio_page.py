@@ -26,23 +26,25 @@ def page(browser, studio):
     return browser
 
 
+#: the text in column arguments[1] of the numbers table's row arguments[0], or null
+CELL_JS = (
+    "const tr = document.querySelector(`#numbers tr[data-row='${arguments[0]}']`);"
+    "return tr ? tr.children[arguments[1]].textContent : null;"
+)
+#: the 'd' of the series drawn in colour arguments[1] in plot arguments[0], or null
+PATH_D_JS = (
+    "const p = document.querySelector(`#plot-${arguments[0]} path[stroke='${arguments[1]}']`);"
+    "return p ? p.getAttribute('d') : null;"
+)
+
+
 def cell(driver, row: str, col: int = 1) -> str:
-    return driver.execute_script(
-        "const tr = document.querySelector(`#numbers tr[data-row='${arguments[0]}']`);"
-        "return tr ? tr.children[arguments[1]].textContent : null;",
-        row,
-        col,
-    )
+    return driver.execute_script(CELL_JS, row, col)
 
 
 def path_d(driver, plot: str, color: str) -> str:
     """The 'd' of the series drawn in ``color`` in plot ``plot``."""
-    return driver.execute_script(
-        "const p = document.querySelector(`#plot-${arguments[0]} path[stroke='${arguments[1]}']`);"
-        "return p ? p.getAttribute('d') : null;",
-        plot,
-        color,
-    )
+    return driver.execute_script(PATH_D_JS, plot, color)
 
 
 def type_into(driver, field: str, value: str) -> None:
