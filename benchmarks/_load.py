@@ -81,6 +81,32 @@ def paired(fn, baseline, repeat: int = 7, warmup: int = 1) -> tuple[np.ndarray, 
     return a, b
 
 
+def wall_s(argv, cwd=None, check: bool = True, stderr=subprocess.DEVNULL) -> float:
+    """Wall-clock seconds of ``python argv...`` as a fresh process (its stdout discarded)."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, *argv], cwd=cwd, check=check, stdout=subprocess.DEVNULL, stderr=stderr)
+    return time.perf_counter() - t0
+
+
+def process_rows(run, baseline, labels: tuple[str, str], target_s: float, repeat: int = 1, n_load: int = 2) -> list:
+    """The two rows of a fresh-process benchmark: the wall times in seconds that ``baseline()``
+    and ``run()`` return (``repeat`` of each in turn), idle and with ``n_load`` busy processes,
+    ``labels`` naming (baseline, run); ``run`` is checked against ``target_s``."""
+
+    def series():
+        b = np.array([baseline() for _ in range(repeat)])
+        r = np.array([run() for _ in range(repeat)])
+        return r, b
+
+    r_i, b_i = series()
+    with cpu_load(n_load):
+        r_l, b_l = series()
+    return [
+        Row(f"baseline: {labels[0]}", "s", b_i, b_l),
+        check(Row(labels[1], "s", r_i, r_l, target=f"<= {target_s:g} s"), target_s),
+    ]
+
+
 def _num(v: float) -> str:
     a = abs(v)
     if a >= 100:

@@ -45,23 +45,11 @@ def _record():
 
 
 class _ExpmDiscretePlant(DiscretePlant):
-    """DiscretePlant built by the expm baseline (same class otherwise)."""
+    """DiscretePlant whose ZOH matrices come from the expm baseline (same class otherwise)."""
 
     @classmethod
-    def from_plant(cls, plant, dt_s, delay="exact"):
-        phi, gamma, gamma_a, gamma_b = expm_discretize(plant, dt_s)
-        ratio = plant.delay_s / dt_s
-        d = int(np.floor(ratio + 1e-12))
-        return cls(
-            dt_s=dt_s,
-            phi=phi,
-            gamma=gamma,
-            gamma_a=gamma_a,
-            gamma_b=gamma_b,
-            c=np.array([1.0, 0.0]),
-            delay_samples=d,
-            delay_fraction=max(0.0, ratio - d),
-        )
+    def _zoh_matrices(cls, plant, dt_s, eps_s):
+        return expm_discretize(plant, dt_s, eps_s)
 
 
 #: the imports no ``rdht identify`` can avoid: numpy, and scipy's welch / csd (frf), chirp

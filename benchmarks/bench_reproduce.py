@@ -10,40 +10,24 @@ from __future__ import annotations
 
 import argparse
 import os
-import subprocess
-import sys
 import tempfile
-import time
 
-import numpy as np
-from _load import Row, check, cpu_load, print_rows
-
-
-def _wall(argv) -> float:
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, *argv], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - t0
+from _load import Row, print_rows, process_rows, wall_s
 
 
 def main(repeat: int = 1, n_load: int = 2) -> list[Row]:
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "results")
         run = ["-m", "rdht", "reproduce", "--out", out, "--no-progress"]
-        base = ["-c", "import rdht.paper.reproduce"]
-        _wall(run)  # warm
-
-        def series():
-            b = np.array([_wall(base) for _ in range(repeat)])
-            r = np.array([_wall(run) for _ in range(repeat)])
-            return r, b
-
-        r_i, b_i = series()
-        with cpu_load(n_load):
-            r_l, b_l = series()
-    return [
-        Row("baseline: import rdht.paper.reproduce", "s", b_i, b_l),
-        check(Row("rdht reproduce (full, warm, wall)", "s", r_i, r_l, target="<= 20 s"), 20.0),
-    ]
+        wall_s(run)  # warm
+        return process_rows(
+            lambda: wall_s(run),
+            lambda: wall_s(["-c", "import rdht.paper.reproduce"]),
+            ("import rdht.paper.reproduce", "rdht reproduce (full, warm, wall)"),
+            20.0,
+            repeat,
+            n_load,
+        )
 
 
 if __name__ == "__main__":

@@ -62,24 +62,28 @@ def _wait_line(proc, text: str) -> str:
             return line
 
 
+def _run_argv(ctl: str, io: str, seconds: float, stats: str) -> list[str]:
+    """``rdht run`` of the benchmark's setpoint on ``io``, its statistics written to ``stats``."""
+    return [
+        *RDHT,
+        "run",
+        ctl,
+        "--io",
+        io,
+        "--setpoint",
+        "sine:2:1:0.5",
+        "--duration",
+        str(seconds),
+        "--stats-json",
+        stats,
+    ]
+
+
 def udp_run(ctl: str, seconds: float, tmp: str) -> dict:
     stats = os.path.join(tmp, "udp.json")
     run = subprocess.Popen(
-        [
-            *RDHT,
-            "run",
-            ctl,
-            "--io",
-            "udp:127.0.0.1:0",
-            "--setpoint",
-            "sine:2:1:0.5",
-            "--duration",
-            str(seconds),
-            "--stats-json",
-            stats,
-            "--connect-timeout",
-            "120",  # the emulator starts after the runner and imports meanwhile
-        ],
+        # the emulator starts after the runner and imports meanwhile
+        [*_run_argv(ctl, "udp:127.0.0.1:0", seconds, stats), "--connect-timeout", "120"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -102,19 +106,7 @@ def udp_run(ctl: str, seconds: float, tmp: str) -> dict:
 def twin_run(ctl: str, seconds: float, tmp: str) -> dict:
     stats = os.path.join(tmp, "twin.json")
     subprocess.run(
-        [
-            *RDHT,
-            "run",
-            ctl,
-            "--io",
-            "twin:150",
-            "--setpoint",
-            "sine:2:1:0.5",
-            "--duration",
-            str(seconds),
-            "--stats-json",
-            stats,
-        ],
+        _run_argv(ctl, "twin:150", seconds, stats),
         capture_output=True,
         text=True,
         check=True,

@@ -16,8 +16,9 @@ from rdht.model.plant import DiscretePlant, PlantModel
 CALLS = 300
 
 
-def expm_discretize(plant: PlantModel, dt: float):
-    """The former DiscretePlant.from_plant: (Phi, Gamma, Gamma_a, Gamma_b) from expm."""
+def expm_discretize(plant: PlantModel, dt: float, eps: float | None = None):
+    """The former DiscretePlant.from_plant: (Phi, Gamma, Gamma_a, Gamma_b) from expm, with the
+    delay's fractional part ``eps`` (s; default: that of ``plant``'s delay at ``dt``)."""
     w, z = plant.omega_rad_s, plant.zeta
     a = np.array([[0.0, 1.0], [-w * w, -2.0 * z * w]])
     b = np.array([0.0, plant.gain * w * w])
@@ -29,9 +30,9 @@ def expm_discretize(plant: PlantModel, dt: float):
         e = expm(m * t)
         return e[:2, :2], e[:2, 2]
 
-    ratio = plant.delay_s / dt
-    d = int(np.floor(ratio + 1e-12))
-    eps = (ratio - d) * dt
+    if eps is None:
+        ratio = plant.delay_s / dt
+        eps = (ratio - int(np.floor(ratio + 1e-12))) * dt
     phi, gamma = zoh(dt)
     phi_rest, gamma_b = zoh(dt - eps)
     _, g_eps = zoh(eps)

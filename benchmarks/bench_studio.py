@@ -158,56 +158,33 @@ def main(n_load: int = 2, moves: int = 25) -> list[Row]:
         proc.wait(15)
         shutil.rmtree(folder, ignore_errors=True)
     (ti, zi, ei), (tl, zl, el) = idle, loaded
-    ms = 1e-3  # the page's numbers are ms; Row.scale shows them as given with unit "ms"
+
+    def ms_row(name: str, idle_ms, loaded_ms, note: str = "", checked: bool = False) -> Row:
+        # the page's numbers are ms; Row.scale shows the seconds as given, with unit "ms"
+        target = f"<= {TARGET_MS:g} ms" if checked else ""
+        row = Row(name, "ms", idle_ms * 1e-3, loaded_ms * 1e-3, target=target, note=note, scale=1e3)
+        return check(row, TARGET_MS) if checked else row
+
     rows = [
-        Row("baseline: an empty request's round trip (GET, 204)", "ms", ei * ms, el * ms, scale=1e3),
-        check(
-            Row(
-                "target slider move -> everything redrawn",
-                "ms",
-                ti[:, 0] * ms,
-                tl[:, 0] * ms,
-                target=f"<= {TARGET_MS:g} ms",
-                scale=1e3,
-            ),
-            TARGET_MS,
-        ),
-        Row(
-            "  ratio to the empty round trip",
-            "x",
-            ti[:, 0] / np.median(ei),
-            tl[:, 0] / np.median(el),
-        ),
-        Row("  of which the request (server compute)", "ms", ti[:, 1] * ms, tl[:, 1] * ms, scale=1e3),
-        Row("  of which the drawing (to the next frame)", "ms", ti[:, 2] * ms, tl[:, 2] * ms, scale=1e3),
-        Row(
+        ms_row("baseline: an empty request's round trip (GET, 204)", ei, el),
+        ms_row("target slider move -> everything redrawn", ti[:, 0], tl[:, 0], checked=True),
+        Row("  ratio to the empty round trip", "x", ti[:, 0] / np.median(ei), tl[:, 0] / np.median(el)),
+        ms_row("  of which the request (server compute)", ti[:, 1], tl[:, 1]),
+        ms_row("  of which the drawing (to the next frame)", ti[:, 2], tl[:, 2]),
+        ms_row(
             "target slider move -> delay range shown",
-            "ms",
-            ti[:, 4] * ms,
-            tl[:, 4] * ms,
+            ti[:, 4],
+            tl[:, 4],
             note="the true delays the loop survives (a bracketing search of the stability edge, rdht tune's), "
             "asked after the plots and numbers are drawn",
-            scale=1e3,
         ),
-        check(
-            Row(
-                "damping slider move -> plots and numbers redrawn",
-                "ms",
-                zi[:, 0] * ms,
-                zl[:, 0] * ms,
-                target=f"<= {TARGET_MS:g} ms",
-                scale=1e3,
-            ),
-            TARGET_MS,
-        ),
-        Row(
+        ms_row("damping slider move -> plots and numbers redrawn", zi[:, 0], zl[:, 0], checked=True),
+        ms_row(
             "damping slider move -> certified shading redrawn",
-            "ms",
-            zi[:, 3] * ms,
-            zl[:, 3] * ms,
+            zi[:, 3],
+            zl[:, 3],
             note="the certified set is rescanned for the new damping (about 150 robust indices), asked for "
             "after the plots are drawn",
-            scale=1e3,
         ),
     ]
     return rows

@@ -25,7 +25,7 @@ import subprocess
 import sys
 
 import numpy as np
-from _load import Row, check, cpu_load, print_rows
+from _load import Row, check, cpu_load, print_rows, wall_s
 
 TUNE = [
     "-m",
@@ -77,11 +77,7 @@ def compile_bytecode() -> None:
 
 
 def _wall(argv) -> float:
-    import time
-
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, *argv], check=True, stdout=subprocess.DEVNULL)
-    return time.perf_counter() - t0
+    return wall_s(argv, stderr=None)
 
 
 FLOORS = {"base": "import numpy", "numba": "import numpy, numba", "signal": "import numpy, scipy.signal"}

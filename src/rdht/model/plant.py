@@ -354,10 +354,7 @@ class DiscretePlant:
         frac = max(0.0, ratio - d)
         if frac < 1e-12:
             frac = 0.0
-        # closed form (rdht.model.sampling): no matrix exponential, no BLAS
-        phi, gamma, gamma_a, gamma_b = sampling.sample_delayed(
-            plant.omega_rad_s, plant.zeta, plant.gain, dt_s, frac * dt_s
-        )
+        phi, gamma, gamma_a, gamma_b = cls._zoh_matrices(plant, dt_s, frac * dt_s)
         return cls(
             dt_s=dt_s,
             phi=phi,
@@ -368,6 +365,13 @@ class DiscretePlant:
             delay_samples=d,
             delay_fraction=frac,
         )
+
+    @classmethod
+    def _zoh_matrices(cls, plant: PlantModel, dt_s: float, eps_s: float) -> tuple:
+        """``(Phi, Gamma, Gamma_a, Gamma_b)`` of ``plant`` sampled at ``dt_s`` with the delay's
+        fractional part ``eps_s``, in closed form (:mod:`rdht.model.sampling`: no matrix
+        exponential, no BLAS); the one step a subclass may compute another way."""
+        return sampling.sample_delayed(plant.omega_rad_s, plant.zeta, plant.gain, dt_s, eps_s)
 
     @property
     def delay_s(self) -> float:
