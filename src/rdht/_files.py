@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import math
 import os
 import shutil
 import signal
@@ -314,6 +315,20 @@ def check_regular_file(path: str | os.PathLike, what: str = "file") -> str:
 _FLOAT_MAX = sys.float_info.max
 
 
+def json_number(x, where: str) -> float:
+    """A value read from a JSON file that must be a finite number (``where`` names it in the
+    message): a bool, a string or null is refused, as is an integer beyond float range."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise InputError(f"{where} must be a number, got {x!r}")
+    try:
+        x = float(x)
+    except OverflowError:
+        raise InputError(f"{where} is an integer beyond the range of a float") from None
+    if not math.isfinite(x):
+        raise InputError(f"{where} must be finite, got {x!r}")
+    return x
+
+
 def read_json(path: str | os.PathLike, what: str, max_chars: int, typical: str):
     """Parse a small JSON file the user names (``what``: "plant file", ...), refusing a missing,
     special, unreadable, oversized (beyond ``max_chars``; ``typical`` says what size is normal)
@@ -351,3 +366,15 @@ def read_json(path: str | os.PathLike, what: str, max_chars: int, typical: str):
         raise InputError(f"{what} {path} is not valid JSON (nested too deeply)") from None
     except ValueError as exc:
         raise InputError(f"{what} {path} is not valid JSON ({exc})") from None
+
+
+def read_json_as(path: str | os.PathLike, what: str, max_chars: int, typical: str, parse):
+    """``parse`` of the JSON file ``path`` (read by :func:`read_json`): a ValueError or
+    TypeError of ``parse`` (a missing or wrong field) becomes one InputError sentence naming
+    ``what`` and the file."""
+    path = os.fspath(path)
+    d = read_json(path, what, max_chars, typical)
+    try:
+        return parse(d)
+    except (ValueError, TypeError) as exc:
+        raise InputError(f"{what} {path}: {exc}") from None

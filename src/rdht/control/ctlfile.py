@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import dataclass
 
 from rdht import _files
@@ -198,13 +197,7 @@ def save_controller(ctl, path) -> None:
 def _num(d: dict, key: str, where: str) -> float:
     if key not in d:
         raise InputError(f'"{where}{key}" is missing')
-    x = d[key]
-    if isinstance(x, bool) or not isinstance(x, (int, float)):
-        raise InputError(f'"{where}{key}" must be a number, got {x!r}')
-    x = float(x)
-    if not math.isfinite(x):
-        raise InputError(f'"{where}{key}" must be finite, got {x!r}')
-    return x
+    return _files.json_number(d[key], f'"{where}{key}"')
 
 
 def _obj(d: dict, key: str, nullable: bool = False):
@@ -474,9 +467,4 @@ def _check_filter(filt, structure: str, model, pid, dt: float, options: dict) ->
 
 def read_record(path) -> ControllerRecord:
     """Read a ctl.json; any problem is one InputError sentence naming the file and the field."""
-    path = os.fspath(path)
-    d = _files.read_json(path, "controller file", _MAX_BYTES, "a ctl.json is a few kB")
-    try:
-        return record_from_dict(d)
-    except (ValueError, TypeError) as exc:
-        raise InputError(f"controller file {path}: {exc}") from None
+    return _files.read_json_as(path, "controller file", _MAX_BYTES, "a ctl.json is a few kB", record_from_dict)

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -137,12 +136,12 @@ class MeasuredFRF:
         n = np.asarray(self.n_averages)
         if n.dtype.kind not in "iu" or np.any(n < 1):
             raise InputError("frf.n_averages must be integers >= 1")
-        band = tuple(_finite_number(b, "frf.band_hz") for b in self.band_hz)
+        band = tuple(_files.json_number(b, "frf.band_hz") for b in self.band_hz)
         if len(band) != 2 or not (0 <= band[0] < band[1]):
             raise InputError(f"frf.band_hz must be [low, high] with 0 <= low < high, got {list(band)}")
         dt = self.sample_period_s
         if dt is not None:
-            dt = _finite_number(dt, "frf.sample_period_s")
+            dt = _files.json_number(dt, "frf.sample_period_s")
             if not dt > 0:
                 raise InputError(f"frf.sample_period_s must be > 0, got {dt:g}")
         for name, value in (("freq_hz", f), ("response", h), ("coherence", coh), ("n_averages", n.astype(int))):
@@ -213,9 +212,12 @@ class MeasuredFRF:
         for k, v in cols.items():
             if len(v) != n:
                 raise InputError(f'"frf.{k}" has {len(v)} values, "frf.freq_hz" has {n}')
-        num = {k: [_finite_number(x, f"frf.{k}[{i}]") for i, x in enumerate(cols[k])] for k in ("freq_hz", "re", "im")}
+        num = {
+            k: [_files.json_number(x, f"frf.{k}[{i}]") for i, x in enumerate(cols[k])] for k in ("freq_hz", "re", "im")
+        }
         coh = [
-            math.nan if x is None else _finite_number(x, f"frf.coherence[{i}]") for i, x in enumerate(cols["coherence"])
+            math.nan if x is None else _files.json_number(x, f"frf.coherence[{i}]")
+            for i, x in enumerate(cols["coherence"])
         ]
         navg = []
         for i, x in enumerate(cols["n_averages"]):
@@ -272,7 +274,7 @@ class PlantFile:
         if self.convention not in CONVENTIONS:
             raise InputError(f"convention must be one of {CONVENTIONS}, got {self.convention!r}")
         if self.sample_period_s is not None:
-            x = _finite_number(self.sample_period_s, "sample_period_s")
+            x = _files.json_number(self.sample_period_s, "sample_period_s")
             if not x > 0:
                 raise InputError(f"sample_period_s must be > 0, got {x!r}")
             object.__setattr__(self, "sample_period_s", x)
@@ -319,26 +321,9 @@ class PlantFile:
         return PlantModel(freq_hz=p.freq_hz, zeta=p.zeta, delay_s=d, gain=p.gain)
 
 
-def _finite_number(x, where: str) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float)):
-        raise InputError(f"{where} must be a number, got {x!r}")
-    try:
-        x = float(x)
-    except OverflowError:
-        raise InputError(f"{where} is an integer beyond the range of a float") from None
-    if not math.isfinite(x):
-        raise InputError(f"{where} must be finite, got {x!r}")
-    return x
-
-
 def load_plant(path) -> PlantFile:
     """Read a plant.json; any problem is one ValueError sentence naming the file and the field."""
-    path = os.fspath(path)
-    d = _files.read_json(path, "plant file", _MAX_BYTES, "a plant.json is at most a few megabytes")
-    try:
-        return _from_dict(d)
-    except (ValueError, TypeError) as exc:
-        raise InputError(f"plant file {path}: {exc}") from None
+    return _files.read_json_as(path, "plant file", _MAX_BYTES, "a plant.json is at most a few megabytes", _from_dict)
 
 
 def _from_dict(d) -> PlantFile:
@@ -361,21 +346,21 @@ def _from_dict(d) -> PlantFile:
     for k in _MODEL_KEYS:
         if k not in m:
             raise InputError(f'"model.{k}" is missing')
-        vals[k] = _finite_number(m[k], f"model.{k}")
+        vals[k] = _files.json_number(m[k], f"model.{k}")
     plant = PlantModel(**vals)
     conv = d.get("convention")
     if conv not in CONVENTIONS:
         raise InputError(f'"convention" must be one of {CONVENTIONS}, got {conv!r}')
     sp = d.get("sample_period_s")
     if sp is not None:
-        sp = _finite_number(sp, "sample_period_s")
+        sp = _files.json_number(sp, "sample_period_s")
     std = d.get("std", {})
     if not isinstance(std, dict):
         raise InputError('"std" must be an object')
     for k, v in std.items():
         if v is None:  # a standard error the data did not determine
             continue
-        x = _finite_number(v, f"std.{k}")
+        x = _files.json_number(v, f"std.{k}")
         if x < 0:
             raise InputError(f"std.{k} must be >= 0, got {x!r}")
     fit = d.get("fit", {})
@@ -391,7 +376,7 @@ def _from_dict(d) -> PlantFile:
         if source.get(k) is not None and not isinstance(source[k], str):
             raise InputError(f'"source.{k}" must be a string, got {source[k]!r}')
     if source.get("fs_hz") is not None:
-        _finite_number(source["fs_hz"], "source.fs_hz")
+        _files.json_number(source["fs_hz"], "source.fs_hz")
     if "fill_gaps" in source and not isinstance(source["fill_gaps"], bool):
         raise InputError(f'"source.fill_gaps" must be true or false, got {source["fill_gaps"]!r}')
     frf = None
