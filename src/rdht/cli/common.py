@@ -20,34 +20,31 @@ class Parser(argparse.ArgumentParser):
         raise UserError(f"{message} (see '{self.prog} --help')")
 
 
-def finite(name: str):
-    """argparse type: a finite float, named ``name`` in the message."""
+def _flag_type(parse, unparsed: str, refused: str, accept):
+    """argparse type: ``parse(text)`` that ``accept`` takes; the message is ``unparsed`` when
+    the text does not parse, ``refused`` when the value is not accepted, each with the text."""
 
-    def conv(text: str) -> float:
+    def conv(text: str):
         try:
-            x = float(text)
+            x = parse(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(x):
-            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+            raise argparse.ArgumentTypeError(f"{unparsed}, got {text!r}") from None
+        if not accept(x):
+            raise argparse.ArgumentTypeError(f"{refused}, got {text!r}")
         return x
 
     return conv
+
+
+def finite(name: str):
+    """argparse type: a finite float, named ``name`` in the message."""
+    return _flag_type(float, f"{name} must be a number", f"{name} must be finite", math.isfinite)
 
 
 def non_negative_int(name: str):
     """argparse type: an integer >= 0 (a seed, a count), named ``name`` in the message."""
-
-    def conv(text: str) -> int:
-        try:
-            x = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer >= 0, got {text!r}") from None
-        if x < 0:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer >= 0, got {text!r}")
-        return x
-
-    return conv
+    rule = f"{name} must be an integer >= 0"
+    return _flag_type(int, rule, rule, lambda x: x >= 0)
 
 
 def add_number(parser, flag: str, **kwargs) -> None:

@@ -570,7 +570,6 @@ class LinearPlant:
         phi_rest, gamma_b = _zoh(self.a, self.b, dt_s - eps)
         _, g_eps = _zoh(self.a, self.b, eps)
         gamma_a = phi_rest @ g_eps
-        self.a.shape[0]
         nb, den = ss2tf(phi, gamma_b[:, None], self.c[None, :], np.zeros((1, 1)))
         na, _ = ss2tf(phi, gamma_a[:, None], self.c[None, :], np.zeros((1, 1)))
         # descending z of degree n == ascending q after dividing by z^n

@@ -24,6 +24,14 @@ from rdht.model import sampling
 from rdht.model.plant import DiscretePlant, PlantModel
 
 
+def _check_pid(pid, gains: tuple[str, ...]) -> None:
+    """The entry check of a filtered PID in either form: each of ``gains`` a finite float, the
+    filter time constant ``tf_s`` a float > 0 (set on the frozen ``pid``)."""
+    for name in gains:
+        object.__setattr__(pid, name, _validate.finite(name, getattr(pid, name)))
+    object.__setattr__(pid, "tf_s", _validate.positive("tf_s", pid.tf_s))
+
+
 @dataclass(frozen=True)
 class ParallelPid:
     """Filtered PID in parallel form, equation (5). Gains in SI (Nm/Nm, 1/s, s); tf_s in s.
@@ -37,10 +45,7 @@ class ParallelPid:
     tf_s: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "kp", _validate.finite("kp", self.kp))
-        object.__setattr__(self, "ki", _validate.finite("ki", self.ki))
-        object.__setattr__(self, "kd", _validate.finite("kd", self.kd))
-        object.__setattr__(self, "tf_s", _validate.positive("tf_s", self.tf_s))
+        _check_pid(self, ("kp", "ki", "kd"))
 
     def to_kb(self) -> KbPid:
         """Equation (6): kb_p = kp + ki Tf, kb_i = ki, kb_d = kd + kp Tf."""
@@ -64,10 +69,7 @@ class KbPid:
     tf_s: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "kb_p", _validate.finite("kb_p", self.kb_p))
-        object.__setattr__(self, "kb_i", _validate.finite("kb_i", self.kb_i))
-        object.__setattr__(self, "kb_d", _validate.finite("kb_d", self.kb_d))
-        object.__setattr__(self, "tf_s", _validate.positive("tf_s", self.tf_s))
+        _check_pid(self, ("kb_p", "kb_i", "kb_d"))
 
     def to_parallel(self) -> ParallelPid:
         """Inverse of (6): ki = kb_i, kp = kb_p - ki Tf, kd = kb_d - kp Tf."""
