@@ -89,6 +89,11 @@ def generate(coefficients: dict, meta: dict, precision: str = "double") -> dict[
     real = precision
     nb = int(coefficients["nb"])
     ctype = {"real": real, "int": "long"}
+
+    def members(kind: str) -> list[str]:
+        # the fields of rdht.control.equations.LAYOUT of one kind, as struct members
+        return [f"    {ctype[f.type]} {f.name};  /* {f.doc} */" for f in eq.LAYOUT if f.kind == kind]
+
     h = [
         _banner(meta, precision),
         "#ifndef RDHT_CTL_H",
@@ -101,16 +106,12 @@ def generate(coefficients: dict, meta: dict, precision: str = "double") -> dict[
         "",
         "/* every coefficient of the control law (rdht.control.equations.LAYOUT's parameters) */",
         "typedef struct {",
-        *(f"    {ctype[f.type]} {f.name};  /* {f.doc} */" for f in eq.LAYOUT if f.kind == "param"),
+        *members("param"),
         "} rdht_coeffs_t;",
         "",
         "/* controller state; read it, do not write it (use the functions below) */",
         "typedef struct {",
-    ]
-    for f in eq.LAYOUT:
-        if f.kind == "state":
-            h.append(f"    {ctype[f.type]} {f.name};  /* {f.doc} */")
-    h += [
+        *members("state"),
         f"    {real} ring[RDHT_CTL_NB];  /* the commands of the last d + 2 samples */",
         "    rdht_coeffs_t k;  /* the coefficients in use (rdht_ctl_init: the designed ones) */",
         "} rdht_ctl_t;",

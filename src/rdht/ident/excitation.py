@@ -176,12 +176,10 @@ def chirp(
     t = _time(duration_s, fs_hz)
     f0_hz = _validate.non_negative("f0_hz", f0_hz)
     f1_hz = _validate.non_negative("f1_hz", f1_hz)
-    for name, f in (("f0_hz", f0_hz), ("f1_hz", f1_hz)):
-        if f >= fs_hz / 2:
-            raise InputError(f"{name} must be below the Nyquist frequency {fs_hz / 2:g} Hz, got {f!r}")
+    _below_nyquist("f0_hz", f0_hz, fs_hz)
+    _below_nyquist("f1_hz", f1_hz, fs_hz)
     amplitude = _validate.positive("amplitude", amplitude)
-    bias = _validate.finite("bias", bias)
-    _check_peak(amplitude, bias)
+    bias = _bias(amplitude, bias)
     from scipy import signal  # here: rdht run and serve-twin use this module without scipy
 
     # phase -90 deg: the chirp starts at zero (no step at t = 0)
@@ -194,13 +192,21 @@ def chirp(
     )
 
 
-def _check_peak(amplitude: float, bias: float) -> None:
-    # 1e150 Nm is beyond any bench; the bound keeps the signal (and its spectra) finite
+def _bias(amplitude: float, bias: float) -> float:
+    """``bias`` checked finite, and the signal's peak bounded: 1e150 Nm is beyond any bench, and
+    the bound keeps the signal (and its spectra) finite."""
+    bias = _validate.finite("bias", bias)
     if not (abs(bias) + abs(amplitude) <= 1e150):
         raise InputError(
             f"|bias| + |amplitude| must be at most 1e150 Nm so the signal and its spectra stay "
             f"finite, got bias {bias:g} and amplitude {amplitude:g}"
         )
+    return bias
+
+
+def _below_nyquist(name: str, freq_hz: float, fs_hz: float) -> None:
+    if freq_hz >= fs_hz / 2:
+        raise InputError(f"{name} must be below the Nyquist frequency {fs_hz / 2:g} Hz, got {freq_hz!r}")
 
 
 def step(
@@ -210,8 +216,7 @@ def step(
     t = _time(duration_s, fs_hz)
     amplitude = _validate.finite("amplitude", amplitude)
     t_step_s = _validate.non_negative("t_step_s", t_step_s)
-    bias = _validate.finite("bias", bias)
-    _check_peak(amplitude, bias)
+    bias = _bias(amplitude, bias)
     u = bias + amplitude * (t >= t_step_s - 1e-12)
     return Excitation(
         t, u, "step", dict(amplitude=amplitude, t_step_s=t_step_s, bias=bias, duration_s=duration_s, fs_hz=fs_hz)
@@ -225,10 +230,8 @@ def sine(
     t = _time(duration_s, fs_hz)
     amplitude = _validate.finite("amplitude", amplitude)
     freq_hz = _validate.positive("freq_hz", freq_hz)
-    bias = _validate.finite("bias", bias)
-    _check_peak(amplitude, bias)
-    if freq_hz >= fs_hz / 2:
-        raise InputError(f"freq_hz must be below the Nyquist frequency {fs_hz / 2:g} Hz, got {freq_hz!r}")
+    bias = _bias(amplitude, bias)
+    _below_nyquist("freq_hz", freq_hz, fs_hz)
     u = bias + amplitude * np.sin(2 * np.pi * freq_hz * t)
     return Excitation(
         t, u, "sine", dict(amplitude=amplitude, freq_hz=freq_hz, bias=bias, duration_s=duration_s, fs_hz=fs_hz)
