@@ -35,6 +35,8 @@ class CEmitter(Emitter):
     """C99 syntax for :class:`~rdht.codegen.emitter.Emitter` in ``precision`` ("double" or
     "float"): fields through the instance pointer ``c``, inputs and locals by name."""
 
+    AND = "&&"
+
     def __init__(self, proc: eq.Procedure, precision: str):
         super().__init__(proc)
         self.real = precision
@@ -61,22 +63,13 @@ class CEmitter(Emitter):
         """``!x``."""
         return f"!{text}"
 
-    def assign(self, st: eq.Assign) -> list[str]:
+    def store(self, target: str, value: str) -> str:
         """``target = value;``."""
-        return [f"{self.ref(st.target)} = {self.expr(st.value)};"]
+        return f"{target} = {value};"
 
-    def check_range(self, st: eq.CheckRange) -> list[str]:
-        """One boolean expression; ``&&`` short-circuits after the NaN test."""
-        x, b = self.ref(st.x), self.expr(st.bound)
-        return [f"{st.target} = ({x} == {x}) && ({x} <= {b}) && ({x} >= -{b});"]
-
-    def store_ring(self, st: eq.StoreRing) -> list[str]:
-        """``c->ring[index] = value;``."""
-        return [f"c->ring[{self.expr(st.index)}] = {self.expr(st.value)};"]
-
-    def fill_ring(self, st: eq.FillRing) -> list[str]:
+    def loop(self) -> tuple[str, str, str | None]:
         """A ``for`` over ``RDHT_CTL_NB``, the delay line's length."""
-        return ["for (j = 0; j < RDHT_CTL_NB; ++j) {", f"{INDENT}c->ring[j] = {self.expr(st.value)};", "}"]
+        return "for (j = 0; j < RDHT_CTL_NB; ++j) {", "j", "}"
 
     def block(self, cond: str) -> tuple[str, str, str | None]:
         """``if (cond) {`` / ``} else {`` / ``}``."""

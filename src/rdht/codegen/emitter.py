@@ -28,13 +28,17 @@ class Emitter:
     Notes
     -----
     A back end overrides the syntax hooks (:meth:`ref`, :meth:`number`, :meth:`ring`,
-    :meth:`real_max`, :meth:`boolean`, :meth:`negation`, :meth:`assign`,
-    :meth:`check_range`, :meth:`store_ring`, :meth:`fill_ring`, :meth:`block`) and
-    :attr:`COMPARISONS`; :meth:`expr`, :meth:`cond` and :meth:`statements` are the walk.
+    :meth:`real_max`, :meth:`boolean`, :meth:`negation`, :meth:`store`, :meth:`loop`,
+    :meth:`block`, where it differs :meth:`target`, :meth:`value` and :meth:`check_range`) and
+    :attr:`COMPARISONS` and :attr:`AND`; :meth:`expr`, :meth:`cond`, the statements
+    (:meth:`assign`, :meth:`check_range`, :meth:`store_ring`, :meth:`fill_ring`) and
+    :meth:`statements` are the walk.
     """
 
     #: spelling of the IR's comparison operators where it differs from the IR's own
     COMPARISONS: ClassVar[dict[str, str]] = {}
+    #: the conjunction of the one-expression range test (see :meth:`check_range`)
+    AND: ClassVar[str] = ""
 
     def __init__(self, proc: eq.Procedure):
         self.proc = proc
@@ -68,21 +72,21 @@ class Emitter:
         """The logical negation of a boolean local's text."""
         raise NotImplementedError
 
-    def assign(self, st: eq.Assign) -> list[str]:
-        """The lines of ``target = value``."""
+    def store(self, target: str, value: str) -> str:
+        """The statement that stores the (emitted) ``value`` into the (emitted) ``target``."""
         raise NotImplementedError
 
-    def check_range(self, st: eq.CheckRange) -> list[str]:
-        """The lines of the NaN-safe range test (the NaN test first, an equality)."""
+    def loop(self) -> tuple[str, str, str | None]:
+        """(opening line, index variable, closing line or None) of a loop over the delay line."""
         raise NotImplementedError
 
-    def store_ring(self, st: eq.StoreRing) -> list[str]:
-        """The lines that store a value into the delay line."""
-        raise NotImplementedError
+    def target(self, name: str) -> str:
+        """The text that a parameter, state or local ``name`` is assigned through."""
+        return self.ref(name)
 
-    def fill_ring(self, st: eq.FillRing) -> list[str]:
-        """The lines that set every element of the delay line to one value."""
-        raise NotImplementedError
+    def value(self, x: eq.Expr) -> str:
+        """An expression on the right of an assignment."""
+        return self.expr(x)
 
     def block(self, cond: str) -> tuple[str, str, str | None]:
         """(opening line, ``else`` line, closing line or None) of an ``if`` on ``cond``."""
@@ -112,6 +116,26 @@ class Emitter:
         if isinstance(c, eq.NotB):
             return self.negation(self.boolean(c.a.name))
         return f"{self.expr(c.a)} {self.COMPARISONS.get(c.op, c.op)} {self.expr(c.b)}"
+
+    def assign(self, st: eq.Assign) -> list[str]:
+        """The lines of ``target = value``."""
+        return [self.store(self.target(st.target), self.value(st.value))]
+
+    def check_range(self, st: eq.CheckRange) -> list[str]:
+        """The NaN-safe range test as one boolean expression whose :attr:`AND` short-circuits
+        after the NaN test (an equality); a back end that must nest it overrides this."""
+        x, b, a = self.ref(st.x), self.expr(st.bound), self.AND
+        return [self.store(st.target, f"({x} == {x}) {a} ({x} <= {b}) {a} ({x} >= -{b})")]
+
+    def store_ring(self, st: eq.StoreRing) -> list[str]:
+        """The lines that store a value into the delay line."""
+        return [self.store(self.ring(self.expr(st.index)), self.value(st.value))]
+
+    def fill_ring(self, st: eq.FillRing) -> list[str]:
+        """The loop that sets every element of the delay line to one value."""
+        head, j, tail = self.loop()
+        lines = [head, INDENT + self.store(self.ring(j), self.value(st.value))]
+        return lines if tail is None else [*lines, tail]
 
     def statement(self, st) -> list[str]:
         """The lines of one statement other than ``if``, unindented."""

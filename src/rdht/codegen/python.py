@@ -30,6 +30,8 @@ class PythonEmitter(Emitter):
     """Python syntax for :class:`~rdht.codegen.emitter.Emitter`: fields are elements of ``s``
     (integer fields read through ``int()``), inputs and locals are plain names."""
 
+    AND = "and"
+
     def ref(self, name: str) -> str:
         """A local or input by name, a field as ``s[P_*]`` / ``s[S_*]``."""
         if self.is_variable(name):
@@ -54,29 +56,23 @@ class PythonEmitter(Emitter):
         """``not x``."""
         return f"not {text}"
 
-    def top(self, x: eq.Expr) -> str:
+    def value(self, x: eq.Expr) -> str:
         """An expression on the right of ``=``: the outermost parentheses dropped (the
         evaluation order is the same; the text is what ``ruff format`` writes)."""
         text = self.expr(x)
         return text[1:-1] if isinstance(x, (eq.Bin, eq.Neg)) else text
 
-    def assign(self, st: eq.Assign) -> list[str]:
-        """``name = value`` or ``s[INDEX] = value``."""
-        target = st.target if self.is_variable(st.target) else f"s[{const_name(st.target)}]"
-        return [f"{target} = {self.top(st.value)}"]
+    def target(self, name: str) -> str:
+        """A local by name, a field as ``s[INDEX]`` (an integer field too: no ``int()``)."""
+        return name if self.is_variable(name) else f"s[{const_name(name)}]"
 
-    def check_range(self, st: eq.CheckRange) -> list[str]:
-        """One boolean expression; ``and`` short-circuits after the NaN test."""
-        x, b = self.ref(st.x), self.expr(st.bound)
-        return [f"{st.target} = ({x} == {x}) and ({x} <= {b}) and ({x} >= -{b})"]
+    def store(self, target: str, value: str) -> str:
+        """``target = value``."""
+        return f"{target} = {value}"
 
-    def store_ring(self, st: eq.StoreRing) -> list[str]:
-        """``s[RING + index] = value``."""
-        return [f"s[RING + {self.expr(st.index)}] = {self.top(st.value)}"]
-
-    def fill_ring(self, st: eq.FillRing) -> list[str]:
-        """A ``for`` over the delay line's length ``nb``."""
-        return ["for _j in range(int(s[P_NB])):", f"{INDENT}s[RING + _j] = {self.top(st.value)}"]
+    def loop(self) -> tuple[str, str, str | None]:
+        """A ``for`` over the delay line's length ``nb``; the indentation closes it."""
+        return "for _j in range(int(s[P_NB])):", "_j", None
 
     def block(self, cond: str) -> tuple[str, str, str | None]:
         """``if cond:`` / ``else:``; the indentation closes the block."""

@@ -85,9 +85,9 @@ class STEmitter(Emitter):
         """``NOT x``."""
         return f"NOT {text}"
 
-    def assign(self, st: eq.Assign) -> list[str]:
+    def store(self, target: str, value: str) -> str:
         """``target := value;``."""
-        return [f"{self.ref(st.target)} := {self.expr(st.value)};"]
+        return f"{target} := {value};"
 
     def check_range(self, st: eq.CheckRange) -> list[str]:
         """The NaN test first (an equality: quiet), then ordered comparisons on a number."""
@@ -101,13 +101,9 @@ class STEmitter(Emitter):
             "END_IF;",
         ]
 
-    def store_ring(self, st: eq.StoreRing) -> list[str]:
-        """``s_ring[index] := value;``."""
-        return [f"s_ring[{self.expr(st.index)}] := {self.expr(st.value)};"]
-
-    def fill_ring(self, st: eq.FillRing) -> list[str]:
+    def loop(self) -> tuple[str, str, str | None]:
         """A ``FOR`` over the delay line's indices ``0 .. K_NB - 1``."""
-        return ["FOR t_j := 0 TO (K_NB - 1) DO", f"{INDENT}s_ring[t_j] := {self.expr(st.value)};", "END_FOR;"]
+        return "FOR t_j := 0 TO (K_NB - 1) DO", "t_j", "END_FOR;"
 
     def block(self, cond: str) -> tuple[str, str, str | None]:
         """``IF cond THEN`` / ``ELSE`` / ``END_IF;``."""
