@@ -7,9 +7,12 @@ The API is written once where the two versions agree: a piece of :data:`_SHARED`
 version-dependent tokens as ``$fmi$`` (the prefix), ``$Handle$`` (the instance type), ``$h$``
 (the instance argument), ``$FMUState$`` and ``$new_state$`` (FMI 2 allocates through the
 importer's callbacks), which :data:`_TOKENS` spells for each version. What
-differs is data: each version's own pieces, the functions it declares but this FMU does not
-support (given by their signature; the body that ignores the arguments and reports the call is
-generated), and the order of the pieces in each version's file (:data:`_LAYOUT`).
+differs is data: each version's own pieces, the functions whose body follows from their
+signature (given by it, the body generated: the get and set functions of each variable type,
+:class:`_Access`; those of the types no variable can be set through, :class:`_Refused`; the
+functions this FMU does not support, :class:`_Unsupported`, or FMI 3's instantiations of the
+other interface types, :class:`_NotCoSimulation`), and the order of the pieces in each
+version's file (:data:`_LAYOUT`).
 """
 
 from __future__ import annotations
@@ -939,7 +942,8 @@ def _api(fmi: str) -> str:
 
 
 #: each version's file after the core, in order: a piece by name (shared, else the version's
-#: own), or an :class:`_Unsupported` function by its signature
+#: own), or a function written from its signature (:class:`_Access`, :class:`_Refused`,
+#: :class:`_Unsupported`, :class:`_NotCoSimulation`)
 _LAYOUT = {
     "3": (
         "mode_enum",
