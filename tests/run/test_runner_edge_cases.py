@@ -52,9 +52,11 @@ def test_the_longest_wait_is_accepted_and_one_beyond_is_refused():
 
 
 # -- the safe stop on a lossy link ---------------------------------------------------------------
-def _device_thread(port, out):
-    """A device: sends seq 0, 1, ... (every 50 ms until the runner's loop answers the first,
-    what queued before the loop being discarded), then in lockstep; keeps every datagram."""
+def _lockstep_device(port, stride, out):
+    """A device: sends seq 0, ``stride``, 2 ``stride``, ... (every 50 ms until the runner's loop
+    answers the first, what queued before the loop being discarded), then in lockstep, its seq
+    advancing by ``stride`` (2: every other measurement lost), until the safe stop comes; keeps
+    every datagram, the stop's copies too."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     seq = 0
@@ -62,23 +64,21 @@ def _device_thread(port, out):
         sock.settimeout(0.05)
         while not out["got"]:
             sock.sendto(measurement(seq, 0.0), ("127.0.0.1", port))
-            seq += 1
+            seq += stride
             try:
                 out["got"].append(struct.unpack("<4sIdI", sock.recvfrom(64)[0]))
             except TimeoutError:
-                if seq > 400:  # 20 s: a bound, not a measurement
+                if seq > 400 * stride:  # 20 s: a bound, not a measurement
                     return
-        sock.settimeout(2.0)  # then lockstep until the runner falls silent
-        while True:
-            sock.sendto(measurement(out["got"][-1][1] + 1, 0.0), ("127.0.0.1", port))
+        sock.settimeout(2.0)  # then lockstep until the runner stops
+        while out["got"][-1][3] != FLAG_STOP:
+            sock.sendto(measurement(out["got"][-1][1] + stride, 0.0), ("127.0.0.1", port))
             out["got"].append(struct.unpack("<4sIdI", sock.recvfrom(64)[0]))
-            while True:  # the stop's copies follow the last answer without a measurement
-                sock.settimeout(0.2)
-                try:
-                    out["got"].append(struct.unpack("<4sIdI", sock.recvfrom(64)[0]))
-                except TimeoutError:
-                    break
-            sock.settimeout(2.0)
+        # the stop's copies are sent one after the other, without a measurement between; any
+        # copy beyond them would come as promptly
+        sock.settimeout(0.2)
+        while True:
+            out["got"].append(struct.unpack("<4sIdI", sock.recvfrom(64)[0]))
     except (TimeoutError, OSError):
         pass
     finally:
@@ -88,14 +88,15 @@ def _device_thread(port, out):
 def _run_against(device, device_args, law, sp, link, **runner_kwargs):
     """Run ``law`` over ``link`` against ``device(port, *device_args, out)`` in a thread (it
     appends what it receives to ``out["got"]``); the statistics and ``out``. The link is
-    closed afterwards, and the thread is given a bounded time to end."""
-    out = {"got": []}
+    closed afterwards, ``out["done"]`` set, and the thread is given a bounded time to end."""
+    out = {"got": [], "done": threading.Event()}
     th = threading.Thread(target=device, args=(link.address[1], *device_args, out), daemon=True)
     try:
         th.start()
         stats = Runner(law, sp, link, rt_priority=0, status=False, connect_timeout_s=30.0, **runner_kwargs).run()
     finally:
         link.close()
+        out["done"].set()
     th.join(30.0)
     return stats, out
 
@@ -106,7 +107,7 @@ def test_the_safe_stop_survives_the_loss_of_one_datagram():
     # applies a command for the seq it already applied again, so a copy changes nothing)
     n = 20
     sp = parse_setpoint("step:3", n * 1e-3, 1e-3)
-    stats, out = _run_against(_device_thread, (), OpenLoop(5.0, 1e-3), sp, UdpLink("127.0.0.1", 0), watchdog_s=5.0)
+    stats, out = _run_against(_lockstep_device, (1,), OpenLoop(5.0, 1e-3), sp, UdpLink("127.0.0.1", 0), watchdog_s=5.0)
     assert stats["stop"]["reason"] == "completed" and stats["counts"]["samples"] == n
     answers = [g for g in out["got"] if g[3] != FLAG_STOP]
     stops = [g for g in out["got"] if g[3] == FLAG_STOP]
@@ -196,11 +197,13 @@ def test_a_safe_stop_that_could_not_be_sent_is_not_a_completed_run(capsys):
 
 
 def _blind_device(port, n, out):
-    """A device that sends ``n`` measurements, 2 ms apart (the first ones may be discarded as
-    queued before the loop), and expects nothing back."""
+    """A device that sends measurements 2 ms apart (the first ones may be discarded as queued
+    before the loop) until the run has ended, and expects nothing back."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        for s in range(n * 50):  # resends until the runner has taken n (a bound, 5 s at most)
+        for s in range(n * 50):  # until the runner has taken n (a bound, 5 s at most)
+            if out["done"].is_set():
+                break
             sock.sendto(measurement(s, 0.0), ("127.0.0.1", port))
             time.sleep(0.002)
     except OSError:
@@ -258,36 +261,12 @@ def test_an_ipv6_listening_address_is_printed_as_udp_io_takes_it(capsys):
 
 
 # -- saturation on a link that loses samples -----------------------------------------------------
-def _lossy_device(port, out):
-    """A device whose every other measurement is lost (seq 0, 2, 4, ...), in lockstep."""
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    seq = 0
-    try:
-        sock.settimeout(0.05)
-        while not out["got"]:  # until the loop is up (what queued before it is discarded)
-            sock.sendto(measurement(seq, 0.0), ("127.0.0.1", port))
-            seq += 2
-            try:
-                out["got"].append(struct.unpack("<4sIdI", sock.recvfrom(64)[0]))
-            except TimeoutError:
-                if seq > 800:  # 20 s: a bound, not a measurement
-                    return
-        sock.settimeout(2.0)
-        while True:
-            sock.sendto(measurement(out["got"][-1][1] + 2, 0.0), ("127.0.0.1", port))
-            out["got"].append(struct.unpack("<4sIdI", sock.recvfrom(64)[0]))
-    except (TimeoutError, OSError):
-        pass
-    finally:
-        sock.close()
-
-
 def test_a_lost_sample_after_a_command_at_the_limit_is_time_at_the_limit():
     # the device holds the last command while samples are lost: at the limit, that is time at
     # the limit. Only the answered samples counted, so with every other sample lost the device
     # sat at the limit for twice --max-saturation-ms before the stop
     sp = parse_setpoint("step:0", 0.5, 1e-3)
-    stats, _ = _run_against(_lossy_device, (), _AtTheLimit(), sp, UdpLink("127.0.0.1", 0))
+    stats, _ = _run_against(_lockstep_device, (2,), _AtTheLimit(), sp, UdpLink("127.0.0.1", 0))
     c = stats["counts"]
     assert stats["stop"]["reason"] == "saturation"
     assert c["lost"] == c["answered"] - 1  # every other sample, from the first answered on
