@@ -234,27 +234,57 @@ def swap_folder(new: str | os.PathLike, target: str | os.PathLike) -> None:
         shutil.rmtree(backup, ignore_errors=True)
 
 
+#: the ending signals caught since :func:`end_signals_raise` installed its handlers, in order
+_caught: list[int] = []
+
+
 def end_signals_raise(signums=("SIGTERM", "SIGHUP")):
     """From now on SIGTERM and SIGHUP raise :class:`Interrupted` (as SIGINT raises
     KeyboardInterrupt), so ``finally`` clauses clean up; returns the function that restores the
-    previous handlers. Does nothing outside the main thread."""
+    previous handlers. Does nothing outside the main thread.
+
+    Each caught signal is also remembered: a signal that arrives while Python runs a callback of
+    a C library (ctypes, numba's compiler) raises there, and that exception is swallowed by the
+    callback's caller. :func:`raise_if_interrupted` raises it again at the caller's next
+    checkpoint, and the swallowed exception is not printed (``sys.unraisablehook``), so the
+    run still ends with its one line.
+    """
     if threading.current_thread() is not threading.main_thread():
         return lambda: None
 
     def handler(signum, frame):
+        _caught.append(int(signum))
         raise Interrupted(signum)
+
+    previous_hook = sys.unraisablehook
+
+    def quiet_hook(unraisable):
+        if not isinstance(unraisable.exc_value, Interrupted):
+            previous_hook(unraisable)
 
     old = {}
     for name in signums:
         num = getattr(signal, name, None)
         if num is not None:
             old[num] = signal.signal(num, handler)
+    sys.unraisablehook = quiet_hook
+    _caught.clear()
 
     def restore():
         for num, h in old.items():
             signal.signal(num, h)
+        sys.unraisablehook = previous_hook
+        _caught.clear()
 
     return restore
+
+
+def raise_if_interrupted() -> None:
+    """Raise :class:`Interrupted` for the first ending signal caught since
+    :func:`end_signals_raise` whose exception did not end the run (it was swallowed by a C
+    library's callback); do nothing if none was caught."""
+    if _caught:
+        raise Interrupted(_caught[0])
 
 
 @contextlib.contextmanager

@@ -128,15 +128,17 @@ def run(
     _files.check_output_folder(out_dir, "metrics.json")
     _files.clean_stale_scratch(out_dir)  # folders of earlier runs that were killed (SIGKILL)
     scratch = _files.scratch_dir(out_dir)
-    restore_signals = _files.end_signals_raise()
+    restore_signals = _files.end_signals_raise(("SIGINT", "SIGTERM", "SIGHUP"))
     try:
         res = run_experiments(cfg, progress)
+        _files.raise_if_interrupted()
         verdicts = comparisons.evaluate(res)
         t_fig = time.perf_counter()
         figures.write_all(res, scratch)
         figure_data.write_all(res, scratch)
         sections = notes.sections(res)
         extra = [_beyond_function(e)(BeyondContext(res, cfg, scratch, progress)) for e in BEYOND_THE_PAPER]
+        _files.raise_if_interrupted()
         stage = dict(res.stage_s, **{"figures and CSV": time.perf_counter() - t_fig})
         metrics = metrics_file.paper_metrics(res, verdicts, extra)
         metrics["run_time_s"] = time.perf_counter() - t_start
@@ -149,6 +151,7 @@ def run(
             fh.write(md)
         with open(os.path.join(scratch, "report.html"), "w") as fh:
             fh.write(report.html_page(title, md, scratch))
+        _files.raise_if_interrupted()  # a signal a compiler's callback swallowed: the old results stay
         _files.swap_folder(scratch, out_dir)
     finally:
         restore_signals()
