@@ -5,11 +5,11 @@ range are refused in place, Save writes the ctl.json ``rdht tune --save`` writes
 
 from __future__ import annotations
 
-import json
 import math
 import zipfile
 
 import pytest
+import studio_fixtures
 from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.by import By
 from selenium.webdriver.common.keys import Keys
@@ -26,23 +26,25 @@ def page(browser, studio):
     return browser
 
 
+#: the text in column arguments[1] of the numbers table's row arguments[0], or null
+CELL_JS = (
+    "const tr = document.querySelector(`#numbers tr[data-row='${arguments[0]}']`);"
+    "return tr ? tr.children[arguments[1]].textContent : null;"
+)
+#: the 'd' of the series drawn in colour arguments[1] in plot arguments[0], or null
+PATH_D_JS = (
+    "const p = document.querySelector(`#plot-${arguments[0]} path[stroke='${arguments[1]}']`);"
+    "return p ? p.getAttribute('d') : null;"
+)
+
+
 def cell(driver, row: str, col: int = 1) -> str:
-    return driver.execute_script(
-        "const tr = document.querySelector(`#numbers tr[data-row='${arguments[0]}']`);"
-        "return tr ? tr.children[arguments[1]].textContent : null;",
-        row,
-        col,
-    )
+    return driver.execute_script(CELL_JS, row, col)
 
 
 def path_d(driver, plot: str, color: str) -> str:
     """The 'd' of the series drawn in ``color`` in plot ``plot``."""
-    return driver.execute_script(
-        "const p = document.querySelector(`#plot-${arguments[0]} path[stroke='${arguments[1]}']`);"
-        "return p ? p.getAttribute('d') : null;",
-        plot,
-        color,
-    )
+    return driver.execute_script(PATH_D_JS, plot, color)
 
 
 def type_into(driver, field: str, value: str) -> None:
@@ -50,12 +52,6 @@ def type_into(driver, field: str, value: str) -> None:
     el.clear()
     el.send_keys(value, Keys.ENTER)  # Enter fires "change", as a user's typing does
     settled(driver)
-
-
-def tune_json(cwd, *extra) -> dict:
-    r = rdht(["tune", "--plant", "plant.json", *extra, "--json"], cwd=cwd)
-    assert r.returncode == 0, r.stderr
-    return json.loads(r.stdout)
 
 
 def test_page_loads_with_the_plant_file(page, measured_dir):
@@ -69,7 +65,9 @@ def test_page_loads_with_the_plant_file(page, measured_dir):
         assert n >= 1, plot
     assert path_d(page, "plant_mag", "#c0392b")  # measured points
     # the numbers are rdht tune's for the defaults (25 Hz, 0.7071, smith, 1 ms)
-    out = tune_json(measured_dir, "--target-freq-hz", "25", "--target-zeta", "0.7071")
+    out = studio_fixtures.tune_json(
+        measured_dir, "--target-freq-hz", "25", "--target-zeta", "0.7071", "--structure", "smith"
+    )
     assert float(cell(page, "kp")) == pytest.approx(out["kp"], rel=1e-3)  # shown to 4 digits
     assert float(cell(page, "ki, 1/s")) == pytest.approx(out["ki"], rel=1e-3)
     lo, hi = cell(page, "true delay survived, ms").rstrip("+").split(" – ")
@@ -103,7 +101,9 @@ def test_moving_the_target_slider_updates_plots_and_numbers(page, measured_dir):
 
 
 def test_a_target_above_the_certified_set_warns(page, measured_dir):
-    out = tune_json(measured_dir, "--target-freq-hz", "25", "--target-zeta", "0.7071")
+    out = studio_fixtures.tune_json(
+        measured_dir, "--target-freq-hz", "25", "--target-zeta", "0.7071", "--structure", "smith"
+    )
     top = out["robust"]["max_target_freq_hz"]  # rdht tune's certificate of the source log
     assert top is not None and 25 < top < 100
     wait_for(page, "document.querySelectorAll('#cert-track .cert-band').length > 0")
