@@ -10,8 +10,9 @@ detunes the clamped-designed loop at the resonance (notch 0.2 at 32 Hz, peak 0.7
 Values: representative end-point impedances from the human-arm literature: hand stiffness of a
 few hundred N/m in relaxed maintained postures, rising by several times with co-contraction
 or an extended arm along the force direction; damping 5-40 N s/m; effective hand mass
-0.5-2 kg (Mussa-Ivaldi, Hogan & Bizzi, J. Neurosci. 5(10), 1985; Tsuji, Morasso, Goto &
-Ito, Biol. Cybern. 72, 1995; Dolan, Friedman & Nagurka, IEEE T-SMC 23(3), 1993; Hasser &
+0.5-2 kg across the arm, up to the whole arm's (3-4 kg) along a straight arm, the long axis of
+the endpoint inertia ellipse (Mussa-Ivaldi, Hogan & Bizzi, J. Neurosci. 5(10), 1985; Hogan,
+Biol. Cybern. 52, 1985; Tsuji, Morasso, Goto & Ito, Biol. Cybern. 72, 1995; Dolan, Friedman & Nagurka, IEEE T-SMC 23(3), 1993; Hasser &
 Cutkosky, a second-order grasp model whose stiffness and damping grow with grip force, Proc.
 IEEE Haptics Symp. 2002). These are low-frequency (< 10 Hz) identifications; above ~20 Hz the
 hand-arm driving-point impedance (ISO 10068:2012, 10-500 Hz) is no longer a single mass, which
@@ -48,8 +49,11 @@ POSTURES = {
     1: ArmImpedance("posture 1 (elbow bent, forearm parallel)", 1.5, 12.0, 250.0),
     # 2: arm straight and parallel to the link: tip motion is across the arm, compliant
     2: ArmImpedance("posture 2 (arm straight, parallel)", 1.2, 15.0, 400.0),
-    # 3: arm straight and perpendicular to the link: tip motion pushes along the arm, stiff
-    3: ArmImpedance("posture 3 (arm straight, perpendicular)", 2.0, 40.0, 2500.0),
+    # 3: arm straight and perpendicular to the link: tip motion pushes along the arm, stiff;
+    #    along a straight arm no joint rotates, the segments move together: its mass is the
+    #    whole arm's (hand, forearm and upper arm: 5 % of body mass in Winter's segment tables,
+    #    Biomechanics and Motor Control of Human Movement: 3.7 kg at 75 kg)
+    3: ArmImpedance("posture 3 (arm straight, perpendicular)", 3.7, 40.0, 2500.0),
     # a user imposing a motion: a stiff, well-damped hand following the trajectory
     "moving": ArmImpedance("user moving the link", 1.0, 60.0, 20000.0),
 }

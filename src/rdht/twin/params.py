@@ -129,7 +129,14 @@ class TransmissionParams:
     # the transmitted torque: 2 % of |T_p|.
     output_friction_per_nm: float = 0.02
     output_viscous_friction_nm_s_rad: float = 0.02  # [assumed]
-    output_friction_break_away_rad: float = 0.01  # [assumed] Dahl break-away, output side
+    # Dahl break-away of the output side [calibrated to fig. 7], range 1-5 mrad (24-120 um of
+    # belt and piston travel at r = 23.9 mm): pre-sliding displacements of lubricated and
+    # elastomer contacts are micrometres to a few hundred micrometres (Armstrong-Helouvry,
+    # Dupont & Canudas de Wit, Automatica 30(7), 1994). Fig. 7 is its only witness: a hand
+    # lets the link move ~1 deg against it, and the paper finds |P_o| below 1 for the
+    # compliant postures from this friction. The clamped tests do not move the output, so
+    # fig. 3 cannot see it (the input side's larger value comes from fig. 3's linearity).
+    output_friction_break_away_rad: float = 0.003
     # explicit delay of the command path: constant software/sampling part, plus a part growing
     # with hose length that the line does not produce [calibrated]
     delay_constant_s: float = 2.00227e-3
@@ -239,11 +246,15 @@ class TransmissionParams:
 class OutputParams:
     """Output pulley, link and load cell."""
 
-    # [geometry] what moves before the load cell's gauges: output pulley (~2e-5), a light
-    # 390 mm aluminium link (0.1-0.2 kg: m L^2 / 3 = 0.005-0.010) and the link-side half of the
-    # load cell at its end (~0.05 kg: 0.008); 0.013-0.018 kg m^2. Fig. 8's +/-0.2 Nm at 1 Hz
-    # (+/-20 deg: 13.8 rad/s^2) with ~0.13 Nm of output friction would need <= 0.005.
-    link_inertia_kg_m2: float = 0.015
+    # what moves before the load cell's gauges [geometry, calibrated to fig. 3 inside it]: the
+    # output pulley (~2e-5), a light 390 mm aluminium link (0.1-0.2 kg: m L^2 / 3 = 0.005-0.010)
+    # and the link-side half of the single-point load cell at its end (0.03-0.05 kg at 0.39 m:
+    # 0.0046-0.0076); 0.0097-0.018 kg m^2. On the load cell's spring this inertia is the mode
+    # that fig. 3 shows above 80 Hz in P_o and hardly in P_p: at the range's heavy end the mode
+    # falls into 80-100 Hz and lifts |P_p| there by ~1 for the 200 cm hose; the paper's "hardly
+    # visible" puts the bench's link at the light end (the mode near 115 Hz, its skirt in
+    # P_o). Fig. 8's +/-0.2 Nm at 1 Hz (+/-20 deg: 13.8 rad/s^2) would need <= 0.005.
+    link_inertia_kg_m2: float = 0.010
     handle_mass_kg: float = 0.1  # [assumed] handle behind the load cell (not in the clamped test)
     lever_m: float = LOAD_CELL_LEVER_M  # [paper] b = 390 mm
     load_cell_stiffness_n_m: float = 3.0e4  # [assumed] 3 kg single-point cell, ~1 mm at capacity
