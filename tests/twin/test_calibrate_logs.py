@@ -1,6 +1,8 @@
 """rdht twin calibrate: the twin's parameters fitted back from logs the twin made with hidden
 values, the undetermined ones named and left at their prior, non-convergence writing nothing."""
 
+import contextlib
+import io
 import json
 
 import numpy as np
@@ -24,24 +26,39 @@ def hidden_logs():
 
 
 @pytest.fixture(scope="module")
-def fitted(hidden_logs):
-    return F.calibrate(hidden_logs[1], paper_bench(1.5))
+def written(tmp_path_factory, hidden_logs):
+    """The hidden logs as a bench writes them, calibrated once through the command line (the
+    costly part of this file): the twin file it wrote and what it printed."""
+    folder = tmp_path_factory.mktemp("calibrate")
+    args = []
+    for lg in hidden_logs[1]:
+        path = folder / f"{lg.path.replace(' ', '_')}.csv"
+        F.write_test_log(lg, path)
+        args.append(f"{lg.kind}:{path}" if lg.kind != "chirp" else str(path))
+    out = folder / "twin.json"
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        code = main(["twin", "calibrate", *args, "--out", str(out)])
+    return code, out, text.getvalue()
 
 
-def test_noise_free_logs_give_the_hidden_values_back(hidden_logs, fitted):
+def test_noise_free_logs_give_the_hidden_values_back(hidden_logs, written):
     truth, _ = hidden_logs
+    _, out, _ = written
+    record = json.loads(out.read_text())["calibration"]
+    estimates = {k: (e["value"], e["standard_error"]) for k, e in record["estimates"].items()}
     for name, value in HIDDEN.items():
         # noise-free logs of the same model: only the fit's tolerances (0.1 % steps) and the
         # valley of the lags (current loop, losses, delay trade off): 6 % bounds what it leaves
-        assert fitted.estimates[name][0] == pytest.approx(value, rel=0.06), name
+        assert estimates[name][0] == pytest.approx(value, rel=0.06), name
     # the static stiffness (the sum of the series compliances) is sharper than each compliance
-    k_fit = fitted.params.transmission.static_stiffness_nm_per_rad
+    k_fit = twinfile.load(out).transmission.static_stiffness_nm_per_rad
     assert k_fit == pytest.approx(truth.transmission.static_stiffness_nm_per_rad, rel=0.005)
     # every fitted value has a finite standard error; the rest are named with a note
-    assert all(np.isfinite(se) and se >= 0 for _, se in fitted.estimates.values())
-    assert set(F.NOT_SEPARABLE) <= set(fitted.undetermined)
+    assert all(np.isfinite(se) and se >= 0 for _, se in estimates.values())
+    assert set(F.NOT_SEPARABLE) <= set(record["undetermined"])
     # noise-free logs: no sensor noise to estimate from second differences beyond quantisation
-    assert fitted.estimates["sensors.pressure_noise_pa"][0] < 100.0
+    assert estimates["sensors.pressure_noise_pa"][0] < 100.0
 
 
 def test_a_parameter_no_log_informs_stays_at_its_prior(hidden_logs):
@@ -54,15 +71,9 @@ def test_a_parameter_no_log_informs_stays_at_its_prior(hidden_logs):
         assert n in cal.undetermined and F.get(cal.params, n) == F.get(paper_bench(1.5), n)
 
 
-def test_calibrate_command_writes_a_twin_file_the_bench_reads(tmp_path, hidden_logs, capsys):
-    args = []
-    for lg in hidden_logs[1]:
-        path = tmp_path / f"{lg.path.replace(' ', '_')}.csv"
-        F.write_test_log(lg, path)
-        args.append(f"{lg.kind}:{path}" if lg.kind != "chirp" else str(path))
-    out = tmp_path / "twin.json"
-    assert main(["twin", "calibrate", *args, "--out", str(out)]) == 0
-    text = capsys.readouterr().out
+def test_calibrate_command_writes_a_twin_file_the_bench_reads(written):
+    code, out, text = written
+    assert code == 0
     assert "not determined" in text and "wrote" in text
     d = json.loads(out.read_text())
     assert d["format"] == "rdht-twin" and set(d["calibration"]["estimates"]) >= set(HIDDEN)

@@ -26,6 +26,7 @@ import numpy as np
 from rdht.model import constants as C
 from rdht.paper import experiments as X
 from rdht.twin.checks import STIFFNESS_TOLERANCE
+from rdht.twin.human import POSTURES
 
 # ---------------------------------------------------------------------------------------------
 # reading precision of the paper
@@ -302,12 +303,17 @@ def _bounds_at(res, f_hz, mode):
 # ---------------------------------------------------------------------------------------------
 # why the twin differs where it does (each names a physical reason; numbers from the run)
 # ---------------------------------------------------------------------------------------------
-CAUSE_SECOND_PEAK_P = (
-    "the twin's hose friction is one factor fitted at the first resonance, while oscillatory-flow friction "
-    "grows with frequency (as the square root of the Womersley number): the twin damps its line's higher "
-    "modes too little, and the next fluid-column mode, falling as 1/L toward the 80-100 Hz band, lifts |P_p| "
-    "there the more the longer the hose"
-)
+def _cause_second_peak_p(r) -> str:
+    o = r.config.params.output
+    k_rot = o.load_cell_stiffness_n_m * o.lever_m**2
+    f_link = math.sqrt(k_rot / o.link_inertia_kg_m2) / (2 * math.pi)
+    return (
+        f"the mode above 80 Hz is the link's inertia ({o.link_inertia_kg_m2:.3g} kg m^2) on the load cell's spring "
+        f"({k_rot:.0f} Nm/rad at the lever; {f_link:.0f} Hz on its own, rdht/twin/params.py), which the pressure "
+        "sensors see through the output pistons' motion: a heavier link puts it inside 80-100 Hz "
+        "and lifts |P_p| there, the more the longer the hose, whose next fluid-column mode comes down toward it "
+        "(the hose's friction barely damps it: it moves little fluid)"
+    )
 
 
 def _cause_settling(r) -> str:
@@ -335,11 +341,22 @@ CAUSE_VIBRATION = (
     "(the twin's drive is a first-order 0.2 ms current loop and its delay a constant; sensor filtering, the "
     "drive's higher-order dynamics and delay jitter are not modelled)"
 )
-CAUSE_POSTURE_TP = (
-    "the hands of rdht/twin/human.py are literature impedances, not the paper's subject: their mass and "
-    "stiffness at the handle move the loaded plant's resonance, and the closed loop's |T_p/T_sp| differs from "
-    "the clamped loop's near 25-40 Hz by more than a quarter tick"
-)
+
+
+def _cause_posture_tp(r) -> str:
+    o = r.config.params.output
+    tips = ", ".join(
+        f"{k}: {math.sqrt(o.load_cell_stiffness_n_m / (o.handle_mass_kg + POSTURES[k].mass_kg)) / (2 * math.pi):.0f} Hz"
+        for k in (1, 2, 3)
+    )
+    return (
+        "the hands of rdht/twin/human.py are literature impedances, not the paper's subject: the handle and the "
+        f"hand's mass resonate on the load cell's spring (postures {tips}) below the plant's resonance, so the "
+        "loaded plant's resonance moves from the clamped one the controller cancels, and |T_p/T_sp| differs from "
+        "the clamped loop's near 25-35 Hz by more than a quarter tick; the lighter the hand's mass, the more"
+    )
+
+
 CAUSE_POSTURE_PO = (
     "the hand's assumed impedance (rdht/twin/human.py, literature values, not the paper's subject) sets how "
     "far the link moves against it, and so how much of T_p the link's inertia and the friction after the "
@@ -438,7 +455,7 @@ TABLE: tuple[Comparison, ...] = (
                 lambda r, cm=cm: _row(r, cm).second_peak_p.excess_abs,
                 AtMost(read("fig3 magnitude")),
                 R_FIG3,
-                cause=CAUSE_SECOND_PEAK_P,
+                cause=_cause_second_peak_p,
             ),
         )
     ),
@@ -609,7 +626,7 @@ TABLE: tuple[Comparison, ...] = (
                 lambda r, k=k: r.fig7.postures[k].max_abs_dev_from_clamped,
                 AtMost(read("fig7 magnitude")),
                 R_FIG7 + ", against the same loop clamped (fig. 5)",
-                cause=CAUSE_POSTURE_TP,
+                cause=_cause_posture_tp,
             ),
             Comparison(
                 "fig7",
