@@ -335,12 +335,17 @@ CAUSE_BANDWIDTH = (
     "|T_p/T_sp| depart from G_t near w_t by more than the tolerance, which is only the FRF grid's half step "
     "(the paper too notes an inexact pole-zero cancellation)"
 )
-CAUSE_VIBRATION = (
-    "the twin's loop is still stable at w_t = 30 Hz (its onset in the w_t sweep of 'Beyond the paper' lies "
-    "higher): the bench has more phase lag near its 80-100 Hz second resonance than the twin models "
-    "(the twin's drive is a first-order 0.2 ms current loop and its delay a constant; sensor filtering, the "
-    "drive's higher-order dynamics and delay jitter are not modelled)"
-)
+
+
+def _cause_vibration(r) -> str:
+    v = r.fig6.vibration[30.0].output
+    return (
+        "the twin's loop is still stable at w_t = 30 Hz (its onset in the w_t sweep of 'Beyond the paper' lies "
+        f"higher; its largest line is {1e3 * v.peak_amplitude:.1f} mNm at {v.peak_hz:.0f} Hz, the link's mode on the "
+        "load cell): the bench has more phase lag near its second resonance than the twin models (the twin's drive is "
+        "a first-order 0.2 ms current loop and its delay a constant; sensor filtering, the drive's higher-order "
+        "dynamics and delay jitter are not modelled)"
+    )
 
 
 def _cause_posture_tp(r) -> str:
@@ -374,8 +379,8 @@ def _cause_backdrive(r) -> str:
     return (
         f"torque between the pressure sensors and the load cell, which a loop on T_p cannot remove: the output "
         f"side's Coulomb friction ({after:.2f} Nm, growing {100 * t.output_friction_per_nm:.0f} %/Nm with the "
-        f"transmitted torque; rdht/twin/params.py) and the link's inertia ({o.link_inertia_kg_m2:.3g} kg m^2 from its "
-        f"geometry: {inertial:.2f} Nm at 1 Hz, +/- {C.PAPER_BACKDRIVE_AMPLITUDE_DEG:g} deg); and the loop's own "
+        f"transmitted torque; rdht/twin/params.py) and the link's inertia ({o.link_inertia_kg_m2:.3g} kg m^2, inside "
+        f"its geometric range: {inertial:.2f} Nm at 1 Hz, +/- {C.PAPER_BACKDRIVE_AMPLITUDE_DEG:g} deg); and the loop's own "
         "T_p error where the input side's friction reverses with the motion (the paper's structure rejects a "
         "motor-side disturbance with the plant's own ringing); the paper's bench has less after its sensing point"
     )
@@ -609,7 +614,7 @@ TABLE: tuple[Comparison, ...] = (
             lambda r, wt=wt: r.fig6.vibration[wt].output.peak_amplitude,
             rule(read("fig6 torque")),
             R_VIB,
-            cause=CAUSE_VIBRATION if wt == 30.0 else "",
+            cause=_cause_vibration if wt == 30.0 else "",
         )
         for wt, words, rule in ((25.0, "none", AtMost), (30.0, "some vibrations occur", AtLeast))
     ),
