@@ -52,8 +52,11 @@ POSTURES = {
     # 3: arm straight and perpendicular to the link: tip motion pushes along the arm, stiff;
     #    along a straight arm no joint rotates, the segments move together: its mass is the
     #    whole arm's (hand, forearm and upper arm: 5 % of body mass in Winter's segment tables,
-    #    Biomechanics and Motor Control of Human Movement: 3.7 kg at 75 kg)
-    3: ArmImpedance("posture 3 (arm straight, perpendicular)", 3.7, 40.0, 2500.0),
+    #    Biomechanics and Motor Control of Human Movement: 3.7 kg at 75 kg); its stiffness the
+    #    long axis of the endpoint stiffness ellipse, which points along the hand-shoulder line
+    #    and grows several-fold with the co-contraction of a firm hold (Mussa-Ivaldi et al.
+    #    1985; Gomi & Osu, J. Neurosci. 18(21), 1998): a few thousand N/m
+    3: ArmImpedance("posture 3 (arm straight, perpendicular)", 3.7, 40.0, 5000.0),
     # a user imposing a motion: a stiff, well-damped hand following the trajectory
     "moving": ArmImpedance("user moving the link", 1.0, 60.0, 20000.0),
 }
