@@ -14,6 +14,7 @@ from rdht.model import constants as C
 from rdht.paper import experiments as X
 from rdht.paper.results import Results
 from rdht.paper.section import Section
+from rdht.twin.linear import linear_model
 
 
 def intro(cfg: X.Config, verdicts, run_s: float, stage: dict) -> list[str]:
@@ -95,10 +96,19 @@ def _fig3(res: Results) -> Section:
                 f"{r.second_peak_o.freq_hz:.0f} Hz, {r.second_peak_p.excess_abs:.2f} in P_p"
                 for cm, r in res.table1.items()
             )
-            + ".",
+            + f". The mode itself, on the linearised twin (rdht.twin.linear): {_second_modes(res)}; where it lies "
+            "above 100 Hz the band holds its flank.",
             "Linearity: the largest deviation of |P_p| of any record from the family median, per band (FRFs on bands "
             "of 1/8 decade, so sensor noise averages out at 1 Hz).",
         ),
+    )
+
+
+def _second_modes(res: Results) -> str:
+    """The twin's second mode (the link on the load cell) per hose length of Table I."""
+    params = res.config.params
+    return ", ".join(
+        f"{cm} cm {linear_model(params.with_hose(cm / 100.0)).modes()[0][1]:.0f} Hz" for cm in sorted(res.table1)
     )
 
 

@@ -4,8 +4,9 @@ Each value says where it comes from: [paper]/[datasheet] (the paper's sec. II-B 
 it names), [geometry] (computed from those), [assumed] (a typical value for such a part, not
 given in the paper), [calibrated] (fitted once, by ``python -m rdht.twin.calibrate``, so that
 the twin's clamped chirp identified by the paper's criterion gives Table I; only the hose
-length changes between the three rows) or [calibrated to fig. 8] (chosen inside the range its
-comment states so that the paper's backdrive bounds come out). :data:`RANGES` gives every
+length changes between the three rows) or [calibrated to fig. N] (chosen inside the range its
+comment states so that what the paper's fig. N shows comes out: fig. 3's second resonance,
+fig. 7's |P_o| with a compliant hand, fig. 8's backdrive bounds). :data:`RANGES` gives every
 parameter's physical range and its source; a twin file (:mod:`rdht.twin.twinfile`) and
 ``rdht twin calibrate`` stay inside it.
 """
