@@ -26,7 +26,6 @@ import numpy as np
 from rdht.model import constants as C
 from rdht.paper import experiments as X
 from rdht.twin.checks import STIFFNESS_TOLERANCE
-from rdht.twin.human import POSTURES
 
 # ---------------------------------------------------------------------------------------------
 # reading precision of the paper
@@ -349,11 +348,7 @@ def _cause_vibration(r) -> str:
 
 
 def _cause_posture_tp(r) -> str:
-    o = r.config.params.output
-    tips = ", ".join(
-        f"{k}: {math.sqrt(o.load_cell_stiffness_n_m / (o.handle_mass_kg + POSTURES[k].mass_kg)) / (2 * math.pi):.0f} Hz"
-        for k in (1, 2, 3)
-    )
+    tips = ", ".join(f"{k}: {X.hand_on_load_cell_hz(r.config.params, k):.0f} Hz" for k in (1, 2, 3))
     return (
         "the hands of rdht/twin/human.py are literature impedances, not the paper's subject: the handle and the "
         f"hand's mass resonate on the load cell's spring (postures {tips}) below the plant's resonance, so the "

@@ -25,7 +25,7 @@ from rdht.ident.fit import FitResult, fit_family
 from rdht.ident.frf import FrequencyResponse, estimate_frf, log_grid, spread
 from rdht.model import constants as C
 from rdht.model.plant import PlantModel
-from rdht.twin import Bench, TwinParams, clamped, hand, imposed_motion, paper_bench
+from rdht.twin import POSTURES, Bench, TwinParams, clamped, hand, imposed_motion, paper_bench
 from rdht.twin.checks import vibration_index
 
 # the paper's target (sec. IV), which the paper's experiments design for
@@ -515,6 +515,14 @@ class Postures:
     postures: dict  # 1 | 2 | 3 -> PostureResult
     target: PlantModel
     clamped: FrequencyResponse  # the same loop on the clamped bench (fig. 5, with predictor)
+
+
+def hand_on_load_cell_hz(params: TwinParams, posture: int) -> float:
+    """Frequency (Hz) at which the handle and the hand's mass of ``posture`` resonate on the load
+    cell's spring: the tip's own mode, which moves the loaded plant's resonance away from the
+    clamped one the controller was designed for."""
+    o = params.output
+    return math.sqrt(o.load_cell_stiffness_n_m / (o.handle_mass_kg + POSTURES[posture].mass_kg)) / (2 * math.pi)
 
 
 def postures(design_plant: PlantModel, cfg: Config, clamped_frf: FrequencyResponse, progress=None) -> Postures:

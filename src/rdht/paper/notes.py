@@ -204,6 +204,13 @@ def _fig7(res: Results) -> Section:
             "compared with the same loop on the clamped bench (fig. 5) over the band the paper plots, 1-100 Hz. The "
             "compliant postures let the link move, so friction after the sensing point takes part of the torque: "
             "|P_o| < 1 while the pressure loop still tracks.",
+            "The hand's mass sits behind the load cell's spring: with the handle it resonates at "
+            + ", ".join(
+                f"{X.hand_on_load_cell_hz(res.config.params, k):.0f} Hz (posture {k})" for k in res.fig7.postures
+            )
+            + ", below the plant's resonance, and moves the loaded plant's resonance away from the clamped one the "
+            "controller cancels: the pressure tracking departs from the clamped loop near 25-35 Hz, the more the "
+            "lighter the hand.",
             _posture_note(res),
         ),
     )
