@@ -23,17 +23,22 @@ def _estimate(x: float, cert: robust.Certificate) -> str:
 
 
 def prediction_notes(runs) -> list[str]:
-    """How the certificate predicts the fastest safe target, and the point estimates of the
-    onset from the two chirps."""
+    """How the certificate predicts the fastest safe target, why from a chirp to 200 Hz, and the
+    point estimates of the onset from the two chirps."""
     cert, wide = runs.certificate, runs.certificate_wide
     return [
-        f"Prediction: the small-gain certificate max |T0 F| |dM| <= 1/{cert.safety:g}, with dM the design "
-        f"model's multiplicative error on the twin's {CHIRP_S:g} s chirp and a {cert.error.sigmas:g}-sigma H1 "
-        f"band, certifies the paper's structure up to w_t = "
-        f"{hz_or_none(cert.design('smith').max_target.max_target_freq_hz)} "
-        f"and the filtered one up to {hz_or_none(cert.design('filtered_smith').max_target.max_target_freq_hz)}. "
-        "The point estimate (the measured complex error's Nyquist crossing) needs the error where the loop "
-        "crosses: from a 0-200 Hz chirp it is smith "
+        f"Prediction: the small-gain certificate max |T0 F| |dM| <= 1/{wide.safety:g}, with dM the design "
+        f"model's multiplicative error on the twin's {CHIRP_S:g} s chirp to 200 Hz and a {wide.error.sigmas:g}-sigma "
+        f"H1 band, certifies the paper's structure up to w_t = "
+        f"{hz_or_none(wide.design('smith').max_target.max_target_freq_hz)} "
+        f"and the filtered one up to {hz_or_none(wide.design('filtered_smith').max_target.max_target_freq_hz)}. "
+        f"The chirp must reach past the mode that sets the onset: the largest error is at "
+        f"{wide.to_dict()['max_model_error_freq_hz']:.0f} Hz (the twin's line mode), outside the paper's 0-100 Hz band, "
+        f"whose chirp certifies up to {hz_or_none(cert.design('smith').max_target.max_target_freq_hz)} and "
+        f"{hz_or_none(cert.design('filtered_smith').max_target.max_target_freq_hz)}: a certificate sees no mode "
+        "outside its band (rdht.control.robust's stated limitation), so on this twin the 100 Hz one is no "
+        "certificate. The point estimate (the measured complex error's Nyquist crossing) needs the error where "
+        "the loop crosses: from the 0-200 Hz chirp it is smith "
         f"{_estimate(wide.design('smith').estimated_onset_hz, wide)}, filtered_smith "
         f"{_estimate(wide.design('filtered_smith').estimated_onset_hz, wide)} (from the 0-100 Hz chirp: "
         f"{_estimate(cert.design('smith').estimated_onset_hz, cert)} and "
@@ -85,7 +90,7 @@ def disturbance_notes(runs) -> list[str]:
         f"({rs['disturbance_settling_ms'] / rf['disturbance_settling_ms']:.1f}x); on the twin, which is not "
         f"its fitted model, {fs['settling_s'] * 1e3:.0f} against {sm['settling_s'] * 1e3:.0f} ms "
         f"({sm['settling_s'] / fs['settling_s']:.1f}x): what is left there is the twin's mismatch to the "
-        "model (a later, steeper onset through the hose line, its 82 Hz link mode), not the plant's mode.",
+        "model (a later, steeper onset through the hose line, its link's mode on the load cell), not the plant's mode.",
         "Setpoint steps: with the exact model (y = yd) F never acts and both structures give G_t "
         "exactly (tests/control/test_structures.py: overshoot within 1 point, RMS <= 0.003). On the twin the "
         "fitted model is not exact, so even the paper's structure misses those bounds, and F, which "
