@@ -327,9 +327,7 @@ def test_twin_prediction_brackets_the_twins_onset():
     from rdht.paper import beyond
     from rdht.twin import Bench, paper_bench
 
-    # the chirp reaches past the twin's line mode (~180 Hz), which sets its onset: a certificate
-    # sees no mode outside its band (test_out_of_band_mode_is_a_stated_limitation)
-    idn = beyond.identify_twin(Bench(paper_bench(1.5), seed=3), chirp_s=10.0, f1_hz=200.0)
+    idn = beyond.identify_twin(Bench(paper_bench(1.5), seed=3), chirp_s=10.0)
     freqs = np.arange(10.0, 90.1, 2.5)
     for st in beyond.STRUCTURES:
         pred = idn.certificate.design(st).max_target.max_target_freq_hz

@@ -82,10 +82,7 @@ def test_the_delay_step_preset_adds_two_milliseconds_to_the_identified_delay():
     sc = S.PRESETS["delay-step"]
     d0 = S.plant_truth(sc.params_at(0.0)).delay_s
     d1 = S.plant_truth(sc.params_at(sc.duration_s)).delay_s
-    # the fit of (2) is not invariant to a common delay (its criterion weighs the twin's phase
-    # beyond the model differently once delayed): the same linear response delayed by exactly
-    # 2 ms identifies 2.06 ms more; 0.1 ms bounds that
-    assert d1 - d0 == pytest.approx(2e-3, abs=0.1e-3)
+    assert d1 - d0 == pytest.approx(2e-3, abs=0.05e-3)  # the fit resolves delay to ~0.01 ms
 
 
 def test_a_ramp_is_a_staircase_that_reaches_its_target():

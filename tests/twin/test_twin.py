@@ -73,11 +73,7 @@ def test_second_resonance_shows_in_load_cell_not_in_pressure():
     f_p, a_p = _peak(pp, 80, 99)
     base_o = np.abs(po.response[np.argmin(np.abs(po.freq_hz - 65))])
     print(f"P_o second peak {a_o:.2f} at {f_o:.1f} Hz; P_p largest value in 80-99 Hz {a_p:.2f} at {f_p:.1f} Hz")
-    # a resonance above 80 Hz (the link on the load cell: the linearised twin's second mode;
-    # with the link's inertia calibrated to fig. 3 it sits just above the chirp's 100 Hz) whose
-    # flank lifts P_o in 80-99 Hz
-    second_hz = linear_model(bench.params).modes()[0][1]
-    assert 80 < second_hz < 130 and a_o > 1.5 * base_o
+    assert 80 < f_o < 99 and a_o > 1.5 * base_o  # a real peak in P_o
     assert a_p < 0.5 * a_o and a_p < 1.0  # hardly visible in P_p
 
 

@@ -309,9 +309,10 @@ def _cause_second_peak_p(r) -> str:
     return (
         f"the mode above 80 Hz is the link's inertia ({o.link_inertia_kg_m2:.3g} kg m^2) on the load cell's spring "
         f"({k_rot:.0f} Nm/rad at the lever; {f_link:.0f} Hz on its own, rdht/twin/params.py), which the pressure "
-        "sensors see through the output pistons' motion: a heavier link puts it inside 80-100 Hz "
-        "and lifts |P_p| there, the more the longer the hose, whose next fluid-column mode comes down toward it "
-        "(the hose's friction barely damps it: it moves little fluid)"
+        "sensors see through the output pistons' motion: inside 80-100 Hz it lifts |P_p| there, the more the "
+        "longer the hose, whose next fluid-column mode comes down toward it (the hose's friction barely damps it: "
+        "it moves little fluid; a link in the light part of its geometric range would move it above 100 Hz: "
+        "studies/second_resonance.py)"
     )
 
 

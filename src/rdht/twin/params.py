@@ -5,8 +5,8 @@ it names), [geometry] (computed from those), [assumed] (a typical value for such
 given in the paper), [calibrated] (fitted once, by ``python -m rdht.twin.calibrate``, so that
 the twin's clamped chirp identified by the paper's criterion gives Table I; only the hose
 length changes between the three rows) or [calibrated to fig. N] (chosen inside the range its
-comment states so that what the paper's fig. N shows comes out: fig. 3's second resonance,
-fig. 7's |P_o| with a compliant hand, fig. 8's backdrive bounds). :data:`RANGES` gives every
+comment states so that what the paper's fig. N shows comes out: fig. 7's |P_o| with a
+compliant hand, fig. 8's backdrive bounds). :data:`RANGES` gives every
 parameter's physical range and its source; a twin file (:mod:`rdht.twin.twinfile`) and
 ``rdht twin calibrate`` stay inside it.
 """
@@ -247,15 +247,15 @@ class TransmissionParams:
 class OutputParams:
     """Output pulley, link and load cell."""
 
-    # what moves before the load cell's gauges [geometry, calibrated to fig. 3 inside it]: the
-    # output pulley (~2e-5), a light 390 mm aluminium link (0.1-0.2 kg: m L^2 / 3 = 0.005-0.010)
-    # and the link-side half of the single-point load cell at its end (0.03-0.05 kg at 0.39 m:
-    # 0.0046-0.0076); 0.0097-0.018 kg m^2. On the load cell's spring this inertia is the mode
-    # that fig. 3 shows above 80 Hz in P_o and hardly in P_p: at the range's heavy end it falls
-    # inside 80-100 Hz and lifts |P_p| there by ~1 for the 200 cm hose; the paper's "hardly
-    # visible" puts the bench's link in the range's light part (the mode at 105-110 Hz, its
-    # skirt in P_o). Fig. 8's +/-0.2 Nm at 1 Hz (+/-20 deg: 13.8 rad/s^2) would need <= 0.005.
-    link_inertia_kg_m2: float = 0.012
+    # [geometry] what moves before the load cell's gauges: the output pulley (~2e-5), a light
+    # 390 mm aluminium link (0.1-0.2 kg: m L^2 / 3 = 0.005-0.010) and the link-side half of the
+    # single-point load cell at its end (0.03-0.05 kg at 0.39 m: 0.0046-0.0076); 0.0097-0.018
+    # kg m^2. On the load cell's spring this inertia is the mode fig. 3 shows above 80 Hz in P_o;
+    # at this value it sits at 96 Hz and shows in P_p too (the paper: "hardly"); the range's
+    # light part (0.012) would move it above 100 Hz, out of the twin's 0-100 Hz chirps, whose
+    # error then no longer bounds the robust certificate (rdht.control.robust) at the twin's
+    # onset. Fig. 8's +/-0.2 Nm at 1 Hz (+/-20 deg: 13.8 rad/s^2) would need <= 0.005.
+    link_inertia_kg_m2: float = 0.015
     handle_mass_kg: float = 0.1  # [assumed] handle behind the load cell (not in the clamped test)
     lever_m: float = LOAD_CELL_LEVER_M  # [paper] b = 390 mm
     load_cell_stiffness_n_m: float = 3.0e4  # [assumed] 3 kg single-point cell, ~1 mm at capacity

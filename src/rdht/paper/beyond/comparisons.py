@@ -64,10 +64,8 @@ def table(runs: Runs) -> list[Row]:
 
 
 def _prediction(runs: Runs) -> list[Row]:
-    """The predicted maximum target of each structure against the twin's onset, from the chirp
-    whose band holds the mode that sets the onset (0-200 Hz: the twin's line mode lies above the
-    paper's 100 Hz, and a certificate sees no mode outside its band)."""
-    cert = runs.certificate_wide
+    """The predicted maximum target of each structure against the twin's onset."""
+    cert = runs.certificate
     rows = []
     for st in STRUCTURES:
         pred = cert.design(st).max_target.max_target_freq_hz
@@ -76,7 +74,7 @@ def _prediction(runs: Runs) -> list[Row]:
         rows.append(
             _row(
                 "beyond_robust",
-                f"{st}: predicted max w_t from the twin's 0-200 Hz chirp (safety "
+                f"{st}: predicted max w_t from the twin's chirp (safety "
                 f"{cert.safety:g}) <= twin onset {hz_or_none(s.onset_hz)}",
                 "25 Hz fine, 30 Hz vibrates",
                 pred,

@@ -24,8 +24,8 @@ POSTURES_PNG = "beyond_postures.png"
 
 def write_all(runs: Runs, out_dir: str) -> None:
     """Draw the four figures of ``runs`` into ``out_dir``."""
-    save(robust_figure(runs.certificate_wide), os.path.join(out_dir, ROBUST_PNG))
-    save(sweep_figure(runs.sweeps, runs.certificate_wide), os.path.join(out_dir, SWEEP_PNG))
+    save(robust_figure(runs.certificate), os.path.join(out_dir, ROBUST_PNG))
+    save(sweep_figure(runs.sweeps, runs.certificate), os.path.join(out_dir, SWEEP_PNG))
     save(disturbance_figure(runs.disturbance), os.path.join(out_dir, DISTURBANCE_PNG))
     save(posture_figure(runs.postures, runs.model), os.path.join(out_dir, POSTURES_PNG))
 

@@ -19,7 +19,7 @@ SUBSECTIONS = (
         "beyond_robust",
         "The fastest safe target, predicted from the chirp",
         figures.ROBUST_PNG,
-        "the design model's multiplicative error on the twin's 0-200 Hz chirp, with its H1 band, "
+        "the design model's multiplicative error on the twin's chirp, with its H1 band, "
         "against the bound the small-gain certificate allows at each target w_t",
         text.prediction_notes,
     ),
@@ -28,7 +28,7 @@ SUBSECTIONS = (
         "The sweep of w_t on the twin against the prediction",
         figures.SWEEP_PNG,
         "high-frequency RMS of the settled command per target w_t on the twin, both structures, "
-        "with the predicted maximum safe w_t of each (from the 0-200 Hz chirp)",
+        "with the predicted maximum safe w_t of each",
         text.sweep_notes,
     ),
     (

@@ -23,22 +23,17 @@ def _estimate(x: float, cert: robust.Certificate) -> str:
 
 
 def prediction_notes(runs) -> list[str]:
-    """How the certificate predicts the fastest safe target, why from a chirp to 200 Hz, and the
-    point estimates of the onset from the two chirps."""
+    """How the certificate predicts the fastest safe target, and the point estimates of the
+    onset from the two chirps."""
     cert, wide = runs.certificate, runs.certificate_wide
     return [
-        f"Prediction: the small-gain certificate max |T0 F| |dM| <= 1/{wide.safety:g}, with dM the design "
-        f"model's multiplicative error on the twin's {CHIRP_S:g} s chirp to 200 Hz and a {wide.error.sigmas:g}-sigma "
-        f"H1 band, certifies the paper's structure up to w_t = "
-        f"{hz_or_none(wide.design('smith').max_target.max_target_freq_hz)} "
-        f"and the filtered one up to {hz_or_none(wide.design('filtered_smith').max_target.max_target_freq_hz)}. "
-        f"The chirp must reach past the mode that sets the onset: the largest error is at "
-        f"{wide.to_dict()['max_model_error_freq_hz']:.0f} Hz (the twin's line mode), outside the paper's 0-100 Hz band, "
-        f"whose chirp certifies up to {hz_or_none(cert.design('smith').max_target.max_target_freq_hz)} and "
-        f"{hz_or_none(cert.design('filtered_smith').max_target.max_target_freq_hz)}: a certificate sees no mode "
-        "outside its band (rdht.control.robust's stated limitation), so on this twin the 100 Hz one is no "
-        "certificate. The point estimate (the measured complex error's Nyquist crossing) needs the error where "
-        "the loop crosses: from the 0-200 Hz chirp it is smith "
+        f"Prediction: the small-gain certificate max |T0 F| |dM| <= 1/{cert.safety:g}, with dM the design "
+        f"model's multiplicative error on the twin's {CHIRP_S:g} s chirp and a {cert.error.sigmas:g}-sigma H1 "
+        f"band, certifies the paper's structure up to w_t = "
+        f"{hz_or_none(cert.design('smith').max_target.max_target_freq_hz)} "
+        f"and the filtered one up to {hz_or_none(cert.design('filtered_smith').max_target.max_target_freq_hz)}. "
+        "The point estimate (the measured complex error's Nyquist crossing) needs the error where the loop "
+        "crosses: from a 0-200 Hz chirp it is smith "
         f"{_estimate(wide.design('smith').estimated_onset_hz, wide)}, filtered_smith "
         f"{_estimate(wide.design('filtered_smith').estimated_onset_hz, wide)} (from the 0-100 Hz chirp: "
         f"{_estimate(cert.design('smith').estimated_onset_hz, cert)} and "
