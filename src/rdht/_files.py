@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import math
 import os
 import shutil
 import signal
@@ -233,27 +234,57 @@ def swap_folder(new: str | os.PathLike, target: str | os.PathLike) -> None:
         shutil.rmtree(backup, ignore_errors=True)
 
 
+#: the ending signals caught since :func:`end_signals_raise` installed its handlers, in order
+_caught: list[int] = []
+
+
 def end_signals_raise(signums=("SIGTERM", "SIGHUP")):
     """From now on SIGTERM and SIGHUP raise :class:`Interrupted` (as SIGINT raises
     KeyboardInterrupt), so ``finally`` clauses clean up; returns the function that restores the
-    previous handlers. Does nothing outside the main thread."""
+    previous handlers. Does nothing outside the main thread.
+
+    Each caught signal is also remembered: a signal that arrives while Python runs a callback of
+    a C library (ctypes, numba's compiler) raises there, and that exception is swallowed by the
+    callback's caller. :func:`raise_if_interrupted` raises it again at the caller's next
+    checkpoint, and the swallowed exception is not printed (``sys.unraisablehook``), so the
+    run still ends with its one line.
+    """
     if threading.current_thread() is not threading.main_thread():
         return lambda: None
 
     def handler(signum, frame):
+        _caught.append(int(signum))
         raise Interrupted(signum)
+
+    previous_hook = sys.unraisablehook
+
+    def quiet_hook(unraisable):
+        if not isinstance(unraisable.exc_value, Interrupted):
+            previous_hook(unraisable)
 
     old = {}
     for name in signums:
         num = getattr(signal, name, None)
         if num is not None:
             old[num] = signal.signal(num, handler)
+    sys.unraisablehook = quiet_hook
+    _caught.clear()
 
     def restore():
         for num, h in old.items():
             signal.signal(num, h)
+        sys.unraisablehook = previous_hook
+        _caught.clear()
 
     return restore
+
+
+def raise_if_interrupted() -> None:
+    """Raise :class:`Interrupted` for the first ending signal caught since
+    :func:`end_signals_raise` whose exception did not end the run (it was swallowed by a C
+    library's callback); do nothing if none was caught."""
+    if _caught:
+        raise Interrupted(_caught[0])
 
 
 @contextlib.contextmanager
@@ -314,6 +345,20 @@ def check_regular_file(path: str | os.PathLike, what: str = "file") -> str:
 _FLOAT_MAX = sys.float_info.max
 
 
+def json_number(x, where: str) -> float:
+    """A value read from a JSON file that must be a finite number (``where`` names it in the
+    message): a bool, a string or null is refused, as is an integer beyond float range."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise InputError(f"{where} must be a number, got {x!r}")
+    try:
+        x = float(x)
+    except OverflowError:
+        raise InputError(f"{where} is an integer beyond the range of a float") from None
+    if not math.isfinite(x):
+        raise InputError(f"{where} must be finite, got {x!r}")
+    return x
+
+
 def read_json(path: str | os.PathLike, what: str, max_chars: int, typical: str):
     """Parse a small JSON file the user names (``what``: "plant file", ...), refusing a missing,
     special, unreadable, oversized (beyond ``max_chars``; ``typical`` says what size is normal)
@@ -351,3 +396,15 @@ def read_json(path: str | os.PathLike, what: str, max_chars: int, typical: str):
         raise InputError(f"{what} {path} is not valid JSON (nested too deeply)") from None
     except ValueError as exc:
         raise InputError(f"{what} {path} is not valid JSON ({exc})") from None
+
+
+def read_json_as(path: str | os.PathLike, what: str, max_chars: int, typical: str, parse):
+    """``parse`` of the JSON file ``path`` (read by :func:`read_json`): a ValueError or
+    TypeError of ``parse`` (a missing or wrong field) becomes one InputError sentence naming
+    ``what`` and the file."""
+    path = os.fspath(path)
+    d = read_json(path, what, max_chars, typical)
+    try:
+        return parse(d)
+    except (ValueError, TypeError) as exc:
+        raise InputError(f"{what} {path}: {exc}") from None
