@@ -302,12 +302,18 @@ def _bounds_at(res, f_hz, mode):
 # ---------------------------------------------------------------------------------------------
 # why the twin differs where it does (each names a physical reason; numbers from the run)
 # ---------------------------------------------------------------------------------------------
-CAUSE_SECOND_PEAK_P = (
-    "the twin's hose friction is one factor fitted at the first resonance, while oscillatory-flow friction "
-    "grows with frequency (as the square root of the Womersley number): the twin damps its line's higher "
-    "modes too little, and the next fluid-column mode, falling as 1/L toward the 80-100 Hz band, lifts |P_p| "
-    "there the more the longer the hose"
-)
+def _cause_second_peak_p(r) -> str:
+    o = r.config.params.output
+    k_rot = o.load_cell_stiffness_n_m * o.lever_m**2
+    f_link = math.sqrt(k_rot / o.link_inertia_kg_m2) / (2 * math.pi)
+    return (
+        f"the mode above 80 Hz is the link's inertia ({o.link_inertia_kg_m2:.3g} kg m^2) on the load cell's spring "
+        f"({k_rot:.0f} Nm/rad at the lever; {f_link:.0f} Hz on its own, rdht/twin/params.py), which the pressure "
+        "sensors see through the output pistons' motion: inside 80-100 Hz it lifts |P_p| there, the more the "
+        "longer the hose, whose next fluid-column mode comes down toward it (the hose's friction barely damps it: "
+        "it moves little fluid; a link in the light part of its geometric range would move it above 100 Hz: "
+        "studies/second_resonance.py)"
+    )
 
 
 def _cause_settling(r) -> str:
@@ -329,17 +335,29 @@ CAUSE_BANDWIDTH = (
     "|T_p/T_sp| depart from G_t near w_t by more than the tolerance, which is only the FRF grid's half step "
     "(the paper too notes an inexact pole-zero cancellation)"
 )
-CAUSE_VIBRATION = (
-    "the twin's loop is still stable at w_t = 30 Hz (its onset in the w_t sweep of 'Beyond the paper' lies "
-    "higher): the bench has more phase lag near its 80-100 Hz second resonance than the twin models "
-    "(the twin's drive is a first-order 0.2 ms current loop and its delay a constant; sensor filtering, the "
-    "drive's higher-order dynamics and delay jitter are not modelled)"
-)
-CAUSE_POSTURE_TP = (
-    "the hands of rdht/twin/human.py are literature impedances, not the paper's subject: their mass and "
-    "stiffness at the handle move the loaded plant's resonance, and the closed loop's |T_p/T_sp| differs from "
-    "the clamped loop's near 25-40 Hz by more than a quarter tick"
-)
+
+
+def _cause_vibration(r) -> str:
+    v = r.fig6.vibration[30.0].output
+    return (
+        "the twin's loop is still stable at w_t = 30 Hz (its onset in the w_t sweep of 'Beyond the paper' lies "
+        f"higher; its largest line is {1e3 * v.peak_amplitude:.1f} mNm at {v.peak_hz:.0f} Hz, the link's mode on the "
+        "load cell): the bench has more phase lag near its second resonance than the twin models (the twin's drive is "
+        "a first-order 0.2 ms current loop and its delay a constant; sensor filtering, the drive's higher-order "
+        "dynamics and delay jitter are not modelled)"
+    )
+
+
+def _cause_posture_tp(r) -> str:
+    tips = ", ".join(f"{k}: {X.hand_on_load_cell_hz(r.config.params, k):.0f} Hz" for k in (1, 2, 3))
+    return (
+        "the hands of rdht/twin/human.py are literature impedances, not the paper's subject: the handle and the "
+        f"hand's mass resonate on the load cell's spring (postures {tips}) below the plant's resonance, so the "
+        "loaded plant's resonance moves from the clamped one the controller cancels, and |T_p/T_sp| differs from "
+        "the clamped loop's near 25-35 Hz by more than a quarter tick; the lighter the hand's mass, the more"
+    )
+
+
 CAUSE_POSTURE_PO = (
     "the hand's assumed impedance (rdht/twin/human.py, literature values, not the paper's subject) sets how "
     "far the link moves against it, and so how much of T_p the link's inertia and the friction after the "
@@ -357,8 +375,8 @@ def _cause_backdrive(r) -> str:
     return (
         f"torque between the pressure sensors and the load cell, which a loop on T_p cannot remove: the output "
         f"side's Coulomb friction ({after:.2f} Nm, growing {100 * t.output_friction_per_nm:.0f} %/Nm with the "
-        f"transmitted torque; rdht/twin/params.py) and the link's inertia ({o.link_inertia_kg_m2:.3g} kg m^2 from its "
-        f"geometry: {inertial:.2f} Nm at 1 Hz, +/- {C.PAPER_BACKDRIVE_AMPLITUDE_DEG:g} deg); and the loop's own "
+        f"transmitted torque; rdht/twin/params.py) and the link's inertia ({o.link_inertia_kg_m2:.3g} kg m^2, inside "
+        f"its geometric range: {inertial:.2f} Nm at 1 Hz, +/- {C.PAPER_BACKDRIVE_AMPLITUDE_DEG:g} deg); and the loop's own "
         "T_p error where the input side's friction reverses with the motion (the paper's structure rejects a "
         "motor-side disturbance with the plant's own ringing); the paper's bench has less after its sensing point"
     )
@@ -438,7 +456,7 @@ TABLE: tuple[Comparison, ...] = (
                 lambda r, cm=cm: _row(r, cm).second_peak_p.excess_abs,
                 AtMost(read("fig3 magnitude")),
                 R_FIG3,
-                cause=CAUSE_SECOND_PEAK_P,
+                cause=_cause_second_peak_p,
             ),
         )
     ),
@@ -592,7 +610,7 @@ TABLE: tuple[Comparison, ...] = (
             lambda r, wt=wt: r.fig6.vibration[wt].output.peak_amplitude,
             rule(read("fig6 torque")),
             R_VIB,
-            cause=CAUSE_VIBRATION if wt == 30.0 else "",
+            cause=_cause_vibration if wt == 30.0 else "",
         )
         for wt, words, rule in ((25.0, "none", AtMost), (30.0, "some vibrations occur", AtLeast))
     ),
@@ -609,7 +627,7 @@ TABLE: tuple[Comparison, ...] = (
                 lambda r, k=k: r.fig7.postures[k].max_abs_dev_from_clamped,
                 AtMost(read("fig7 magnitude")),
                 R_FIG7 + ", against the same loop clamped (fig. 5)",
-                cause=CAUSE_POSTURE_TP,
+                cause=_cause_posture_tp,
             ),
             Comparison(
                 "fig7",

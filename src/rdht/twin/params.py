@@ -4,8 +4,8 @@ Each value says where it comes from: [paper]/[datasheet] (the paper's sec. II-B 
 it names), [geometry] (computed from those), [assumed] (a typical value for such a part, not
 given in the paper), [calibrated] (fitted once, by ``python -m rdht.twin.calibrate``, so that
 the twin's clamped chirp identified by the paper's criterion gives Table I; only the hose
-length changes between the three rows) or [calibrated to fig. 8] (chosen inside the range its
-comment states so that the paper's backdrive bounds come out). :data:`RANGES` gives every
+length changes between the three rows) or [calibrated to fig. N] (chosen inside the range its
+comment states so that what the paper's fig. N shows comes out: fig. 8's backdrive bounds). :data:`RANGES` gives every
 parameter's physical range and its source; a twin file (:mod:`rdht.twin.twinfile`) and
 ``rdht twin calibrate`` stay inside it.
 """
@@ -129,7 +129,10 @@ class TransmissionParams:
     # the transmitted torque: 2 % of |T_p|.
     output_friction_per_nm: float = 0.02
     output_viscous_friction_nm_s_rad: float = 0.02  # [assumed]
-    output_friction_break_away_rad: float = 0.01  # [assumed] Dahl break-away, output side
+    # [assumed] Dahl break-away, output side. Fig. 7's |P_o| < 1 for the compliant postures would
+    # take ~3 mrad, but the clamped static test then rings (spikes of several bar as the slow
+    # sine's command returns through zero): kept at 10 mrad until that is understood
+    output_friction_break_away_rad: float = 0.01
     # explicit delay of the command path: constant software/sampling part, plus a part growing
     # with hose length that the line does not produce [calibrated]
     delay_constant_s: float = 2.00227e-3
@@ -239,10 +242,14 @@ class TransmissionParams:
 class OutputParams:
     """Output pulley, link and load cell."""
 
-    # [geometry] what moves before the load cell's gauges: output pulley (~2e-5), a light
+    # [geometry] what moves before the load cell's gauges: the output pulley (~2e-5), a light
     # 390 mm aluminium link (0.1-0.2 kg: m L^2 / 3 = 0.005-0.010) and the link-side half of the
-    # load cell at its end (~0.05 kg: 0.008); 0.013-0.018 kg m^2. Fig. 8's +/-0.2 Nm at 1 Hz
-    # (+/-20 deg: 13.8 rad/s^2) with ~0.13 Nm of output friction would need <= 0.005.
+    # single-point load cell at its end (0.03-0.05 kg at 0.39 m: 0.0046-0.0076); 0.0097-0.018
+    # kg m^2. On the load cell's spring this inertia is the mode fig. 3 shows above 80 Hz in P_o;
+    # at this value it sits at 96 Hz and shows in P_p too (the paper: "hardly"); the range's
+    # light part (0.012) would move it above 100 Hz, out of the twin's 0-100 Hz chirps, whose
+    # error then no longer bounds the robust certificate (rdht.control.robust) at the twin's
+    # onset. Fig. 8's +/-0.2 Nm at 1 Hz (+/-20 deg: 13.8 rad/s^2) would need <= 0.005.
     link_inertia_kg_m2: float = 0.015
     handle_mass_kg: float = 0.1  # [assumed] handle behind the load cell (not in the clamped test)
     lever_m: float = LOAD_CELL_LEVER_M  # [paper] b = 390 mm
