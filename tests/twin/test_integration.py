@@ -1,5 +1,5 @@
 """The twin's time integration: converged at its default substeps, and the kernel's
-line bookkeeping (lines kept in the work rows over a run) equal to stepping tick by tick."""
+line bookkeeping (the lines' views made once per run) equal to stepping tick by tick."""
 
 import math
 from dataclasses import replace
@@ -29,8 +29,8 @@ def test_table1_fit_is_converged_at_the_default_substeps(hose_m):
 
 
 def test_a_run_equals_its_ticks_one_by_one():
-    """physics.run keeps the lines in its work rows for the whole run and writes them back at
-    its end; per-tick advance() copies them in and out every tick: same arithmetic, so the
+    """physics.run makes the lines' views of the state once for the whole run; per-tick
+    advance() makes them every tick: same arithmetic, so the
     same state and log to rounding (a closed loop would amplify any difference in the
     bookkeeping, an open loop shows it directly)."""
     params = paper_bench(1.5)
@@ -61,3 +61,21 @@ def test_bench_channels_are_contiguous_rows():
     for name in ("T_d", "T_p", "T_o", "p_A"):
         assert log[name].flags.c_contiguous
     assert not np.array_equal(log["T_p"], log["T_o"])
+
+
+@pytest.mark.parametrize("a", [0.0, 1e-9, 1e-4, 3e-3, 0.0199, 0.02, 0.05, 1.0, 30.0])
+@pytest.mark.parametrize("f", [-0.3, 0.0, 0.2])
+def test_dahl_step_is_the_exact_exponential_update(a, f):
+    """The Dahl update per step (exact: f_c sign(dtheta) - (f_c sign(dtheta) - f) exp(-a), with
+    a = |dtheta| / theta_c) in both of its branches: below a = 0.02 its Taylor polynomial of
+    1 - exp(-a) to a^4 leaves at most a^5 / 120 of |target - f| (plus rounding: 1e-15 of f_c),
+    above it exp itself; both directions of motion, and a resting step leaves f as it is."""
+    f_c, theta_c = 0.27, 0.05
+    for sign in (1.0, -1.0):
+        dtheta = sign * a * theta_c
+        target = math.copysign(f_c, dtheta) if dtheta != 0.0 else -f_c
+        exact = target - (target - f) * math.exp(-a)
+        bound = (a**5 / 120.0 if a < 0.02 else 0.0) * abs(target - f) + 1e-15 * f_c
+        assert abs(physics._dahl(f, dtheta, f_c, theta_c) - exact) <= bound
+    assert physics._dahl(f, 0.0, f_c, theta_c) == f
+    assert physics._dahl(f, 1e-3, 0.0, theta_c) == 0.0  # no friction: nothing to carry

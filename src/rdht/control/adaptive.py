@@ -9,7 +9,10 @@ method (Van den Hof & Schrama, Automatica 29(6), 1993):
 
 1. the map r -> u is estimated as an FIR filter by linear least squares, and the part of u
    explained by r, u_r = G_ru r, is formed: it is a function of r only, uncorrelated with the
-   noise;
+   noise. The FIR covers the ring-down of the plant's resonance (:func:`stage_one_taps`): when
+   the installed design no longer matches the plant, the controller's zeros no longer cancel
+   the plant's lightly damped poles, r -> u rings at them, and a tail left out of u_r would
+   stay in stage 2's residual correlated with r (a bias, the frequency low);
 2. equation (2), sampled exactly (fractional delay, :class:`~rdht.model.plant.DiscretePlant`),
    is fitted from u_r to the measured y by output error: frequency, damping and delay by
    nonlinear least squares, the gain, two initial conditions and an offset projected out
@@ -55,9 +58,17 @@ from rdht.control import equations as eq
 from rdht.control import kernel
 from rdht.model.plant import DiscretePlant, PlantModel
 
-#: FIR length of the r -> u stage, samples: covers the closed loop's impulse response (the
-#: target loop settles in a few of its periods; a mismatched loop rings longer)
+#: shortest FIR of the r -> u stage, samples (the target loop settles within it)
 FIR_TAPS = 120
+#: the r -> u FIR covers this many time constants 1 / (zeta omega) of the plant's resonance: a
+#: loop whose model is wrong rings at the plant's own poles (the controller's zeros no longer
+#: cancel them), and a shorter FIR leaves the tail of that ringing in the "noise" of stage 2,
+#: where it is correlated with r and biases the fit (the frequency low); e^-5.5 of the tail's
+#: amplitude is left out
+RING_TIME_CONSTANTS = 5.5
+#: at most one FIR tap per this many samples of the stretch it is fitted on (its estimation
+#: error, which stage 2 sees as part of u_r, grows with taps / samples)
+SAMPLES_PER_TAP = 5
 #: largest relative standard error of the frequency, damping and gain, and standard error of
 #: the delay in samples, for an estimate to count as informative
 INFORMATIVE_FREQ_REL_STD = 0.015
@@ -196,11 +207,17 @@ def _fir_normal_equations(r: np.ndarray, u: np.ndarray, taps: int) -> tuple[np.n
 def _fir_fit(r: np.ndarray, u: np.ndarray, taps: int) -> np.ndarray:
     """FIR h (``taps`` taps) and offset c of u[k] = sum_j h_j r[k - j] + c by least squares
     (normal equations, Cholesky), over k >= taps - 1."""
-    from scipy.linalg import cho_factor, cho_solve
+    from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
     gram, rhs = _fir_normal_equations(r, u, taps)
     gram[np.diag_indices_from(gram)] *= 1.0 + 1e-9  # keeps an exactly periodic r solvable
-    return cho_solve(cho_factor(gram, lower=False, overwrite_a=True), rhs)
+    try:
+        return cho_solve(cho_factor(gram, lower=False, overwrite_a=False), rhs)
+    except LinAlgError:
+        # an r with next to nothing in some band (a smooth setpoint against a long FIR): the
+        # FIR is not determined there, and the minimum-norm solution leaves that part at zero
+        full = np.triu(gram) + np.triu(gram, 1).T
+        return np.linalg.lstsq(full, rhs, rcond=1e-12)[0]
 
 
 def _fir_apply(coef: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -210,16 +227,19 @@ def _fir_apply(coef: np.ndarray, r: np.ndarray) -> np.ndarray:
     return lfilter(coef[:taps], [1.0], r)[taps - 1 :] + coef[taps]
 
 
-def _instrumented_input(r: np.ndarray, u: np.ndarray, taps: int, breaks=()) -> np.ndarray:
+def _instrumented_input(r: np.ndarray, u: np.ndarray, taps: int, breaks=(), stretch_taps=None) -> np.ndarray:
     """u_r = G_ru r over k >= taps - 1, one FIR fitted per stretch between two ``breaks``
     (samples where the controller's design changed: r -> u is another map on each side), on
     the window itself (its estimation error leaves a bias of the order taps / samples; see the
-    module docstring)."""
+    module docstring). ``stretch_taps``: each stretch's own FIR length (default ``taps``; the
+    first one's is ``taps``, where u_r starts)."""
     edges = [taps - 1, *(b for b in breaks if taps - 1 < b < r.size), r.size]
+    lengths = list(stretch_taps) if stretch_taps is not None else [taps] * (len(edges) - 1)
     parts = []
-    for a, b in itertools.pairwise(edges):
-        rs = r[a - taps + 1 : b]
-        parts.append(_fir_apply(_fir_fit(rs, u[a - taps + 1 : b], taps), rs))
+    for (a, b), t in zip(itertools.pairwise(edges), lengths, strict=True):
+        t = min(int(t), a + 1)
+        rs = r[a - t + 1 : b]
+        parts.append(_fir_apply(_fir_fit(rs, u[a - t + 1 : b], t), rs))
     return np.concatenate(parts)
 
 
@@ -238,6 +258,28 @@ def _usable_span(n: int, breaks, taps: int) -> tuple[int, int]:
         if run is not None and b - run > best[1] - best[0]:
             best = (run, b)
     return best
+
+
+def stage_one_taps(model: PlantModel, dt_s: float, n_samples: int) -> int:
+    """Length of the r -> u FIR for a window of ``n_samples`` around a plant near ``model``:
+    :data:`RING_TIME_CONSTANTS` time constants of its resonance, at least :data:`FIR_TAPS`, at
+    most one tap per :data:`SAMPLES_PER_TAP` samples."""
+    tc = _time_constant_samples(model.freq_hz, model.zeta, dt_s)
+    return int(max(FIR_TAPS, min(math.ceil(RING_TIME_CONSTANTS * tc), n_samples // SAMPLES_PER_TAP)))
+
+
+def _time_constant_samples(freq_hz: float, zeta: float, dt_s: float) -> float:
+    """The decay time 1 / (zeta omega) of a resonance, samples."""
+    return 1.0 / (max(zeta, 1e-3) * 2.0 * math.pi * freq_hz * dt_s)
+
+
+def _stretch_taps(n: int, breaks) -> list[int]:
+    """The longest FIR each stretch between ``breaks`` of a window of ``n`` samples can
+    determine (as :func:`_usable_span` requires: two fitted samples per tap, the first stretch
+    also holding the FIR's first taps - 1 samples), stretch by stretch."""
+    cuts = sorted({0, n, *(int(b) for b in breaks if 0 < b < n)})
+    lengths = [b - a for a, b in itertools.pairwise(cuts)]
+    return [(lengths[0] + 1) // 3, *(m // 2 for m in lengths[1:])]
 
 
 def _unit_response(freq_hz: float, zeta: float, delay_s: float, dt_s: float, x: np.ndarray):
@@ -289,7 +331,7 @@ def _newey_west_lags(freq_hz: float, zeta: float, dt_s: float, n: int) -> int:
     """How far the residuals stay correlated, samples: three time constants of the plant's
     resonance, 1 / (zeta omega) (an output error left by a slightly wrong model rings as the
     plant does), within [20, n / 8]."""
-    tc = 1.0 / (max(zeta, 1e-3) * 2.0 * math.pi * freq_hz * dt_s)
+    tc = _time_constant_samples(freq_hz, zeta, dt_s)
     return int(min(max(20, round(3.0 * tc)), max(20, n // 8)))
 
 
@@ -391,7 +433,7 @@ def estimate_closed_loop(
     dt_s: float,
     start: PlantModel,
     *,
-    fir_taps: int = FIR_TAPS,
+    fir_taps: int | None = None,
     instrument: bool = True,
     max_delay_s: float = 0.05,
     breaks=(),
@@ -408,8 +450,9 @@ def estimate_closed_loop(
     start : PlantModel
         Where the search starts (e.g. the installed model); the search looks at frequencies
         within -30/+30 % and delays within -3/+4 samples of it before polishing.
-    fir_taps : int
-        Length of the r -> u FIR of stage 1, samples.
+    fir_taps : int, optional
+        Length of the r -> u FIR of stage 1, samples; default :func:`stage_one_taps` of
+        ``start`` and the window.
     instrument : bool
         True (default): the two-stage estimate through r. False: the naive output-error fit
         from u itself (biased in closed loop; for comparison only).
@@ -420,9 +463,14 @@ def estimate_closed_loop(
         r -> u map per stretch between them (a stretch too short for its own map is left out
         by trimming the window).
     """
+    r, u, y, dt_s = _check_window(r, u, y, dt_s, 4 * FIR_TAPS)
+    with _blas_single_threaded():
+        return _estimate(r, u, y, dt_s, start, fir_taps, instrument, max_delay_s, breaks)
+
+
+def _estimate(r, u, y, dt_s, start, fir_taps, instrument, max_delay_s, breaks) -> Estimate:
     from scipy.optimize import least_squares
 
-    r, u, y, dt_s = _check_window(r, u, y, dt_s, 4 * FIR_TAPS)
     n = r.size
 
     def refuse(reason: str) -> Estimate:
@@ -434,15 +482,24 @@ def estimate_closed_loop(
     r_ac = r - r.mean()
     if not float(np.sqrt(np.mean(r_ac * r_ac))) > 1e-6:
         return refuse("the setpoint is constant over the window (no excitation); add a dither")
-    taps = int(fir_taps)
+    taps = stage_one_taps(start, dt_s, n) if fir_taps is None else int(fir_taps)
     if instrument and breaks:
-        a, b = _usable_span(n, breaks, taps)
+        # the stretches are judged at the shortest FIR; a longer one is cut to what they hold
+        a, b = _usable_span(n, breaks, min(taps, FIR_TAPS) if fir_taps is None else taps)
         if b - a < 4 * FIR_TAPS:
             return refuse("the design changed too often within the window to separate its stretches")
         r, u, y, n = r[a:b], u[a:b], y[a:b], b - a
         breaks = [k - a for k in breaks if a < k < b]
+        if fir_taps is None:
+            taps = min(taps, stage_one_taps(start, dt_s, n))
+    per_stretch = None
+    if instrument and breaks and fir_taps is None:
+        # each stretch as long a FIR as it can determine: the one under a design that no longer
+        # matches the plant rings longest, and is the one before the change
+        per_stretch = [min(taps, m) for m in _stretch_taps(n, breaks)]
+        taps = per_stretch[0]
     if instrument:
-        x, yy = _instrumented_input(r, u, taps, breaks), y[taps - 1 :]
+        x, yy = _instrumented_input(r, u, taps, breaks, per_stretch), y[taps - 1 :]
     else:
         x, yy = u, y
     skip = int(min(max_delay_s / dt_s, start.delay_s / dt_s + 8)) + 4
@@ -510,9 +567,12 @@ class AdaptiveController:
         The certified design to start from (structure "smith", designed from a target).
     max_delay_s : float
         Longest predictor delay a later design may have, s (the delay line's memory).
+    design_only : bool
+        True: the compiled kernel is not loaded and :meth:`step` refuses (what designs and
+        decides beside a loop that runs elsewhere needs, without loading the compiler).
     """
 
-    def __init__(self, controller, max_delay_s: float) -> None:
+    def __init__(self, controller, max_delay_s: float, design_only: bool = False) -> None:
         from rdht.control.controller import TorqueController
 
         if not isinstance(controller, TorqueController):
@@ -540,14 +600,16 @@ class AdaptiveController:
         for name in eq.PARAMS:
             s[eq.INDEX[name]] = coeffs[name]
         kernel.reset(s, compiled=False)
-        kernel.warm(s)
         self._s = s
+        if design_only:
+            return
+        kernel.warm(s)
         ks = kernel.step
         self.step = lambda setpoint, measurement: ks(s, setpoint, measurement)
 
-    def step(self, setpoint: float, measurement: float) -> float:  # pragma: no cover - per instance
-        """One sample (the compiled kernel on this controller's array)."""
-        return self.step(setpoint, measurement)
+    def step(self, setpoint: float, measurement: float) -> float:
+        """One sample (the compiled kernel on this controller's array, bound per instance)."""
+        raise RuntimeError("a design_only AdaptiveController does not step")
 
     @property
     def state(self) -> np.ndarray:
@@ -664,7 +726,8 @@ class Decision:
     ``action``: "keep" (nothing to do), "update" (a new design at the target installed),
     "fallback" (the installed design was no longer certified: the fastest certified lower
     target installed), "rejected" (the plant moved but no design at the target is certified on
-    the estimate), "starved" (not enough excitation: the certified design is kept)."""
+    the estimate), "starved" (not enough excitation: the certified design is kept), "ended"
+    (a window estimated after the loop had ended: nothing decided)."""
 
     action: str
     model: PlantModel
@@ -697,6 +760,11 @@ class Supervisor:
         How many informative estimates in a row must move the plant (hysteresis) before a
         still-certified design is replaced (overlapping windows share data: a run of windows
         confirms a move only when its first and last share none).
+
+    Attributes
+    ----------
+    updates, rejected, fallbacks, starved : int
+        How many estimates so far led to each action (:class:`Decision`).
     """
 
     model: PlantModel
@@ -708,10 +776,6 @@ class Supervisor:
     min_target_hz: float = 5.0
     max_delay_s: float = math.inf
     installed_target_hz: float = field(default=math.nan)
-    updates: int = 0
-    rejected: int = 0
-    fallbacks: int = 0
-    starved: int = 0
     confirm: int = 2
 
     def __post_init__(self) -> None:
@@ -719,6 +783,8 @@ class Supervisor:
             self.installed_target_hz = float(self.target_freq_hz)
         if not (isinstance(self.confirm, int) and self.confirm >= 1):
             raise InputError(f"confirm must be an integer >= 1, got {self.confirm!r}")
+        # what the supervisor has done so far (counters, not parameters)
+        self.updates = self.rejected = self.fallbacks = self.starved = 0
         self._streak = self._streak_large = 0
 
     def _index(self, est: Estimate, model: PlantModel, wt: float) -> float:
@@ -915,9 +981,22 @@ class Fusion:
         self._members = members
         return self._combine(members, t_s)
 
+    def current(self, t_s: float) -> Estimate | None:
+        """The combination of the stretch at ``t_s`` (s) without a new window (None when the
+        stretch is empty): the plant's estimate while a window determines nothing."""
+        members = [(t, e) for t, e in self._members if t_s - t + self.window_s <= self.span_s + 1e-9]
+        return self._combine(members, float(t_s)) if members else None
+
+    def undetermined(self, t_s: float) -> None:
+        """The window ending at ``t_s`` determined nothing: the stretch is kept, but as its
+        data may hold a change (a loop that rings after one), it counts as the first window of
+        a change: the next window that disagrees with the stretch restarts it at once."""
+        if self._members:
+            self._pending = float(t_s)
+
     def mark(self, t_s: float) -> None:
-        """A change (or a window that determined nothing) seen in the window ending at ``t_s``:
-        the stretch restarts, and combines again only windows that begin after ``t_s``."""
+        """A change seen in the window ending at ``t_s``: the stretch restarts, and combines
+        again only windows that begin after ``t_s``."""
         self._clean_from = float(t_s) + self.window_s
         self._members = []
         self._pending = None
@@ -1065,32 +1144,41 @@ class Adaptation:
         self.rows: list[dict] = []
         self.installs: list[float] = []  # when a design returned by update was installed, s
         self.cpu_s = 0.0  # CPU time spent in update (this thread), s
-        self.last: Estimate | None = None
+        self.last: Estimate | None = None  # the plant's estimate after the last update
+        self.last_raw: Estimate | None = None  # the last window's own
         self.last_decision: Decision | None = None
 
-    def update(self, t_s: float, r, u, y) -> dict | None:
+    def update(self, t_s: float, r, u, y, decide: bool = True) -> dict | None:
         """One estimate on the window (r, u, y) ending at ``t_s``, combined with the windows
         before it on the same plant (:class:`Fusion`); the coefficients of a new design to
         install, or None. A design change inside the window (an earlier install) splits its
-        stage 1 (``breaks`` of :func:`estimate_closed_loop`)."""
+        stage 1 (``breaks`` of :func:`estimate_closed_loop`). ``decide`` False: estimate only
+        (a window estimated after the loop has ended; its row's action is "ended")."""
         import time
 
         t_cpu = time.thread_time()
         sup, dt = self.supervisor, self.controller.dt
         n = len(r)
         breaks = [round(n - (t_s - ti) / dt) for ti in self.installs if 0 < n - (t_s - ti) / dt < n]
+        before = (sup.model, sup.installed_target_hz)
         with _blas_single_threaded():
             raw = estimate_closed_loop(r, u, y, dt, sup.model, max_delay_s=self.max_delay_s, breaks=breaks)
             if raw.informative:
                 est = self.fusion.add(t_s, raw)
                 if self.fusion.held_out and not sup.certifies(raw):
                     est = raw  # a window that disagrees: the certificate is judged on it alone
+                judged = est
             else:
-                self.fusion.mark(t_s)
-                est = raw
-            before = (sup.model, sup.installed_target_hz)
-            dec = sup.decide(est)
-        self.last, self.last_decision = est, dec
+                # a window that determines nothing says nothing of a change either: the plant's
+                # estimate stays the combination so far, and the design is kept
+                est = self.fusion.current(t_s) or raw
+                self.fusion.undetermined(t_s)
+                judged = raw
+            if decide:
+                dec = sup.decide(judged)
+            else:
+                dec = Decision("ended", *before, math.nan, "the loop had ended: estimated, nothing decided")
+        self.last, self.last_raw, self.last_decision = est, raw, dec
         coeffs = None
         if (dec.model, dec.target_freq_hz) != before:
             coeffs, _ = self.controller.design_coefficients(dec.model, dec.target_freq_hz)
@@ -1116,6 +1204,14 @@ class Adaptation:
             **{f"window_{k}": v for k, v in raw.as_dict().items() if f"window_{k}" in LOG_COLUMNS},
             "windows_combined": len(self.fusion) if raw.informative else 0,
         }
+
+    def installed_at(self, t_s: float) -> None:
+        """The design the last :meth:`update` returned came into force at ``t_s`` (s: the time
+        of its first sample), not at the end of the window it was estimated on (a loop in
+        another process installs it a few samples later): where later windows split stage 1."""
+        if not self.installs:
+            raise RuntimeError("installed_at without a design returned by update")
+        self.installs[-1] = float(t_s)
 
     def install(self, coeffs: dict) -> None:
         """Install what :meth:`update` returned (between two samples, same thread as step)."""
@@ -1151,7 +1247,7 @@ class Adaptation:
                 "target_freq_hz": sup.installed_target_hz,
             },
             "final_estimate": final,
-            "status": (self.last.reason if (self.last is not None and not self.last.informative) else "ok"),
+            "status": (self.last_raw.reason if (self.last_raw is not None and not self.last_raw.informative) else "ok"),
         }
 
 

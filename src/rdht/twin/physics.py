@@ -105,7 +105,11 @@ PARAM_FIELDS = (
     "damp",
     "cog_cp",
     "cog_sp",
-    # reciprocals the substep loop multiplies by: Dahl break-away angles, the tip's node mass
+    # reciprocals the substep loop multiplies by: the nodes' compliances (proximal, interior,
+    # distal), Dahl break-away angles, the tip's node mass
+    "inv_c_prox",
+    "inv_c_int",
+    "inv_c_dist",
     "inv_thc_m",
     "inv_thc_o",
     "inv_m_tip",
@@ -123,19 +127,10 @@ P = namedtuple("ParamIndex", PARAM_FIELDS)(*range(len(PARAM_FIELDS)))
 N_PARAMS = len(PARAM_FIELDS)
 
 # scalar state; the two lines follow (per side: n_seg flows, then n_seg + 1 node volumes)
-STATE_FIELDS = (
-    "theta_m",
-    "omega_m",
-    "torque_m",
-    "fric_m",
-    "theta_o",
-    "omega_o",
-    "accel_o",
-    "fric_o",
-    "tip_pos",
-    "tip_vel",
-    "tick",
-)
+# (motor angle, speed, torque, friction; output angle, speed, acceleration, friction; then the
+# tip's position and velocity and the substep count)
+_DRIVE_STATE = ("theta_m", "omega_m", "torque_m", "fric_m", "theta_o", "omega_o", "accel_o", "fric_o")
+STATE_FIELDS = (*_DRIVE_STATE, "tip_pos", "tip_vel", "tick")
 X = namedtuple("StateIndex", STATE_FIELDS)(*range(len(STATE_FIELDS)))
 N_SCALAR_STATE = len(STATE_FIELDS)
 
@@ -197,66 +192,90 @@ def pack(
     )
     n_sub = max(params.substeps, math.ceil(params.sample_period_s / h_max))
     h = params.sample_period_s / n_sub
-    p = np.zeros(N_PARAMS)
-    p[P.jm] = params.motor_side_inertia_kg_m2
-    p[P.tau_i] = m.current_loop_time_constant_s
-    p[P.tlim] = m.torque_limit_nm
-    p[P.cog_a] = m.cogging_amplitude_nm
-    p[P.cog_n] = m.cogging_periods_per_rev
-    p[P.cog_g] = m.cogging_compensation_gain
-    p[P.cog_p] = m.cogging_compensation_phase_rad
-    p[P.fc_m] = m.coulomb_friction_nm + t.input_coulomb_friction_nm
-    p[P.b_m] = m.viscous_friction_nm_s_rad
-    p[P.thc_m] = m.friction_break_away_rad
-    p[P.aer] = t.torque_per_pa_m3
-    p[P.n_seg] = n
-    p[P.i_seg] = t.hose_inertance_kg_m4 / n
-    p[P.r_seg] = t.hose_resistance_pa_s_m3 / n
-    c_seg = t.hose_compliance_m3_pa / n
-    p[P.c_prox] = t.input_side_compliance_m3_pa + 0.5 * c_seg
-    p[P.c_int] = c_seg
-    p[P.c_dist] = t.output_side_compliance_m3_pa + 0.5 * c_seg
-    p[P.beta_prox] = t.input_side_loss_s
-    p[P.beta_int] = t.hose_wall_loss_s
-    p[P.beta_dist] = t.output_side_loss_s
-    p[P.p0] = t.preload_pa
-    p[P.fc_o] = t.output_coulomb_friction_nm + o.bearing_coulomb_friction_nm
-    p[P.mu_o] = t.output_friction_per_nm
-    p[P.b_o] = t.output_viscous_friction_nm_s_rad
-    p[P.thc_o] = t.output_friction_break_away_rad
-    p[P.jo] = o.link_inertia_kg_m2
-    p[P.lever] = o.lever_m
-    p[P.k_lc] = o.load_cell_stiffness_n_m
-    p[P.c_lc] = o.load_cell_damping_n_s_m
     pinned = math.isinf(tip_mass_kg)
-    p[P.pinned] = 1.0 if pinned else 0.0
-    p[P.m_tip] = 0.0 if pinned else o.handle_mass_kg + tip_mass_kg
-    p[P.k_env] = tip_stiffness_n_m
-    p[P.c_env] = tip_damping_n_s_m
-    p[P.gain_a], p[P.gain_b] = sensor_gains
-    p[P.off_a], p[P.off_b] = sensor_offsets_pa
-    p[P.q_p] = s.pressure_range_pa / 2**s.pressure_bits
-    p[P.p_range] = s.pressure_range_pa
-    p[P.q_lc] = 3.0 * s.load_cell_capacity_n / 2**s.load_cell_bits  # +/- 150 % span
-    p[P.lc_cap] = 1.5 * s.load_cell_capacity_n
-    p[P.q_enc] = 2 * math.pi / 2**s.encoder_bits
-    p[P.dt] = params.sample_period_s
-    p[P.n_sub] = n_sub
+    m_tip = 0.0 if pinned else o.handle_mass_kg + tip_mass_kg
     d_sub = t.command_delay_s / h  # in substeps, fractional
-    p[P.d_sub] = d_sub
-    p[P.n_ring] = int(d_sub) // n_sub + 4
     tau_i = m.current_loop_time_constant_s
-    p[P.decay] = 1.0 - math.exp(-h / tau_i)
-    p[P.decay_avg] = 1.0 - tau_i / h * p[P.decay]
-    p[P.h_i] = h / p[P.i_seg]
-    p[P.damp] = 1.0 / (1.0 + h * p[P.r_seg] / p[P.i_seg])
-    p[P.cog_cp], p[P.cog_sp] = math.cos(m.cogging_compensation_phase_rad), math.sin(m.cogging_compensation_phase_rad)
-    p[P.inv_thc_m] = 1.0 / m.friction_break_away_rad
-    p[P.inv_thc_o] = 1.0 / t.output_friction_break_away_rad
-    p[P.inv_m_tip] = 0.0 if pinned else 1.0 / p[P.m_tip]
-    p[P.inv_q_p], p[P.inv_q_lc], p[P.inv_q_enc] = 1.0 / p[P.q_p], 1.0 / p[P.q_lc], 1.0 / p[P.q_enc]
-    p[P.h], p[P.inv_dt] = h, 1.0 / params.sample_period_s
-    p[P.h_jm], p[P.inv_jo] = h / p[P.jm], 1.0 / p[P.jo]
+    decay = 1.0 - math.exp(-h / tau_i)
+    i_seg, r_seg = t.hose_inertance_kg_m4 / n, t.hose_resistance_pa_s_m3 / n
+    q_p = s.pressure_range_pa / 2**s.pressure_bits
+    q_lc = 3.0 * s.load_cell_capacity_n / 2**s.load_cell_bits  # +/- 150 % span
+    q_enc = 2 * math.pi / 2**s.encoder_bits
+    values = {
+        # motor and drive
+        "jm": params.motor_side_inertia_kg_m2,
+        "tau_i": tau_i,
+        "tlim": m.torque_limit_nm,
+        "cog_a": m.cogging_amplitude_nm,
+        "cog_n": m.cogging_periods_per_rev,
+        "cog_g": m.cogging_compensation_gain,
+        "cog_p": m.cogging_compensation_phase_rad,
+        "fc_m": m.coulomb_friction_nm + t.input_coulomb_friction_nm,
+        "b_m": m.viscous_friction_nm_s_rad,
+        "thc_m": m.friction_break_away_rad,
+        # transmission
+        "aer": t.torque_per_pa_m3,
+        "n_seg": n,
+        "i_seg": i_seg,
+        "r_seg": r_seg,
+        "c_prox": c_p,
+        "c_int": c_seg,
+        "c_dist": c_d,
+        "beta_prox": t.input_side_loss_s,
+        "beta_int": t.hose_wall_loss_s,
+        "beta_dist": t.output_side_loss_s,
+        "p0": t.preload_pa,
+        # output side friction
+        "fc_o": t.output_coulomb_friction_nm + o.bearing_coulomb_friction_nm,
+        "mu_o": t.output_friction_per_nm,
+        "b_o": t.output_viscous_friction_nm_s_rad,
+        "thc_o": t.output_friction_break_away_rad,
+        # link, load cell, what holds the tip
+        "jo": o.link_inertia_kg_m2,
+        "lever": o.lever_m,
+        "k_lc": o.load_cell_stiffness_n_m,
+        "c_lc": o.load_cell_damping_n_s_m,
+        "m_tip": m_tip,
+        "pinned": 1.0 if pinned else 0.0,
+        "k_env": tip_stiffness_n_m,
+        "c_env": tip_damping_n_s_m,
+        # sensors
+        "gain_a": sensor_gains[0],
+        "gain_b": sensor_gains[1],
+        "off_a": sensor_offsets_pa[0],
+        "off_b": sensor_offsets_pa[1],
+        "q_p": q_p,
+        "p_range": s.pressure_range_pa,
+        "q_lc": q_lc,
+        "lc_cap": 1.5 * s.load_cell_capacity_n,
+        "q_enc": q_enc,
+        # timing
+        "dt": params.sample_period_s,
+        "n_sub": n_sub,
+        "d_sub": d_sub,
+        "n_ring": int(d_sub) // n_sub + 4,
+        # derived for the substep loop
+        "decay": decay,
+        "decay_avg": 1.0 - tau_i / h * decay,
+        "h_i": h / i_seg,
+        "damp": 1.0 / (1.0 + h * r_seg / i_seg),
+        "cog_cp": math.cos(m.cogging_compensation_phase_rad),
+        "cog_sp": math.sin(m.cogging_compensation_phase_rad),
+        "inv_c_prox": 1.0 / c_p,
+        "inv_c_int": 1.0 / c_seg,
+        "inv_c_dist": 1.0 / c_d,
+        "inv_thc_m": 1.0 / m.friction_break_away_rad,
+        "inv_thc_o": 1.0 / t.output_friction_break_away_rad,
+        "inv_m_tip": 0.0 if pinned else 1.0 / m_tip,
+        "inv_q_p": 1.0 / q_p,
+        "inv_q_lc": 1.0 / q_lc,
+        "inv_q_enc": 1.0 / q_enc,
+        "h": h,
+        "inv_dt": 1.0 / params.sample_period_s,
+        "h_jm": h / params.motor_side_inertia_kg_m2,
+        "inv_jo": 1.0 / o.link_inertia_kg_m2,
+    }
+    p = np.array([values[name] for name in PARAM_FIELDS], dtype=float)
     return p
 
 
@@ -280,7 +299,7 @@ def state_by_name(p: np.ndarray, x: np.ndarray) -> dict:
     return d
 
 
-_THIRD = 1.0 / 3.0
+_SIXTH, _TWENTYFOURTH = 1.0 / 6.0, 1.0 / 24.0
 # floating-point freedoms for the substep loop: contraction to fused multiply-adds,
 # reassociation, reciprocals (no assumption that values are finite: a diverging run must
 # still show up as inf / nan)
@@ -307,41 +326,15 @@ def _dahl_step(f, dtheta, f_c, inv_theta_c):
     (``inv_theta_c`` = 1 / theta_c)."""
     if f_c <= 0.0:
         return 0.0
-    if dtheta == 0.0:
-        return f
     a = abs(dtheta) * inv_theta_c
-    # exp(-a); for the small steps of a substep its Taylor polynomial to a^4 (relative error
-    # below a^5 / 120, < 3e-11 at a < 0.02) needs no division
-    e = 1.0 - a * (1.0 - 0.5 * a * (1.0 - _THIRD * a * (1.0 - 0.25 * a))) if a < 0.02 else math.exp(-a)
     target = f_c if dtheta > 0.0 else -f_c
-    return target - (target - f) * e
-
-
-@njit(cache=True, nogil=True)
-def distal_pressures(p, x):
-    """Pressures at the two distal nodes (the sensors' place), Pa."""
-    n = int(p[P.n_seg])
-    qa = N_SCALAR_STATE
-    va = qa + n
-    qb = va + n + 1
-    vb = qb + n
-    aer = p[P.aer]
-    inv_c = 1.0 / p[P.c_dist]
-    beta, p0 = p[P.beta_dist], p[P.p0]
-    pa = p0 + (x[va + n] + beta * (x[qa + n - 1] - aer * x[X.omega_o])) * inv_c
-    pb = p0 + (x[vb + n] + beta * (x[qb + n - 1] + aer * x[X.omega_o])) * inv_c
-    return max(pa, 0.0), max(pb, 0.0)
-
-
-@njit(cache=True, nogil=True)
-def _distal_pressures_work(p, qe, vol, omega_o):
-    """:func:`distal_pressures` from the lines in the work rows (see :func:`workspace`)."""
-    n = int(p[P.n_seg])
-    aer, inv_c = p[P.aer], 1.0 / p[P.c_dist]
-    beta, p0 = p[P.beta_dist], p[P.p0]
-    pa = p0 + (vol[n] + beta * (qe[n] - aer * omega_o)) * inv_c
-    pb = p0 + (vol[2 * n + 2] + beta * (qe[2 * n + 2] + aer * omega_o)) * inv_c
-    return max(pa, 0.0), max(pb, 0.0)
+    if a < 0.02:
+        # f + (target - f) (1 - exp(-a)), 1 - exp(-a) by its Taylor polynomial to a^4 (relative
+        # error below a^4 / 120, < 2e-9 at a < 0.02), grouped by powers of a^2 so that the
+        # friction, on the rotor's chain from one substep to the next, waits for few roundings
+        a2 = a * a
+        return f + (target - f) * (a - a2 * ((0.5 - a * _SIXTH) + a2 * _TWENTYFOURTH))
+    return target - (target - f) * math.exp(-a)
 
 
 @njit(cache=True, nogil=True)
@@ -355,98 +348,94 @@ def load_cell_force(p, x, th_ref, w_ref):
     return p[P.k_lc] * (b * x[X.theta_o] - y) + p[P.c_lc] * (b * x[X.omega_o] - v)
 
 
-# --- the lines' work layout -------------------------------------------------------------------
-# Inside one call of :func:`advance` both lines live in one padded layout, so each substep is two
-# plain loops over both sides at once (which the compiler vectorises): nodes j = 0..n are side A's
-# (proximal to distal), j = n + 1 a gap, j = n + 2..2n + 2 side B's; flows qe[j] enter node j and
-# qe[j + 1] leave it, with the pistons' volume rates in the end slots (qe[0] = w_in, qe[n + 1] =
-# w_out, qe[n + 2] = -w_in, qe[2n + 3] = -w_out). The gap node has 1/C = 0 and no loss, so the
-# flows across it (which land in the piston slots, rewritten before each use) carry nothing.
-# Rows of the work array: flows, volumes, pressures, 1/C per node, loss time per node.
-W_Q, W_V, W_P, W_INVC, W_BETA = 0, 1, 2, 3, 4
-N_WORK_ROWS = 5
-
-
-@njit(cache=True, nogil=True)
-def workspace(p):
-    """The lines' work array for :func:`advance_in` (its constant rows filled from ``p``)."""
-    n = int(p[P.n_seg])
-    w = np.zeros((N_WORK_ROWS, 2 * n + 4))
-    inv_ci = 1.0 / p[P.c_int]
-    for j in range(2 * n + 3):
-        w[W_INVC, j] = inv_ci
-        w[W_BETA, j] = p[P.beta_int]
-    for j0 in (0, n + 2):
-        w[W_INVC, j0] = 1.0 / p[P.c_prox]
-        w[W_BETA, j0] = p[P.beta_prox]
-        w[W_INVC, j0 + n] = 1.0 / p[P.c_dist]
-        w[W_BETA, j0 + n] = p[P.beta_dist]
-    w[W_INVC, n + 1] = 0.0
-    w[W_BETA, n + 1] = 0.0
-    return w
+# --- the lines, stepped in place -------------------------------------------------------------
+# Each substep passes once over both lines' nodes, proximal to distal, sides A and B side by side
+# (two independent chains for the processor to overlap): a node's volume drifts with the flows
+# around it, its pressure follows, and the flow between it and the node before is updated from
+# the two pressures. The flows read by a node are the old ones (each flow is rewritten one node
+# later), so the pass is the two-stage update (all volumes, then all flows) in one sweep, reading
+# and writing the state ``x`` through views, with no work arrays and no passes over the segments
+# beyond the one. The interior nodes share one compliance and loss time (scalars, not arrays);
+# the end nodes, with the cylinders' and the pistons' flows, are taken apart from the loop.
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _line_substep(qe, vol, pr, invc, beta, m, hh, twice, p0, h_i, damp):
-    """One substep of both lines, in two vectorisable passes over the nodes: each node's
-    volume drifts by ``hh`` (twice in a row when ``twice``: the second half step of one
-    substep and the first of the next, which see the same flows) and its pressure
-    p = max(0, p0 + (V + beta dV/dt) / C) follows; then each flow is updated from the pressure
-    difference across it, friction implicit (``damp`` = 1 / (1 + h R / I), ``h_i`` = h / I)."""
-    for j in range(m):
-        d = qe[j] - qe[j + 1]
-        v = vol[j] + hh * d
-        if twice:
-            v = v + hh * d
-        vol[j] = v
-        x = p0 + (v + beta[j] * d) * invc[j]
-        pr[j] = x if x > 0.0 else 0.0
-    for j in range(1, m):
-        qe[j] = (qe[j] + h_i * (pr[j - 1] - pr[j])) * damp
+def _node(vol, d, c, beta, inv_c, p0):
+    """A node's volume after a drift of ``c`` with the net inflow ``d`` (m^3/s), and its pressure
+    p = max(0, p0 + (V + beta dV/dt) / C) (``inv_c`` = 1 / C)."""
+    v = vol + c * d
+    y = p0 + (v + beta * d) * inv_c
+    return v, (y if y > 0.0 else 0.0)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _drift(qe, vol, m, hh):
-    """The volumes' half step with the flows as they are."""
-    for j in range(m):
-        vol[j] += hh * (qe[j] - qe[j + 1])
+def _lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, p0, h_i, damp, ends, mid):
+    """One substep of both lines in place (flows ``q_*``, node volumes ``v_*``): each node's
+    volume drifts by ``c`` (half a step, or a whole one where the second half of a substep and
+    the first of the next see the same flows), its pressure follows, then each flow is updated
+    from the pressure difference across it, friction implicit (``damp`` = 1 / (1 + h R / I),
+    ``h_i`` = h / I). The pistons move ``w_in``, ``w_out`` (m^3/s) into side A's ends and out
+    of side B's. ``ends`` = (1/C, beta) of the proximal and distal nodes, ``mid`` those of the
+    interior ones. Returns the pressures (Pa) at the proximal and distal nodes of A and B."""
+    ic_p, be_p, ic_d, be_d = ends
+    ic_i, be_i = mid
+    fa, fb = q_a[0], q_b[0]
+    xa, pa = _node(v_a[0], w_in - fa, c, be_p, ic_p, p0)
+    xb, pb = _node(v_b[0], -w_in - fb, c, be_p, ic_p, p0)
+    v_a[0], v_b[0] = xa, xb
+    pa0, pb0 = pa, pb
+    for j in range(1, n):
+        ga, gb = q_a[j], q_b[j]
+        xa, ya = _node(v_a[j], fa - ga, c, be_i, ic_i, p0)
+        xb, yb = _node(v_b[j], fb - gb, c, be_i, ic_i, p0)
+        v_a[j], v_b[j] = xa, xb
+        q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
+        q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
+        pa, pb, fa, fb = ya, yb, ga, gb
+    xa, ya = _node(v_a[n], fa - w_out, c, be_d, ic_d, p0)
+    xb, yb = _node(v_b[n], fb + w_out, c, be_d, ic_d, p0)
+    v_a[n], v_b[n] = xa, xb
+    q_a[n - 1] = (fa + h_i * (pa - ya)) * damp
+    q_b[n - 1] = (fb + h_i * (pb - yb)) * damp
+    return pa0, pb0, ya, yb
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _drift(q, vol, n, w_in, w_out, hh):
+    """One line's volumes' half step with its flows as they are (pistons ``w_in``, ``w_out``)."""
+    vol[0] += hh * (w_in - q[0])
+    for j in range(1, n):
+        vol[j] += hh * (q[j - 1] - q[j])
+    vol[n] += hh * (q[n - 1] - w_out)
 
 
 @njit(cache=True, nogil=True)
-def _lines_to_work(x, qe, vol, n):
-    """Copy both lines' flows and volumes from the state ``x`` into the padded work rows."""
+def _line_views(x, n):
+    """Views of ``x``'s flows and volumes of side A, then of side B (see :func:`line_offsets`)."""
     qa = N_SCALAR_STATE
     va = qa + n
     qb = va + n + 1
     vb = qb + n
-    for k in range(n):
-        qe[1 + k] = x[qa + k]
-        qe[n + 3 + k] = x[qb + k]
-    for k in range(n + 1):
-        vol[k] = x[va + k]
-        vol[n + 2 + k] = x[vb + k]
-    vol[n + 1] = 0.0
+    return x[qa:va], x[va:qb], x[qb:vb], x[vb : vb + n + 1]
 
 
 @njit(cache=True, nogil=True)
-def _work_to_lines(qe, vol, x, n):
-    """Copy both lines' flows and volumes from the padded work rows back into ``x``."""
-    qa = N_SCALAR_STATE
-    va = qa + n
-    qb = va + n + 1
-    vb = qb + n
-    for k in range(n):
-        x[qa + k] = qe[1 + k]
-        x[qb + k] = qe[n + 3 + k]
-    for k in range(n + 1):
-        x[va + k] = vol[k]
-        x[vb + k] = vol[n + 2 + k]
+def distal_pressures(p, x):
+    """Pressures at the two distal nodes (the sensors' place), Pa."""
+    q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
+    return _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o])
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _set_pistons(qe, n, m, w_in, w_out):
-    """The pistons' volume rates in the end slots of both lines (side B moves oppositely)."""
-    qe[0], qe[n + 1], qe[n + 2], qe[m] = w_in, w_out, -w_in, -w_out
+def _distal(p, q_a, v_a, q_b, v_b, omega_o):
+    """:func:`distal_pressures` from the lines' views."""
+    n = q_a.size
+    w_out = p[P.aer] * omega_o
+    beta, inv_c, p0 = p[P.beta_dist], p[P.inv_c_dist], p[P.p0]
+    d_a, d_b = q_a[n - 1] - w_out, q_b[n - 1] + w_out
+    pa = p0 + (v_a[n] + beta * d_a) * inv_c
+    pb = p0 + (v_b[n] + beta * d_b) * inv_c
+    return max(pa, 0.0), max(pb, 0.0)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -486,44 +475,40 @@ def _substep_command(a, u0, u1, edge):
 def advance(p, x, ring, th_ref0, th_ref1):
     """Integrate one sample period. The command for each substep comes from ``ring`` with the
     command-path delay; the reference tip angle moves linearly from th_ref0 to th_ref1."""
-    advance_in(p, x, ring, th_ref0, th_ref1, workspace(p))
+    q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
+    _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b)
 
 
-@njit(cache=True, nogil=True)
-def advance_in(p, x, ring, th_ref0, th_ref1, work):
-    """:func:`advance` with the lines' work array (from :func:`workspace`) given."""
-    n = int(p[P.n_seg])
-    qe, vol = work[W_Q], work[W_V]
-    _lines_to_work(x, qe, vol, n)
-    _step_work(p, x, ring, th_ref0, th_ref1, qe, vol, work[W_P], work[W_INVC], work[W_BETA])
-    _work_to_lines(qe, vol, x, n)
-
-
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def _step_work(p, x, ring, th_ref0, th_ref1, qe, vol, pr, invc, beta):
-    """One sample period with the lines' flows and volumes in the work rows ``qe``, ``vol``
-    (not in ``x``, whose scalar state it advances; the rows are passed, not sliced here, so
-    that a tick creates no array views): drift-kick-drift per substep (half a step of positions and
-    volumes with the current velocities and flows, a full step of velocities and flows with
-    the forces there, half a step of positions and volumes with the new ones; a volume's
-    second half is taken with the next substep's first, see :func:`_line_substep`)."""
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, forceinline=True)
+def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b):
+    """One sample period (:func:`advance`) with the lines' views of ``x`` given (made once per
+    run, not per tick): drift-kick-drift per substep (half a step of positions and volumes with
+    the current velocities and flows, a full step of velocities and flows with the forces there,
+    half a step of positions and volumes with the new ones; a volume's second half is taken with
+    the next substep's first, see :func:`_lines_substep`; the sample's last half step is taken
+    at its end, so that a run and its ticks one by one compute the same bits). Inlined
+    into its callers by the compiler (``forceinline``: its floating-point freedoms stay its own),
+    so that a tick passes no array structures through a call."""
     nsub = int(p[P.n_sub])
     h = p[P.h]
     hh = 0.5 * h
     inv_nsub = 1.0 / nsub
     n = int(p[P.n_seg])
-    m = 2 * n + 3
     aer, b = p[P.aer], p[P.lever]
     decay, decay_avg = p[P.decay], p[P.decay_avg]
     pinned = p[P.pinned] > 0.0
     k_lc, c_lc, k_env, c_env = p[P.k_lc], p[P.c_lc], p[P.k_env], p[P.c_env]
     w_ref = (th_ref1 - th_ref0) * p[P.inv_dt]
     p0, h_i, damp = p[P.p0], p[P.h_i], p[P.damp]
+    ends = (p[P.inv_c_prox], p[P.beta_prox], p[P.inv_c_dist], p[P.beta_dist])
+    mid = (p[P.inv_c_int], p[P.beta_int])
     cog_a, cog_n, cog_g = p[P.cog_a], p[P.cog_n], p[P.cog_g]
     lim, b_m, b_o = p[P.tlim], p[P.b_m], p[P.b_o]
     fc_m, fc_o0, mu_o = p[P.fc_m], p[P.fc_o], p[P.mu_o]
-    ith_m, ith_o, inv_mt = p[P.inv_thc_m], p[P.inv_thc_o], p[P.inv_m_tip]
-    h_jm, inv_jo = p[P.h_jm], p[P.inv_jo]
+    inv_mt, h_jm, inv_jo = p[P.inv_m_tip], p[P.h_jm], p[P.inv_jo]
+    # the Dahl updates take the velocity for the displacement and h / theta_c for 1 / theta_c
+    # (the same a = |h w| / theta_c, one product fewer between two substeps)
+    hth_m, hth_o = h * p[P.inv_thc_m], h * p[P.inv_thc_o]
     # the scalar state in locals for the substeps (stored back at the end)
     th_m, w_m, tq_m, fr_m = x[X.theta_m], x[X.omega_m], x[X.torque_m], x[X.fric_m]
     th_o, w_o, ac_o, fr_o = x[X.theta_o], x[X.omega_o], x[X.accel_o], x[X.fric_o]
@@ -535,15 +520,17 @@ def _step_work(p, x, ring, th_ref0, th_ref1, qe, vol, pr, invc, beta):
     s_cmp = cog_g * cog_a * (s_cog * p[P.cog_cp] + c_cog * p[P.cog_sp])
     c_cmp = cog_g * cog_a * (c_cog * p[P.cog_cp] - s_cog * p[P.cog_sp])
     a0, u0, u1, edge = _delayed_commands(ring, tick, p[P.d_sub], nsub)
+    c = hh  # the volumes' first drift of the sample is a half step, later ones a whole
     for i in range(nsub):
         u = _substep_command(a0 + i, u0, u1, edge)
         th_ref = th_ref0 + (th_ref1 - th_ref0) * ((i + 0.5) * inv_nsub)
         wm, wo = w_m, w_o
         th_m += hh * wm
         th_o += hh * wo
-        tip_p += hh * tip_v  # (stays 0 when pinned)
-        _set_pistons(qe, n, m, aer * wm, aer * wo)
-        _line_substep(qe, vol, pr, invc, beta, m, hh, i > 0, p0, h_i, damp)
+        if not pinned:
+            tip_p += hh * tip_v
+        pa0, pb0, pan, pbn = _lines_substep(q_a, v_a, q_b, v_b, n, aer * wm, aer * wo, c, p0, h_i, damp, ends, mid)
+        c = h
         # motor: drive current loop on command + cogging compensation, saturated; the current
         # loop's exact response over the substep, its average drives the rotor
         dth = cog_n * (th_m - th0)
@@ -551,9 +538,9 @@ def _step_work(p, x, ring, th_ref0, th_ref1, qe, vol, pr, invc, beta):
         tm_avg = tq_m + (cmd - tq_m) * decay_avg
         tq_m += (cmd - tq_m) * decay
         cog = cog_a * (s_cog + c_cog * dth)
-        w_m += h_jm * (tm_avg + cog - aer * (pr[0] - pr[n + 2]) - b_m * wm - fr_m)
+        w_m += h_jm * (tm_avg + cog - aer * (pa0 - pb0) - b_m * wm - fr_m)
         # output pulley + link against the load cell; what holds the tip behind it
-        t_dist = aer * (pr[n] - pr[m - 1])
+        t_dist = aer * (pan - pbn)
         if pinned:
             y, v = b * th_ref, b * w_ref
         else:
@@ -563,16 +550,16 @@ def _step_work(p, x, ring, th_ref0, th_ref1, qe, vol, pr, invc, beta):
         w_o += h * ac_o
         if not pinned:
             tip_v += h * (f_lc - k_env * (y - b * th_ref) - c_env * (v - b * w_ref)) * inv_mt
-        fr_m = _dahl_step(fr_m, h * w_m, fc_m, ith_m)
-        fr_o = _dahl_step(fr_o, h * w_o, fc_o0 + mu_o * abs(t_dist), ith_o)
+            tip_p += hh * tip_v
+        fr_m = _dahl_step(fr_m, w_m, fc_m, hth_m)
+        fr_o = _dahl_step(fr_o, w_o, fc_o0 + mu_o * abs(t_dist), hth_o)
         # the second half step of positions with the new velocities
         th_m += hh * w_m
         th_o += hh * w_o
-        tip_p += hh * tip_v
         tick += 1.0
     # the volumes' last half step, with the last velocities
-    _set_pistons(qe, n, m, aer * w_m, aer * w_o)
-    _drift(qe, vol, m, hh)
+    _drift(q_a, v_a, n, aer * w_m, aer * w_o, hh)
+    _drift(q_b, v_b, n, -aer * w_m, -aer * w_o, hh)
     x[X.theta_m], x[X.omega_m], x[X.torque_m], x[X.fric_m] = th_m, w_m, tq_m, fr_m
     x[X.theta_o], x[X.omega_o], x[X.accel_o], x[X.fric_o] = th_o, w_o, ac_o, fr_o
     x[X.tip_pos], x[X.tip_vel], x[X.tick] = tip_p, tip_v, tick
@@ -616,7 +603,7 @@ def sense(p, x, th_ref, w_ref, noise, out):
     out[C_TP_TRUE], out[C_THO], out[C_TO_TRUE], out[C_TM] = m[5], m[6], m[7], m[8]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, log):
     """Run ``commands.size`` ticks. Open loop: T_d = commands[k]. Closed loop: T_d from the
     controller kernel ``ctl`` on (setpoint[k], measured T_p). Writes ``log[k, channel]``.
@@ -625,14 +612,10 @@ def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, 
     nring = ring.size
     head = k0 % nring  # where the ring stores this tick's command
     dt = p[P.dt]
-    # the lines stay in the work array for the whole run, back in ``x`` at its end
-    work = workspace(p)
-    n_seg = int(p[P.n_seg])
-    qe, vol, pr, invc, beta = work[W_Q], work[W_V], work[W_P], work[W_INVC], work[W_BETA]
-    _lines_to_work(x, qe, vol, n_seg)
+    q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
     for k in range(n):
         w_ref = (theta_ref[k + 1] - theta_ref[k]) / dt
-        pa, pb = _distal_pressures_work(p, qe, vol, x[X.omega_o])
+        pa, pb = _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o])
         m = _measure(p, x, pa, pb, theta_ref[k], w_ref, noise[k, 0], noise[k, 1], noise[k, 2])
         log[k, C_TP], log[k, C_TO], log[k, C_PA], log[k, C_PB], log[k, C_THM] = m[0], m[1], m[2], m[3], m[4]
         log[k, C_TP_TRUE], log[k, C_THO], log[k, C_TO_TRUE], log[k, C_TM] = m[5], m[6], m[7], m[8]
@@ -643,8 +626,7 @@ def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, 
         log[k, C_TD] = u
         ring[head] = u
         head = head + 1 if head + 1 < nring else 0
-        _step_work(p, x, ring, theta_ref[k], theta_ref[k + 1], qe, vol, pr, invc, beta)
-    _work_to_lines(qe, vol, x, n_seg)
+        _step(p, x, ring, theta_ref[k], theta_ref[k + 1], q_a, v_a, q_b, v_b)
 
 
 def settle(p: np.ndarray, x: np.ndarray, ring: np.ndarray, command: float, n_samples: int) -> int:
