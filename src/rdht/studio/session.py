@@ -36,8 +36,9 @@ BODE_POINTS = 240
 BODE_LO_HZ = 0.5
 #: the twin's hose when the source does not name one (the paper's 150 cm)
 TWIN_HOSE_M = 1.5
-#: delay ranges kept (one per design asked for: a slider moved back redraws at once)
-_DELAY_RANGE_CACHE = 256
+#: delay ranges and structure "auto"'s designs kept (one per design asked for: a slider moved
+#: back redraws at once)
+_PER_DESIGN_CACHE = 256
 #: region points per axis of the interaction map (``rdht hri --grid``'s default)
 HRI_GRID = 40
 #: interaction maps kept (one per design and arm asked for)
@@ -378,7 +379,7 @@ class Studio:
                 self._auto_designs,
                 (st, design_only),
                 lambda: self._design_controller(st, design_only, self._auto_certificate(st.dt_s)),
-                _DELAY_RANGE_CACHE,
+                _PER_DESIGN_CACHE,
             )
             return ctl.copy()
         return self._design_controller(st, design_only, certificate)
@@ -501,27 +502,27 @@ class Studio:
         asks for it after the plots are drawn; kept per design, and computed beside a design
         without blocking it.
         """
-        from rdht import workflow
-
         key = dataclasses.replace(st, torque_limit_nm=0.0)  # the limit does not change the loop
         with self._robust_lock:
-            if key not in self._delay_ranges:
-                plant = self.plant(st.dt_s)
-                with self._lock:
-                    ctl = self.controller(st)
-                r = workflow.loop_robustness(ctl, plant, st.target_freq_hz)
-                if len(self._delay_ranges) >= _DELAY_RANGE_CACHE:
-                    self._delay_ranges.pop(next(iter(self._delay_ranges)))
-                self._delay_ranges[key] = {
-                    "settings": _settings_dict(st),
-                    "delay_model_ms": plant.delay_s * 1e3,
-                    "delay_min_ms": r.delay_min_s * 1e3,
-                    "delay_max_ms": r.delay_max_s * 1e3,
-                    "delay_max_searched": r.delay_max_searched,
-                    "delay_searched_ms": r.search_s * 1e3,
-                    "stable_with_freq_error": {"-10%": r.stable_freq_minus_10, "+10%": r.stable_freq_plus_10},
-                }
-            return {**self._delay_ranges[key], "settings": _settings_dict(st)}
+            found = _kept(self._delay_ranges, key, lambda: self._delay_range(st), _PER_DESIGN_CACHE)
+            return {**found, "settings": _settings_dict(st)}
+
+    def _delay_range(self, st: Settings) -> dict:
+        from rdht import workflow
+
+        plant = self.plant(st.dt_s)
+        with self._lock:
+            ctl = self.controller(st)
+        r = workflow.loop_robustness(ctl, plant, st.target_freq_hz)
+        return {
+            "settings": _settings_dict(st),
+            "delay_model_ms": plant.delay_s * 1e3,
+            "delay_min_ms": r.delay_min_s * 1e3,
+            "delay_max_ms": r.delay_max_s * 1e3,
+            "delay_max_searched": r.delay_max_searched,
+            "delay_searched_ms": r.search_s * 1e3,
+            "stable_with_freq_error": {"-10%": r.stable_freq_minus_10, "+10%": r.stable_freq_plus_10},
+        }
 
     # -- the certificate ---------------------------------------------------------------------
     def _cert_dt(self, dt_s: float) -> float:
