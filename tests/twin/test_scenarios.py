@@ -120,6 +120,7 @@ def test_a_scenario_file_round_trips(tmp_path):
         (lambda d: d.update(hose_cm=1.0), "hose_cm must lie in"),
         (lambda d: d.update(version=7), '"version" must be 1'),
         (lambda d: d.update(duration_s="long"), "duration_s must be a number"),
+        (lambda d: d.update(duration_s=10**400), "duration_s is an integer beyond the range of a float"),
     ],
 )
 def test_a_bad_scenario_file_is_refused_in_one_sentence(tmp_path, edit, match):

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from rdht import _files
 from rdht._validate import InputError
 
 from . import physics
@@ -156,30 +157,21 @@ def apply_values(base: TwinParams, v: dict) -> TwinParams:
     return replace(base, transmission=t, output=o)
 
 
-def _number(x, where: str) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float)):
-        raise InputError(f"{where} must be a number, got {x!r}")
-    x = float(x)
-    if not math.isfinite(x):
-        raise InputError(f"{where} must be finite, got {x!r}")
-    return x
-
-
 def _check_scenario(sc: Scenario, where: str) -> None:
     if not isinstance(sc.name, str) or not sc.name:
         raise InputError(f"{where}: name must be a non-empty string, got {sc.name!r}")
-    d = _number(sc.duration_s, f"{where}: duration_s")
+    d = _files.json_number(sc.duration_s, f"{where}: duration_s")
     if not 0 < d <= _MAX_DURATION_S:
         raise InputError(f"{where}: duration_s must lie in (0, {_MAX_DURATION_S:g}] s, got {d!r}")
-    h = _number(sc.hose_cm, f"{where}: hose_cm")
+    h = _files.json_number(sc.hose_cm, f"{where}: hose_cm")
     lo, hi = _HOSE_CM_RANGE
     if not lo <= h <= hi:
         raise InputError(f"{where}: hose_cm must lie in [{lo:g}, {hi:g}] cm (the twin is lumped), got {h!r}")
     prev_end = 0.0
     for i, ev in enumerate(sc.events):
         w = f"{where}: events[{i}]"
-        t0 = _number(ev.t_s, f"{w}.t_s")
-        r = _number(ev.ramp_s, f"{w}.ramp_s")
+        t0 = _files.json_number(ev.t_s, f"{w}.t_s")
+        r = _files.json_number(ev.ramp_s, f"{w}.ramp_s")
         if not 0 <= t0 < d:
             raise InputError(f"{w}.t_s must lie in [0, duration_s={d:g}) s, got {t0!r}")
         if not (r >= 0 and t0 + r <= d):
@@ -192,7 +184,7 @@ def _check_scenario(sc: Scenario, where: str) -> None:
         for k, x in ev.values.items():
             if k not in KEYS:
                 raise InputError(f"{w}.set has the unknown key {k!r}; the keys are {sorted(KEYS)}")
-            x = _number(x, f"{w}.set.{k}")
+            x = _files.json_number(x, f"{w}.set.{k}")
             (vlo, vhi), what = KEYS[k]
             if not vlo <= x <= vhi:
                 raise InputError(f"{w}.set.{k} must lie in [{vlo:g}, {vhi:g}] ({what}), got {x!r}")
