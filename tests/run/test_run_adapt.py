@@ -50,7 +50,7 @@ def test_adapt_on_the_twin_follows_a_delay_step_and_reports(ctl_json, tmp_path):
     with open(tmp_path / "run.adapt.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == ad["estimates"] and set(rows[0]) == set(LOG_COLUMNS)
-    assert not (tmp_path / "run.adapt.csv.tmp").exists()
+    assert not [p.name for p in tmp_path.iterdir() if ".tmp" in p.name]  # no temporary file left
     # before the step (the last window ending by 2.5 s: a loaded machine may have the estimator
     # pass over some): the twin's command path (3.07 ms) plus the runner's one-tick link,
     # ~4.1 ms, and its 32.7 Hz, to +/- 0.5 sample and 5 %

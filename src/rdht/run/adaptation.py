@@ -29,6 +29,7 @@ from multiprocessing import shared_memory
 
 import numpy as np
 
+from rdht import _files
 from rdht._validate import InputError
 from rdht.control import equations as eq
 from rdht.control.adaptive import LOG_COLUMNS, Adaptation, AdaptiveController, AdaptSettings, dither, set_coefficients
@@ -260,11 +261,11 @@ def _estimator_main(shm_name, n_ring, ctl_path, settings, csv_path, summary_path
         ad = Adaptation(ctl, settings)
         _warm_up(base, settings)
         status[_TARGET] = ad.supervisor.installed_target_hz
-        log = _AdaptCsv(csv_path)
-        policy = _background_policy()  # after the start-up, which the loop waits for
-        status[_READY] = 1.0
-        skipped, drained = _estimate_while_running(ad, rings, head, status, box, n, log)
-        log.close(ad.rows)
+        with _AdaptCsv(csv_path) as log:
+            policy = _background_policy()  # after the start-up, which the loop waits for
+            status[_READY] = 1.0
+            skipped, drained = _estimate_while_running(ad, rings, head, status, box, n, log)
+            log.write(ad.rows)
         summary = ad.summary(delay_includes_link=includes_link)
         summary.update(
             adapt_log=csv_path,
@@ -344,14 +345,21 @@ def _post_status(ad: Adaptation, status) -> None:
     status[_TARGET] = sup.installed_target_hz
 
 
-class _AdaptCsv:
-    """``<log>.adapt.csv``, written under a temporary name and renamed when complete."""
+class _AdaptCsv(contextlib.ExitStack):
+    """``<log>.adapt.csv`` as a block: written through :func:`rdht._files.atomic_write` (renamed
+    into place when the block ends normally, removed when it ends with an error); no file when
+    ``path`` is None."""
 
     def __init__(self, path: str | None) -> None:
+        super().__init__()
         self.path, self.written, self.fh = path, 0, None
-        if path is not None:
-            self.fh = open(path + ".tmp", "w", encoding="utf-8")  # noqa: SIM115 - closed and renamed in close
+
+    def __enter__(self):
+        super().__enter__()
+        if self.path is not None:
+            self.fh = self.enter_context(_files.atomic_write(self.path, encoding="utf-8"))
             self.fh.write(",".join(LOG_COLUMNS) + "\n")
+        return self
 
     def write(self, rows) -> None:
         """Append the rows not written yet."""
@@ -361,13 +369,6 @@ class _AdaptCsv:
             self.fh.write(",".join(_csv(row[c]) for c in LOG_COLUMNS) + "\n")
         self.fh.flush()
         self.written = len(rows)
-
-    def close(self, rows) -> None:
-        """The last rows, then the rename."""
-        if self.fh is not None:
-            self.write(rows)
-            self.fh.close()
-            os.replace(self.path + ".tmp", self.path)
 
 
 def _background_policy() -> str:
