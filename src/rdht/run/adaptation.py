@@ -23,6 +23,7 @@ import json
 import math
 import multiprocessing as mp
 import os
+import resource
 import tempfile
 import time
 from multiprocessing import shared_memory
@@ -259,19 +260,24 @@ def _estimator_main(shm_name, n_ring, ctl_path, settings, csv_path, summary_path
         base = TorqueController.load(ctl_path, design_only=True)
         ctl = AdaptiveController(base, base.model.delay_s + settings.max_extra_delay_s, design_only=True)
         ad = Adaptation(ctl, settings)
+        heap = _keep_heap()  # before the warm-up, whose peak the kept heap then holds
         _warm_up(base, settings)
         status[_TARGET] = ad.supervisor.installed_target_hz
         with _AdaptCsv(csv_path) as log:
             policy = _background_policy()  # after the start-up, which the loop waits for
+            use0, t0 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
             status[_READY] = 1.0
             skipped, drained = _estimate_while_running(ad, rings, head, status, box, n, log)
             log.write(ad.rows)
+            use1, t1 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
         summary = ad.summary(delay_includes_link=includes_link)
         summary.update(
             adapt_log=csv_path,
             estimator_policy=policy,
+            estimator_heap=heap,
             windows_skipped=skipped,
             windows_after_the_loop=drained,
+            estimator_process=_process_use(use0, use1, t1 - t0),
         )
         with open(summary_path, "w", encoding="utf-8") as out:
             json.dump(summary, out, allow_nan=False, default=_none)
@@ -369,6 +375,50 @@ class _AdaptCsv(contextlib.ExitStack):
             self.fh.write(",".join(_csv(row[c]) for c in LOG_COLUMNS) + "\n")
         self.fh.flush()
         self.written = len(rows)
+
+
+#: glibc's mallopt parameters: trim threshold, top pad, mmap threshold
+_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3
+#: the largest block glibc accepts as its mmap threshold on 64-bit systems, bytes: every array of
+#: an estimate (a window's regressors are under 1 MiB) comes from the heap below it
+_MMAP_THRESHOLD = 32 << 20
+
+
+def _keep_heap() -> str:
+    """Keep the estimator's freed memory in its heap (glibc: no trimming, no blocks mapped on
+    their own), so that an estimate reuses the pages of the one before it. By default every
+    large array of an estimate is a fresh mapping, unmapped when freed: each estimate then
+    faults in and zeroes a thousand pages or more and unmaps them again, work done in the
+    kernel. On a kernel built without forced preemption that work is not interrupted at once
+    when the 1 ms loop's timer wakes it on the same core, so it delays the loop's wake-up; once
+    the heap is kept, a steady estimate faults in no page. Returns what was obtained ("kept",
+    or "unchanged" where the C library has no mallopt)."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or None)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return "unchanged"
+    ok = mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD) == 1
+    ok &= mallopt(_M_TRIM_THRESHOLD, 1 << 30) == 1
+    ok &= mallopt(_M_TOP_PAD, 16 << 20) == 1
+    return "kept" if ok else "unchanged"
+
+
+def _process_use(before, after, wall_s: float) -> dict:
+    """The estimator process's own use of the machine while the loop ran (from its resource
+    usage before and after): CPU seconds in all and in the kernel, minor page faults, the
+    wall-clock span, and the CPU as a fraction of one core over it."""
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return {
+        "cpu_s": cpu,
+        "kernel_s": after.ru_stime - before.ru_stime,
+        "minor_faults": after.ru_minflt - before.ru_minflt,
+        "wall_s": wall_s,
+        "core_fraction": cpu / wall_s if wall_s > 0 else None,
+    }
 
 
 def _background_policy() -> str:

@@ -1,6 +1,7 @@
 """Real-time hygiene for the loop: SCHED_FIFO and mlockall when the process may have them, a
 short time slice (Linux 6.12+, granted to any process) for when SCHED_FIFO is not, garbage
-collector off; one warning line when something is refused."""
+collector off (with no collection before: the loop allocates nothing per sample); one warning
+line when something is refused."""
 
 from __future__ import annotations
 
@@ -133,7 +134,9 @@ def acquire(priority: int) -> Realtime:
                 rt.refused.append(f"SCHED_FIFO refused ({exc.strerror or exc})")
         else:
             rt.refused.append("SCHED_FIFO not available on this platform")
-    gc.collect()
+    # no collection first: a full one walks every object of the process (numpy's, scipy's and
+    # numba's among them), which takes a noticeable part of a second before the loop can start,
+    # and frees nothing the loop uses (it allocates nothing per sample)
     gc.disable()
     rt.gc_disabled = True
     return rt
