@@ -26,8 +26,8 @@ def _scenario(tmp_path, **change):
         "version": 1,
         "name": "test-delay-step",
         "hose_cm": 150,
-        "duration_s": 5.0,
-        "events": [{"t_s": 2.5, "set": {"extra_delay_ms": 2.0}}],
+        "duration_s": 4.0,
+        "events": [{"t_s": 2.0, "set": {"extra_delay_ms": 2.0}}],
     }
     d.update(change)
     p = tmp_path / "sc.json"
@@ -37,9 +37,11 @@ def _scenario(tmp_path, **change):
 
 def test_adapt_on_the_twin_follows_a_delay_step_and_reports(ctl_json, tmp_path):
     # one run checks the estimator process beside the loop end to end: its estimates on the
-    # steady plant, the update after the step, the stats and the sidecar log
+    # steady plant, the update after the step, the stats and the sidecar log. 2 s on either
+    # side of the step: a 1 s window wholly before it and, after it, the two estimates in a row
+    # that confirm a move this large, then a 1 s window wholly after the design change
     log, stats = tmp_path / "run.csv", tmp_path / "stats.json"
-    args = f"run {ctl_json} --io twin:150 --scenario {_scenario(tmp_path)} --setpoint step:1@0.2 --duration 5"
+    args = f"run {ctl_json} --io twin:150 --scenario {_scenario(tmp_path)} --setpoint step:1@0.2 --duration 4"
     args += f" --adapt --adapt-window 1.0 --adapt-dither 0.1 --log {log} --stats-json {stats} --rt-priority 0"
     assert main(args.split()) == 0
     st = json.loads(stats.read_text())
@@ -51,10 +53,10 @@ def test_adapt_on_the_twin_follows_a_delay_step_and_reports(ctl_json, tmp_path):
         rows = list(csv.DictReader(fh))
     assert len(rows) == ad["estimates"] and set(rows[0]) == set(LOG_COLUMNS)
     assert not [p.name for p in tmp_path.iterdir() if ".tmp" in p.name]  # no temporary file left
-    # before the step (the last window ending by 2.5 s: a loaded machine may have the estimator
+    # before the step (the last window ending by 2.0 s: a loaded machine may have the estimator
     # pass over some): the twin's command path (3.07 ms) plus the runner's one-tick link,
     # ~4.1 ms, and its 32.7 Hz, to +/- 0.5 sample and 5 %
-    before = [r for r in rows if float(r["t_s"]) <= 2.5][-1]
+    before = [r for r in rows if float(r["t_s"]) <= 2.0][-1]
     assert before["informative"] == "1"
     assert 3.6 < float(before["delay_ms_sampled"]) < 4.6
     assert abs(float(before["freq_hz"]) / 32.7 - 1) < 0.05
