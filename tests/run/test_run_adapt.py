@@ -67,7 +67,8 @@ def test_adapt_on_the_twin_follows_a_delay_step_and_reports(ctl_json, tmp_path):
     # the estimator process's own use of the machine while the loop ran, its estimates within it
     use = ad["estimator_process"]
     assert 0.0 <= use["kernel_s"] <= use["cpu_s"] and ad["cpu_s"] <= use["cpu_s"] + 0.05  # rusage ticks
-    assert use["core_fraction"] == pytest.approx(use["cpu_s"] / use["wall_s"])
+    assert use["loop_s"] == pytest.approx(st["counts"]["samples"] * 1e-3)
+    assert use["core_fraction"] == pytest.approx(use["cpu_s"] / use["loop_s"])
     # with the heap kept (glibc), an estimate reuses the pages of the one before: a few page
     # faults per estimate, where a heap that is not kept faults in a thousand or more each time
     assert ad["estimator_heap"] in ("kept", "unchanged")

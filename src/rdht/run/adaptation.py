@@ -277,7 +277,7 @@ def _estimator_main(shm_name, n_ring, ctl_path, settings, csv_path, summary_path
             estimator_heap=heap,
             windows_skipped=skipped,
             windows_after_the_loop=drained,
-            estimator_process=_process_use(use0, use1, t1 - t0),
+            estimator_process=_process_use(use0, use1, t1 - t0, float(head[0]) * base.dt),
         )
         with open(summary_path, "w", encoding="utf-8") as out:
             json.dump(summary, out, allow_nan=False, default=_none)
@@ -407,17 +407,20 @@ def _keep_heap() -> str:
     return "kept" if ok else "unchanged"
 
 
-def _process_use(before, after, wall_s: float) -> dict:
-    """The estimator process's own use of the machine while the loop ran (from its resource
-    usage before and after): CPU seconds in all and in the kernel, minor page faults, the
-    wall-clock span, and the CPU as a fraction of one core over it."""
+def _process_use(before, after, wall_s: float, loop_s: float) -> dict:
+    """The estimator process's own use of the machine from the loop's start to its own end
+    (from its resource usage before and after): CPU seconds in all and in the kernel, minor
+    page faults, the wall-clock span, the loop's time (its samples times the period) and the
+    CPU per second of loop, as a fraction of one core (the estimate, reading the ring, the log
+    and the status words together)."""
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return {
         "cpu_s": cpu,
         "kernel_s": after.ru_stime - before.ru_stime,
         "minor_faults": after.ru_minflt - before.ru_minflt,
         "wall_s": wall_s,
-        "core_fraction": cpu / wall_s if wall_s > 0 else None,
+        "loop_s": loop_s,
+        "core_fraction": cpu / loop_s if loop_s > 0 else None,
     }
 
 
