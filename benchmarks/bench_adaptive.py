@@ -20,7 +20,10 @@ process with glibc's default heap and in one with the heap kept as the estimator
 (:func:`rdht.run.adaptation._keep_heap`): the kernel work of the default heap is what delayed
 the loop's wake-up when the estimator ran on the loop's core.
 
-    python benchmarks/bench_adaptive.py [--seconds 10] [--pairs 6] [--json out.json]
+The mechanism is measured on its own as well: fixed-design ``--io twin`` runs under load beside
+a neighbour process with the estimator's memory pattern and duty, its heap the default or kept.
+
+    python benchmarks/bench_adaptive.py [--seconds 10] [--pairs 6] [--neighbour-pairs 4] [--json out.json]
 """
 
 from __future__ import annotations
@@ -102,6 +105,66 @@ def heap_comparison(cond: str) -> dict:
     return out
 
 
+#: a neighbour process with the estimator's memory pattern and duty (bursts of numpy work on
+#: window-sized arrays, 30 ms every 0.5 s, SCHED_BATCH), its heap glibc's default or kept
+_NEIGHBOUR = r"""
+import os, sys, time
+import numpy as np
+if sys.argv[1] == "kept":
+    from rdht.run.adaptation import _keep_heap
+    _keep_heap()
+os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+end = time.monotonic() + float(sys.argv[2])
+while time.monotonic() < end:
+    t = time.thread_time() + 0.03
+    while time.thread_time() < t:
+        a = np.ones((2000, 60))
+        b = a.T @ a
+        del a, b
+    time.sleep(0.47)
+"""
+
+
+def neighbour_pairs(seconds: float, pairs: int, tmp: str) -> dict:
+    """The mechanism on its own: fixed-design ``--io twin`` runs beside a neighbour with the
+    estimator's memory pattern, its heap glibc's default (page faults and unmappings in the
+    kernel every burst) or kept, alternating; the period jitter p99.9 and late ticks of each."""
+    import subprocess
+
+    from bench_run import RDHT
+
+    ctl = os.path.join(tmp, "ctl.json")
+    out = {"default": [], "kept": []}
+    for i in range(pairs):
+        for heap in ("default", "kept") if i % 2 == 0 else ("kept", "default"):
+            nb = subprocess.Popen([sys.executable, "-c", _NEIGHBOUR, heap, str(seconds + 60)])
+            try:
+                stats = os.path.join(tmp, f"neighbour_{heap}_{i}.json")
+                argv = [*RDHT, "run", ctl, "--io", "twin:150", "--setpoint", "sine:2:1:0.5", "--duration", str(seconds)]
+                subprocess.run([*argv, "--stats-json", stats], capture_output=True, check=True, timeout=seconds + 180)
+            finally:
+                nb.kill()
+                nb.wait()
+            with open(stats) as fh:
+                s = json.load(fh)
+            out[heap].append(
+                {"twin_jitter_p99.9_us": s["period_jitter_us"]["p99.9"], "twin_late_%": 100 * s["late_fraction"]}
+            )
+    return out
+
+
+def _print_neighbour(r: dict) -> None:
+    """The neighbour comparison: default heap against kept, with the paired verdict."""
+    for key in ("twin_jitter_p99.9_us", "twin_late_%"):
+        d, k = [x[key] for x in r["default"]], [x[key] for x in r["kept"]]
+        v = verdict(k, d)
+        print(
+            f"  {key:22s} default heap {np.median(d):.3g} [{min(d):.3g}-{max(d):.3g}]   kept {np.median(k):.3g} "
+            f"[{min(k):.3g}-{max(k):.3g}]   default is {v['word']} (default-kept {v['diff']:+.3g}, noise "
+            f"{v['noise']:.3g}; default worse in {v['worse_pairs']}/{v['pairs']} pairs)"
+        )
+
+
 def runner(seconds: float, adapt: bool, tmp: str, tag: str) -> dict:
     """``rdht run`` on the twin (runner-clocked) and over UDP against ``rdht serve-twin``, with or
     without ``--adapt``; their stats.json."""
@@ -161,6 +224,12 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0, help="length of each run, s (default 10)")
     ap.add_argument("--pairs", type=int, default=6, help="fixed/adapt pairs per condition, alternating (default 6)")
+    ap.add_argument(
+        "--neighbour-pairs",
+        type=int,
+        default=4,
+        help="loaded: pairs of fixed runs beside a neighbour with the default or the kept heap (default 4; 0: none)",
+    )
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     from rdht import PlantModel, TorqueController
@@ -175,6 +244,9 @@ def main() -> int:
         for cond in ("idle", "loaded"):
             with cpu_load(n=2) if cond == "loaded" else _null():
                 res[cond] = interleaved(args.seconds, args.pairs, tmp, cond)
+        if args.neighbour_pairs:
+            with cpu_load(n=2):
+                res["neighbour"] = neighbour_pairs(args.seconds, args.neighbour_pairs, tmp)
     print(
         f"bench_adaptive: {args.seconds:g} s per run, {args.pairs} fixed/adapt pairs per condition (alternating "
         f"fixed-adapt, adapt-fixed, ...), {os.cpu_count()} CPUs, {time.perf_counter() - t0:.0f} s in all"
@@ -183,6 +255,12 @@ def main() -> int:
         print(f"{cond}:")
         _print_estimation(res[f"heap_{cond}"], res[cond])
         _print_condition(res[cond])
+    if "neighbour" in res:
+        print(
+            "loaded, mechanism: fixed-design twin runs beside a neighbour with the estimator's memory pattern "
+            "and duty, its heap glibc's default or kept as the estimator keeps it:"
+        )
+        _print_neighbour(res["neighbour"])
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(res, fh, indent=1)
