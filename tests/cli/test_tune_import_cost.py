@@ -50,14 +50,26 @@ for name, argv in json.loads(sys.argv[1]).items():
         rc = main(argv)
     results[name] = {{"rc": rc, "stdout": out.getvalue()}}
 print({_MARK!r} + "end", file=sys.stderr, flush=True)
-print(json.dumps(results))
+# then, in the same process, a controller that runs: its design still needs no numba, its
+# first step does (the compiled kernel, loaded from numba's cache or compiled)
+from rdht.control.controller import TorqueController
+from rdht.model.plant import PlantModel
+plant = PlantModel.from_table1(150)
+TorqueController.design(plant, 25.0, 0.7071, design_only=True)
+runtime = ["numba" in sys.modules]
+TorqueController.design(plant, 25.0, 0.7071)
+from rdht.control import kernel
+runtime += ["numba" in sys.modules, len(kernel.step.signatures)]
+print(json.dumps({{"commands": results, "runtime": runtime}}))
 """
 
 
 @pytest.fixture(scope="module")
 def imports(tmp_path_factory):
-    """{command: (top-level names imported by the end of that command, its exit code, its
-    stdout)} from one fresh ``python -X importtime`` process running them all in turn."""
+    """({command: (top-level names imported by the end of that command, its exit code, its
+    stdout)}, the folder they wrote in, [numba imported after a design-only design, numba
+    imported after a runtime design, the kernel's compiled signatures]) from one fresh
+    ``python -X importtime`` process running them all in turn, then the two designs."""
     tmp = tmp_path_factory.mktemp("imports")
     commands = {k: [a.format(tmp=tmp) for a in argv] for k, argv in _COMMANDS.items()}
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
@@ -68,7 +80,8 @@ def imports(tmp_path_factory):
         check=True,
         env=env,
     )
-    results = json.loads(out.stdout)
+    printed = json.loads(out.stdout)
+    results = printed["commands"]
     names, by_end = set(), {}
     current = None
     for line in out.stderr.splitlines():
@@ -79,12 +92,12 @@ def imports(tmp_path_factory):
         elif line.startswith("import time:") and line.count("|") == 2:
             names.add(line.rsplit("|", 1)[1].strip().split(".")[0])
     assert current == "end" and set(by_end) == set(commands), out.stderr[-2000:]
-    return {k: (by_end[k], results[k]["rc"], results[k]["stdout"]) for k in commands}, tmp
+    return {k: (by_end[k], results[k]["rc"], results[k]["stdout"]) for k in commands}, tmp, printed["runtime"]
 
 
 @pytest.mark.parametrize("variant", ["text", "json", "filtered_smith", "save"])
 def test_rdht_tune_imports_neither_scipy_nor_numba(imports, variant):
-    by_command, _ = imports
+    by_command, _, _ = imports
     names, rc, stdout = by_command[f"tune:{variant}"]
     assert rc == 0
     assert "rdht" in names and "numpy" in names  # the check sees the imports at all
@@ -99,7 +112,7 @@ def test_rdht_tune_imports_neither_scipy_nor_numba(imports, variant):
 @pytest.mark.parametrize("target", ["c", "st", "fmu"])
 def test_rdht_export_imports_neither_scipy_nor_numba(imports, target):
     """Export reads ctl.json and generates code from the coefficients: no compiled kernel."""
-    by_command, tmp = imports
+    by_command, tmp, _ = imports
     assert by_command["export:ctl"][1] == 0
     names, rc, _ = by_command[f"export:{target}"]
     assert rc == 0
@@ -108,23 +121,12 @@ def test_rdht_export_imports_neither_scipy_nor_numba(imports, target):
     assert any((tmp / f"out_{target}").iterdir())
 
 
-def test_a_controller_that_runs_still_loads_numba_and_its_kernel():
+def test_a_controller_that_runs_still_loads_numba_and_its_kernel(imports):
     """The lazy kernel is only lazy for design: the runtime controller compiles (or loads from
-    numba's cache) before its first step, as before."""
-    code = (
-        "import sys\n"
-        "from rdht.control.controller import TorqueController\n"
-        "from rdht.model.plant import PlantModel\n"
-        "p = PlantModel.from_table1(150)\n"
-        "TorqueController.design(p, 25.0, 0.7071, design_only=True)\n"
-        "print('numba' in sys.modules)\n"
-        "c = TorqueController.design(p, 25.0, 0.7071)\n"
-        "from rdht.control import kernel\n"
-        "print('numba' in sys.modules, len(kernel.step.signatures))\n"
-    )
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
-    assert out.stdout.split("\n")[:2] == ["False", "True 1"]
+    numba's cache) before its first step, as before (in the fixture's fresh process, after the
+    commands, which imported no numba)."""
+    *_, runtime = imports
+    assert runtime == [False, True, 1]
 
 
 def _exact_step(num, den, n):

@@ -752,9 +752,10 @@ def test_fmi2_instance_without_memory_callbacks_and_a_wrong_guid(fmus, ctl_files
         other.instantiate()
 
 
-def test_the_same_design_gives_the_same_archive(ctl_files):
+def test_the_same_design_gives_the_same_archive(fmus, ctl_files):
     """Reproducible: fixed entry times, no temporary path in the binary; another design has
-    another instantiation token."""
+    another instantiation token. The archives ``rdht export`` wrote (the fixture's) are the
+    first build of each design: one build here, in another temporary folder, is the second."""
     import io
 
     def token(data):
@@ -762,10 +763,9 @@ def test_the_same_design_gives_the_same_archive(ctl_files):
         return re.search(r'instantiationToken="([^"]+)"', md)[1]
 
     a = TorqueController.load(ctl_files["smith"], design_only=True)
-    b = TorqueController.load(ctl_files["filtered_smith"], design_only=True)
-    name, data = fmuexport.build(a, "ctl")
-    assert name == "ctl.fmu" and fmuexport.build(a, "ctl") == (name, data)
-    assert token(data) != token(fmuexport.build(b, "ctl")[1])
+    name, data = fmuexport.build(a, "ctl_smith")
+    assert name == "ctl_smith.fmu" and data == fmus["smith", "3"].read_bytes()
+    assert token(data) != token(fmus["filtered_smith", "3"].read_bytes())
 
 
 def test_a_directory_where_the_fmu_goes_is_refused_and_kept(ctl_files, tmp_path, capsys):
