@@ -84,11 +84,19 @@ def rdht(args, cwd) -> Ran:
 
 
 @functools.cache
+def tune_saved(cwd, *argv) -> tuple[Ran, pathlib.Path]:
+    """``rdht tune --plant plant.json ARGV --json --save FILE`` run in ``cwd`` once per
+    arguments in a test process: what it returned and printed, and FILE (a name of its own
+    per arguments; written unless the save was refused). Tests of the page and of its
+    computations compare with the same run; none changes what it returns or writes."""
+    path = pathlib.Path(cwd) / ("tuned_" + "_".join(re.sub(r"[^\w.-]", "", a) for a in argv) + ".json")
+    return rdht(["tune", "--plant", "plant.json", *argv, "--json", "--save", path.name], cwd=cwd), path
+
+
 def tune_json(cwd, *argv) -> dict:
-    """What ``rdht tune --plant plant.json ARGV --json`` prints in ``cwd``, run once per
-    arguments in a test process (tests of the page and of its computations compare with the
-    same run; none changes what it returns)."""
-    r = rdht(["tune", "--plant", "plant.json", *argv, "--json"], cwd=cwd)
+    """What ``rdht tune --plant plant.json ARGV --json --save FILE`` prints in ``cwd``
+    (:func:`tune_saved`: --save adds only the file's name to what --json prints)."""
+    r, _ = tune_saved(cwd, *argv)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout)
 

@@ -10,9 +10,9 @@ from studio_fixtures import (  # noqa: F401 (pytest fixtures)
     browser_fixture,
     measured_dir_fixture,
     open_page,
-    rdht,
     settled,
     studio_fixture,
+    tune_saved,
     wait_for,
 )
 from test_studio_server import request
@@ -33,8 +33,10 @@ def test_auto_designs_and_saves_what_tune_auto_saves(studio, measured_dir, targe
     name = f"auto_studio_{target_hz}.json"
     status, data = request(studio.port, "POST", "/api/save", {"fields": fields, "path": name})
     res = json.loads(data)
-    tune = ["tune", "--plant", "plant.json", "--structure", "auto", "--target-freq-hz", str(target_hz)]
-    r = rdht([*tune, "--target-zeta", "0.7071", "--save", f"auto_tuned_{target_hz}.json"], cwd=measured_dir)
+    # the arguments (and their order) of test_the_delay_range_is_rdht_tunes: one run for both
+    r, tuned = tune_saved(
+        measured_dir, "--target-freq-hz", f"{target_hz:g}", "--target-zeta", "0.7071", "--structure", "auto"
+    )
     if r.returncode == 2:  # refused by both, for the same reason
         reason = r.stderr.strip().splitlines()[-1].removesuffix("; --force saves it anyway")
         assert res == {"error": reason + "; tick 'save anyway' to save it anyway"}
@@ -43,7 +45,7 @@ def test_auto_designs_and_saves_what_tune_auto_saves(studio, measured_dir, targe
     assert r.returncode == 0, r.stderr
     assert "saved" in res, res
     saved = (measured_dir / name).read_bytes()
-    assert saved == (measured_dir / f"auto_tuned_{target_hz}.json").read_bytes()
+    assert saved == tuned.read_bytes()
     # the page's choice is the file's
     assert json.loads(saved)["structure_choice"] == choice
 

@@ -287,6 +287,7 @@ class Studio:
         self._cert_lock = threading.Lock()
         self._certified: dict = {}
         self._auto_certificates: dict = {}
+        self._certifications: dict = {}
         # the delay ranges have their own lock too: a design never waits for one
         self._robust_lock = threading.Lock()
         self._delay_ranges: dict = {}
@@ -358,9 +359,17 @@ class Studio:
         (:func:`rdht.workflow.certify_design`, at the design's period)."""
         from rdht import workflow
 
+        # it depends on the target and the period only (the source is loaded once): kept per
+        # those, so a Save after a Save (or after "save anyway") does not certify again
+        key = (st.target_freq_hz, st.target_zeta, st.dt_s)
         with self._cert_lock:
-            return workflow.certify_design(
-                st.target_freq_hz, st.target_zeta, st.dt_s, plant=self.source.plant_file, plant_path=self.source.path
+            return _kept(
+                self._certifications,
+                key,
+                lambda: workflow.certify_design(
+                    st.target_freq_hz, st.target_zeta, st.dt_s, plant=self.source.plant_file, plant_path=self.source.path
+                ),
+                _PER_DESIGN_CACHE,
             )
 
     def _auto_certificate(self, dt_s: float):
