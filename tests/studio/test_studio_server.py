@@ -127,9 +127,7 @@ TUNE_TAIL = ["--target-freq-hz", "25", "--target-zeta", "0.7071"]
 
 
 @pytest.mark.parametrize("name", sorted(BAD_FILES))
-def test_an_unreadable_file_shows_the_clis_error_in_the_terminal_and_on_the_page(
-    name, measured_dir, tmp_path, browser, capsys
-):
+def test_an_unreadable_file_shows_the_clis_error_in_the_terminal_and_on_the_page(name, tmp_path, browser, capsys):
     text, cli = BAD_FILES[name]
     if text is not None:
         (tmp_path / name).write_text(text)
@@ -144,8 +142,12 @@ def test_an_unreadable_file_shows_the_clis_error_in_the_terminal_and_on_the_page
         err = browser.find_element("id", "error")
         assert err.get_attribute("hidden") is None
         assert err.text == line  # the page: the same sentence
-        # the page still works: another file can be opened there
-        (tmp_path / "plant.json").write_bytes((measured_dir / "plant.json").read_bytes())
+        # the page still works: another file can be opened there (a plant file written by hand:
+        # no stored FRF, so opening it certifies nothing, which is not what this test is about)
+        from rdht.model.plant import PlantModel
+        from rdht.model.plantfile import PlantFile
+
+        PlantFile(PlantModel(32.02, 0.0831, 3.75e-3), "continuous", None).save(tmp_path / "plant.json")
         browser.find_element("id", "open-path").send_keys("plant.json")
         browser.find_element("id", "open-btn").click()
         wait_for(browser, "window.studio.design !== null")
