@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
 import io
 import json
 import os
@@ -89,7 +90,8 @@ def tune_saved(cwd, *argv) -> tuple[Ran, pathlib.Path]:
     arguments in a test process: what it returned and printed, and FILE (a name of its own
     per arguments; written unless the save was refused). Tests of the page and of its
     computations compare with the same run; none changes what it returns or writes."""
-    path = pathlib.Path(cwd) / ("tuned_" + "_".join(re.sub(r"[^\w.-]", "", a) for a in argv) + ".json")
+    tag = hashlib.sha256(json.dumps(argv).encode()).hexdigest()[:16]
+    path = pathlib.Path(cwd) / f"tuned_{tag}.json"
     return rdht(["tune", "--plant", "plant.json", *argv, "--json", "--save", path.name], cwd=cwd), path
 
 
