@@ -367,7 +367,11 @@ class Studio:
                 self._certifications,
                 key,
                 lambda: workflow.certify_design(
-                    st.target_freq_hz, st.target_zeta, st.dt_s, plant=self.source.plant_file, plant_path=self.source.path
+                    st.target_freq_hz,
+                    st.target_zeta,
+                    st.dt_s,
+                    plant=self.source.plant_file,
+                    plant_path=self.source.path,
                 ),
                 _PER_DESIGN_CACHE,
             )
