@@ -5,7 +5,8 @@ it names), [geometry] (computed from those), [assumed] (a typical value for such
 given in the paper), [calibrated] (fitted once, by ``python -m rdht.twin.calibrate``, so that
 the twin's clamped chirp identified by the paper's criterion gives Table I; only the hose
 length changes between the three rows) or [calibrated to fig. N] (chosen inside the range its
-comment states so that what the paper's fig. N shows comes out: fig. 8's backdrive bounds). :data:`RANGES` gives every
+comment states so that what the paper's fig. N shows comes out: fig. 7's |P_o| with a
+compliant hand, fig. 8's backdrive bounds). :data:`RANGES` gives every
 parameter's physical range and its source; a twin file (:mod:`rdht.twin.twinfile`) and
 ``rdht twin calibrate`` stay inside it.
 """
@@ -129,10 +130,17 @@ class TransmissionParams:
     # the transmitted torque: 2 % of |T_p|.
     output_friction_per_nm: float = 0.02
     output_viscous_friction_nm_s_rad: float = 0.02  # [assumed]
-    # [assumed] Dahl break-away, output side. Fig. 7's |P_o| < 1 for the compliant postures would
-    # take ~3 mrad, but the clamped static test then rings (spikes of several bar as the slow
-    # sine's command returns through zero): kept at 10 mrad until that is understood
-    output_friction_break_away_rad: float = 0.01
+    # Dahl break-away of the output side [calibrated to fig. 7], range 1-5 mrad (24-120 um of
+    # belt and piston travel at r = 23.9 mm): pre-sliding displacements of lubricated and
+    # elastomer contacts are micrometres to a few hundred micrometres (Armstrong-Helouvry,
+    # Dupont & Canudas de Wit, Automatica 30(7), 1994). Fig. 7 is its only witness: a hand
+    # lets the link move ~1 deg against it, and the paper finds |P_o| below 1 for the
+    # compliant postures from this friction. The clamped tests barely move the output (3 mrad
+    # at 15 Nm on the load cell), so fig. 3 cannot see it; the static test's pressure-torque
+    # error grows with it (the friction after the sensors then reaches its Coulomb level), and
+    # the exact Dahl update keeps that test converged at any break-away (the physics tests
+    # check it against 4x the substeps)
+    output_friction_break_away_rad: float = 0.003
     # explicit delay of the command path: constant software/sampling part, plus a part growing
     # with hose length that the line does not produce [calibrated]
     delay_constant_s: float = 2.00227e-3
