@@ -13,13 +13,19 @@ import numpy as np
 from rdht.control import interaction
 from rdht.control.controller import TorqueController
 from rdht.control.tuning import KbPid
-from rdht.model.constants import PAPER_PRINTED_GAINS_150
+from rdht.model.constants import (
+    MOTOR_PEAK_TORQUE_NM,
+    PAPER_PRINTED_GAINS_150,
+    PAPER_TARGET_FREQ_HZ,
+    PAPER_TARGET_ZETA,
+    SAMPLE_PERIOD_S,
+)
 from rdht.model.plant import PlantModel
 from rdht.paper.plots import new_figure, save
 from rdht.twin import human
 from rdht.twin.hri import check_arms, hri_chirp, output_side
 
-TARGET_FREQ_HZ, TARGET_ZETA = 25.0, 0.7071
+TARGET_FREQ_HZ, TARGET_ZETA = PAPER_TARGET_FREQ_HZ, PAPER_TARGET_ZETA
 # the twin check: the elbow's least inertia (the least stable), stiffness and damping across the
 # envelope's unstable corner
 CHECK_STIFFNESS = (40.0, 60.0, 80.0, 100.0, 115.0, 130.0)
@@ -77,12 +83,19 @@ def designs(model) -> dict:
     printed 150 cm gains (kb-form (6), Tustin) with Table I's plant as the predictor's model."""
     out = {
         s: TorqueController.design(
-            model, target_freq_hz=TARGET_FREQ_HZ, target_zeta=TARGET_ZETA, dt=1e-3, torque_limit=19.6, structure=s
+            model,
+            target_freq_hz=TARGET_FREQ_HZ,
+            target_zeta=TARGET_ZETA,
+            dt=SAMPLE_PERIOD_S,
+            torque_limit=MOTOR_PEAK_TORQUE_NM,
+            structure=s,
         )
         for s in TorqueController.structures
     }
     table1 = PlantModel.from_table1(150)  # its delay in the sampled convention at 1 ms
-    out[PAPER] = TorqueController(KbPid(**PAPER_PRINTED_GAINS_150), model=table1, dt=1e-3, torque_limit=19.6)
+    out[PAPER] = TorqueController(
+        KbPid(**PAPER_PRINTED_GAINS_150), model=table1, dt=SAMPLE_PERIOD_S, torque_limit=MOTOR_PEAK_TORQUE_NM
+    )
     return out
 
 
@@ -156,7 +169,7 @@ def compute(model, bench_for, quick: bool = False) -> dict:
     bench = bench_for("hri-chirp")
     params = bench.params
     ctls = designs(model)
-    f = interaction.port_grid_hz(1e-3, n=300)
+    f = interaction.port_grid_hz(SAMPLE_PERIOD_S, n=300)
     # the friction's viscous part alone: the safe verdict's (the least damping), and the chirp's
     # (above ~5 Hz its 0.3 rad/s move the link less than the Dahl break-away: pre-sliding, little
     # dissipation)
