@@ -9,6 +9,14 @@ the friction fitted at the first resonance), the load cell's damping, and the in
 link on the load cell's spring. The linearised twin (``rdht.twin.linear``) answers in
 milliseconds, without noise; the full run's numbers are in ``rdht reproduce``'s metrics.json.
 
+A lighter link moves the mode above the paper's 0-100 Hz chirp. The second part asks what that
+does to the robust certificate (``rdht.control.robust``) on the twin: the model error |dM| of
+the SOPDT fit per band on the linearised twin (above 100 Hz the line's higher modes make it far
+larger than 1), the error the certificate assumes beyond its FRF (the largest bound over the
+FRF's top 10 %, at least 1), and the largest target it certifies from the twin's own chirp
+ending at 100 Hz and at 200 Hz, against the twin's onset (the w_t sweep of
+``rdht.paper.beyond``).
+
 Not a test: ``python studies/second_resonance.py`` prints one row per case.
 """
 
@@ -19,8 +27,12 @@ from dataclasses import replace
 
 import numpy as np
 
-from rdht.model.constants import TABLE_I
-from rdht.twin import paper_bench
+from rdht.control import robust
+from rdht.ident.fit import fit_sopdt
+from rdht.ident.frf import FrequencyResponse
+from rdht.model.constants import SAMPLE_PERIOD_S, TABLE_I
+from rdht.paper import beyond
+from rdht.twin import Bench, paper_bench
 from rdht.twin.linear import linear_model
 
 BAND_HZ = np.linspace(80.0, 100.0, 41)
@@ -51,8 +63,49 @@ def _row(changes: dict) -> str:
     return f"{label}\n    " + "\n    ".join(parts)
 
 
+def _model_error_row(params) -> str:
+    """|dM| of the SOPDT fit (1-80 Hz, sampled) per band on the linearised twin."""
+    lin = linear_model(params)
+    f = np.linspace(1.0, 499.0, 2000)
+    h = lin.frequency_response(f)
+    frf = FrequencyResponse(f, h, np.ones_like(f), np.ones(f.size, dtype=int), sample_period_s=SAMPLE_PERIOD_S)
+    dm = np.abs(h / fit_sopdt(frf, (1.0, 80.0), model="sampled").model_response(f) - 1.0)
+    parts = []
+    for lo, hi in ((1, 80), (80, 100), (100, 150), (150, 250), (250, 499)):
+        m = (f >= lo) & (f < hi)
+        parts.append(f"{lo}-{hi} Hz {np.max(dm[m]):.1f}")
+    return "|dM| max: " + ", ".join(parts)
+
+
+def _certificate_row(params, f1_hz: float) -> str:
+    """The certificate from the twin's 10 s chirp 0-f1_hz (seed 3, as the tests' twin check)."""
+    idn = beyond.identify_twin(Bench(params, seed=3), chirp_s=10.0, f1_hz=f1_hz)
+    beyond_err = robust.default_beyond_band_error(idn.certificate.error)
+    top = {st: idn.certificate.design(st).max_target.max_target_freq_hz for st in beyond.STRUCTURES}
+    tops = ", ".join(f"{st} {v:.1f} Hz" for st, v in top.items())
+    return f"chirp 0-{f1_hz:g} Hz: error assumed beyond it {beyond_err:.2f}; certified max w_t {tops}"
+
+
+def certificate_rows(link_inertias=(0.015, 0.012)) -> list[str]:
+    """Per link inertia: the model error per band, the certificate from chirps to 100 and 200 Hz,
+    and the twin's onset (smith, w_t sweep 10-90 Hz)."""
+    rows = []
+    for j in link_inertias:
+        p = _with(paper_bench(1.5), "output.link_inertia_kg_m2", j)
+        sweep = beyond.twin_sweep(
+            Bench(p, seed=4),
+            beyond.identify_twin(Bench(p, seed=3), chirp_s=10.0).fit.plant,
+            "smith",
+            np.arange(10.0, 90.1, 2.5),
+        )
+        rows.append(f"link_inertia_kg_m2 = {j:g} (150 cm; twin onset, smith: {sweep.onset_hz:g} Hz)")
+        rows += ["    " + _model_error_row(p), "    " + _certificate_row(p, 100.0), "    " + _certificate_row(p, 200.0)]
+    return rows
+
+
 def main() -> None:
-    """Print the excess and the modes for the paper bench and each one-parameter change."""
+    """Print the excess and the modes for the paper bench and each one-parameter change, then
+    the certificate's view of a link mode above the chirp."""
     base = paper_bench()
     ff = base.transmission.hose_friction_factor
     cases = [
@@ -65,6 +118,7 @@ def main() -> None:
     ]
     for c in cases:
         print(_row(c))
+    print("\n".join(certificate_rows()))
 
 
 if __name__ == "__main__":

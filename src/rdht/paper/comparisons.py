@@ -311,8 +311,9 @@ def _cause_second_peak_p(r) -> str:
         f"({k_rot:.0f} Nm/rad at the lever; {f_link:.0f} Hz on its own, rdht/twin/params.py), which the pressure "
         "sensors see through the output pistons' motion: inside 80-100 Hz it lifts |P_p| there, the more the "
         "longer the hose, whose next fluid-column mode comes down toward it (the hose's friction barely damps it: "
-        "it moves little fluid; a link in the light part of its geometric range would move it above 100 Hz: "
-        "studies/second_resonance.py)"
+        "it moves little fluid). The paper gives no mass for its link; one in the light part of the twin's "
+        "geometric range would move the mode above 100 Hz, out of the 0-100 Hz chirps whose FRF the robust "
+        "certificate reads, which would then no longer bound the twin's onset: studies/second_resonance.py)"
     )
 
 

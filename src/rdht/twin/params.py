@@ -254,10 +254,15 @@ class OutputParams:
     # 390 mm aluminium link (0.1-0.2 kg: m L^2 / 3 = 0.005-0.010) and the link-side half of the
     # single-point load cell at its end (0.03-0.05 kg at 0.39 m: 0.0046-0.0076); 0.0097-0.018
     # kg m^2. On the load cell's spring this inertia is the mode fig. 3 shows above 80 Hz in P_o;
-    # at this value it sits at 96 Hz and shows in P_p too (the paper: "hardly"); the range's
-    # light part (0.012) would move it above 100 Hz, out of the twin's 0-100 Hz chirps, whose
-    # error then no longer bounds the robust certificate (rdht.control.robust) at the twin's
-    # onset. Fig. 8's +/-0.2 Nm at 1 Hz (+/-20 deg: 13.8 rad/s^2) would need <= 0.005.
+    # at this value it sits at 96 Hz and shows in P_p too (the paper: "hardly"; the paper gives
+    # no mass for its link). The range's light part (0.012) would move it to 107 Hz, above the
+    # 0-100 Hz chirps (and the 1-100 Hz FRF rdht identify stores) that the robust certificate
+    # (rdht.control.robust) reads: above its FRF the certificate assumes the error at the FRF's
+    # top, 6 with the mode at 96 Hz but 1 with it at 107 Hz, while the line's modes at 121-330
+    # Hz make the twin's true error 12-45 there, so it would certify 125 Hz against the twin's
+    # 40 Hz onset; a chirp to 200 Hz certifies 35 Hz with either link (studies/
+    # second_resonance.py). Fig. 8's +/-0.2 Nm at 1 Hz (+/-20 deg: 13.8 rad/s^2) would need
+    # <= 0.005, below the geometric range.
     link_inertia_kg_m2: float = 0.015
     handle_mass_kg: float = 0.1  # [assumed] handle behind the load cell (not in the clamped test)
     lever_m: float = LOAD_CELL_LEVER_M  # [paper] b = 390 mm
