@@ -113,6 +113,8 @@ def main() -> None:
         {"transmission.hose_friction_factor": ff * math.sqrt(95.0 / 32.0)},
         {"output.load_cell_damping_n_s_m": 10.0},
         {"output.link_inertia_kg_m2": 0.010},
+        {"output.link_inertia_kg_m2": 0.012},
+        {"output.link_inertia_kg_m2": 0.013},
         {"output.link_inertia_kg_m2": 0.015},
         {"output.link_inertia_kg_m2": 0.015, "transmission.hose_friction_factor": ff * math.sqrt(95.0 / 32.0)},
     ]
