@@ -23,7 +23,7 @@ from rdht.control import kernel as ctl_kernel
 from rdht.control.controller import TorqueController
 from rdht.ident import excitation
 
-from . import physics
+from . import normals, physics
 from .human import POSTURES, ArmImpedance, JointArm
 from .params import TwinParams, paper_bench
 
@@ -43,9 +43,9 @@ class OutputCondition:
 
     def reference(self, n_samples: int, dt: float) -> np.ndarray:
         """The tip's reference angle (rad) at the ``n_samples + 1`` tick edges of a run."""
-        t = np.arange(n_samples + 1) * dt
         if self.motion_amplitude_rad == 0.0:
             return np.zeros(n_samples + 1)
+        t = np.arange(n_samples + 1) * dt
         return self.motion_amplitude_rad * np.sin(2 * np.pi * self.motion_freq_hz * t)
 
 
@@ -177,13 +177,17 @@ class Bench:
         """The sample period, s."""
         return self.params.sample_period_s
 
-    def _noise(self, n: int) -> np.ndarray:
+    def _noise_std(self) -> np.ndarray:
+        """The sensors' noise (standard deviations of p_A, p_B in Pa and F_o in N)."""
         s = self.params.sensors
+        return np.array([s.pressure_noise_pa, s.pressure_noise_pa, s.load_cell_noise_n])
+
+    def _noise(self, n: int) -> np.ndarray:
+        """The sensors' noise of ``n`` ticks, (n, 3), drawn as :func:`physics.run_drawing` draws it."""
         if not self.noise:
             return np.zeros((n, 3))
-        # scaled in place, in one broadcast pass over the (n, 3) draws
         z = self._rng.standard_normal((n, 3))
-        z *= np.array([s.pressure_noise_pa, s.pressure_noise_pa, s.load_cell_noise_n])
+        z *= self._noise_std()
         return z
 
     def run(
@@ -252,6 +256,12 @@ class Bench:
         log = rows.T
         if controller is not None and external is not None:
             _run_external(p, x, ring, k0, sp, ref, self._noise(n), external, log, p[physics.P_DT])
+        elif self.noise:  # the noise drawn inside the compiled loop, the same stream as _noise
+            words = normals.take(self._rng)
+            physics.run_drawing(
+                p, x, ring, k0, cmd, sp, ref, words, self._noise_std(), controller is not None, ctl, log
+            )
+            normals.give_back(self._rng, words)
         else:
             physics.run(p, x, ring, k0, cmd, sp, ref, self._noise(n), controller is not None, ctl, log)
         ch = dict(zip(physics.CHANNELS, rows, strict=True))
