@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 from llvmlite import ir
+from numba import config as numba_config
 from numba import njit, types
 from numba.extending import intrinsic
 
@@ -27,6 +28,15 @@ _MASK64 = (1 << 64) - 1
 _WI, _KI, _FI = wi_double.copy(), ki_double.copy(), fi_double.copy()
 _NOR_R, _NOR_INV_R = float(ziggurat_nor_r), float(ziggurat_nor_inv_r)
 _TO_UNIT = 1.0 / 9007199254740992.0  # 2^-53: the top 53 bits of a draw as a double in [0, 1)
+
+
+def _pcg64_next_py(hi, lo, inc_hi, inc_lo):
+    """:func:`_pcg64_next` in Python integers (what runs with numba's JIT disabled)."""
+    state = (((int(hi) << 64) | int(lo)) * _MULTIPLIER + ((int(inc_hi) << 64) | int(inc_lo))) & ((1 << 128) - 1)
+    new_hi, new_lo = state >> 64, state & _MASK64
+    xored, rot = new_hi ^ new_lo, new_hi >> 58
+    out = ((xored >> rot) | (xored << (-rot & 63))) & _MASK64
+    return np.uint64(new_hi), np.uint64(new_lo), np.uint64(out)
 
 
 @intrinsic
@@ -53,6 +63,10 @@ def _pcg64_next(typingctx, hi, lo, inc_hi, inc_lo):
         return context.make_tuple(builder, signature.return_type, [new_hi, new_lo, out])
 
     return sig, codegen
+
+
+if numba_config.DISABLE_JIT:  # an intrinsic has no Python body: the same step in Python integers
+    _pcg64_next = _pcg64_next_py
 
 
 @njit(cache=True, nogil=True, inline="always")
