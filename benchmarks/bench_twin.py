@@ -5,7 +5,9 @@ Target: >= 3000x faster than real time on one core (the idle run; the loaded run
 core with busy processes and is shown beside it), so a calibration's many runs stay short.
 Where a tick's CPU time goes is shown beside it: the compiled loop alone (``physics.run`` on
 prepared arrays, without Bench.run's noise draws and log arrays), with the controller kernel and
-open loop. Compile time is measured separately: a fresh process with an empty numba cache
+open loop. Since the host's speed varies by the hour, the same child measures a machine reference
+on code that never changes (a pure-Python sum and a fixed compiled chain of multiply-adds); the
+target stays absolute. Compile time is measured separately: a fresh process with an empty numba cache
 (compile) and one with the cache filled (load).
 
     python benchmarks/bench_twin.py
@@ -59,7 +61,23 @@ for _ in range(int(sys.argv[2])):
         c2 = time.thread_time()
         physics.run(p, x, ring, 0, sp, sp, ref, zeros3, mode == "closed", state, log)
         kernel_cpu[mode].append(time.thread_time() - c2)
-print(json.dumps({"import_s": import_s, "first_call_s": first_s, "run_s": min(runs), "runs_s": runs, "cpu_s": cpu,
+# the machine's speed in the same process, code that never changes: pure Python (the sum the
+# host's speed is quoted by) and a fixed compiled chain of dependent multiply-adds (the kind of
+# work a tick is made of), so a reader sees whether a change in the factor is the code or the host
+from numba import njit
+@njit(cache=False)
+def _chain(n):
+    a, b = 0.5, 0.25
+    for _ in range(n):
+        a = a * 0.999 + b
+        b = b * 0.998 - a * 1e-3
+    return a + b
+_chain(10)
+ref_py, ref_nb = [], []
+for _ in range(int(sys.argv[2])):
+    c2 = time.thread_time(); sum(range(10**7)); ref_py.append(time.thread_time() - c2)
+    c2 = time.thread_time(); _chain(10**7); ref_nb.append((time.thread_time() - c2) / 10**7)
+print(json.dumps({"ref_python_s": ref_py, "ref_chain_s": ref_nb, "import_s": import_s, "first_call_s": first_s, "run_s": min(runs), "runs_s": runs, "cpu_s": cpu,
                   "kernel_closed_cpu_s": kernel_cpu["closed"], "kernel_open_cpu_s": kernel_cpu["open"],
                   "seconds": seconds}))
 """
@@ -75,8 +93,9 @@ def child(seconds: float, env_extra: dict, repeat: int = 3) -> dict:
 
 
 def _measure(cache: str, repeat: int) -> tuple[np.ndarray, ...]:
-    """(compiled s per tick, pure-Python s per tick, compiled CPU s per tick, and the CPU s per
-    tick of the compiled loop alone, closed and open loop), over ``repeat`` runs."""
+    """(compiled s per tick, pure-Python s per tick, compiled CPU s per tick, the CPU s per
+    tick of the compiled loop alone, closed and open loop, and the machine references: CPU s of
+    a pure-Python ``sum(range(10**7))`` and per step of a fixed compiled chain), over ``repeat`` runs."""
     warm = child(100.0, {"NUMBA_CACHE_DIR": cache}, repeat)
     py = child(0.5, {"NUMBA_DISABLE_JIT": "1"}, max(2, repeat // 2))
     per_tick = warm["seconds"] * 1000
@@ -86,6 +105,8 @@ def _measure(cache: str, repeat: int) -> tuple[np.ndarray, ...]:
         np.array(warm["cpu_s"]) / per_tick,
         np.array(warm["kernel_closed_cpu_s"]) / per_tick,
         np.array(warm["kernel_open_cpu_s"]) / per_tick,
+        np.array(warm["ref_python_s"]),
+        np.array(warm["ref_chain_s"]),
     )
 
 
@@ -94,9 +115,9 @@ def main(repeat: int = 3, n_load: int = 2) -> list[Row]:
     with tempfile.TemporaryDirectory() as cache:
         cold_i = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1)
         cached_i = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1)
-        c_i, p_i, u_i, kc_i, ko_i = _measure(cache, repeat)
+        c_i, p_i, u_i, kc_i, ko_i, rp_i, rc_i = _measure(cache, repeat)
         with cpu_load(n_load):
-            c_l, p_l, u_l, kc_l, ko_l = _measure(cache, repeat)
+            c_l, p_l, u_l, kc_l, ko_l, rp_l, rc_l = _measure(cache, repeat)
             cached_l = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1)
     rt_i, rt_l = 1e-3 / c_i, 1e-3 / c_l
     # "on one core": the run's own CPU time (thread_time), which other processes on a shared
@@ -110,9 +131,12 @@ def main(repeat: int = 3, n_load: int = 2) -> list[Row]:
         Row("compiled twin + controller, real-time factor (wall clock)", "x", rt_i, rt_l),
         Row("compiled, per 1 kHz tick", "ns", c_i, c_l, scale=1e9),
         # where a tick's CPU time goes: the compiled loop alone, with and without the controller
-        # (the rest of Bench.run is its noise draws and log arrays)
+        # (the rest of Bench.run is its noise draws, inside the loop, and its log arrays)
         Row("  of which the compiled loop, twin + controller (CPU)", "ns", kc_i, kc_l, scale=1e9),
         Row("  of which the twin alone, open loop (CPU)", "ns", ko_i, ko_l, scale=1e9),
+        # the host's speed, measured beside the factor on code that never changes
+        Row("machine reference: pure-Python sum(range(10**7)) (CPU)", "s", rp_i, rp_l),
+        Row("machine reference: fixed compiled chain, per multiply-add pair (CPU)", "ns", rc_i, rc_l, scale=1e9),
         Row("baseline: same loop in pure Python, per tick", "us", p_i, p_l, scale=1e6),
         Row("pure Python / compiled (speed ratio)", "x", np.median(p_i) / c_i, np.median(p_l) / c_l),
         Row("numba compile, empty cache (first call)", "s", np.array([cold_i["first_call_s"]]), np.array([])),

@@ -73,7 +73,8 @@ if numba_config.DISABLE_JIT:  # an intrinsic has no Python body: the same step i
 def _unit(hi, lo, inc_hi, inc_lo):
     """(hi, lo, u): one draw as a double in [0, 1) (numpy's next_double: the top 53 bits)."""
     hi, lo, r = _pcg64_next(hi, lo, inc_hi, inc_lo)
-    return hi, lo, np.float64(r >> np.uint64(11)) * _TO_UNIT
+    # below 2^53: converted as a signed integer, one instruction instead of the unsigned sequence
+    return hi, lo, np.float64(np.int64(r >> np.uint64(11))) * _TO_UNIT
 
 
 @njit(cache=True, nogil=True)
@@ -105,7 +106,7 @@ def standard_normal(hi, lo, inc_hi, inc_lo):
         idx = np.intp(r & np.uint64(0xFF))
         r = r >> np.uint64(8)
         rabs = (r >> np.uint64(1)) & np.uint64(0x000FFFFFFFFFFFFF)
-        x = np.float64(rabs) * _WI[idx]
+        x = np.float64(np.int64(rabs)) * _WI[idx]  # rabs < 2^52: exact as a signed integer
         if r & np.uint64(1):
             x = -x
         if rabs < _KI[idx]:
