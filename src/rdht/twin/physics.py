@@ -642,26 +642,6 @@ def sense(p, x, th_ref, w_ref, noise, out):
     out[C_TP_TRUE], out[C_THO], out[C_TO_TRUE], out[C_TM] = m[5], m[6], m[7], m[8]
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _tick(p, x, ring, head, k, commands, setpoint, theta_ref, n_a, n_b, n_f, closed_loop, ctl, log, lines):
-    """Tick ``k`` of :func:`run`: sample the sensors (noise ``n_a``, ``n_b``, ``n_f`` in Pa, Pa,
-    N), log, command, advance. Returns the ring position of the next tick's command."""
-    q_a, v_a, q_b, v_b = lines
-    w_ref = (theta_ref[k + 1] - theta_ref[k]) / p[P.dt]
-    pa, pb = _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o])
-    m = _measure(p, x, pa, pb, theta_ref[k], w_ref, n_a, n_b, n_f)
-    log[k, C_TP], log[k, C_TO], log[k, C_PA], log[k, C_PB], log[k, C_THM] = m[0], m[1], m[2], m[3], m[4]
-    log[k, C_TP_TRUE], log[k, C_THO], log[k, C_TO_TRUE], log[k, C_TM] = m[5], m[6], m[7], m[8]
-    if closed_loop:
-        u = ctl_kernel.step(ctl, setpoint[k], m[0])
-    else:
-        u = commands[k]
-    log[k, C_TD] = u
-    ring[head] = u
-    _step(p, x, ring, theta_ref[k], theta_ref[k + 1], q_a, v_a, q_b, v_b)
-    return head + 1 if head + 1 < ring.size else 0
-
-
 @njit(cache=True, nogil=True, error_model="numpy")
 def _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, words, noise_std, closed_loop, ctl, log):
     """The loop of :func:`run` and :func:`run_drawing`: the sensors' noise from ``noise[k]``,
