@@ -345,7 +345,7 @@ def _sincos(x):
     return -c, s
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _quantize(x, q, inv_q):
     """``x`` rounded to the nearest multiple of the step ``q`` (``inv_q`` = 1 / q; q = 0: as is)."""
     return q * math.floor(x * inv_q + 0.5) if q > 0 else x
@@ -376,7 +376,7 @@ def _dahl_step(f, dtheta, f_c, inv_theta_c):
     return target - (target - f) * math.exp(-a)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def load_cell_force(p, x, th_ref, w_ref):
     """Force through the load cell, N (what holds the tip pulling back on the link)."""
     b = p[P.lever]
@@ -604,7 +604,7 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b):
     x[X.tip_pos], x[X.tip_vel], x[X.tick] = tip_p, tip_v, tick
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _measure(p, x, pa, pb, th_ref, w_ref, n_a, n_b, n_f):
     """The sensors' readings and the true values, as a tuple in :data:`CHANNELS` order from
     T_p on (T_d is the command, not a reading); ``pa``, ``pb`` the distal pressures, Pa."""
