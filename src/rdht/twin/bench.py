@@ -138,6 +138,10 @@ class Bench:
         and the experiment's name), so adding or reordering runs never changes another's.
     noise : bool
         False gives a noise-free bench (ideal sensors: no noise, offset, gain error).
+
+    A bench's runs draw their noise from its one generator in turn (inside the compiled loop,
+    which takes the generator's state and hands it back): run one bench from one thread at a
+    time, and give parallel runs a bench each.
     """
 
     def __init__(

@@ -316,12 +316,12 @@ _S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.9841
 _S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
 _C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
 _C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
-_SINCOS_MAX = 1.0e5  # |k| < 2^17 there: the reduction's products stay exact
+_SINCOS_MAX = 1.0e5  # |k| < 2^16 there: the reduction's products stay exact
 
 
 @njit(cache=True, nogil=True, inline="always")
 def _sincos(x):
-    """(sin x, cos x), within an ulp or two of ``math.sin`` / ``math.cos``, for the price of one
+    """(sin x, cos x), within an ulp of ``math.sin`` / ``math.cos``, for about the price of one
     of them: the cogging's phase, per sample on the rotor's chain of dependent operations."""
     if not (abs(x) < _SINCOS_MAX):
         return math.sin(x), math.cos(x)
@@ -642,6 +642,9 @@ def sense(p, x, th_ref, w_ref, noise, out):
     out[C_TP_TRUE], out[C_THO], out[C_TO_TRUE], out[C_TM] = m[5], m[6], m[7], m[8]
 
 
+_U0 = np.uint64(0)
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, words, noise_std, closed_loop, ctl, log):
     """The loop of :func:`run` and :func:`run_drawing`: the sensors' noise from ``noise[k]``,
@@ -677,9 +680,6 @@ def _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, words, noise_std,
         _step(p, x, ring, theta_ref[k], theta_ref[k + 1], q_a, v_a, q_b, v_b)
     if drawing:
         words[0], words[1] = hi, lo
-
-
-_U0 = np.uint64(0)
 
 
 @njit(cache=True, nogil=True)
