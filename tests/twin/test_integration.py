@@ -1,6 +1,5 @@
 """The twin's time integration: converged at its default substeps, and the kernel's
-line bookkeeping (the lines' views made once per run) equal to stepping tick by tick, and its
-cogging phase's sine and cosine equal to math's."""
+line bookkeeping (the lines' views made once per run) equal to stepping tick by tick."""
 
 import math
 from dataclasses import replace
@@ -80,32 +79,3 @@ def test_dahl_step_is_the_exact_exponential_update(a, f):
         assert abs(physics._dahl(f, dtheta, f_c, theta_c) - exact) <= bound
     assert physics._dahl(f, 0.0, f_c, theta_c) == f
     assert physics._dahl(f, 1e-3, 0.0, theta_c) == 0.0  # no friction: nothing to carry
-
-
-def test_sincos_is_math_sin_and_cos_within_an_ulp():
-    """The cogging's sine and cosine from one argument reduction: within one ulp of math.sin /
-    math.cos (the reduction by pi/2 in three parts and the msun kernels are accurate to < 1 ulp),
-    at multiples of pi/2 (where the reduced argument vanishes) and over the motor's range of
-    30 periods per revolution times a few turns, and math's own values beyond its range."""
-    from numba import njit
-
-    @njit
-    def many(xs, s, c):
-        for i in range(xs.size):
-            s[i], c[i] = physics._sincos(xs[i])
-
-    rng = np.random.default_rng(0)
-    xs = np.concatenate(
-        [
-            rng.uniform(-2000.0, 2000.0, 20000),
-            rng.uniform(-1.0, 1.0, 2000),
-            np.arange(-300, 301) * (math.pi / 2),
-            [0.0, 1e-300, 3e5, -7e8],
-        ]
-    )
-    s, c = np.empty_like(xs), np.empty_like(xs)
-    many(xs, s, c)
-    for got, fn in ((s, math.sin), (c, math.cos)):
-        want = np.array([fn(v) for v in xs])
-        ulp = np.array([math.ulp(abs(w)) for w in want])
-        assert np.all(np.abs(got - want) <= ulp)

@@ -23,7 +23,7 @@ from rdht.control import kernel as ctl_kernel
 from rdht.control.controller import TorqueController
 from rdht.ident import excitation
 
-from . import normals, physics
+from . import physics
 from .human import POSTURES, ArmImpedance, JointArm
 from .params import TwinParams, paper_bench
 
@@ -261,11 +261,9 @@ class Bench:
         if controller is not None and external is not None:
             _run_external(p, x, ring, k0, sp, ref, self._noise(n), external, log, p[physics.P_DT])
         elif self.noise:  # the noise drawn inside the compiled loop, the same stream as _noise
-            words = normals.take(self._rng)
             physics.run_drawing(
-                p, x, ring, k0, cmd, sp, ref, words, self._noise_std(), controller is not None, ctl, log
+                p, x, ring, k0, cmd, sp, ref, self._rng, self._noise_std(), controller is not None, ctl, log
             )
-            normals.give_back(self._rng, words)
         else:
             physics.run(p, x, ring, k0, cmd, sp, ref, self._noise(n), controller is not None, ctl, log)
         ch = dict(zip(physics.CHANNELS, rows, strict=True))

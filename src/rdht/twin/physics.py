@@ -40,7 +40,6 @@ from numba import njit
 
 from rdht.control import kernel as ctl_kernel
 
-from . import normals
 from .params import TwinParams
 
 # --- the one declared layout of the flat arrays ------------------------------------------------
@@ -307,44 +306,6 @@ _SIXTH, _TWENTYFOURTH = 1.0 / 6.0, 1.0 / 24.0
 _FAST = {"contract", "reassoc", "arcp", "nsz"}
 
 
-# sin and cos sharing one argument reduction (FreeBSD's msun: the Cody-Waite reduction by
-# pi/2 in three parts of 33 bits, so that k * part is exact for |k| < 2^20, and its kernels
-# k_sin.c / k_cos.c on [-pi/4, pi/4], each within 1 ulp); math.sin and math.cos beyond
-_PIO2_1, _PIO2_2, _PIO2_2T = 1.57079632673412561417e00, 6.07710050630396597660e-11, 2.02226624879595063154e-21
-_INV_PIO2 = 6.36619772367581382433e-01
-_S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
-_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
-_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
-_C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
-_SINCOS_MAX = 1.0e5  # |k| < 2^16 there: the reduction's products stay exact
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _sincos(x):
-    """(sin x, cos x), within an ulp of ``math.sin`` / ``math.cos``, for about the price of one
-    of them: the cogging's phase, per sample on the rotor's chain of dependent operations."""
-    if not (abs(x) < _SINCOS_MAX):
-        return math.sin(x), math.cos(x)
-    k = math.floor(x * _INV_PIO2 + 0.5)
-    r = ((x - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_2T
-    z = r * r
-    w = z * z
-    rs = _S2 + z * (_S3 + z * _S4) + z * w * (_S5 + z * _S6)
-    s = r + z * r * (_S1 + z * rs)
-    rc = z * (_C1 + z * (_C2 + z * _C3)) + w * w * (_C4 + z * (_C5 + z * _C6))
-    hz = 0.5 * z
-    one_hz = 1.0 - hz
-    c = one_hz + (((1.0 - one_hz) - hz) + z * rc)
-    q = k - 4.0 * math.floor(0.25 * k)  # the quadrant, 0 to 3
-    if q == 0.0:
-        return s, c
-    if q == 1.0:
-        return c, -s
-    if q == 2.0:
-        return -s, -c
-    return -c, s
-
-
 @njit(cache=True, nogil=True, inline="always")
 def _quantize(x, q, inv_q):
     """``x`` rounded to the nearest multiple of the step ``q`` (``inv_q`` = 1 / q; q = 0: as is)."""
@@ -555,7 +516,7 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b):
     # cogging and its compensation: sin(n theta) once per sample, then its first-order
     # expansion in the angle travelled (the motor turns far less than a cogging period per ms)
     th0 = th_m
-    s_cog, c_cog = _sincos(cog_n * th0)
+    s_cog, c_cog = math.sin(cog_n * th0), math.cos(cog_n * th0)
     s_cmp = cog_g * cog_a * (s_cog * p[P.cog_cp] + c_cog * p[P.cog_sp])
     c_cmp = cog_g * cog_a * (c_cog * p[P.cog_cp] - s_cog * p[P.cog_sp])
     a0, u0, u1, edge = _delayed_commands(ring, tick, p[P.d_sub], nsub)
@@ -642,44 +603,24 @@ def sense(p, x, th_ref, w_ref, noise, out):
     out[C_TP_TRUE], out[C_THO], out[C_TO_TRUE], out[C_TM] = m[5], m[6], m[7], m[8]
 
 
-_U0 = np.uint64(0)
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, words, noise_std, closed_loop, ctl, log):
-    """The loop of :func:`run` and :func:`run_drawing`: the sensors' noise from ``noise[k]``,
-    or (``words`` not empty) drawn per tick from the PCG64 state ``words`` and scaled."""
-    n = commands.size
-    nring = ring.size
-    head = k0 % nring  # where the ring stores this tick's command
-    dt = p[P.dt]
-    q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
-    drawing = words.size > 0
-    hi, lo, inc_hi, inc_lo = (words[0], words[1], words[2], words[3]) if drawing else (_U0, _U0, _U0, _U0)
-    s_a, s_b, s_f = noise_std[0], noise_std[1], noise_std[2]
-    for k in range(n):
-        if drawing:  # in the order of rng.standard_normal((n, 3)): p_A, p_B, F_o
-            hi, lo, z_a = normals.standard_normal(hi, lo, inc_hi, inc_lo)
-            hi, lo, z_b = normals.standard_normal(hi, lo, inc_hi, inc_lo)
-            hi, lo, z_f = normals.standard_normal(hi, lo, inc_hi, inc_lo)
-            n_a, n_b, n_f = z_a * s_a, z_b * s_b, z_f * s_f
-        else:
-            n_a, n_b, n_f = noise[k, 0], noise[k, 1], noise[k, 2]
-        w_ref = (theta_ref[k + 1] - theta_ref[k]) / dt
-        pa, pb = _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o])
-        m = _measure(p, x, pa, pb, theta_ref[k], w_ref, n_a, n_b, n_f)
-        log[k, C_TP], log[k, C_TO], log[k, C_PA], log[k, C_PB], log[k, C_THM] = m[0], m[1], m[2], m[3], m[4]
-        log[k, C_TP_TRUE], log[k, C_THO], log[k, C_TO_TRUE], log[k, C_TM] = m[5], m[6], m[7], m[8]
-        if closed_loop:
-            u = ctl_kernel.step(ctl, setpoint[k], m[0])
-        else:
-            u = commands[k]
-        log[k, C_TD] = u
-        ring[head] = u
-        head = head + 1 if head + 1 < nring else 0
-        _step(p, x, ring, theta_ref[k], theta_ref[k + 1], q_a, v_a, q_b, v_b)
-    if drawing:
-        words[0], words[1] = hi, lo
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _tick(p, x, ring, head, k, u_open, setpoint, theta_ref, n_a, n_b, n_f, closed_loop, ctl, log, q_a, v_a, q_b, v_b):
+    """One tick of the loop with the sensors' noise (n_a, n_b, n_f) (Pa, Pa, N): measure, log,
+    the command (``u_open`` open loop, else the kernel's), store it in the ring, step the plant.
+    Returns the ring's next head."""
+    w_ref = (theta_ref[k + 1] - theta_ref[k]) / p[P.dt]
+    pa, pb = _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o])
+    m = _measure(p, x, pa, pb, theta_ref[k], w_ref, n_a, n_b, n_f)
+    log[k, C_TP], log[k, C_TO], log[k, C_PA], log[k, C_PB], log[k, C_THM] = m[0], m[1], m[2], m[3], m[4]
+    log[k, C_TP_TRUE], log[k, C_THO], log[k, C_TO_TRUE], log[k, C_TM] = m[5], m[6], m[7], m[8]
+    if closed_loop:
+        u = ctl_kernel.step(ctl, setpoint[k], m[0])
+    else:
+        u = u_open
+    log[k, C_TD] = u
+    ring[head] = u
+    _step(p, x, ring, theta_ref[k], theta_ref[k + 1], q_a, v_a, q_b, v_b)
+    return head + 1 if head + 1 < ring.size else 0
 
 
 @njit(cache=True, nogil=True)
@@ -688,17 +629,65 @@ def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, 
     controller kernel ``ctl`` on (setpoint[k], measured T_p). Writes ``log[k, channel]``.
     ``theta_ref`` has one more sample than the run (tip reference angle at each tick edge);
     ``noise[k]`` holds the sensors' noise of tick k for (p_A, p_B, F_o) in Pa, Pa, N."""
-    no_words, unit_std = np.zeros(0, dtype=np.uint64), np.ones(3)
-    _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, no_words, unit_std, closed_loop, ctl, log)
+    q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
+    head = k0 % ring.size  # where the ring stores this tick's command
+    for k in range(commands.size):
+        head = _tick(
+            p,
+            x,
+            ring,
+            head,
+            k,
+            commands[k],
+            setpoint,
+            theta_ref,
+            noise[k, 0],
+            noise[k, 1],
+            noise[k, 2],
+            closed_loop,
+            ctl,
+            log,
+            q_a,
+            v_a,
+            q_b,
+            v_b,
+        )
 
 
 @njit(cache=True, nogil=True)
-def run_drawing(p, x, ring, k0, commands, setpoint, theta_ref, words, noise_std, closed_loop, ctl, log):
-    """:func:`run` with the sensors' noise drawn per tick inside the loop: standard normals for
-    (p_A, p_B, F_o), in that order, from the PCG64 state ``words`` (:func:`.normals.take`,
-    advanced in place), times ``noise_std`` (Pa, Pa, N). The same numbers as
-    ``rng.standard_normal((n, 3)) * noise_std`` handed to :func:`run`."""
-    _run(p, x, ring, k0, commands, setpoint, theta_ref, np.zeros((0, 3)), words, noise_std, closed_loop, ctl, log)
+def run_drawing(p, x, ring, k0, commands, setpoint, theta_ref, rng, noise_std, closed_loop, ctl, log):
+    """:func:`run` with the sensors' noise drawn per tick inside the loop from the NumPy
+    Generator ``rng`` (numba's support of ``Generator.standard_normal``, which advances ``rng``
+    itself): standard normals for (p_A, p_B, F_o), in that order, times ``noise_std`` (Pa, Pa,
+    N). The same numbers as ``rng.standard_normal((n, 3)) * noise_std`` handed to :func:`run`,
+    without the (n, 3) array."""
+    q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
+    head = k0 % ring.size
+    s_a, s_b, s_f = noise_std[0], noise_std[1], noise_std[2]
+    for k in range(commands.size):
+        n_a = rng.standard_normal() * s_a  # in the order of rng.standard_normal((n, 3))
+        n_b = rng.standard_normal() * s_b
+        n_f = rng.standard_normal() * s_f
+        head = _tick(
+            p,
+            x,
+            ring,
+            head,
+            k,
+            commands[k],
+            setpoint,
+            theta_ref,
+            n_a,
+            n_b,
+            n_f,
+            closed_loop,
+            ctl,
+            log,
+            q_a,
+            v_a,
+            q_b,
+            v_b,
+        )
 
 
 def settle(p: np.ndarray, x: np.ndarray, ring: np.ndarray, command: float, n_samples: int) -> int:
