@@ -43,13 +43,15 @@ from rdht.control.adaptive import AdaptSettings
 from rdht.control.controller import TorqueController
 from rdht.ident.fit import fit_sopdt
 from rdht.ident.frf import estimate_frf
+from rdht.model.constants import MOTOR_PEAK_TORQUE_NM, SAMPLE_PERIOD_S
+from rdht.model.constants import PAPER_TARGET_FREQ_HZ as TARGET_HZ
+from rdht.model.constants import PAPER_TARGET_ZETA as TARGET_ZETA
 from rdht.twin import Bench
 from rdht.twin import scenarios as S
 from rdht.twin.adaptive_sim import ordinary_setpoint, run_scenario, tracking_error_rms
 
-TARGET_HZ, TARGET_ZETA = 25.0, 0.7071
-DT = 1e-3
-LIMIT = 19.6
+DT = SAMPLE_PERIOD_S
+LIMIT = MOTOR_PEAK_TORQUE_NM
 FREQ_TOL, DELAY_TOL_SAMPLES = 0.03, 0.25
 RINGING_RMS_NM = 0.2
 

@@ -13,7 +13,9 @@ import os
 
 import numpy as np
 
-TARGET_HZ, TARGET_ZETA = 25.0, 0.7071
+from rdht.model.constants import PAPER_TARGET_FREQ_HZ as TARGET_HZ
+from rdht.model.constants import PAPER_TARGET_ZETA as TARGET_ZETA
+
 SCENARIOS = ("posture", "warmup", "delay-step")
 
 
