@@ -166,34 +166,31 @@ class Estimate:
 
 
 def _fir_normal_equations(r: np.ndarray, u: np.ndarray, taps: int) -> tuple[np.ndarray, np.ndarray]:
-    """Gram matrix (its upper triangle: the lower is zero) and right-hand side of
+    """Gram matrix (its upper triangle: the lower holds no meaning) and right-hand side of
     u[k] = sum_j h_j r[k - j] + c over k >= taps - 1.
 
-    The Gram of FIR regressors is shift-structured: G[i, i+m] = G[i-1, i-1+m] + r[taps-1-i]
-    r[taps-1-i-m] - r[n-i] r[n-i-m], so it follows exactly from its first row (a correlation)
-    and cumulative sums of those corrections down each diagonal, in O(n taps + taps^2) instead
-    of the O(n taps^2) of forming it from the regressors."""
-    from numpy.lib.stride_tricks import as_strided, sliding_window_view
+    The Gram of FIR regressors is shift-structured: G[i, i+m] = G[i-1, i-1+m] + a_i a_{i+m}
+    - b_i b_{i+m} with a_i = r[taps-1-i] and b_i = r[n-i], so it follows exactly from its first
+    row (a correlation) and cumulative sums of the rank-two corrections a a' - b b' down each
+    diagonal, in O(n taps + taps^2) instead of the O(n taps^2) of forming it from the
+    regressors. The diagonals are walked in place: a view whose row stride is one row plus
+    one element lays row i of the view on the i-th superdiagonal's elements (its entries past
+    a row's end fall on the lower triangle or on padding)."""
+    from numpy.lib.stride_tricks import as_strided
 
     n = r.size
     first = np.correlate(r, r[taps - 1 :], "valid")[::-1]  # G[0, m] = sum_k r[k] r[k - m]
-    # q[l] = r[taps-1-l] and w[l] = r[n-l], zero-padded: the corrections of step l at lag m
-    # are q[l] q[l+m] - w[l] w[l+m], zero where l + m >= taps (outside the triangle)
-    q = np.zeros(2 * taps)
-    q[:taps] = r[taps - 1 :: -1] if taps <= n else 0.0
-    w = np.zeros(2 * taps)
-    w[1:taps] = r[n - 1 : n - taps : -1]
-    steps = q[1:taps, None] * sliding_window_view(q, taps)[1:taps]
-    steps -= w[1:taps, None] * sliding_window_view(w, taps)[1:taps]
-    diag = np.empty((taps, taps))  # diag[i, m] = G[i, i + m] where i + m < taps
-    diag[0] = first
-    np.cumsum(steps, axis=0, out=diag[1:])
-    diag[1:] += first
-    # lay row i shifted right by i (a stride of one row plus one element): the upper triangle
-    z = np.zeros(taps * (2 * taps))
-    as_strided(z, shape=(taps, taps), strides=((2 * taps + 1) * z.itemsize, z.itemsize))[...] = diag
-    gram = np.zeros((taps + 1, taps + 1))
-    gram[:taps, :taps] = np.triu(z.reshape(taps, 2 * taps)[:, :taps])
+    ab = np.zeros((taps, 2))
+    ab[:, 0] = r[taps - 1 :: -1] if taps <= n else 0.0
+    ab[1:, 1] = r[n - 1 : n - taps : -1]
+    corr = np.zeros(taps * (taps + 1))  # the corrections, one row of padding after them
+    np.matmul(ab, ab.T * np.array([[1.0], [-1.0]]), out=corr[: taps * taps].reshape(taps, taps))
+    corr[:taps] = 0.0  # row 0 is the first row itself
+    gram = np.empty((taps + 1, taps + 1))
+    size = corr.itemsize
+    diagonals = as_strided(gram, shape=(taps, taps), strides=((taps + 2) * size, size))  # [i, m] = G[i, i + m]
+    np.cumsum(as_strided(corr, shape=(taps, taps), strides=((taps + 1) * size, size)), axis=0, out=diagonals)
+    diagonals += first
     c = np.concatenate([[0.0], np.cumsum(r)])
     lag = np.arange(taps)
     gram[:taps, taps] = c[n - lag] - c[taps - 1 - lag]  # sum over k of r[k - j]
