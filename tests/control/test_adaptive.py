@@ -342,3 +342,58 @@ def test_a_large_move_is_confirmed_by_the_next_window():
 def test_confirm_is_validated():
     with pytest.raises(InputError, match="confirm must be an integer >= 1, got 0"):
         A.Supervisor(DESIGN, 25.0, 0.7071, DT, confirm=0)
+
+
+@pytest.mark.parametrize("n, taps", [(2000, 330), (600, 120), (362, 120)])
+def test_the_fir_normal_equations_are_the_regressors_gram(n, taps):
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    rng = np.random.default_rng(n)
+    r, u = rng.standard_normal(n), rng.standard_normal(n)
+    # row k of the regressors: r[k], r[k - 1], ..., r[k - taps + 1], 1 for k >= taps - 1
+    reg = np.column_stack([sliding_window_view(r, taps)[:, ::-1], np.ones(n - taps + 1)])
+    gram, rhs = A._fir_normal_equations(r, u, taps)
+    dense = reg.T @ reg
+    # the same products summed in another order: rounding of ~n additions of O(1) terms
+    assert np.triu(gram) == pytest.approx(np.triu(dense), rel=0, abs=1e-10 * n)
+    assert rhs == pytest.approx(reg.T @ u[taps - 1 :], rel=0, abs=1e-10 * n)
+
+
+@pytest.mark.parametrize("th", [(31.0, 0.1, 3.3e-3), (28.0, 0.07, 4.0e-3), (33.0, 0.09, 2.9999e-3)])
+def test_the_search_jacobian_gives_the_costs_gradient(th):
+    # away from the optimum (Kaufman's form is not the residual's full Jacobian there) J'e is
+    # still the gradient of the cost; the last point's steps cross a whole sample of delay
+    r, u, y = closed_loop(TRUE, DESIGN, 1200, 3, 0.02, 0.0)
+    x = A._instrumented_input(r, u, 120)
+    pr = A._Projected(x, y[119:], DT, 12)
+    th = np.array(th)
+    e = pr.residual(th)
+    grad = pr.jacobian(th).T @ e
+    h = np.array([1e-5 * th[0], 1e-5 * th[1], 1e-4 * DT])
+    fd = np.empty(3)
+    for j in range(3):
+        tp, tm = th.copy(), th.copy()
+        tp[j] += h[j]
+        tm[j] -= h[j]
+        fd[j] = 0.25 * (np.sum(pr.residual(tp) ** 2) - np.sum(pr.residual(tm) ** 2)) / h[j]
+    # central differences of a smooth cost (truncation ~(1e-5)^2) against the coefficients'
+    # one-sided differences of 1e-6 (relative error ~1e-6): agree to 1e-4
+    assert grad == pytest.approx(fd, rel=1e-4)
+
+
+def test_the_standard_errors_jacobian_is_the_fitted_responses_derivative():
+    r, u, y = closed_loop(TRUE, DESIGN, 1200, 4, 0.02, 0.0)
+    x = A._instrumented_input(r, u, 120)
+    pr = A._Projected(x, y[119:], DT, 12)
+    th = np.array([30.2, 0.088, 3.55e-3])
+    coef, _ = pr.solve(th)
+    jac = pr.response_jacobian(th)
+    h = np.array([1e-4 * th[0], 1e-4 * th[1], 1e-3 * DT])
+    for j in range(3):
+        tp, tm = th.copy(), th.copy()
+        tp[j] += h[j]
+        tm[j] -= h[j]
+        fd = coef[0] * (pr.basis(tp)[:, 0] - pr.basis(tm)[:, 0]) / (2 * h[j])
+        # the same central difference, of the coefficients instead of the filtered responses:
+        # equal to second order in the step (~1e-8 relative)
+        assert jac[:, j] == pytest.approx(fd, rel=0, abs=1e-6 * np.max(np.abs(fd)))

@@ -46,6 +46,7 @@ and the delay line keeps its commands, so the next command is continuous.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass, field, replace
@@ -207,9 +208,10 @@ def _fir_fit(r: np.ndarray, u: np.ndarray, taps: int) -> np.ndarray:
     from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
     gram, rhs = _fir_normal_equations(r, u, taps)
-    gram[np.diag_indices_from(gram)] *= 1.0 + 1e-9  # keeps an exactly periodic r solvable
+    gram.flat[:: gram.shape[0] + 1] *= 1.0 + 1e-9  # keeps an exactly periodic r solvable
     try:
-        return cho_solve(cho_factor(gram, lower=False, overwrite_a=False), rhs)
+        # the window was checked finite: so is its Gram
+        return cho_solve(cho_factor(gram, lower=False, check_finite=False), rhs, check_finite=False)
     except LinAlgError:
         # an r with next to nothing in some band (a smooth setpoint against a long FIR): the
         # FIR is not determined there, and the minimum-norm solution leaves that part at zero
@@ -279,22 +281,75 @@ def _stretch_taps(n: int, breaks) -> list[int]:
     return [(lengths[0] + 1) // 3, *(m // 2 for m in lengths[1:])]
 
 
-def _unit_response(freq_hz: float, zeta: float, delay_s: float, dt_s: float, x: np.ndarray):
-    """(response of the unit-gain sampled plant to x from rest, its two free responses)."""
+class _Sampled:
+    """The unit-gain sampled plant (2) at (frequency, damping, delay): denominator
+    [1, a1, a2] and the delayed numerator, taps ``start`` to ``start`` + 2."""
+
+    def __init__(self, freq_hz: float, zeta: float, delay_s: float, dt_s: float) -> None:
+        dp = DiscretePlant.from_plant(PlantModel(freq_hz, zeta, delay_s), dt_s)
+        a1, a2, m0, m1, m2, _, _ = dp._coefficients
+        self.den = np.array([1.0, a1, a2])
+        self.start = dp.delay_samples + 1
+        self.num = np.array([m0, m1, m2])
+        self._impulse = {}
+
+    def impulse(self, n: int) -> np.ndarray:
+        """The first ``n`` samples of the denominator's impulse response (a free response)."""
+        if n not in self._impulse:
+            imp = np.zeros(n)
+            imp[0] = 1.0
+            self._impulse = {n: _lfilter(np.ones(1), self.den, imp)}
+        return self._impulse[n]
+
+    def respond(self, x: np.ndarray) -> np.ndarray:
+        """Response to ``x`` from rest."""
+        return _shifted(_lfilter(self.num, self.den, x), self.start)
+
+    def derivative(self, plus: _Sampled, minus: _Sampled, step: float):
+        """(numerator, its first tap, denominator) of (plus - minus) / step: the derivative of
+        the coefficients along one parameter by a difference (the delay may cross a sample,
+        moving the numerator's taps)."""
+        lo = min(plus.start, minus.start)
+        num = np.zeros(max(plus.start, minus.start) + 3 - lo)
+        num[plus.start - lo : plus.start - lo + 3] += plus.num
+        num[minus.start - lo : minus.start - lo + 3] -= minus.num
+        return num / step, lo, (plus.den - minus.den) / step
+
+    def sensitivity(self, x: np.ndarray, response: np.ndarray, derivative) -> np.ndarray:
+        """Derivative of ``response`` (A s = N x + free terms, the free terms' weights fixed)
+        along the coefficients' ``derivative``: A ds = dN x - dA s."""
+        dnum, first, dden = derivative
+        v = _shifted(np.convolve(x, dnum)[: x.size], first)
+        v[1:] -= dden[1] * response[:-1]
+        v[2:] -= dden[2] * response[:-2]
+        return _lfilter(np.ones(1), self.den, v)
+
+
+@functools.lru_cache(maxsize=64)
+def _sampled_grid_point(freq_hz: float, zeta: float, delay_s: float, dt_s: float) -> _Sampled:
+    """:class:`_Sampled` of a point of the coarse search, kept: successive windows on one
+    installed design search the same grid."""
+    return _Sampled(freq_hz, zeta, delay_s, dt_s)
+
+
+def _lfilter(b, a, x):
     from scipy.signal import lfilter
 
-    dp = DiscretePlant.from_plant(PlantModel(freq_hz, zeta, delay_s), dt_s)
-    a1, a2, m0, m1, m2, _, _ = dp._coefficients
-    d = dp.delay_samples
-    den = [1.0, a1, a2]
-    b = np.zeros(d + 4)
-    b[d + 1 : d + 4] = (m0, m1, m2)
-    y = lfilter(b, den, x)
-    imp = np.zeros(x.size)
-    imp[0] = 1.0
-    h1 = lfilter([1.0], den, imp)
-    h2 = np.concatenate([[0.0], h1[:-1]])
-    return y, h1, h2
+    return lfilter(b, a, x)
+
+
+def _shifted(x: np.ndarray, k: int) -> np.ndarray:
+    """``x`` delayed by ``k`` >= 0 samples (zeros first), same length."""
+    out = np.zeros(x.size)
+    out[k:] = x[: x.size - k]
+    return out
+
+
+#: parameter steps of the coefficients' differences, relative (frequency, damping at least
+#: 0.01) and in samples (delay): the Jacobian of the search (one-sided) and of the standard
+#: errors (central)
+_SEARCH_STEPS = (1e-6, 1e-6, 1e-5)
+_ERROR_STEPS = (1e-4, 1e-4, 1e-3)
 
 
 class _Projected:
@@ -302,26 +357,82 @@ class _Projected:
 
     def __init__(self, x: np.ndarray, y: np.ndarray, dt_s: float, skip: int) -> None:
         self.x, self.y, self.dt, self.skip = x, y, dt_s, skip
+        self._last = None
+
+    def _full_basis(self, th, grid: bool = False) -> tuple[_Sampled, np.ndarray]:
+        """The sampled plant and the columns (unit-gain response, its two free responses,
+        offset) over the whole input; ``grid``: ``th`` is a point of the coarse search."""
+        th = tuple(float(v) for v in th)
+        plant = _sampled_grid_point(*th, self.dt) if grid else _Sampled(*th, self.dt)
+        b = np.empty((4, self.x.size))
+        b[0] = plant.respond(self.x)
+        b[1] = plant.impulse(self.x.size)
+        b[2, 0] = 0.0
+        b[2, 1:] = b[1, :-1]
+        b[3] = 1.0
+        return plant, b
 
     def basis(self, th) -> np.ndarray:
         """Columns (unit-gain response, two free responses, offset) from ``skip`` on."""
-        yx, h1, h2 = _unit_response(th[0], th[1], th[2], self.dt, self.x)
-        b = np.column_stack([yx, h1, h2, np.ones(yx.size)])
-        return b[self.skip :]
+        return self._full_basis(th)[1][:, self.skip :].T
 
-    def solve(self, th) -> tuple[np.ndarray, np.ndarray]:
-        """(linear coefficients, residual) at the nonlinear parameters ``th``."""
-        b = self.basis(th)
+    def solve(self, th, grid: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(linear coefficients, residual) at the nonlinear parameters ``th`` (``grid``: a
+        point of the coarse search)."""
+        plant, full = self._full_basis(th, grid)
+        b = full[:, self.skip :]
         yy = self.y[self.skip :]
         # 4 x 4 normal equations (the columns are scaled alike: responses to the same input)
-        gram = b.T @ b
-        gram[np.diag_indices_from(gram)] *= 1.0 + 1e-12
-        coef = np.linalg.solve(gram, b.T @ yy)
-        return coef, yy - b @ coef
+        gram = b @ b.T
+        gram.flat[::5] *= 1.0 + 1e-12
+        coef = np.linalg.solve(gram, b @ yy)
+        self._last = (tuple(th), plant, full, gram, coef)
+        return coef, yy - coef @ b
 
     def residual(self, th) -> np.ndarray:
         """The residual alone (what the nonlinear least squares minimises)."""
         return self.solve(th)[1]
+
+    def _at(self, th):
+        if self._last is None or self._last[0] != tuple(th):
+            self.solve(th)
+        return self._last[1:]
+
+    def _derivatives(self, th, plant: _Sampled, steps, central: bool) -> list:
+        """The coefficients' derivatives along frequency, damping and delay by differences
+        of ``steps`` (relative, relative, samples), the delay's one-sided at zero."""
+        h = np.array([steps[0] * th[0], steps[1] * max(th[1], 1e-2), steps[2] * self.dt])
+        out = []
+        for j in range(3):
+            tp = np.array(th, dtype=float)
+            tp[j] += h[j]
+            tm = np.array(th, dtype=float)
+            if central:
+                tm[j] = max(tm[j] - h[j], 0.0)
+            plus = _Sampled(*tp, self.dt)
+            minus = _Sampled(*tm, self.dt) if central else plant
+            out.append(plant.derivative(plus, minus, tp[j] - tm[j]))
+        return out
+
+    def jacobian(self, th) -> np.ndarray:
+        """Jacobian of :meth:`residual` in (frequency, damping, delay): the projection's
+        (Kaufman's variable-projection form, -(I - P) dB c, whose gradient J'e is exact at
+        every point, as the residual is orthogonal to the columns)."""
+        plant, full, gram, coef = self._at(th)
+        s = coef[:3] @ full[:3]
+        x = coef[0] * self.x
+        d = np.column_stack(
+            [plant.sensitivity(x, s, der)[self.skip :] for der in self._derivatives(th, plant, _SEARCH_STEPS, False)]
+        )
+        b = full[:, self.skip :]
+        return -(d - b.T @ np.linalg.solve(gram, b @ d))
+
+    def response_jacobian(self, th) -> np.ndarray:
+        """Derivative of the fitted response (gain times the unit response) in (frequency,
+        damping, delay), from ``skip`` on, by central differences of the coefficients."""
+        plant, full, _, coef = self._at(th)
+        ders = self._derivatives(th, plant, _ERROR_STEPS, True)
+        return np.column_stack([coef[0] * plant.sensitivity(self.x, full[0], der)[self.skip :] for der in ders])
 
 
 def _newey_west_lags(freq_hz: float, zeta: float, dt_s: float, n: int) -> int:
@@ -363,12 +474,15 @@ def _check_window(r, u, y, dt_s: float, min_samples: int):
     return r, u, y, dt_s
 
 
-def _coarse_start(pr: _Projected, start: PlantModel, dt_s: float, max_delay_s: float) -> tuple:
+def _coarse_start(pr: _Projected, start: PlantModel, dt_s: float, max_delay_s: float, guess=None) -> tuple:
     """Where the polish starts: the delay on a one-sample grid at the start frequency, then the
-    frequency on a 10 % grid at that delay (the cost is smooth in both once near)."""
+    frequency on a 10 % grid at that delay (the cost is smooth in both once near); ``guess``
+    (a plant model, e.g. the previous window's estimate) is one more candidate, the polish's
+    start when it fits best (fewer steps from there to the same optimum)."""
 
-    def cost(th) -> float:
-        return float(np.sum(pr.residual(th) ** 2))
+    def cost(th, grid: bool = True) -> float:
+        e = pr.solve(th, grid)[1]
+        return float(e @ e)
 
     d0 = start.delay_s / dt_s
     th = (start.freq_hz, start.zeta, start.delay_s)
@@ -379,20 +493,17 @@ def _coarse_start(pr: _Projected, start: PlantModel, dt_s: float, max_delay_s: f
     for fr in (0.7, 0.8, 0.9, 1.1, 1.2, 1.3):
         th = (start.freq_hz * fr, start.zeta, best[1][2])
         best = min(best, (cost(th), th))
+    if guess is not None:
+        th = (guess.freq_hz, guess.zeta, min(max_delay_s, max(0.0, guess.delay_s)))
+        best = min(best, (cost(th, grid=False), th))
     return best[1]
 
 
 def _standard_errors(pr: _Projected, th: np.ndarray, coef: np.ndarray, e: np.ndarray, dt_s: float) -> np.ndarray:
     """Standard errors of (freq, zeta, delay, gain) from the full Jacobian at the optimum (the
     linear parameters included), with the residuals' correlation over time accounted for."""
-    steps = np.array([1e-4 * th[0], 1e-4 * max(th[1], 1e-2), 1e-3 * dt_s])
     jac = np.empty((e.size, 7))
-    for j in range(3):
-        tp = th.copy()
-        tp[j] += steps[j]
-        tm = th.copy()
-        tm[j] = max(tm[j] - steps[j], 0.0)
-        jac[:, j] = coef[0] * (pr.basis(tp)[:, 0] - pr.basis(tm)[:, 0]) / (tp[j] - tm[j])
+    jac[:, :3] = pr.response_jacobian(th)
     jac[:, 3:] = pr.basis(th)
     return _sandwich_std(jac, e, _newey_west_lags(th[0], th[1], dt_s, e.size))[:4]
 
@@ -434,6 +545,7 @@ def estimate_closed_loop(
     instrument: bool = True,
     max_delay_s: float = 0.05,
     breaks=(),
+    guess: PlantModel | None = None,
 ) -> Estimate:
     """Estimate the plant (2) from a window of a running loop (module docstring).
 
@@ -459,13 +571,16 @@ def estimate_closed_loop(
         Samples of the window at which the controller's design changed: stage 1 fits one
         r -> u map per stretch between them (a stretch too short for its own map is left out
         by trimming the window).
+    guess : PlantModel, optional
+        Another candidate start (e.g. the previous window's estimate): the search polishes from
+        it when it fits better than the coarse grid around ``start``.
     """
     r, u, y, dt_s = _check_window(r, u, y, dt_s, 4 * FIR_TAPS)
     with _blas_single_threaded():
-        return _estimate(r, u, y, dt_s, start, fir_taps, instrument, max_delay_s, breaks)
+        return _estimate(r, u, y, dt_s, start, fir_taps, instrument, max_delay_s, breaks, guess)
 
 
-def _estimate(r, u, y, dt_s, start, fir_taps, instrument, max_delay_s, breaks) -> Estimate:
+def _estimate(r, u, y, dt_s, start, fir_taps, instrument, max_delay_s, breaks, guess) -> Estimate:
     from scipy.optimize import least_squares
 
     n = r.size
@@ -503,9 +618,15 @@ def _estimate(r, u, y, dt_s, start, fir_taps, instrument, max_delay_s, breaks) -
     pr = _Projected(x, yy, dt_s, skip)
     lo = np.array([0.3 * start.freq_hz, 1e-3, 0.0])
     hi = np.array([min(3.0 * start.freq_hz, 0.45 * 0.5 / dt_s), 2.0, max_delay_s])
-    th0 = np.clip(np.array(_coarse_start(pr, start, dt_s, max_delay_s), dtype=float), lo + 1e-9, hi - 1e-9)
+    th0 = np.clip(np.array(_coarse_start(pr, start, dt_s, max_delay_s, guess), dtype=float), lo + 1e-9, hi - 1e-9)
     sol = least_squares(
-        pr.residual, th0, bounds=(lo, hi), x_scale=np.array([1.0, 0.01, dt_s]), method="trf", max_nfev=40
+        pr.residual,
+        th0,
+        jac=pr.jacobian,
+        bounds=(lo, hi),
+        x_scale=np.array([1.0, 0.01, dt_s]),
+        method="trf",
+        max_nfev=40,
     )
     th = sol.x
     coef, e = pr.solve(th)
@@ -1159,7 +1280,9 @@ class Adaptation:
         breaks = [round(n - (t_s - ti) / dt) for ti in self.installs if 0 < n - (t_s - ti) / dt < n]
         before = (sup.model, sup.installed_target_hz)
         with _blas_single_threaded():
-            raw = estimate_closed_loop(r, u, y, dt, sup.model, max_delay_s=self.max_delay_s, breaks=breaks)
+            prev = self.last_raw
+            guess = prev.plant if prev is not None and prev.informative else None
+            raw = estimate_closed_loop(r, u, y, dt, sup.model, max_delay_s=self.max_delay_s, breaks=breaks, guess=guess)
             if raw.informative:
                 est = self.fusion.add(t_s, raw)
                 if self.fusion.held_out and not sup.certifies(raw):
