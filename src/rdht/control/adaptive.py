@@ -448,11 +448,13 @@ def _sandwich_std(jac: np.ndarray, e: np.ndarray, lags: int) -> np.ndarray:
     time: the Newey-West (Bartlett-tapered) sandwich (J'J)^-1 S (J'J)^-1, S the long-run
     covariance of the scores g_k = J_k e_k, sum over k, k' of w(k - k') g_k g_k'^T with the
     triangular taper w (one convolution of the scores with it); NaN when J'J is singular."""
+    from scipy.signal import fftconvolve
+
     g = jac * e[:, None]
     m, p = g.shape
     lags = min(lags, m - 1)
     taper = 1.0 - np.abs(np.arange(-lags, lags + 1)) / (lags + 1)
-    smooth = np.column_stack([np.convolve(g[:, i], taper, "same") for i in range(p)])
+    smooth = fftconvolve(g, taper[:, None], mode="same", axes=0)
     s = g.T @ smooth
     s = 0.5 * (s + s.T) * (m / max(1, m - p))
     try:
