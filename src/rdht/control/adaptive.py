@@ -814,8 +814,7 @@ def estimate_error(est: Estimate, model: PlantModel, dt_s: float, sigmas: float 
     ``dt_s``). The sum is the first-order worst case over the box of +/- sigmas std_i."""
     from rdht.control.robust import ModelError
 
-    f = np.linspace(band_hz[0], band_hz[1], 160)
-    m = model.discretize(dt_s).frequency_response(f)
+    f, m = _model_response(model, dt_s, tuple(band_hz))
 
     def resp(fr, ze, de, ga):
         return PlantModel(fr, ze, max(de, 0.0), ga).discretize(dt_s).frequency_response(f)
@@ -825,8 +824,8 @@ def estimate_error(est: Estimate, model: PlantModel, dt_s: float, sigmas: float 
     if not np.all(np.isfinite(sd)):
         raise InputError("the estimate has no standard errors (not informative)")
     p = resp(*th)
-    spread = np.zeros(f.size)
-    for j in range(4):
+    spread = sigmas * sd[3] * np.abs(p / th[3])  # P is linear in the gain
+    for j in range(3):
         h = max(1e-6 * abs(th[j]), 1e-9)
         tp, tm = th.copy(), th.copy()
         tp[j] += h
@@ -837,6 +836,26 @@ def estimate_error(est: Estimate, model: PlantModel, dt_s: float, sigmas: float 
     return ModelError(
         freq_hz=f, error=dm, rel_std=np.zeros(f.size), bound=bound, sigmas=float(sigmas), delay_error_s=0.0
     )
+
+
+@functools.lru_cache(maxsize=32)
+def _model_response(model: PlantModel, dt_s: float, band_hz: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """The certificate's frequency grid on ``band_hz`` and ``model``'s sampled response on it
+    (the installed model's: the same for every window until the next install)."""
+    f = np.linspace(band_hz[0], band_hz[1], 160)
+    return f, model.discretize(dt_s).frequency_response(f)
+
+
+@functools.lru_cache(maxsize=32)
+def _loop_weight(model: PlantModel, target_freq_hz: float, target_zeta: float, dt_s: float, freq_hz: tuple):
+    """|Q F| of the design on ``model`` at the target over ``freq_hz``, or None when the target
+    cannot be designed (:func:`rdht.control.robust.loop_weight`; kept per design: each
+    window judges the installed one again)."""
+    from rdht.control import robust
+
+    if not robust._feasible(model, target_freq_hz, target_zeta, dt_s):
+        return None
+    return np.abs(robust.loop_weight(model, target_freq_hz, target_zeta, dt_s, np.array(freq_hz)))
 
 
 @dataclass(frozen=True)
@@ -910,10 +929,13 @@ class Supervisor:
     def _index(self, est: Estimate, model: PlantModel, wt: float) -> float:
         from rdht.control import robust
 
-        if not robust._feasible(model, wt, self.target_zeta, self.dt_s):
-            return math.inf
         err = estimate_error(est, model, self.dt_s, self.sigmas)
-        return robust.robust_index(err, model, wt, self.target_zeta, self.dt_s).index
+        # robust.robust_index's max |Q F| bound, with the design's |Q F| kept across windows
+        f, bound = robust._full_bound(err, self.dt_s, None)
+        weight = _loop_weight(model, float(wt), self.target_zeta, self.dt_s, tuple(f.tolist()))
+        if weight is None:
+            return math.inf
+        return float(np.max(weight * bound))
 
     def certifies(self, est: Estimate) -> bool:
         """Whether the installed design is certified on ``est`` (informative)."""
