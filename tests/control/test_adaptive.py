@@ -355,8 +355,8 @@ def test_the_fir_normal_equations_are_the_regressors_gram(n, taps):
     gram, rhs = A._fir_normal_equations(r, u, taps)
     dense = reg.T @ reg
     # the same products summed in another order: rounding of ~n additions of O(1) terms
-    assert np.triu(gram) == pytest.approx(np.triu(dense), rel=0, abs=1e-10 * n)
-    assert rhs == pytest.approx(reg.T @ u[taps - 1 :], rel=0, abs=1e-10 * n)
+    np.testing.assert_allclose(np.triu(gram), np.triu(dense), rtol=0, atol=1e-10 * n)
+    np.testing.assert_allclose(rhs, reg.T @ u[taps - 1 :], rtol=0, atol=1e-10 * n)
 
 
 @pytest.mark.parametrize("th", [(31.0, 0.1, 3.3e-3), (28.0, 0.07, 4.0e-3), (33.0, 0.09, 2.9999e-3)])
@@ -396,4 +396,4 @@ def test_the_standard_errors_jacobian_is_the_fitted_responses_derivative():
         fd = coef[0] * (pr.basis(tp)[:, 0] - pr.basis(tm)[:, 0]) / (2 * h[j])
         # the same central difference, of the coefficients instead of the filtered responses:
         # equal to second order in the step (~1e-8 relative)
-        assert jac[:, j] == pytest.approx(fd, rel=0, abs=1e-6 * np.max(np.abs(fd)))
+        np.testing.assert_allclose(jac[:, j], fd, rtol=0, atol=1e-6 * np.max(np.abs(fd)))

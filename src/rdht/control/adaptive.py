@@ -501,6 +501,44 @@ def _coarse_start(pr: _Projected, start: PlantModel, dt_s: float, max_delay_s: f
     return best[1]
 
 
+def _polish(pr: _Projected, th0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_nfev: int = 40) -> np.ndarray:
+    """The least-squares optimum of ``pr`` from ``th0`` within the box [lo, hi]:
+    Levenberg-Marquardt (Marquardt's scaling by the diagonal of J'J, so the parameters' units do
+    not matter; every trial point clipped to the box), stopped as scipy's ``least_squares``
+    stops (the cost falling by less than 1e-8 of itself, or a step below 1e-8 of the point) or
+    after ``max_nfev`` residuals. Three parameters: the steps are a 3 x 3 solve, and a general
+    solver's bookkeeping would cost more than the model."""
+    ftol = xtol = 1e-8
+    th = np.array(th0, dtype=float)
+    e = pr.residual(th)
+    cost, nfev, lam = 0.5 * float(e @ e), 1, 1e-3
+    while nfev < max_nfev:
+        jac = pr.jacobian(th)
+        a, g = jac.T @ jac, jac.T @ e
+        d = np.diag(a).copy()
+        if not np.all(d > 0):
+            break
+        while nfev < max_nfev:
+            step = np.linalg.solve(a + lam * np.diag(d), -g)
+            trial = np.clip(th + step, lo, hi)
+            e_trial = pr.residual(trial)
+            nfev += 1
+            c_trial = 0.5 * float(e_trial @ e_trial)
+            if c_trial < cost:
+                break
+            lam *= 10.0
+        else:
+            break
+        if not c_trial < cost:
+            break
+        small = np.linalg.norm((trial - th) / np.sqrt(d)) < xtol * (xtol + np.linalg.norm(th / np.sqrt(d)))
+        drop, (th, e, cost) = cost - c_trial, (trial, e_trial, c_trial)
+        lam = max(lam / 10.0, 1e-9)
+        if drop < ftol * cost or small:
+            break
+    return th
+
+
 def _standard_errors(pr: _Projected, th: np.ndarray, coef: np.ndarray, e: np.ndarray, dt_s: float) -> np.ndarray:
     """Standard errors of (freq, zeta, delay, gain) from the full Jacobian at the optimum (the
     linear parameters included), with the residuals' correlation over time accounted for."""
@@ -583,8 +621,6 @@ def estimate_closed_loop(
 
 
 def _estimate(r, u, y, dt_s, start, fir_taps, instrument, max_delay_s, breaks, guess) -> Estimate:
-    from scipy.optimize import least_squares
-
     n = r.size
 
     def refuse(reason: str) -> Estimate:
@@ -621,16 +657,7 @@ def _estimate(r, u, y, dt_s, start, fir_taps, instrument, max_delay_s, breaks, g
     lo = np.array([0.3 * start.freq_hz, 1e-3, 0.0])
     hi = np.array([min(3.0 * start.freq_hz, 0.45 * 0.5 / dt_s), 2.0, max_delay_s])
     th0 = np.clip(np.array(_coarse_start(pr, start, dt_s, max_delay_s, guess), dtype=float), lo + 1e-9, hi - 1e-9)
-    sol = least_squares(
-        pr.residual,
-        th0,
-        jac=pr.jacobian,
-        bounds=(lo, hi),
-        x_scale=np.array([1.0, 0.01, dt_s]),
-        method="trf",
-        max_nfev=40,
-    )
-    th = sol.x
+    th = _polish(pr, th0, lo, hi)
     coef, e = pr.solve(th)
     sd = _standard_errors(pr, th, coef, e, dt_s)
     est = Estimate(
