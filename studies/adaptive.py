@@ -26,7 +26,7 @@ Figures (the targets in brackets):
 - hysteresis: updates in the 60 s "steady" run after the first estimate [0];
 - cost: CPU seconds of the estimation per second of run [< 5 %].
 
-    python studies/adaptive.py [--seeds 20] [--json out.json]
+    python studies/adaptive.py [--seeds 20 | --seed-list 3,19] [--scenarios posture,...] [--json out.json]
 """
 
 from __future__ import annotations
@@ -198,10 +198,12 @@ def main(argv=None) -> int:
     """Run the study and print its per-run lines and summary."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--seed-list", default=None, help="comma-separated seeds to run instead of 0..SEEDS-1 (e.g. 19)")
     ap.add_argument("--scenarios", default="posture,warmup,delay-step,steady")
     ap.add_argument("--json", default=None)
     ap.add_argument("--noise-free", action="store_true", help="ideal sensors (no noise, offset, gain error)")
     args = ap.parse_args(argv)
+    seeds = [int(v) for v in args.seed_list.split(",")] if args.seed_list else list(range(args.seeds))
     ctl = identified_design()
     m = ctl.model
     print(
@@ -211,7 +213,7 @@ def main(argv=None) -> int:
     for name in args.scenarios.split(","):
         sc = S.PRESETS[name]
         truths = truths_for(sc)
-        for seed in range(args.seeds):
+        for seed in seeds:
             r = one(sc, ctl, seed, truths, noise=not args.noise_free)
             rows.append(r)
             print(

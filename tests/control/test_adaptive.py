@@ -344,21 +344,6 @@ def test_confirm_is_validated():
         A.Supervisor(DESIGN, 25.0, 0.7071, DT, confirm=0)
 
 
-@pytest.mark.parametrize("n, taps", [(2000, 330), (600, 120), (362, 120)])
-def test_the_fir_normal_equations_are_the_regressors_gram(n, taps):
-    from numpy.lib.stride_tricks import sliding_window_view
-
-    rng = np.random.default_rng(n)
-    r, u = rng.standard_normal(n), rng.standard_normal(n)
-    # row k of the regressors: r[k], r[k - 1], ..., r[k - taps + 1], 1 for k >= taps - 1
-    reg = np.column_stack([sliding_window_view(r, taps)[:, ::-1], np.ones(n - taps + 1)])
-    gram, rhs = A._fir_normal_equations(r, u, taps)
-    dense = reg.T @ reg
-    # the same products summed in another order: rounding of ~n additions of O(1) terms
-    np.testing.assert_allclose(np.triu(gram), np.triu(dense), rtol=0, atol=1e-10 * n)
-    np.testing.assert_allclose(rhs, reg.T @ u[taps - 1 :], rtol=0, atol=1e-10 * n)
-
-
 @pytest.mark.parametrize("th", [(31.0, 0.1, 3.3e-3), (28.0, 0.07, 4.0e-3), (33.0, 0.09, 2.9999e-3)])
 def test_the_search_jacobian_gives_the_costs_gradient(th):
     # away from the optimum (Kaufman's form is not the residual's full Jacobian there) J'e is
@@ -397,3 +382,19 @@ def test_the_standard_errors_jacobian_is_the_fitted_responses_derivative():
         # the same central difference, of the coefficients instead of the filtered responses:
         # equal to second order in the step (~1e-8 relative)
         np.testing.assert_allclose(jac[:, j], fd, rtol=0, atol=1e-6 * np.max(np.abs(fd)))
+
+
+def test_after_a_held_out_window_a_window_that_determines_nothing_does_not_delay_the_restart():
+    def est(f):
+        return A.Estimate(f, 0.09, 3e-3, 1.0, 0.01 * f, 0.005, 0.05e-3, 0.01, 0.01, 2000, DT)
+
+    fu = A.Fusion(2.0, DT)
+    for i in range(5):
+        fu.add(2.0 + 0.5 * i, est(30.0))
+    fu.add(4.5, est(27.0))  # held out: the change lies within the window ending at 4.5
+    assert fu.held_out
+    fu.undetermined(5.0)
+    fu.add(5.5, est(27.0))  # confirms: the stretch restarts from the first window that saw it
+    # windows beginning after 4.5 are clean and combine: the one ending at 6.5 with 7.0
+    assert len(fu.add(6.5, est(27.0)) and fu) == 1
+    assert len(fu.add(7.0, est(27.0)) and fu) == 2

@@ -167,16 +167,17 @@ class Estimate:
 
 
 def _fir_normal_equations(r: np.ndarray, u: np.ndarray, taps: int) -> tuple[np.ndarray, np.ndarray]:
-    """Gram matrix (its upper triangle: the lower holds no meaning) and right-hand side of
+    """Gram matrix (its upper triangle: the lower is zero) and right-hand side of
     u[k] = sum_j h_j r[k - j] + c over k >= taps - 1.
 
     The Gram of FIR regressors is shift-structured: G[i, i+m] = G[i-1, i-1+m] + a_i a_{i+m}
     - b_i b_{i+m} with a_i = r[taps-1-i] and b_i = r[n-i], so it follows exactly from its first
     row (a correlation) and cumulative sums of the rank-two corrections a a' - b b' down each
     diagonal, in O(n taps + taps^2) instead of the O(n taps^2) of forming it from the
-    regressors. The diagonals are walked in place: a view whose row stride is one row plus
-    one element lays row i of the view on the i-th superdiagonal's elements (its entries past
-    a row's end fall on the lower triangle or on padding)."""
+    regressors. The diagonals are walked in place: in a view whose row stride is one row plus
+    one element, entry [i, m] is G[i, i + m], so a cumulative sum down its columns runs along
+    the diagonals (its entries past a row's end fall on the lower triangle, cleared after, or
+    on padding)."""
     from numpy.lib.stride_tricks import as_strided
 
     n = r.size
@@ -192,6 +193,7 @@ def _fir_normal_equations(r: np.ndarray, u: np.ndarray, taps: int) -> tuple[np.n
     diagonals = as_strided(gram, shape=(taps, taps), strides=((taps + 2) * size, size))  # [i, m] = G[i, i + m]
     np.cumsum(as_strided(corr, shape=(taps, taps), strides=((taps + 1) * size, size)), axis=0, out=diagonals)
     diagonals += first
+    gram = np.triu(gram)  # the walk wrote past the rows' ends into the lower triangle
     c = np.concatenate([[0.0], np.cumsum(r)])
     lag = np.arange(taps)
     gram[:taps, taps] = c[n - lag] - c[taps - 1 - lag]  # sum over k of r[k - j]
@@ -1159,8 +1161,10 @@ class Fusion:
     def undetermined(self, t_s: float) -> None:
         """The window ending at ``t_s`` determined nothing: the stretch is kept, but as its
         data may hold a change (a loop that rings after one), it counts as the first window of
-        a change: the next window that disagrees with the stretch restarts it at once."""
-        if self._members:
+        a change: the next window that disagrees with the stretch restarts it at once. After a
+        window that disagreed (held out), that one stays the first: the change lies within it,
+        and the windows that begin after it are clean."""
+        if self._members and self._pending is None:
             self._pending = float(t_s)
 
     def mark(self, t_s: float) -> None:
