@@ -398,3 +398,18 @@ def test_after_a_held_out_window_a_window_that_determines_nothing_does_not_delay
     # windows beginning after 4.5 are clean and combine: the one ending at 6.5 with 7.0
     assert len(fu.add(6.5, est(27.0)) and fu) == 1
     assert len(fu.add(7.0, est(27.0)) and fu) == 2
+
+
+@pytest.mark.parametrize("start", [DESIGN, PlantModel(36.0, 0.12, 2.4e-3)])
+def test_without_noise_the_search_lands_on_the_plant(start):
+    # the exact sampled plant in the loop, no noise: the FIR is exact (r -> u is a rational map
+    # rung down within its taps to e^-5.5) and the search must find the plant itself from a
+    # start 10-20 % off in frequency and a sample off in delay
+    r, u, y = closed_loop(TRUE, DESIGN, 2000, 5, 0.0, 0.0)
+    est = A.estimate_closed_loop(r, u, y, DT, start)
+    assert est.informative
+    # the FIR's truncation (e^-5.5 of the ring-down) is the only error left: well below the
+    # estimator's 3 % / 0.25 sample targets, 0.1 % and 0.02 sample
+    assert est.freq_hz == pytest.approx(TRUE.freq_hz, rel=1e-3)
+    assert est.delay_s == pytest.approx(TRUE.delay_s, abs=0.02 * DT)
+    assert est.gain == pytest.approx(TRUE.gain, rel=1e-3)
