@@ -533,7 +533,9 @@ def _polish(pr: _Projected, th0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max
             break
         if not c_trial < cost:
             break
-        small = np.linalg.norm((trial - th) / np.sqrt(d)) < xtol * (xtol + np.linalg.norm(th / np.sqrt(d)))
+        # the step against the point in Marquardt's units (each parameter scaled by its column's norm)
+        scale = np.sqrt(d)
+        small = np.linalg.norm((trial - th) * scale) < xtol * (xtol + np.linalg.norm(th * scale))
         drop, (th, e, cost) = cost - c_trial, (trial, e_trial, c_trial)
         lam = max(lam / 10.0, 1e-9)
         if drop < ftol * cost or small:
