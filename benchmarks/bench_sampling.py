@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 from _load import Row, check, cpu_load, paired, print_rows
-from scipy.linalg import expm
 
+from rdht.control.robust import van_loan_zoh
 from rdht.model.plant import DiscretePlant, PlantModel
 
 CALLS = 300
@@ -23,19 +23,12 @@ def expm_discretize(plant: PlantModel, dt: float, eps: float | None = None):
     a = np.array([[0.0, 1.0], [-w * w, -2.0 * z * w]])
     b = np.array([0.0, plant.gain * w * w])
 
-    def zoh(t):
-        m = np.zeros((3, 3))
-        m[:2, :2] = a
-        m[:2, 2] = b
-        e = expm(m * t)
-        return e[:2, :2], e[:2, 2]
-
     if eps is None:
         ratio = plant.delay_s / dt
         eps = (ratio - int(np.floor(ratio + 1e-12))) * dt
-    phi, gamma = zoh(dt)
-    phi_rest, gamma_b = zoh(dt - eps)
-    _, g_eps = zoh(eps)
+    phi, gamma = van_loan_zoh(a, b, dt)
+    phi_rest, gamma_b = van_loan_zoh(a, b, dt - eps)
+    _, g_eps = van_loan_zoh(a, b, eps)
     return phi, gamma, phi_rest @ g_eps, gamma_b
 
 

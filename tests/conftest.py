@@ -220,6 +220,21 @@ def chirp_log(tmp_path_factory):
     return d, ex, y, path
 
 
+def plant_file(convention="sampled"):
+    """A plant.json's contents (:class:`rdht.model.plantfile.PlantFile`) for Table I's 150 cm
+    plant with a 3.25 ms delay in ``convention``, sampled at 1 kHz, with a good fit."""
+    from rdht.model.plantfile import PlantFile
+
+    return PlantFile(
+        plant=PlantModel(32.02, 0.0831, 3.25e-3),
+        convention=convention,
+        sample_period_s=1e-3,
+        std={"freq_hz": 0.01, "zeta": 1e-4, "delay_s": 1e-6, "gain": 1e-3},
+        fit={"band_hz": [1.0, 100.0], "residual_std": 0.01, "fit_quality": "good", "reasons": [], "n_points": 1000},
+        source={"path": "log.csv", "input": "T_d", "output": "T_p", "sha256": "0" * 64},
+    )
+
+
 def tune_argv(freq_hz="32.02", zeta="0.0831", delay_ms="3.75", target_freq_hz="25", target_zeta="0.7071") -> list:
     """``rdht tune`` with the model given as flags; by default Table I's 150 cm plant and the
     paper's target (25 Hz, 0.7071)."""

@@ -581,6 +581,17 @@ def test_a_step_size_other_than_dt_is_refused(fmus, fmi, capfd):
     fc.close()
 
 
+def _assert_rebuilt_steps_as_the_kernel(path, unzipdir, ctl_json, seed):
+    """The FMU at ``path`` run from ``unzipdir`` (its binary rebuilt there) returns, bit for bit,
+    the kernel's command of the controller in ``ctl_json`` over 2000 random samples."""
+    fc = FmuController(path, unzipdir=unzipdir)
+    ctl = TorqueController.load(ctl_json)
+    rng = np.random.default_rng(seed)
+    for r, y in rng.normal(0, 5, (2000, 2)):
+        assert fc.step(r, y) == ctl.step(r, y)
+    fc.close()
+
+
 def test_sources_build_elsewhere_from_the_build_description(fmus, ctl_files, tmp_path):
     """What an importer on another platform does: compile the files buildDescription.xml
     lists, with its include directory, and get the same controller."""
@@ -597,12 +608,7 @@ def test_sources_build_elsewhere_from_the_build_description(fmus, ctl_files, tmp
         + [os.path.join(src, f) for f in sfs.sourceFiles],
         check=True,
     )
-    fc = FmuController(path, unzipdir=d)
-    ctl = TorqueController.load(ctl_files["smith"])
-    rng = np.random.default_rng(9)
-    for r, y in rng.normal(0, 5, (2000, 2)):
-        assert fc.step(r, y) == ctl.step(r, y)
-    fc.close()
+    _assert_rebuilt_steps_as_the_kernel(path, d, ctl_files["smith"], seed=9)
 
 
 @pytest.mark.skipif(shutil.which("cmake") is None, reason="FMPy builds source FMUs with CMake, which is not installed")
@@ -620,12 +626,7 @@ def test_fmpy_rebuilds_the_binary_from_the_sources(fmus, ctl_files, fmi, tmp_pat
     folder = "x86_64-linux" if fmi == "3" else "linux64"
     os.remove(os.path.join(d, "binaries", folder, "ctl_smith.so"))
     build_platform_binary(d, build_dir=None)
-    fc = FmuController(path, unzipdir=d)
-    ctl = TorqueController.load(ctl_files["smith"])
-    rng = np.random.default_rng(4)
-    for r, y in rng.normal(0, 5, (2000, 2)):
-        assert fc.step(r, y) == ctl.step(r, y)
-    fc.close()
+    _assert_rebuilt_steps_as_the_kernel(path, d, ctl_files["smith"], seed=4)
 
 
 # --- bad input, all or nothing ------------------------------------------------------------------

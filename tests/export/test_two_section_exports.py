@@ -4,26 +4,11 @@ Python kernel, faults included."""
 import math
 
 import numpy as np
+from two_section_filter import PLANT
+from two_section_filter import general as _general
 
 from rdht.control import equations as eq
 from rdht.control.controller import TorqueController
-from rdht.control.tuning import tune_discrete
-from rdht.model.plant import PlantModel
-
-PLANT = PlantModel.from_table1(150)
-
-
-#: both sections non-identity in every coefficient (stable: |a2| < 1, |a1| < 1 + a2), so every
-#: f2* parameter and both f2z* states are exercised
-GENERAL = eq.ErrorFilter(eq.Biquad(0.6, 0.3, 0.1, -0.4, 0.05), eq.Biquad(0.7, -0.2, 0.5, 0.3, -0.2))
-
-
-def _pid():
-    return tune_discrete(PLANT, 25.0, 0.7071, 1e-3)
-
-
-def _general(**kw):
-    return TorqueController(_pid(), model=PLANT, error_filter=GENERAL, **kw)
 
 
 def _drive(ctl, n, seed, corrupt=None):

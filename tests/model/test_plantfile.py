@@ -4,21 +4,11 @@ import json
 import os
 
 import pytest
+from conftest import plant_file as _plantfile
 from numpy.testing import assert_allclose
 
 from rdht.model.plant import PlantModel
 from rdht.model.plantfile import PlantFile, load_plant, to_sampled_delay
-
-
-def _plantfile(convention="sampled"):
-    return PlantFile(
-        plant=PlantModel(32.02, 0.0831, 3.25e-3),
-        convention=convention,
-        sample_period_s=1e-3,
-        std={"freq_hz": 0.01, "zeta": 1e-4, "delay_s": 1e-6, "gain": 1e-3},
-        fit={"band_hz": [1.0, 100.0], "residual_std": 0.01, "fit_quality": "good", "reasons": [], "n_points": 1000},
-        source={"path": "log.csv", "input": "T_d", "output": "T_p", "sha256": "0" * 64},
-    )
 
 
 def test_plant_file_round_trip(tmp_path):

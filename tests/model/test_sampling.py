@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from scipy.linalg import expm
 from threadpoolctl import threadpool_limits
 
+from rdht.control.robust import van_loan_zoh
 from rdht.model.sampling import sample, sample_delayed
 
 FREQS_HZ = [0.1, 0.3, 1.0, 3.2, 10.0, 32.0, 100.0, 320.0, 500.0]
@@ -97,16 +98,9 @@ def _expm_delayed(w, zeta, gain, dt, eps):
     a = np.array([[0.0, 1.0], [-w * w, -2.0 * zeta * w]])
     b = np.array([0.0, gain * w * w])
 
-    def zoh(t):
-        m = np.zeros((3, 3))
-        m[:2, :2] = a
-        m[:2, 2] = b
-        e = expm(m * t)
-        return e[:2, :2], e[:2, 2]
-
-    phi, gamma = zoh(dt)
-    phi_rest, gamma_b = zoh(dt - eps)
-    _, g_eps = zoh(eps)
+    phi, gamma = van_loan_zoh(a, b, dt)
+    phi_rest, gamma_b = van_loan_zoh(a, b, dt - eps)
+    _, g_eps = van_loan_zoh(a, b, eps)
     return phi, gamma, phi_rest @ g_eps, gamma_b
 
 

@@ -8,6 +8,7 @@ import signal
 
 import numpy as np
 import pytest
+from fake_law import FakeLaw
 
 from rdht.ident.io import read_log
 from rdht.run.runner import EXIT_ERROR, EXIT_SIGHUP, EXIT_SIGINT, EXIT_SIGTERM, FLAG_GUARD, OpenLoop, Runner, parse_io
@@ -15,13 +16,8 @@ from rdht.run.setpoints import parse_setpoint
 from rdht.twin.live import LiveTwin
 
 
-class _Broken:
+class _Broken(FakeLaw):
     """A control law gone wrong: NaN, then far beyond any limit, then fine."""
-
-    closed_loop = True
-    dt = 1e-3
-    torque_limit = 2.0
-    safe_output = 0.0
 
     def __init__(self):
         self.k = 0
@@ -30,17 +26,12 @@ class _Broken:
         self.k += 1
         return (math.nan, 1e30, -math.inf, 1.5)[self.k % 4]
 
-    def fault(self):
-        return 0
 
-
-class _Stopper:
+class _Stopper(FakeLaw):
     """A law that raises ``what`` (a signal number or an exception) at sample ``at``."""
 
     closed_loop = False
-    dt = 1e-3
     torque_limit = 5.0
-    safe_output = 0.0
 
     def __init__(self, what, at):
         self.what, self.at, self.k = what, at, 0
@@ -53,9 +44,6 @@ class _Stopper:
             else:
                 raise self.what
         return setpoint
-
-    def fault(self):
-        return 0
 
 
 def test_parse_io():

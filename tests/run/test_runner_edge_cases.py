@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import pytest
+from fake_law import FakeLaw
 from udp_harness import measurement
 
 from rdht.cli import main
@@ -118,19 +119,11 @@ def test_the_safe_stop_survives_the_loss_of_one_datagram():
 
 
 # -- a log that cannot be written ------------------------------------------------------------------
-class _AtTheLimit:
+class _AtTheLimit(FakeLaw):
     """A closed-loop law held at its limit: the saturation stop."""
-
-    closed_loop = True
-    dt = 1e-3
-    torque_limit = 2.0
-    safe_output = 0.0
 
     def step(self, setpoint, measurement):
         return 2.0
-
-    def fault(self):
-        return 0
 
 
 def _no_space(*args, **kwargs):

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fake_law import FakeLaw
 
 from rdht import TorqueController
 from rdht.cli import main
@@ -80,13 +81,8 @@ def test_the_saturation_stop_follows_its_rule_on_the_log(unstable_run):
     assert stats["saturated_fraction"] == pytest.approx(stats["counts"]["saturated"] / u.size, rel=1e-12)
 
 
-class _Pattern:
+class _Pattern(FakeLaw):
     """A law that sends a scripted list of commands (then 0)."""
-
-    closed_loop = True
-    dt = 1e-3
-    torque_limit = 2.0
-    safe_output = 0.0
 
     def __init__(self, commands):
         self.commands, self.k = list(commands), 0
@@ -94,9 +90,6 @@ class _Pattern:
     def step(self, setpoint, measurement):
         self.k += 1
         return self.commands[self.k - 1] if self.k <= len(self.commands) else 0.0
-
-    def fault(self):
-        return 0
 
 
 @pytest.mark.parametrize(

@@ -523,8 +523,10 @@ def _first_edge(passes, model, target_zeta, dt_s, structure, search_hz, step_hz:
 # ---------------------------------------------------------------------------------------------
 
 
-def _zoh(a: np.ndarray, b: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
-    """(exp(A t), int_0^t exp(A s) ds B) from one matrix exponential (Van Loan)."""
+def van_loan_zoh(a: np.ndarray, b: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """(exp(A t), int_0^t exp(A s) ds B) from one matrix exponential (Van Loan): the ZOH
+    sampling of x' = A x + B u over ``t``, the general-purpose reference that the closed form
+    of :mod:`rdht.model.sampling` is checked and timed against."""
     n = a.shape[0]
     m = np.zeros((n + 1, n + 1))
     m[:n, :n] = a
@@ -566,9 +568,9 @@ class LinearPlant:
         ratio = self.delay_s / dt_s
         d = math.floor(ratio + 1e-12)
         eps = max(0.0, ratio - d) * dt_s
-        phi, _ = _zoh(self.a, self.b, dt_s)
-        phi_rest, gamma_b = _zoh(self.a, self.b, dt_s - eps)
-        _, g_eps = _zoh(self.a, self.b, eps)
+        phi, _ = van_loan_zoh(self.a, self.b, dt_s)
+        phi_rest, gamma_b = van_loan_zoh(self.a, self.b, dt_s - eps)
+        _, g_eps = van_loan_zoh(self.a, self.b, eps)
         gamma_a = phi_rest @ g_eps
         nb, den = ss2tf(phi, gamma_b[:, None], self.c[None, :], np.zeros((1, 1)))
         na, _ = ss2tf(phi, gamma_a[:, None], self.c[None, :], np.zeros((1, 1)))
