@@ -4,6 +4,7 @@ allocating, and every malformed or never-stepping setpoint refused."""
 import numpy as np
 import pytest
 
+from rdht._validate import InputError
 from rdht.ident.excitation import chirp
 from rdht.run.setpoints import parse_setpoint
 
@@ -39,22 +40,26 @@ def test_setpoint_file(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "spec, match",
+    "spec, duration_s, match",
     [
-        ("ramp:1", "unknown kind 'ramp'"),
-        ("step", "is not one of"),
-        ("step:x", "AMPL must be a number, got 'x'"),
-        ("step:1@-2", "T0 must be >= 0 s"),
-        ("step:nan", "AMPL must be finite"),
-        ("sine:600:1", r"FREQ_HZ must lie in \[0, 500\) Hz"),
-        ("sine:1", "the form is sine:FREQ_HZ:AMPL"),
-        ("chirp:1:2", "the form is chirp:F0:F1:AMPL"),
-        ("chirp:1:700:1", "f1_hz must be below the Nyquist"),
+        ("ramp:1", 1.0, "unknown kind 'ramp'"),
+        ("step", 1.0, "is not one of"),
+        ("step:x", 1.0, "AMPL must be a number, got 'x'"),
+        ("step:1@-2", 1.0, "T0 must be >= 0 s"),
+        ("step:nan", 1.0, "AMPL must be finite"),
+        ("sine:600:1", 1.0, r"FREQ_HZ must lie in \[0, 500\) Hz"),
+        ("sine:1", 1.0, "the form is sine:FREQ_HZ:AMPL"),
+        ("chirp:1:2", 1.0, "the form is chirp:F0:F1:AMPL"),
+        ("chirp:1:700:1", 1.0, "f1_hz must be below the Nyquist"),
+        # a step that never happens within the run (step:1@ reads as T0 = 0)
+        ("step:1@", 2.0, "T0 after '@' is missing"),
+        ("step:1@1e9", 2.0, "so the step would never happen"),
+        ("step:1@2", 2.0, "so the step would never happen"),
     ],
 )
-def test_setpoint_errors(spec, match):
-    with pytest.raises(ValueError, match=match):
-        parse_setpoint(spec, 1.0, 1e-3)
+def test_setpoint_errors(spec, duration_s, match):
+    with pytest.raises(InputError, match=match):
+        parse_setpoint(spec, duration_s, 1e-3)
 
 
 def test_setpoint_duration_errors():
@@ -76,20 +81,6 @@ def test_run_duration_beyond_the_sample_limit_is_refused_before_allocating(spec)
     assert parse_setpoint(spec, 2.0, 1e-3).values.size == 2000
 
 
-@pytest.mark.parametrize(
-    ("spec", "needle"),
-    [
-        ("step:1@", "T0 after '@' is missing"),
-        ("step:1@1e9", "so the step would never happen"),
-        ("step:1@2", "so the step would never happen"),
-    ],
-)
-def test_step_setpoint_that_never_steps_is_refused(spec, needle):
-    """step:1@1e9 on a 2 s run (and step:1@, read as T0 = 0) ran without a word."""
-    from rdht._validate import InputError
-    from rdht.run.setpoints import parse_setpoint
-
-    with pytest.raises(InputError, match=needle):
-        parse_setpoint(spec, 2.0, 1e-3)
+def test_a_step_in_the_last_sample_steps():
     v = parse_setpoint("step:1@1.999", 2.0, 1e-3).values
     assert v[-1] == 1.0 and v[-2] == 0.0

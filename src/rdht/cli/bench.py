@@ -8,7 +8,7 @@ from rdht.cli.chirp import add_chirp_arguments
 from rdht.cli.common import (
     UserError,
     add_number,
-    add_twin_argument,
+    add_twin_with_hose,
     check_chirp_size,
     check_out_path,
     non_negative_int,
@@ -86,8 +86,7 @@ def register(sub) -> None:
     p = sub.add_parser("bench", help="experiments on the digital twin of the paper's bench")
     bsub = p.add_subparsers(dest="experiment", parser_class=type(p))
     c = bsub.add_parser("chirp", help="clamped open-loop identification chirp; writes a log CSV")
-    add_number(c, "--hose-cm", default=None, help="hose length, cm, 10-2000 (default: the twin's, 150)")
-    add_twin_argument(c)
+    add_twin_with_hose(c)
     add_chirp_arguments(c)
     c.add_argument(
         "--seed", type=non_negative_int("--seed"), default=0, help="seed of the sensor errors and noise (default 0)"

@@ -57,6 +57,17 @@ def add_band(parser, flag: str, **kwargs) -> None:
     parser.add_argument(flag, nargs=2, type=finite(flag), metavar=("LOW", "HIGH"), **kwargs)
 
 
+def add_fit_band(parser) -> None:
+    """Register ``--band LOW HIGH``: the band of the second-order-plus-delay fit, Hz (default
+    1 80, the library's); :func:`fit_band` reads it back checked."""
+    add_band(parser, "--band", default=[1.0, 80.0], help="fit band in Hz (default 1 80)")
+
+
+def fit_band(args) -> tuple[float, float]:
+    """The ``--band`` of :func:`add_fit_band`, checked (:func:`check_band`)."""
+    return check_band(args.band, "--band")
+
+
 def add_columns(parser) -> None:
     """Register ``--input`` and ``--output``: the log's input and output columns (T_d, T_p)."""
     parser.add_argument("--input", default="T_d", help="input column (default T_d)")
@@ -151,6 +162,13 @@ def add_twin_argument(parser) -> None:
         help="the twin's physical parameters from this twin file (rdht twin calibrate writes one; "
         "default: the paper's bench)",
     )
+
+
+def add_twin_with_hose(parser) -> None:
+    """Register ``--hose-cm`` (optional: the twin's own hose by default) and ``--twin TWIN_JSON``
+    on a command that plays the twin (see :func:`twin_params`)."""
+    add_number(parser, "--hose-cm", default=None, help="hose length, cm, 10-2000 (default: the twin's, 150)")
+    add_twin_argument(parser)
 
 
 def twin_params(args, hose_cm: float | None = None, hose_flag: str = "--hose-cm"):

@@ -10,18 +10,18 @@ from rdht import _files
 from rdht._validate import InputError
 from rdht.cli.common import (
     UserError,
-    add_band,
     add_columns,
+    add_fit_band,
     add_json_flag,
     add_number,
-    check_band,
     check_out_path,
+    fit_band,
     same_file,
 )
 
 
 def _cmd_identify(args) -> int:
-    band = check_band(args.band, "--band")
+    band = fit_band(args)
     if args.input == args.output:
         raise UserError(f"--input and --output must name different columns, both are {args.input!r}")
     if args.fs is not None and not args.fs > 0:
@@ -101,7 +101,7 @@ def register(sub) -> None:
     p = sub.add_parser("identify", help="FRF and second-order-plus-delay fit from a log")
     p.add_argument("log", help="log file (.csv with header, .mat, .npz) or FRF file (freq_hz, re, im)")
     add_columns(p)
-    add_band(p, "--band", default=[1.0, 80.0], help="fit band in Hz (default 1 80)")
+    add_fit_band(p)
     p.add_argument("--time-column", default="t", help="time column in s (default t)")
     add_number(p, "--fs", default=None, help="sample rate in Hz if there is no time column (with one, they must agree)")
     p.add_argument(

@@ -9,17 +9,19 @@ from rdht.cli.common import (
     UserError,
     add_band,
     add_columns,
+    add_fit_band,
     add_json_flag,
     add_number,
     check_band,
     check_out_path,
     check_positive,
+    fit_band,
 )
 
 
 def _cmd_robust(args) -> int:
 
-    band = check_band(args.band, "--band")
+    band = fit_band(args)
     fband = check_band(args.frf_band, "--frf-band", open_low=True)
     check_positive(args.target_zeta, "--target-zeta")
     check_positive(args.dt_ms, "--dt-ms")
@@ -96,7 +98,7 @@ def register(sub) -> None:
     add_columns(p)
     add_number(p, "--target-zeta", required=True, help="closed-loop damping xi_t")
     add_number(p, "--target-freq-hz", default=25.0, help="target whose index is reported, Hz (default 25, the paper's)")
-    add_band(p, "--band", default=[1.0, 80.0], help="fit band in Hz (default 1 80)")
+    add_fit_band(p)
     add_band(
         p,
         "--frf-band",

@@ -9,7 +9,7 @@ import sys
 from rdht.cli.common import (
     UserError,
     add_number,
-    add_twin_argument,
+    add_twin_with_hose,
     check_hose_cm,
     check_out_path,
     check_positive,
@@ -75,8 +75,7 @@ def register(sub) -> None:
     p = sub.add_parser("serve-twin", help="play the twin as a bench device speaking the rdht run protocol")
     p.add_argument("--port", type=int, required=True, help="UDP port the runner listens on")
     p.add_argument("--host", default="127.0.0.1", help="host the runner listens on (default 127.0.0.1)")
-    add_number(p, "--hose-cm", default=None, help="hose length, cm, 10-2000 (default: the twin's, 150)")
-    add_twin_argument(p)
+    add_twin_with_hose(p)
     add_number(p, "--drop", default=0.0, help="probability of dropping each datagram, both directions (default 0)")
     p.add_argument(
         "--seed",
