@@ -232,6 +232,37 @@ _TOKENS = {
         "$fmi$": "fmi3",
         "$h$": "instance",
         "$new_state$": "malloc(sizeof(rdht_fmu_state_t))",
+        "$DeSerialize$": "Deserialize",
+        # what an instance keeps of the importer: its environment and logger (a line each)
+        "$callbacks$": "    fmi3InstanceEnvironment env;\n    fmi3LogMessageCallback log;\n",
+        # how an instance's memory is given back (the importer's function in FMI 2)
+        "$release$": "free",
+        "$release_decl$": "",
+        # DoStep: the real type, the outputs FMI 3 adds, how a wrong step size is logged, and
+        # what a step reports back
+        "$Float$": "Float64",
+        "$step_outputs$": r""", fmi3Boolean *eventHandlingNeeded,
+                      fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime""",
+        "$step_mode$": "Step Mode",
+        "$log_step_size$": r"""        say(m->log, m->env, fmi3Error,
+            "fmi3DoStep: communicationStepSize %.17g s is not the controller's fixed sample period %.17g s", communicationStepSize,
+            RDHT_DT);""",
+        "$report_step$": """    if (eventHandlingNeeded) {
+        *eventHandlingNeeded = fmi3False;
+    }
+    if (terminateSimulation) {
+        *terminateSimulation = fmi3False;
+    }
+    if (earlyReturn) {
+        *earlyReturn = fmi3False;
+    }
+    if (lastSuccessfulTime) {
+        *lastSuccessfulTime = m->s.time;
+    }
+""",
+        # the instance a function checks, and its declaration where the function needs one
+        "$owner$": "instance",
+        "$owner_decl$": "",
     },
     "2": {
         "$Handle$": "fmi2Component",
@@ -239,6 +270,21 @@ _TOKENS = {
         "$fmi$": "fmi2",
         "$h$": "c",
         "$new_state$": "m->cb.allocateMemory(1, sizeof(rdht_fmu_state_t))",
+        "$DeSerialize$": "DeSerialize",
+        "$callbacks$": "    fmi2CallbackFunctions cb;\n",
+        "$release$": "release",
+        "$release_decl$": "        fmi2CallbackFreeMemory release = m->cb.freeMemory;\n",
+        "$Float$": "Real",
+        "$step_outputs$": "",
+        "$step_mode$": "the step phase",
+        "$log_step_size$": r"""        if (m->cb.logger) {
+            m->cb.logger(m->cb.componentEnvironment, m->name, fmi2Error, "logStatusError",
+                         "fmi2DoStep: communicationStepSize %.17g s is not the controller's fixed sample period %.17g s",
+                         communicationStepSize, RDHT_DT);
+        }""",
+        "$report_step$": "",
+        "$owner$": "m",
+        "$owner_decl$": "    rdht_fmu_t *m = (rdht_fmu_t *)c;\n",
     },
 }
 
@@ -264,6 +310,11 @@ _HEADS = {
 #: the pieces both versions share (placeholders: :data:`_TOKENS`)
 _SHARED = {
     "mode_enum": r"""typedef enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP, MODE_TERMINATED } rdht_mode_t;""",
+    "instance_struct": r"""typedef struct {
+    rdht_fmu_state_t s;
+    rdht_mode_t mode;
+    char *name;
+$callbacks$} rdht_fmu_t;""",
     "settable_mode": r"""static int settable_mode(const rdht_fmu_t *m)
 {
     return m->mode == MODE_INSTANTIATED || m->mode == MODE_INITIALIZATION || m->mode == MODE_STEP;
@@ -278,6 +329,14 @@ _SHARED = {
     (void)nCategories;
     (void)categories;
     return $h$ ? $fmi$OK : $fmi$Error;
+}""",
+    "FreeInstance": r"""void $fmi$FreeInstance($Handle$ $h$)
+{
+    rdht_fmu_t *m = (rdht_fmu_t *)$h$;
+    if (m) {
+$release_decl$        $release$(m->name);
+        $release$(m);
+    }
 }""",
     "ExitInitializationMode": r"""$fmi$Status $fmi$ExitInitializationMode($Handle$ $h$)
 {
@@ -365,6 +424,41 @@ _SHARED = {
     core_serialize($FMUState$, (unsigned char *)serializedState);
     return $fmi$OK;
 }""",
+    "DeserializeFMUState": r"""$fmi$Status $fmi$$DeSerialize$$FMUState$($Handle$ $h$, const $fmi$Byte serializedState[], size_t size, $fmi$$FMUState$ *$FMUState$)
+{
+$owner_decl$    if (!$owner$ || !serializedState || !$FMUState$) {
+        return $fmi$Error;
+    }
+    if (!core_serialized_ok((const unsigned char *)serializedState, size)) {
+        return fail($h$, "$fmi$$DeSerialize$$FMUState$", "not a state serialized by this FMU");
+    }
+    if (!*$FMUState$) {
+        *$FMUState$ = $new_state$;
+        if (!*$FMUState$) {
+            return fail($h$, "$fmi$$DeSerialize$$FMUState$", "out of memory");
+        }
+    }
+    memcpy(*$FMUState$, serializedState + RDHT_STATE_HEADER, sizeof(rdht_fmu_state_t));
+    return $fmi$OK;
+}""",
+    "DoStep": r"""$fmi$Status $fmi$DoStep($Handle$ $h$, $fmi$$Float$ currentCommunicationPoint, $fmi$$Float$ communicationStepSize,
+                      $fmi$Boolean noSetFMUStatePriorToCurrentPoint$step_outputs$)
+{
+    rdht_fmu_t *m = (rdht_fmu_t *)$h$;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!m) {
+        return $fmi$Error;
+    }
+    if (m->mode != MODE_STEP) {
+        return fail($h$, "$fmi$DoStep", "called outside $step_mode$ (initialize first)");
+    }
+    if (!core_step_size_ok(communicationStepSize)) {
+$log_step_size$
+        return $fmi$Error;
+    }
+    core_step(&m->s, currentCommunicationPoint, communicationStepSize);
+$report_step$    return $fmi$OK;
+}""",
     "EnterContinuousTimeMode": r"""$fmi$Status $fmi$EnterContinuousTimeMode($Handle$ $h$)
 {
     return unsupported($h$, "$fmi$EnterContinuousTimeMode");
@@ -373,13 +467,6 @@ _SHARED = {
 
 #: the pieces of FMI 3.0 alone
 _FMI3_OWN = {
-    "instance_struct": r"""typedef struct {
-    rdht_fmu_state_t s;
-    rdht_mode_t mode;
-    char *name;
-    fmi3InstanceEnvironment env;
-    fmi3LogMessageCallback log;
-} rdht_fmu_t;""",
     "say": r"""static void say(fmi3LogMessageCallback log, fmi3InstanceEnvironment env, fmi3Status status, const char *fmt, ...)
 {
     char msg[400];
@@ -446,32 +533,6 @@ _FMI3_OWN = {
     core_start(&m->s);
     return m;
 }""",
-    "FreeInstance": r"""void fmi3FreeInstance(fmi3Instance instance)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)instance;
-    if (m) {
-        free(m->name);
-        free(m);
-    }
-}""",
-    "EnterInitializationMode": r"""fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
-                                       fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)instance;
-    (void)toleranceDefined;
-    (void)tolerance;
-    (void)stopTimeDefined;
-    (void)stopTime;
-    if (!m) {
-        return fmi3Error;
-    }
-    if (m->mode != MODE_INSTANTIATED) {
-        return fail(instance, "fmi3EnterInitializationMode", "called after initialization (use fmi3Reset first)");
-    }
-    m->s.time = startTime;
-    m->mode = MODE_INITIALIZATION;
-    return fmi3OK;
-}""",
     "no_variables_macro": r"""/* the types this FMU has no variable of: an empty call is fine, any value reference an error */
 #define RDHT_NO_VARIABLES(fn, T)                                                                                 \
     fmi3Status fn(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, \
@@ -501,38 +562,6 @@ RDHT_NO_VARIABLES(fmi3SetUInt16, const fmi3UInt16)
 RDHT_NO_VARIABLES(fmi3SetUInt32, const fmi3UInt32)
 RDHT_NO_VARIABLES(fmi3SetInt64, const fmi3Int64)
 RDHT_NO_VARIABLES(fmi3SetUInt64, const fmi3UInt64)""",
-    "GetBinary": r"""fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                         size_t valueSizes[], fmi3Binary values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)valueSizes;
-    (void)values;
-    (void)nValues;
-    return nValueReferences == 0 && instance ? fmi3OK : fail(instance, "fmi3GetBinary", core_why(CORE_UNKNOWN));
-}""",
-    "SetBinary": r"""fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                         const size_t valueSizes[], const fmi3Binary values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)valueSizes;
-    (void)values;
-    (void)nValues;
-    return nValueReferences == 0 && instance ? fmi3OK : fail(instance, "fmi3SetBinary", core_why(CORE_UNKNOWN));
-}""",
-    "GetClock": r"""fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                        fmi3Clock values[])
-{
-    (void)valueReferences;
-    (void)values;
-    return nValueReferences == 0 && instance ? fmi3OK : fail(instance, "fmi3GetClock", core_why(CORE_UNKNOWN));
-}""",
-    "SetClock": r"""fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                        const fmi3Clock values[])
-{
-    (void)valueReferences;
-    (void)values;
-    return nValueReferences == 0 && instance ? fmi3OK : fail(instance, "fmi3SetClock", core_why(CORE_UNKNOWN));
-}""",
     "FreeFMUState": r"""fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
     if (!instance) {
@@ -544,66 +573,10 @@ RDHT_NO_VARIABLES(fmi3SetUInt64, const fmi3UInt64)""",
     }
     return fmi3OK;
 }""",
-    "DeserializeFMUState": r"""fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size, fmi3FMUState *FMUState)
-{
-    if (!instance || !serializedState || !FMUState) {
-        return fmi3Error;
-    }
-    if (!core_serialized_ok((const unsigned char *)serializedState, size)) {
-        return fail(instance, "fmi3DeserializeFMUState", "not a state serialized by this FMU");
-    }
-    if (!*FMUState) {
-        *FMUState = malloc(sizeof(rdht_fmu_state_t));
-        if (!*FMUState) {
-            return fail(instance, "fmi3DeserializeFMUState", "out of memory");
-        }
-    }
-    memcpy(*FMUState, serializedState + RDHT_STATE_HEADER, sizeof(rdht_fmu_state_t));
-    return fmi3OK;
-}""",
-    "DoStep": r"""fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint, fmi3Float64 communicationStepSize,
-                      fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *eventHandlingNeeded,
-                      fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)instance;
-    (void)noSetFMUStatePriorToCurrentPoint;
-    if (!m) {
-        return fmi3Error;
-    }
-    if (m->mode != MODE_STEP) {
-        return fail(instance, "fmi3DoStep", "called outside Step Mode (initialize first)");
-    }
-    if (!core_step_size_ok(communicationStepSize)) {
-        say(m->log, m->env, fmi3Error,
-            "fmi3DoStep: communicationStepSize %.17g s is not the controller's fixed sample period %.17g s", communicationStepSize,
-            RDHT_DT);
-        return fmi3Error;
-    }
-    core_step(&m->s, currentCommunicationPoint, communicationStepSize);
-    if (eventHandlingNeeded) {
-        *eventHandlingNeeded = fmi3False;
-    }
-    if (terminateSimulation) {
-        *terminateSimulation = fmi3False;
-    }
-    if (earlyReturn) {
-        *earlyReturn = fmi3False;
-    }
-    if (lastSuccessfulTime) {
-        *lastSuccessfulTime = m->s.time;
-    }
-    return fmi3OK;
-}""",
 }
 
 #: the pieces of FMI 2.0 alone
 _FMI2_OWN = {
-    "instance_struct": r"""typedef struct {
-    rdht_fmu_state_t s;
-    rdht_mode_t mode;
-    char *name;
-    fmi2CallbackFunctions cb;
-} rdht_fmu_t;""",
     "fail": r"""static fmi2Status fail(fmi2Component c, const char *fn, const char *why)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
@@ -667,44 +640,6 @@ _FMI2_OWN = {
     core_start(&m->s);
     return m;
 }""",
-    "FreeInstance": r"""void fmi2FreeInstance(fmi2Component c)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)c;
-    if (m) {
-        fmi2CallbackFreeMemory release = m->cb.freeMemory;
-        release(m->name);
-        release(m);
-    }
-}""",
-    "SetupExperiment": r"""fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime,
-                               fmi2Boolean stopTimeDefined, fmi2Real stopTime)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)c;
-    (void)toleranceDefined;
-    (void)tolerance;
-    (void)stopTimeDefined;
-    (void)stopTime;
-    if (!m) {
-        return fmi2Error;
-    }
-    if (m->mode != MODE_INSTANTIATED) {
-        return fail(c, "fmi2SetupExperiment", "called after initialization (use fmi2Reset first)");
-    }
-    m->s.time = startTime;
-    return fmi2OK;
-}""",
-    "EnterInitializationMode": r"""fmi2Status fmi2EnterInitializationMode(fmi2Component c)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)c;
-    if (!m) {
-        return fmi2Error;
-    }
-    if (m->mode != MODE_INSTANTIATED) {
-        return fail(c, "fmi2EnterInitializationMode", "called after initialization (use fmi2Reset first)");
-    }
-    m->mode = MODE_INITIALIZATION;
-    return fmi2OK;
-}""",
     "FreeFMUstate": r"""fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
     rdht_fmu_t *m = (rdht_fmu_t *)c;
@@ -717,87 +652,6 @@ _FMI2_OWN = {
     }
     return fmi2OK;
 }""",
-    "DeSerializeFMUstate": r"""fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size, fmi2FMUstate *FMUstate)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)c;
-    if (!m || !serializedState || !FMUstate) {
-        return fmi2Error;
-    }
-    if (!core_serialized_ok((const unsigned char *)serializedState, size)) {
-        return fail(c, "fmi2DeSerializeFMUstate", "not a state serialized by this FMU");
-    }
-    if (!*FMUstate) {
-        *FMUstate = m->cb.allocateMemory(1, sizeof(rdht_fmu_state_t));
-        if (!*FMUstate) {
-            return fail(c, "fmi2DeSerializeFMUstate", "out of memory");
-        }
-    }
-    memcpy(*FMUstate, serializedState + RDHT_STATE_HEADER, sizeof(rdht_fmu_state_t));
-    return fmi2OK;
-}""",
-    "DoStep": r"""fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
-                      fmi2Boolean noSetFMUStatePriorToCurrentPoint)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)c;
-    (void)noSetFMUStatePriorToCurrentPoint;
-    if (!m) {
-        return fmi2Error;
-    }
-    if (m->mode != MODE_STEP) {
-        return fail(c, "fmi2DoStep", "called outside the step phase (initialize first)");
-    }
-    if (!core_step_size_ok(communicationStepSize)) {
-        if (m->cb.logger) {
-            m->cb.logger(m->cb.componentEnvironment, m->name, fmi2Error, "logStatusError",
-                         "fmi2DoStep: communicationStepSize %.17g s is not the controller's fixed sample period %.17g s",
-                         communicationStepSize, RDHT_DT);
-        }
-        return fmi2Error;
-    }
-    core_step(&m->s, currentCommunicationPoint, communicationStepSize);
-    return fmi2OK;
-}""",
-    "GetStatus": r"""fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
-{
-    (void)s;
-    (void)value;
-    return c ? fmi2Discard : fmi2Error; /* doStep never returns fmi2Pending */
-}""",
-    "GetRealStatus": r"""fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
-{
-    rdht_fmu_t *m = (rdht_fmu_t *)c;
-    if (!m || !value) {
-        return fmi2Error;
-    }
-    if (s != fmi2LastSuccessfulTime) {
-        return fmi2Discard;
-    }
-    *value = m->s.time;
-    return fmi2OK;
-}""",
-    "GetIntegerStatus": r"""fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
-{
-    (void)s;
-    (void)value;
-    return c ? fmi2Discard : fmi2Error;
-}""",
-    "GetBooleanStatus": r"""fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
-{
-    if (!c || !value) {
-        return fmi2Error;
-    }
-    if (s != fmi2Terminated) {
-        return fmi2Discard;
-    }
-    *value = fmi2False;
-    return fmi2OK;
-}""",
-    "GetStringStatus": r"""fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
-{
-    (void)s;
-    (void)value;
-    return c ? fmi2Discard : fmi2Error;
-}""",
 }
 
 
@@ -809,6 +663,11 @@ class _Unsupported(str):
 class _NotCoSimulation(str):
     """The signature of an FMI 3 instantiation of another interface type;
     :func:`_not_co_simulation_body` writes the function."""
+
+
+class _NoVariable(str):
+    """The signature of an FMI 3 get or set function of a type this FMU has no variable of;
+    :func:`_no_variable_body` writes the function."""
 
 
 @dataclass(frozen=True)
@@ -838,6 +697,45 @@ class _Refused:
     signature: str
     #: the core outcome reported (``CORE_NOT_SETTABLE`` or ``CORE_UNKNOWN``)
     outcome: str
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """A function of the experiment's setup before initialization, written from its signature:
+    refused once initialized; it takes ``startTime`` when its signature has one (the other
+    settings ignored), and ``enters`` Initialization Mode."""
+
+    signature: str
+    enters: bool
+
+
+@dataclass(frozen=True)
+class _Status:
+    """An FMI 2 status getter, written from its signature: the one status ``kind`` it reports
+    (its ``value``, a C expression; ``m`` is the instance), any other discarded; without
+    ``kind``, every status is discarded (``note``: a C comment after the return)."""
+
+    signature: str
+    kind: str = ""
+    value: str = ""
+    note: str = ""
+
+
+def _values3(verb: str, value_type: str) -> str:
+    """The signature of FMI 3's ``fmi3<verb><value_type>`` (verb "Get" or "Set"): the standard
+    writes every getter and setter of a value type the same way."""
+    head = f"fmi3Status fmi3{verb}{value_type}("
+    const = "const " if verb == "Set" else ""
+    return (
+        f"{head}fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,\n"
+        f"{' ' * len(head)}{const}fmi3{value_type} values[], size_t nValues)"
+    )
+
+
+def _values2(verb: str, value_type: str) -> str:
+    """The signature of FMI 2's ``fmi2<verb><value_type>`` (verb "Get" or "Set"), as :func:`_values3`."""
+    const = "const " if verb == "Set" else ""
+    return f"fmi2Status fmi2{verb}{value_type}(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, {const}fmi2{value_type} value[])"
 
 
 def _arguments(signature: str) -> list[str]:
@@ -907,6 +805,17 @@ def _access_body(access: _Access) -> str:
     return "\n".join([*lines, "    }", f"    return {fmi}OK;", "}"])
 
 
+def _no_variable_body(signature: str) -> str:
+    """The function of ``signature``: every argument ignored but the instance and the count of
+    value references; an empty call is fine, any value reference is unknown."""
+    instance, refs, n, *rest = _arguments(signature)
+    ignored = "".join(f"    (void){a};\n" for a in (refs, *rest))
+    return (
+        f"{signature}\n{{\n{ignored}"
+        f'    return {n} == 0 && {instance} ? fmi3OK : fail({instance}, "{_name(signature)}", core_why(CORE_UNKNOWN));\n}}'
+    )
+
+
 def _refused_body(refused: _Refused) -> str:
     """The function of a :class:`_Refused`: its arguments ignored but the instance and the
     count of value references, which must be zero."""
@@ -921,19 +830,63 @@ def _refused_body(refused: _Refused) -> str:
     )
 
 
+def _setup_body(setup: _Setup) -> str:
+    """The function of a :class:`_Setup`: the instance checked, then refused outside
+    Instantiated Mode, the start time kept and Initialization Mode entered as it says."""
+    instance, *rest = _arguments(setup.signature)
+    name = _name(setup.signature)
+    fmi = name[:4]
+    ignored = "".join(f"    (void){a};\n" for a in rest if a != "startTime")
+    lines = [
+        f"{setup.signature}\n{{\n    rdht_fmu_t *m = (rdht_fmu_t *){instance};\n{ignored}"
+        f"    if (!m) {{\n        return {fmi}Error;\n    }}\n"
+        f"    if (m->mode != MODE_INSTANTIATED) {{\n"
+        f'        return fail({instance}, "{name}", "called after initialization (use {fmi}Reset first)");\n    }}\n'
+    ]
+    if "startTime" in rest:
+        lines.append("    m->s.time = startTime;\n")
+    if setup.enters:
+        lines.append("    m->mode = MODE_INITIALIZATION;\n")
+    return "".join(lines) + f"    return {fmi}OK;\n}}"
+
+
+def _status_body(status: _Status) -> str:
+    """The function of a :class:`_Status`: the instance and the output checked, then the one
+    status it reports, or none."""
+    head = f"{status.signature}\n{{\n"
+    if not status.kind:
+        return head + f"    (void)s;\n    (void)value;\n    return c ? fmi2Discard : fmi2Error;{status.note}\n}}"
+    owner = "c"
+    if "m->" in status.value:
+        head += "    rdht_fmu_t *m = (rdht_fmu_t *)c;\n"
+        owner = "m"
+    return head + (
+        f"    if (!{owner} || !value) {{\n        return fmi2Error;\n    }}\n"
+        f"    if (s != {status.kind}) {{\n        return fmi2Discard;\n    }}\n"
+        f"    *value = {status.value};\n    return fmi2OK;\n}}"
+    )
+
+
+#: the function that writes each kind of piece given by its signature
+_WRITERS = {
+    _Access: _access_body,
+    _Refused: _refused_body,
+    _NotCoSimulation: _not_co_simulation_body,
+    _Unsupported: _unsupported_body,
+    _NoVariable: _no_variable_body,
+    _Status: _status_body,
+    _Setup: _setup_body,
+}
+
+
 def _api(fmi: str) -> str:
     """The text of version ``fmi``'s file: banner, includes, the core, then its pieces."""
     own = _FMI3_OWN if fmi == "3" else _FMI2_OWN
     pieces = []
     for item in _LAYOUT[fmi]:
-        if isinstance(item, _Access):
-            pieces.append(_access_body(item))
-        elif isinstance(item, _Refused):
-            pieces.append(_refused_body(item))
-        elif isinstance(item, _NotCoSimulation):
-            pieces.append(_not_co_simulation_body(item))
-        elif isinstance(item, _Unsupported):
-            pieces.append(_unsupported_body(item))
+        write = _WRITERS.get(type(item))
+        if write is not None:
+            pieces.append(write(item))
         elif item in _SHARED:
             pieces.append(re.sub(r"\$\w+\$", lambda m: _TOKENS[fmi][m.group(0)], _SHARED[item]))
         else:
@@ -964,61 +917,37 @@ _LAYOUT = {
                                                fmi3UnlockPreemptionCallback unlockPreemption)"""),
         "InstantiateCoSimulation",
         "FreeInstance",
-        "EnterInitializationMode",
+        _Setup(
+            r"""fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
+                                       fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)""",
+            enters=True,
+        ),
         "ExitInitializationMode",
         "EnterEventMode",
         "Terminate",
         "Reset",
+        _Access(_values3("Get", "Float64"), "core_get_real(&m->s, {ref}, &{value})"),
         _Access(
-            r"""fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                          fmi3Float64 values[], size_t nValues)""",
-            "core_get_real(&m->s, {ref}, &{value})",
+            _values3("Set", "Float64"), "core_set_real(&m->s, {ref}, {value}, m->mode != MODE_STEP)", settable=True
         ),
+        _Access(_values3("Get", "Int32"), "core_get_int(&m->s, {ref}, &v)", then="{value} = (fmi3Int32)v;"),
+        _Refused(_values3("Set", "Int32"), "CORE_NOT_SETTABLE"),
         _Access(
-            r"""fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                          const fmi3Float64 values[], size_t nValues)""",
-            "core_set_real(&m->s, {ref}, {value}, m->mode != MODE_STEP)",
-            settable=True,
+            _values3("Get", "Boolean"), "core_get_bool(&m->s, {ref}, &v)", then="{value} = v ? fmi3True : fmi3False;"
         ),
-        _Access(
-            r"""fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                        fmi3Int32 values[], size_t nValues)""",
-            "core_get_int(&m->s, {ref}, &v)",
-            then="{value} = (fmi3Int32)v;",
-        ),
-        _Refused(
-            r"""fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                        const fmi3Int32 values[], size_t nValues)""",
-            "CORE_NOT_SETTABLE",
-        ),
-        _Access(
-            r"""fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                          fmi3Boolean values[], size_t nValues)""",
-            "core_get_bool(&m->s, {ref}, &v)",
-            then="{value} = v ? fmi3True : fmi3False;",
-        ),
-        _Access(
-            r"""fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                          const fmi3Boolean values[], size_t nValues)""",
-            "core_set_bool(&m->s, {ref}, {value} ? 1 : 0)",
-            settable=True,
-        ),
-        _Access(
-            r"""fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                         fmi3String values[], size_t nValues)""",
-            "core_get_string(&m->s, {ref}, &{value})",
-        ),
-        _Refused(
-            r"""fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                         const fmi3String values[], size_t nValues)""",
-            "CORE_NOT_SETTABLE",
-        ),
+        _Access(_values3("Set", "Boolean"), "core_set_bool(&m->s, {ref}, {value} ? 1 : 0)", settable=True),
+        _Access(_values3("Get", "String"), "core_get_string(&m->s, {ref}, &{value})"),
+        _Refused(_values3("Set", "String"), "CORE_NOT_SETTABLE"),
         "no_variables_macro",
         "no_variables",
-        "GetBinary",
-        "SetBinary",
-        "GetClock",
-        "SetClock",
+        _NoVariable(r"""fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                         size_t valueSizes[], fmi3Binary values[], size_t nValues)"""),
+        _NoVariable(r"""fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                         const size_t valueSizes[], const fmi3Binary values[], size_t nValues)"""),
+        _NoVariable(r"""fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                        fmi3Clock values[])"""),
+        _NoVariable(r"""fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                        const fmi3Clock values[])"""),
         _Unsupported(
             r"""fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference, size_t *nDependencies)"""
         ),
@@ -1101,52 +1030,33 @@ _LAYOUT = {
         "SetDebugLogging",
         "Instantiate",
         "FreeInstance",
-        "SetupExperiment",
-        "EnterInitializationMode",
+        _Setup(
+            r"""fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime)""",
+            enters=False,
+        ),
+        _Setup(r"""fmi2Status fmi2EnterInitializationMode(fmi2Component c)""", enters=True),
         "ExitInitializationMode",
         "Terminate",
         "Reset",
+        _Access(_values2("Get", "Real"), "core_get_real(&m->s, {ref}, &{value})"),
+        _Access(_values2("Get", "Integer"), "core_get_int(&m->s, {ref}, &{value})"),
         _Access(
-            r"""fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])""",
-            "core_get_real(&m->s, {ref}, &{value})",
-        ),
-        _Access(
-            r"""fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])""",
-            "core_get_int(&m->s, {ref}, &{value})",
-        ),
-        _Access(
-            r"""fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])""",
+            _values2("Get", "Boolean"),
             "core_get_bool(&m->s, {ref}, &{value})",
             then="{value} = {value} ? fmi2True : fmi2False;",
         ),
-        _Access(
-            r"""fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])""",
-            "core_get_string(&m->s, {ref}, &{value})",
-        ),
-        _Access(
-            r"""fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])""",
-            "core_set_real(&m->s, {ref}, {value}, m->mode != MODE_STEP)",
-            settable=True,
-        ),
-        _Refused(
-            r"""fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])""",
-            "CORE_NOT_SETTABLE",
-        ),
-        _Access(
-            r"""fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])""",
-            "core_set_bool(&m->s, {ref}, {value} != fmi2False)",
-            settable=True,
-        ),
-        _Refused(
-            r"""fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])""",
-            "CORE_NOT_SETTABLE",
-        ),
+        _Access(_values2("Get", "String"), "core_get_string(&m->s, {ref}, &{value})"),
+        _Access(_values2("Set", "Real"), "core_set_real(&m->s, {ref}, {value}, m->mode != MODE_STEP)", settable=True),
+        _Refused(_values2("Set", "Integer"), "CORE_NOT_SETTABLE"),
+        _Access(_values2("Set", "Boolean"), "core_set_bool(&m->s, {ref}, {value} != fmi2False)", settable=True),
+        _Refused(_values2("Set", "String"), "CORE_NOT_SETTABLE"),
         "GetFMUState",
         "SetFMUState",
         "FreeFMUstate",
         "SerializedFMUStateSize",
         "SerializeFMUState",
-        "DeSerializeFMUstate",
+        "DeserializeFMUState",
         _Unsupported(r"""fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[])"""),
@@ -1169,11 +1079,22 @@ _LAYOUT = {
                                         fmi2Real value[])"""),
         "DoStep",
         _Unsupported(r"""fmi2Status fmi2CancelStep(fmi2Component c)"""),
-        "GetStatus",
-        "GetRealStatus",
-        "GetIntegerStatus",
-        "GetBooleanStatus",
-        "GetStringStatus",
+        _Status(
+            r"""fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)""",
+            note=" /* doStep never returns fmi2Pending */",
+        ),
+        _Status(
+            r"""fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)""",
+            "fmi2LastSuccessfulTime",
+            "m->s.time",
+        ),
+        _Status(r"""fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)"""),
+        _Status(
+            r"""fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)""",
+            "fmi2Terminated",
+            "fmi2False",
+        ),
+        _Status(r"""fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)"""),
     ),
 }
 
