@@ -20,7 +20,8 @@ from rdht.cli.common import Parser, UserError
 
 __all__ = ["SUBCOMMANDS", "build_parser", "main", "os_error_message", "version"]
 
-# the subcommand modules, in the order of ``rdht --help``; each has register(subparsers)
+# the subcommand modules, in the order of ``rdht --help``; each has HELP (its line there),
+# DESCRIPTION where its --help opens with one, and add_arguments(parser)
 SUBCOMMANDS = (
     "reproduce",
     "tune",
@@ -47,14 +48,18 @@ def version() -> str:
 
 
 def build_parser() -> Parser:
-    """The ``rdht`` argument parser with every subcommand registered (each module's ``register``)."""
+    """The ``rdht`` argument parser with every subcommand registered: a parser per module of
+    :data:`SUBCOMMANDS`, with its ``HELP`` and ``DESCRIPTION``, given its flags by its
+    ``add_arguments``."""
     import importlib
 
     parser = Parser(prog="rdht", description="Torque control of rolling-diaphragm hydrostatic transmissions")
     parser.add_argument("--version", action="version", version=f"rdht {version()}")
     sub = parser.add_subparsers(dest="command", parser_class=Parser)
     for name in SUBCOMMANDS:
-        importlib.import_module(f"rdht.cli.{name.replace('-', '_')}").register(sub)
+        command = importlib.import_module(f"rdht.cli.{name.replace('-', '_')}")
+        p = sub.add_parser(name, help=command.HELP, description=getattr(command, "DESCRIPTION", None))
+        command.add_arguments(p)
     return parser
 
 

@@ -15,6 +15,9 @@ from rdht.cli.common import (
     twin_params,
 )
 
+#: ``rdht bench`` in ``rdht --help``
+HELP = "experiments on the digital twin of the paper's bench"
+
 
 def _cmd_bench_chirp(args) -> int:
     from rdht.ident.excitation import chirp
@@ -81,9 +84,8 @@ def _cmd_bench_hri_chirp(args) -> int:
     return 0
 
 
-def register(sub) -> None:
-    """Register ``rdht bench`` and its flags on the subcommand parsers ``sub``."""
-    p = sub.add_parser("bench", help="experiments on the digital twin of the paper's bench")
+def add_arguments(p) -> None:
+    """Register the flags of ``rdht bench`` on its parser ``p``."""
     bsub = p.add_subparsers(dest="experiment", parser_class=type(p))
     c = bsub.add_parser("chirp", help="clamped open-loop identification chirp; writes a log CSV")
     add_twin_with_hose(c)

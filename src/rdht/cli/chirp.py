@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from rdht.cli.common import add_number, check_chirp_size, check_out_path
 
+#: ``rdht chirp`` in ``rdht --help``
+HELP = "write a linear chirp excitation as CSV"
+
 
 def _cmd_chirp(args) -> int:
     from rdht.ident.excitation import chirp
@@ -28,9 +31,8 @@ def add_chirp_arguments(p) -> None:
     add_number(p, "--bias", default=0.0, help="constant offset, Nm (default 0)")
 
 
-def register(sub) -> None:
-    """Register ``rdht chirp`` and its flags on the subcommand parsers ``sub``."""
-    p = sub.add_parser("chirp", help="write a linear chirp excitation as CSV")
+def add_arguments(p) -> None:
+    """Register the flags of ``rdht chirp`` on its parser ``p``."""
     add_chirp_arguments(p)
     add_number(p, "--fs", default=1000.0, help="sample rate, Hz (default 1000)")
     p.add_argument("--column", default="T_d", help="name of the signal column (default T_d)")

@@ -9,6 +9,10 @@ import numpy as np
 
 from rdht.cli.common import add_number
 
+#: ``rdht demo`` in ``rdht --help``
+HELP = "design on a Table I plant and compare closed loops"
+
+
 DT_S = 1e-3
 RMS_WINDOW_S = 0.2  # the transient every loop here is compared over
 
@@ -97,9 +101,8 @@ def _quiet(make):
         return make()
 
 
-def register(sub) -> None:
-    """Register ``rdht demo`` and its flags on the subcommand parsers ``sub``."""
-    p = sub.add_parser("demo", help="design on a Table I plant and compare closed loops")
+def add_arguments(p) -> None:
+    """Register the flags of ``rdht demo`` on its parser ``p``."""
     p.add_argument("--hose-cm", type=int, default=150, choices=[100, 150, 200], help="Table I plant (default 150)")
     add_number(p, "--target-freq-hz", default=25.0, help="closed-loop natural frequency, Hz (default 25)")
     add_number(

@@ -75,17 +75,21 @@ def _cmd_export(args) -> int:
     return 0
 
 
-def register(sub) -> None:
-    """Register ``rdht export`` and its flags on the subcommand parsers ``sub``."""
-    targets = "; ".join(f"{k}: {v}" for k, v in _TARGETS.items())
-    p = sub.add_parser(
-        "export",
-        help="the designed controller as C99, Structured Text or an FMU",
-        description="Generate code for the controller in CTL_JSON (from 'rdht tune --save') "
-        f"from the same equations as the Python kernel. Targets: {targets}.",
-    )
+#: the targets, as --help lists them
+_TARGETS_TEXT = "; ".join(f"{k}: {v}" for k, v in _TARGETS.items())
+#: ``rdht export`` in ``rdht --help``
+HELP = "the designed controller as C99, Structured Text or an FMU"
+#: what ``rdht export --help`` says first
+DESCRIPTION = (
+    "Generate code for the controller in CTL_JSON (from 'rdht tune --save') "
+    f"from the same equations as the Python kernel. Targets: {_TARGETS_TEXT}."
+)
+
+
+def add_arguments(p) -> None:
+    """Register the flags of ``rdht export`` on its parser ``p``."""
     p.add_argument("ctl", metavar="CTL_JSON", help="controller file written by 'rdht tune --save'")
-    p.add_argument("--target", required=True, choices=tuple(_TARGETS), help=f"what to generate ({targets})")
+    p.add_argument("--target", required=True, choices=tuple(_TARGETS), help=f"what to generate ({_TARGETS_TEXT})")
     p.add_argument(
         "--out",
         required=True,

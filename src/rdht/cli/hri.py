@@ -9,6 +9,10 @@ import math
 
 from rdht.cli.common import UserError, check_hose_cm, check_out_path, finite, non_negative_int
 
+#: ``rdht hri`` in ``rdht --help``
+HELP = "coupled stability with a human: port impedance, stable region, Z-width"
+
+
 OUTPUT_SIDE_KEYS = (
     "stiffness_nm_per_rad",
     "link_inertia_kgm2",
@@ -153,9 +157,8 @@ def _cmd_hri(args) -> int:
     return 0
 
 
-def register(sub) -> None:
-    """Register ``rdht hri`` and its flags on the CLI's subparsers ``sub``."""
-    p = sub.add_parser("hri", help="coupled stability with a human: port impedance, stable region, Z-width")
+def add_arguments(p) -> None:
+    """Register the flags of ``rdht hri`` on its parser ``p``."""
     p.add_argument("ctl", help="ctl.json (rdht tune --save)")
     p.add_argument("--plant", help="plant.json (the SOPDT), default the ctl's model")
     p.add_argument(

@@ -19,6 +19,9 @@ from rdht.cli.common import (
     same_file,
 )
 
+#: ``rdht identify`` in ``rdht --help``
+HELP = "FRF and second-order-plus-delay fit from a log"
+
 
 def _cmd_identify(args) -> int:
     band = fit_band(args)
@@ -96,9 +99,8 @@ def poor_fit_message(exc) -> str:
     return f"{exc} ({hint})"
 
 
-def register(sub) -> None:
-    """Register ``rdht identify`` and its flags on the subcommand parsers ``sub``."""
-    p = sub.add_parser("identify", help="FRF and second-order-plus-delay fit from a log")
+def add_arguments(p) -> None:
+    """Register the flags of ``rdht identify`` on its parser ``p``."""
     p.add_argument("log", help="log file (.csv with header, .mat, .npz) or FRF file (freq_hz, re, im)")
     add_columns(p)
     add_fit_band(p)

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from rdht.cli.common import UserError, add_twin_argument, twin_params
 
+#: ``rdht reproduce`` in ``rdht --help``
+HELP = "every figure and table of the paper, regenerated on the twin"
+
 
 def _cmd_reproduce(args) -> int:
     import os
@@ -43,9 +46,8 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
-def register(sub) -> None:
-    """Register ``rdht reproduce`` and its flags on the subcommand parsers ``sub``."""
-    p = sub.add_parser("reproduce", help="every figure and table of the paper, regenerated on the twin")
+def add_arguments(p) -> None:
+    """Register the flags of ``rdht reproduce`` on its parser ``p``."""
     p.add_argument("--out", default="results", help="output folder (default results/)")
     p.add_argument("--quick", action="store_true", help="short chirps and few repetitions (seconds)")
     p.add_argument("--seed", type=int, default=0, help="seed of the twin's sensor noise (default 0)")

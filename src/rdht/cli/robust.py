@@ -18,6 +18,9 @@ from rdht.cli.common import (
     fit_band,
 )
 
+#: ``rdht robust`` in ``rdht --help``
+HELP = "robustness certificate and the fastest safe target, from a measured FRF"
+
 
 def _cmd_robust(args) -> int:
 
@@ -87,9 +90,8 @@ def _cmd_robust(args) -> int:
     return 0
 
 
-def register(sub) -> None:
-    """Register ``rdht robust`` and its flags on the subcommand parsers ``sub``."""
-    p = sub.add_parser("robust", help="robustness certificate and the fastest safe target, from a measured FRF")
+def add_arguments(p) -> None:
+    """Register the flags of ``rdht robust`` on its parser ``p``."""
     p.add_argument(
         "log",
         help="log file (.csv with header, .mat, .npz), FRF file (freq_hz, re, im[, coherence]) or "

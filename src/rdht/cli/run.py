@@ -20,6 +20,16 @@ from rdht.cli.common import (
 )
 from rdht.model.constants import MOTOR_PEAK_TORQUE_NM
 
+#: ``rdht run`` in ``rdht --help``
+HELP = "run the controller (or an open-loop experiment) on a bench over UDP or on the twin"
+#: what ``rdht run --help`` says first
+DESCRIPTION = (
+    "Exit codes: 0 completed, 2 bad input, 3 watchdog (the device went silent), "
+    "4 error during the run, 5 saturation (the command stayed at the torque limit), 6 no measurement "
+    "from the device within --connect-timeout, 130 SIGINT, 143 SIGTERM, 129 SIGHUP; every stop "
+    "sends the safe output to the device and writes the log and the statistics."
+)
+
 
 def _check_outputs(args) -> None:
     """A run must not overwrite what it reads (``--stats-json ctl.json`` replaced the controller),
@@ -244,16 +254,8 @@ def _adapt_line(a: dict) -> str:
     )
 
 
-def register(sub) -> None:
-    """Register ``rdht run`` and its flags on the subcommand parsers ``sub``."""
-    p = sub.add_parser(
-        "run",
-        help="run the controller (or an open-loop experiment) on a bench over UDP or on the twin",
-        description="Exit codes: 0 completed, 2 bad input, 3 watchdog (the device went silent), "
-        "4 error during the run, 5 saturation (the command stayed at the torque limit), 6 no measurement "
-        "from the device within --connect-timeout, 130 SIGINT, 143 SIGTERM, 129 SIGHUP; every stop "
-        "sends the safe output to the device and writes the log and the statistics.",
-    )
+def add_arguments(p) -> None:
+    """Register the flags of ``rdht run`` on its parser ``p``."""
     p.add_argument("ctl", nargs="?", default=None, help="controller file ctl.json (not with --open-loop)")
     p.add_argument(
         "--io",

@@ -18,6 +18,9 @@ from rdht.cli.common import (
     twin_params,
 )
 
+#: ``rdht serve-twin`` in ``rdht --help``
+HELP = "play the twin as a bench device speaking the rdht run protocol"
+
 
 def _cmd_serve_twin(args) -> int:
     from rdht.run.protocol import SEQ_MODULUS
@@ -68,11 +71,10 @@ def _cmd_serve_twin(args) -> int:
     return 0
 
 
-def register(sub) -> None:
-    """Register ``rdht serve-twin`` and its flags on the subcommand parsers ``sub``."""
+def add_arguments(p) -> None:
+    """Register the flags of ``rdht serve-twin`` on its parser ``p``."""
     from rdht.run.protocol import COMMAND_WINDOW_S
 
-    p = sub.add_parser("serve-twin", help="play the twin as a bench device speaking the rdht run protocol")
     p.add_argument("--port", type=int, required=True, help="UDP port the runner listens on")
     p.add_argument("--host", default="127.0.0.1", help="host the runner listens on (default 127.0.0.1)")
     add_twin_with_hose(p)

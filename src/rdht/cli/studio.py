@@ -8,6 +8,16 @@ import sys
 from rdht._validate import InputError
 from rdht.cli.common import UserError
 
+#: ``rdht studio`` in ``rdht --help``
+HELP = "interactive tuning page in the browser (local only)"
+#: what ``rdht studio --help`` says first
+DESCRIPTION = (
+    "Serve a local page on 127.0.0.1 to tune the controller interactively: the measured FRF "
+    "and its fit, sliders for the target, structure, sample period and torque limit, live closed-loop "
+    "Bode, steps, delay range, margins and the certified targets; Save writes ctl.json (as 'rdht tune "
+    "--save'), Export a zip of the generated code, both inside the folder studio is started in."
+)
+
 
 def error_text(exc: BaseException) -> str | None:
     """The line the CLI prints for a user error (the page shows the same); None for a bug."""
@@ -64,16 +74,8 @@ def _cmd_studio(args) -> int:
     return 0
 
 
-def register(sub) -> None:
-    """Register ``rdht studio`` and its flags on the subcommand parsers ``sub``."""
-    p = sub.add_parser(
-        "studio",
-        help="interactive tuning page in the browser (local only)",
-        description="Serve a local page on 127.0.0.1 to tune the controller interactively: the measured FRF "
-        "and its fit, sliders for the target, structure, sample period and torque limit, live closed-loop "
-        "Bode, steps, delay range, margins and the certified targets; Save writes ctl.json (as 'rdht tune "
-        "--save'), Export a zip of the generated code, both inside the folder studio is started in.",
-    )
+def add_arguments(p) -> None:
+    """Register the flags of ``rdht studio`` on its parser ``p``."""
     p.add_argument(
         "source",
         nargs="?",

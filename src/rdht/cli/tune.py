@@ -7,6 +7,15 @@ import sys
 
 from rdht.cli.common import UserError, add_json_flag, add_number, check_out_path, same_file
 
+#: ``rdht tune`` in ``rdht --help``
+HELP = "gains of equation (7) for a plant and a target"
+#: what ``rdht tune --help`` says first
+DESCRIPTION = (
+    "Design the controller for a plant (from --plant plant.json or the flags) and a "
+    "closed-loop target. The discrete controller that runs is u[k] = c0 e[k] + i[k] + "
+    "f[k], i[k+1] = i[k] + r_i e[k], f[k+1] = a f[k] + r_f e[k]."
+)
+
 
 def _plant(args):
     """(plant, convention, delay as given in s, plant file or None): the plant in the sampled
@@ -90,15 +99,8 @@ def _cmd_tune(args) -> int:
     return 0
 
 
-def register(sub) -> None:
-    """Register ``rdht tune`` and its flags on the subcommand parsers ``sub``."""
-    p = sub.add_parser(
-        "tune",
-        help="gains of equation (7) for a plant and a target",
-        description="Design the controller for a plant (from --plant plant.json or the flags) and a "
-        "closed-loop target. The discrete controller that runs is u[k] = c0 e[k] + i[k] + "
-        "f[k], i[k+1] = i[k] + r_i e[k], f[k+1] = a f[k] + r_f e[k].",
-    )
+def add_arguments(p) -> None:
+    """Register the flags of ``rdht tune`` on its parser ``p``."""
     p.add_argument(
         "--plant",
         metavar="PLANT_JSON",

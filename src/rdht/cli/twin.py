@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from rdht.cli.common import UserError, check_out_path, finite, same_file
 
+#: ``rdht twin`` in ``rdht --help``
+HELP = "the digital twin: calibrate it to a bench's logs"
+
 
 def _cmd_twin_calibrate(args) -> int:
     from rdht.twin import fitlogs, twinfile
@@ -39,9 +42,8 @@ def _cmd_twin_calibrate(args) -> int:
     return 0
 
 
-def register(sub) -> None:
-    """Add ``rdht twin`` (and its ``calibrate`` command) to the CLI's subparsers ``sub``."""
-    p = sub.add_parser("twin", help="the digital twin: calibrate it to a bench's logs")
+def add_arguments(p) -> None:
+    """Register the flags of ``rdht twin`` on its parser ``p``."""
     tsub = p.add_subparsers(dest="twin_command", parser_class=type(p))
     c = tsub.add_parser(
         "calibrate",
