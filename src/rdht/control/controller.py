@@ -177,13 +177,12 @@ class TorqueController:
             pid = gains
         else:
             raise TypeError("gains must be a DiscretePid, KbPid or ParallelPid")
-        self._gains_given = gains
         torque_limit = _validate.positive("torque_limit", torque_limit)
         if torque_limit > MAX_TORQUE_NM:
             raise InputError(f"torque_limit must be <= {MAX_TORQUE_NM:g} Nm, got {torque_limit!r}")
         if error_limit is None:
             error_limit = 10.0 * torque_limit
-        self._config = ControllerConfig(
+        config = ControllerConfig(
             pid=pid,
             model=model,
             smith=smith,
@@ -194,13 +193,22 @@ class TorqueController:
             structure=structure,
             error_filter=ErrorFilter.of(error_filter),
         )
-        if smith and delay_handling == "round" and model is not None:
+        self._setup(config, gains, target, structure_options, structure_choice)
+
+    def _setup(self, config, gains_given, target, structure_options, structure_choice, coefficients=None) -> None:
+        """Become the controller of the validated ``config`` (what the constructor and
+        :meth:`from_record` share): the gains as given, the design's record, and the kernel of
+        ``config``'s coefficients (``coefficients``, by name, when they are given as stored)."""
+        self._config = config
+        self._gains_given = gains_given
+        model, dt = config.model, config.pid.dt_s
+        if config.smith and config.delay_handling == "round" and model is not None:
             exact = model.delay_s / dt
             if abs(exact - round(exact)) > 1e-9:
                 warnings.warn(
                     f"predictor delay rounded from {exact:.3g} to {round(exact)} samples; "
                     "delay_handling='exact' keeps the fraction",
-                    stacklevel=2,
+                    stacklevel=3,
                 )
         self._target = _check_record_target(target)
         if structure_options is not None and not isinstance(structure_options, dict):
@@ -209,7 +217,7 @@ class TorqueController:
         if structure_choice is not None and not isinstance(structure_choice, dict):
             raise TypeError(f"structure_choice must be a dict or None, got {structure_choice!r}")
         self._structure_choice: dict | None = structure_choice
-        self._install(self._config.pack())
+        self._install(config.pack() if coefficients is None else kernel.pack_coefficients(coefficients))
 
     def _install(self, s: np.ndarray) -> None:
         self._s = s
@@ -310,25 +318,16 @@ class TorqueController:
         """The controller of a :class:`rdht.control.ctlfile.ControllerRecord` (what a ctl.json
         holds), running exactly the record's kernel coefficients, so that a loaded file computes
         the numbers it stores bit for bit. ``design_only`` as in the constructor."""
-        cfg = record.config
-        ctl = cls(
-            cfg.pid,
-            model=cfg.model,
-            dt=cfg.pid.dt_s,
-            smith=cfg.smith,
-            torque_limit=cfg.torque_limit,
-            safe_output=cfg.safe_output,
-            error_limit=cfg.error_limit,
-            delay_handling=cfg.delay_handling,
-            structure=cfg.structure,
-            error_filter=cfg.error_filter,
-            design_only=design_only,
-            target=record.target,
-            structure_options=record.structure_options,
-            structure_choice=record.structure_choice,
+        ctl = cls.__new__(cls)  # the record's configuration is validated: no constructor call
+        ctl._design_only = _strict_bool("design_only", design_only)
+        ctl._setup(
+            record.config,
+            record.given_gains,
+            record.target,
+            record.structure_options,
+            record.structure_choice,
+            record.coefficients,
         )
-        ctl._gains_given = record.given_gains
-        ctl._install(kernel.pack_coefficients(record.coefficients))
         return ctl
 
     def record(self) -> ctlfile.ControllerRecord:
