@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
 import io
 import json
 import os
@@ -84,11 +85,20 @@ def rdht(args, cwd) -> Ran:
 
 
 @functools.cache
+def tune_saved(cwd, *argv) -> tuple[Ran, pathlib.Path]:
+    """``rdht tune --plant plant.json ARGV --json --save FILE`` run in ``cwd`` once per
+    arguments in a test process: what it returned and printed, and FILE (a name of its own
+    per arguments; written unless the save was refused). Tests of the page and of its
+    computations compare with the same run; none changes what it returns or writes."""
+    tag = hashlib.sha256(json.dumps(argv).encode()).hexdigest()[:16]
+    path = pathlib.Path(cwd) / f"tuned_{tag}.json"
+    return rdht(["tune", "--plant", "plant.json", *argv, "--json", "--save", path.name], cwd=cwd), path
+
+
 def tune_json(cwd, *argv) -> dict:
-    """What ``rdht tune --plant plant.json ARGV --json`` prints in ``cwd``, run once per
-    arguments in a test process (tests of the page and of its computations compare with the
-    same run; none changes what it returns)."""
-    r = rdht(["tune", "--plant", "plant.json", *argv, "--json"], cwd=cwd)
+    """What ``rdht tune --plant plant.json ARGV --json --save FILE`` prints in ``cwd``
+    (:func:`tune_saved`: --save adds only the file's name to what --json prints)."""
+    r, _ = tune_saved(cwd, *argv)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout)
 
