@@ -9,7 +9,7 @@ import sys
 from rdht.cli.common import (
     UserError,
     add_number,
-    add_twin_argument,
+    add_twin_with_hose,
     check_hose_cm,
     check_out_path,
     check_positive,
@@ -17,6 +17,9 @@ from rdht.cli.common import (
     non_negative_int,
     twin_params,
 )
+
+#: ``rdht serve-twin`` in ``rdht --help``
+HELP = "play the twin as a bench device speaking the rdht run protocol"
 
 
 def _cmd_serve_twin(args) -> int:
@@ -68,15 +71,13 @@ def _cmd_serve_twin(args) -> int:
     return 0
 
 
-def register(sub) -> None:
-    """Register ``rdht serve-twin`` and its flags on the subcommand parsers ``sub``."""
+def add_arguments(p) -> None:
+    """Register the flags of ``rdht serve-twin`` on its parser ``p``."""
     from rdht.run.protocol import COMMAND_WINDOW_S
 
-    p = sub.add_parser("serve-twin", help="play the twin as a bench device speaking the rdht run protocol")
     p.add_argument("--port", type=int, required=True, help="UDP port the runner listens on")
     p.add_argument("--host", default="127.0.0.1", help="host the runner listens on (default 127.0.0.1)")
-    add_number(p, "--hose-cm", default=None, help="hose length, cm, 10-2000 (default: the twin's, 150)")
-    add_twin_argument(p)
+    add_twin_with_hose(p)
     add_number(p, "--drop", default=0.0, help="probability of dropping each datagram, both directions (default 0)")
     p.add_argument(
         "--seed",
