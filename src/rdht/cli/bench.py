@@ -8,12 +8,15 @@ from rdht.cli.chirp import add_chirp_arguments
 from rdht.cli.common import (
     UserError,
     add_number,
-    add_twin_argument,
+    add_twin_with_hose,
     check_chirp_size,
     check_out_path,
     non_negative_int,
     twin_params,
 )
+
+#: ``rdht bench`` in ``rdht --help``
+HELP = "experiments on the digital twin of the paper's bench"
 
 
 def _cmd_bench_chirp(args) -> int:
@@ -81,13 +84,11 @@ def _cmd_bench_hri_chirp(args) -> int:
     return 0
 
 
-def register(sub) -> None:
-    """Register ``rdht bench`` and its flags on the subcommand parsers ``sub``."""
-    p = sub.add_parser("bench", help="experiments on the digital twin of the paper's bench")
+def add_arguments(p) -> None:
+    """Register the flags of ``rdht bench`` on its parser ``p``."""
     bsub = p.add_subparsers(dest="experiment", parser_class=type(p))
     c = bsub.add_parser("chirp", help="clamped open-loop identification chirp; writes a log CSV")
-    add_number(c, "--hose-cm", default=None, help="hose length, cm, 10-2000 (default: the twin's, 150)")
-    add_twin_argument(c)
+    add_twin_with_hose(c)
     add_chirp_arguments(c)
     c.add_argument(
         "--seed", type=non_negative_int("--seed"), default=0, help="seed of the sensor errors and noise (default 0)"

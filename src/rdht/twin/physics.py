@@ -306,7 +306,7 @@ _SIXTH, _TWENTYFOURTH = 1.0 / 6.0, 1.0 / 24.0
 _FAST = {"contract", "reassoc", "arcp", "nsz"}
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _quantize(x, q, inv_q):
     """``x`` rounded to the nearest multiple of the step ``q`` (``inv_q`` = 1 / q; q = 0: as is)."""
     return q * math.floor(x * inv_q + 0.5) if q > 0 else x
@@ -337,7 +337,7 @@ def _dahl_step(f, dtheta, f_c, inv_theta_c):
     return target - (target - f) * math.exp(-a)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def load_cell_force(p, x, th_ref, w_ref):
     """Force through the load cell, N (what holds the tip pulling back on the link)."""
     b = p[P.lever]
@@ -565,7 +565,7 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b):
     x[X.tip_pos], x[X.tip_vel], x[X.tick] = tip_p, tip_v, tick
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _measure(p, x, pa, pb, th_ref, w_ref, n_a, n_b, n_f):
     """The sensors' readings and the true values, as a tuple in :data:`CHANNELS` order from
     T_p on (T_d is the command, not a reading); ``pa``, ``pb`` the distal pressures, Pa."""
@@ -603,30 +603,91 @@ def sense(p, x, th_ref, w_ref, noise, out):
     out[C_TP_TRUE], out[C_THO], out[C_TO_TRUE], out[C_TM] = m[5], m[6], m[7], m[8]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _tick(p, x, ring, head, k, u_open, setpoint, theta_ref, n_a, n_b, n_f, closed_loop, ctl, log, q_a, v_a, q_b, v_b):
+    """One tick of the loop with the sensors' noise (n_a, n_b, n_f) (Pa, Pa, N): measure, log,
+    the command (``u_open`` open loop, else the kernel's), store it in the ring, step the plant.
+    Returns the ring's next head."""
+    w_ref = (theta_ref[k + 1] - theta_ref[k]) / p[P.dt]
+    pa, pb = _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o])
+    m = _measure(p, x, pa, pb, theta_ref[k], w_ref, n_a, n_b, n_f)
+    log[k, C_TP], log[k, C_TO], log[k, C_PA], log[k, C_PB], log[k, C_THM] = m[0], m[1], m[2], m[3], m[4]
+    log[k, C_TP_TRUE], log[k, C_THO], log[k, C_TO_TRUE], log[k, C_TM] = m[5], m[6], m[7], m[8]
+    if closed_loop:
+        u = ctl_kernel.step(ctl, setpoint[k], m[0])
+    else:
+        u = u_open
+    log[k, C_TD] = u
+    ring[head] = u
+    _step(p, x, ring, theta_ref[k], theta_ref[k + 1], q_a, v_a, q_b, v_b)
+    return head + 1 if head + 1 < ring.size else 0
+
+
+@njit(cache=True, nogil=True)
 def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, log):
     """Run ``commands.size`` ticks. Open loop: T_d = commands[k]. Closed loop: T_d from the
     controller kernel ``ctl`` on (setpoint[k], measured T_p). Writes ``log[k, channel]``.
-    ``theta_ref`` has one more sample than the run (tip reference angle at each tick edge)."""
-    n = commands.size
-    nring = ring.size
-    head = k0 % nring  # where the ring stores this tick's command
-    dt = p[P.dt]
+    ``theta_ref`` has one more sample than the run (tip reference angle at each tick edge);
+    ``noise[k]`` holds the sensors' noise of tick k for (p_A, p_B, F_o) in Pa, Pa, N."""
     q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
-    for k in range(n):
-        w_ref = (theta_ref[k + 1] - theta_ref[k]) / dt
-        pa, pb = _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o])
-        m = _measure(p, x, pa, pb, theta_ref[k], w_ref, noise[k, 0], noise[k, 1], noise[k, 2])
-        log[k, C_TP], log[k, C_TO], log[k, C_PA], log[k, C_PB], log[k, C_THM] = m[0], m[1], m[2], m[3], m[4]
-        log[k, C_TP_TRUE], log[k, C_THO], log[k, C_TO_TRUE], log[k, C_TM] = m[5], m[6], m[7], m[8]
-        if closed_loop:
-            u = ctl_kernel.step(ctl, setpoint[k], m[0])
-        else:
-            u = commands[k]
-        log[k, C_TD] = u
-        ring[head] = u
-        head = head + 1 if head + 1 < nring else 0
-        _step(p, x, ring, theta_ref[k], theta_ref[k + 1], q_a, v_a, q_b, v_b)
+    head = k0 % ring.size  # where the ring stores this tick's command
+    for k in range(commands.size):
+        head = _tick(
+            p,
+            x,
+            ring,
+            head,
+            k,
+            commands[k],
+            setpoint,
+            theta_ref,
+            noise[k, 0],
+            noise[k, 1],
+            noise[k, 2],
+            closed_loop,
+            ctl,
+            log,
+            q_a,
+            v_a,
+            q_b,
+            v_b,
+        )
+
+
+@njit(cache=True, nogil=True)
+def run_drawing(p, x, ring, k0, commands, setpoint, theta_ref, rng, noise_std, closed_loop, ctl, log):
+    """:func:`run` with the sensors' noise drawn per tick inside the loop from the NumPy
+    Generator ``rng`` (numba's support of ``Generator.standard_normal``, which advances ``rng``
+    itself): standard normals for (p_A, p_B, F_o), in that order, times ``noise_std`` (Pa, Pa,
+    N). The same numbers as ``rng.standard_normal((n, 3)) * noise_std`` handed to :func:`run`,
+    without the (n, 3) array."""
+    q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
+    head = k0 % ring.size
+    s_a, s_b, s_f = noise_std[0], noise_std[1], noise_std[2]
+    for k in range(commands.size):
+        n_a = rng.standard_normal() * s_a  # in the order of rng.standard_normal((n, 3))
+        n_b = rng.standard_normal() * s_b
+        n_f = rng.standard_normal() * s_f
+        head = _tick(
+            p,
+            x,
+            ring,
+            head,
+            k,
+            commands[k],
+            setpoint,
+            theta_ref,
+            n_a,
+            n_b,
+            n_f,
+            closed_loop,
+            ctl,
+            log,
+            q_a,
+            v_a,
+            q_b,
+            v_b,
+        )
 
 
 def settle(p: np.ndarray, x: np.ndarray, ring: np.ndarray, command: float, n_samples: int) -> int:
