@@ -26,7 +26,7 @@ Figures (the targets in brackets):
 - hysteresis: updates in the 60 s "steady" run after the first estimate [0];
 - cost: CPU seconds of the estimation per second of run [< 5 %].
 
-    python studies/adaptive.py [--seeds 20] [--json out.json]
+    python studies/adaptive.py [--seeds 20 | --seed-list 3,19] [--scenarios posture,...] [--json out.json]
 """
 
 from __future__ import annotations
@@ -43,13 +43,15 @@ from rdht.control.adaptive import AdaptSettings
 from rdht.control.controller import TorqueController
 from rdht.ident.fit import fit_sopdt
 from rdht.ident.frf import estimate_frf
+from rdht.model.constants import MOTOR_PEAK_TORQUE_NM, SAMPLE_PERIOD_S
+from rdht.model.constants import PAPER_TARGET_FREQ_HZ as TARGET_HZ
+from rdht.model.constants import PAPER_TARGET_ZETA as TARGET_ZETA
 from rdht.twin import Bench
 from rdht.twin import scenarios as S
 from rdht.twin.adaptive_sim import ordinary_setpoint, run_scenario, tracking_error_rms
 
-TARGET_HZ, TARGET_ZETA = 25.0, 0.7071
-DT = 1e-3
-LIMIT = 19.6
+DT = SAMPLE_PERIOD_S
+LIMIT = MOTOR_PEAK_TORQUE_NM
 FREQ_TOL, DELAY_TOL_SAMPLES = 0.03, 0.25
 RINGING_RMS_NM = 0.2
 
@@ -196,10 +198,12 @@ def main(argv=None) -> int:
     """Run the study and print its per-run lines and summary."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--seed-list", default=None, help="comma-separated seeds to run instead of 0..SEEDS-1 (e.g. 19)")
     ap.add_argument("--scenarios", default="posture,warmup,delay-step,steady")
     ap.add_argument("--json", default=None)
     ap.add_argument("--noise-free", action="store_true", help="ideal sensors (no noise, offset, gain error)")
     args = ap.parse_args(argv)
+    seeds = [int(v) for v in args.seed_list.split(",")] if args.seed_list else list(range(args.seeds))
     ctl = identified_design()
     m = ctl.model
     print(
@@ -209,7 +213,7 @@ def main(argv=None) -> int:
     for name in args.scenarios.split(","):
         sc = S.PRESETS[name]
         truths = truths_for(sc)
-        for seed in range(args.seeds):
+        for seed in seeds:
             r = one(sc, ctl, seed, truths, noise=not args.noise_free)
             rows.append(r)
             print(

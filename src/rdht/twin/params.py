@@ -5,7 +5,8 @@ it names), [geometry] (computed from those), [assumed] (a typical value for such
 given in the paper), [calibrated] (fitted once, by ``python -m rdht.twin.calibrate``, so that
 the twin's clamped chirp identified by the paper's criterion gives Table I; only the hose
 length changes between the three rows) or [calibrated to fig. N] (chosen inside the range its
-comment states so that what the paper's fig. N shows comes out: fig. 8's backdrive bounds). :data:`RANGES` gives every
+comment states so that what the paper's fig. N shows comes out: fig. 7's |P_o| with a
+compliant hand, fig. 8's backdrive bounds). :data:`RANGES` gives every
 parameter's physical range and its source; a twin file (:mod:`rdht.twin.twinfile`) and
 ``rdht twin calibrate`` stay inside it.
 """
@@ -129,10 +130,17 @@ class TransmissionParams:
     # the transmitted torque: 2 % of |T_p|.
     output_friction_per_nm: float = 0.02
     output_viscous_friction_nm_s_rad: float = 0.02  # [assumed]
-    # [assumed] Dahl break-away, output side. Fig. 7's |P_o| < 1 for the compliant postures would
-    # take ~3 mrad, but the clamped static test then rings (spikes of several bar as the slow
-    # sine's command returns through zero): kept at 10 mrad until that is understood
-    output_friction_break_away_rad: float = 0.01
+    # Dahl break-away of the output side [calibrated to fig. 7], range 1-5 mrad (24-120 um of
+    # belt and piston travel at r = 23.9 mm): pre-sliding displacements of lubricated and
+    # elastomer contacts are micrometres to a few hundred micrometres (Armstrong-Helouvry,
+    # Dupont & Canudas de Wit, Automatica 30(7), 1994). Fig. 7 is its only witness: a hand
+    # lets the link move ~1 deg against it, and the paper finds |P_o| below 1 for the
+    # compliant postures from this friction. The clamped tests barely move the output (3 mrad
+    # at 15 Nm on the load cell), so fig. 3 cannot see it; the static test's pressure-torque
+    # error grows with it (the friction after the sensors then reaches its Coulomb level), and
+    # the exact Dahl update keeps that test converged at any break-away (the physics tests
+    # check it against 4x the substeps)
+    output_friction_break_away_rad: float = 0.003
     # explicit delay of the command path: constant software/sampling part, plus a part growing
     # with hose length that the line does not produce [calibrated]
     delay_constant_s: float = 2.00227e-3
@@ -246,10 +254,15 @@ class OutputParams:
     # 390 mm aluminium link (0.1-0.2 kg: m L^2 / 3 = 0.005-0.010) and the link-side half of the
     # single-point load cell at its end (0.03-0.05 kg at 0.39 m: 0.0046-0.0076); 0.0097-0.018
     # kg m^2. On the load cell's spring this inertia is the mode fig. 3 shows above 80 Hz in P_o;
-    # at this value it sits at 96 Hz and shows in P_p too (the paper: "hardly"); the range's
-    # light part (0.012) would move it above 100 Hz, out of the twin's 0-100 Hz chirps, whose
-    # error then no longer bounds the robust certificate (rdht.control.robust) at the twin's
-    # onset. Fig. 8's +/-0.2 Nm at 1 Hz (+/-20 deg: 13.8 rad/s^2) would need <= 0.005.
+    # at this value it sits at 96 Hz and shows in P_p too (the paper: "hardly"; the paper gives
+    # no mass for its link). The range's light part (0.012) would move it to 107 Hz, above the
+    # 0-100 Hz chirps (and the 1-100 Hz FRF rdht identify stores) that the robust certificate
+    # (rdht.control.robust) reads: above its FRF the certificate assumes the error at the FRF's
+    # top, 6 with the mode at 96 Hz but 1 with it at 107 Hz, while the line's modes at 121-330
+    # Hz make the twin's true error 12-45 there, so it would certify 125 Hz against the twin's
+    # 40 Hz onset; a chirp to 200 Hz certifies 35 Hz with either link (studies/
+    # second_resonance.py). Fig. 8's +/-0.2 Nm at 1 Hz (+/-20 deg: 13.8 rad/s^2) would need
+    # <= 0.005, below the geometric range.
     link_inertia_kg_m2: float = 0.015
     handle_mass_kg: float = 0.1  # [assumed] handle behind the load cell (not in the clamped test)
     lever_m: float = LOAD_CELL_LEVER_M  # [paper] b = 390 mm
