@@ -1,4 +1,5 @@
 import contextlib
+import gc
 import glob
 import importlib.metadata
 import math
@@ -16,6 +17,19 @@ import tempfile
 # problems of the stability tests slow down many times over on a busy machine).
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+
+# A machine that sets PYTHONDONTWRITEBYTECODE makes every process of a run (each xdist worker,
+# the numba warm-up, each console-script subprocess of a test) compile src/ from source again,
+# and pytest rewrite the assertions of every test module again, in every process of every run.
+# The suite writes bytecode as a default Python does, which is sound: a cached file is used only
+# while its source's mtime and size match the stamp it was written with (pytest's rewritten
+# modules likewise, under a pytest-specific name), each is written to a temporary name and
+# renamed (processes writing one side by side are safe), a failed write is ignored (a read-only
+# install), and it goes only into __pycache__ folders beside imported modules (src/, tests/,
+# which git ignores; no test imports a module from its tmp_path). Set here, before rdht and the
+# test modules are imported, and removed from the environment every later process inherits.
+sys.dont_write_bytecode = False
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
@@ -186,7 +200,18 @@ def _await_warm_up() -> None:
 
 
 def pytest_collection_finish(session):
-    """Without xdist: the tests are collected, the cache must be filled before the first runs."""
+    """The tests are collected (in each xdist worker, or the only process): without xdist the
+    cache must be filled before the first runs; in every process, what collection left alive
+    is moved out of the garbage collector's sight.
+
+    Everything alive now (the imported modules, the test items and their parameters) lives
+    until the session ends, so the collector only re-traverses it: a full collection of that
+    heap (numpy, scipy, numba, matplotlib, ...) is a noticeable pause, paid at every automatic
+    full collection during the tests and five times over at pytest's exit. The garbage is
+    collected first, so only live objects are frozen; objects created later are collected as
+    before."""
+    gc.collect()
+    gc.freeze()
     _await_warm_up()
 
 
