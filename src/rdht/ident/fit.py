@@ -22,6 +22,7 @@ Two model conventions:
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -181,6 +182,17 @@ def _delay_free_response(f, freq_hz, zeta, model, dt):
     return response(f, freq_hz, zeta, 0.0, 1.0, model, dt)
 
 
+@functools.lru_cache(maxsize=8)
+def _grid_responses(f_bytes: bytes, fn_bytes: bytes, zeta_bytes: bytes, model: str, dt) -> np.ndarray:
+    """The grid search's delay-free responses, (models, frequencies), read-only: they depend on
+    the frequencies, the grid and the convention alone, never on the measured response, so the
+    fits of records of one length and band (repeats, seeds, both conventions) share them."""
+    f, fn, zeta = (np.frombuffer(b, dtype=float) for b in (f_bytes, fn_bytes, zeta_bytes))
+    g = _delay_free_response(f, fn[:, None], zeta[:, None], model, dt)
+    g.flags.writeable = False
+    return g
+
+
 # -- the fit ----------------------------------------------------------------------------------------
 
 _THREADPOOLS = None
@@ -326,7 +338,8 @@ def _grid_starts(f, h, model, dt, free_gain, criterion, max_delay_s, n_best=3):
     zeta = np.geomspace(0.004, 8.0, 18)
     fg, zg = np.meshgrid(fn, zeta, indexing="ij")
     fg, zg = fg.ravel(), zg.ravel()
-    g = _delay_free_response(fs_, fg[:, None], zg[:, None], model, dt)  # (C, n)
+    keys = (np.ascontiguousarray(a, dtype=float).tobytes() for a in (fs_, fg, zg))
+    g = _grid_responses(*keys, model, dt)  # (C, n)
     dtau = 0.1 / (2 * np.pi * float(fs_[-1]))  # phase step of 0.1 rad at the top of the band
     taus = np.arange(0.0, max_delay_s + 0.5 * dtau, dtau)
     ph = np.exp(-2j * np.pi * fs_[:, None] * taus[None, :])  # (n, T)
