@@ -53,10 +53,22 @@ def _tune_json(capsys, plant, *extra):
     return json.loads(cap.out), cap.err
 
 
+#: ``rdht tune --plant P --json`` of the module's unchanged plant files, by path: the output of
+#: pure design math on a file no test modifies, so the tests that read the same one share it
+_TUNED: dict = {}
+
+
+def _tuned_json(capsys, plant):
+    """:func:`_tune_json` of ``plant`` as it is now, computed once per plant file of the module."""
+    if str(plant) not in _TUNED:
+        _TUNED[str(plant)] = _tune_json(capsys, plant)
+    return _TUNED[str(plant)]
+
+
 def test_a_log_read_with_a_named_time_column_is_certified_from_the_stored_frf(renamed, capsys):
     log, plant = renamed
     capsys.readouterr()
-    out, err = _tune_json(capsys, plant)
+    out, err = _tuned_json(capsys, plant)
     robust = out["robust"]
     assert robust is not None and robust["source"] == f"{plant} (its stored FRF)"
     assert "skipped" not in err
@@ -86,7 +98,7 @@ def test_a_log_read_with_fill_gaps_is_certified_from_the_stored_frf(tmp_path, ca
 def test_moving_the_log_or_working_from_another_folder_changes_nothing(renamed, tmp_path, capsys, monkeypatch):
     log, plant = renamed
     capsys.readouterr()
-    before, _ = _tune_json(capsys, plant)
+    before, _ = _tuned_json(capsys, plant)
     moved = tmp_path / "elsewhere"
     moved.mkdir()
     shutil.copy(plant, moved / "plant.json")
