@@ -10,6 +10,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from rdht.ident import excitation
+from rdht.ident import fit as fit_module
 from rdht.ident.fit import fit_sopdt, response
 from rdht.ident.frf import FrequencyResponse, estimate_frf
 from rdht.model.plant import PlantModel
@@ -135,6 +136,8 @@ def test_the_fit_calls_no_matrix_exponential(monkeypatch):
 
     ex = excitation.chirp(0, 100, 10, 0.5)
     frf = estimate_frf(ex.value, _noisy(P150, ex.value, 0.07, 0), 1000.0, warn=False)
+    # the grid search's responses are kept between fits: computed afresh here, under the ban
+    fit_module._grid_responses.cache_clear()
     monkeypatch.setattr(scipy.linalg, "expm", forbidden)
     if hasattr(plant_module, "expm"):
         monkeypatch.setattr(plant_module, "expm", forbidden)
