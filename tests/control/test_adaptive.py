@@ -342,3 +342,74 @@ def test_a_large_move_is_confirmed_by_the_next_window():
 def test_confirm_is_validated():
     with pytest.raises(InputError, match="confirm must be an integer >= 1, got 0"):
         A.Supervisor(DESIGN, 25.0, 0.7071, DT, confirm=0)
+
+
+@pytest.mark.parametrize("th", [(31.0, 0.1, 3.3e-3), (28.0, 0.07, 4.0e-3), (33.0, 0.09, 2.9999e-3)])
+def test_the_search_jacobian_gives_the_costs_gradient(th):
+    # away from the optimum (Kaufman's form is not the residual's full Jacobian there) J'e is
+    # still the gradient of the cost; the last point's steps cross a whole sample of delay
+    r, u, y = closed_loop(TRUE, DESIGN, 1200, 3, 0.02, 0.0)
+    x = A._instrumented_input(r, u, 120)
+    pr = A._Projected(x, y[119:], DT, 12)
+    th = np.array(th)
+    e = pr.residual(th)
+    grad = pr.jacobian(th).T @ e
+    h = np.array([1e-5 * th[0], 1e-5 * th[1], 1e-4 * DT])
+    fd = np.empty(3)
+    for j in range(3):
+        tp, tm = th.copy(), th.copy()
+        tp[j] += h[j]
+        tm[j] -= h[j]
+        fd[j] = 0.25 * (np.sum(pr.residual(tp) ** 2) - np.sum(pr.residual(tm) ** 2)) / h[j]
+    # central differences of a smooth cost (truncation ~(1e-5)^2) against the coefficients'
+    # one-sided differences of 1e-6 (relative error ~1e-6): agree to 1e-4
+    assert grad == pytest.approx(fd, rel=1e-4)
+
+
+def test_the_standard_errors_jacobian_is_the_fitted_responses_derivative():
+    r, u, y = closed_loop(TRUE, DESIGN, 1200, 4, 0.02, 0.0)
+    x = A._instrumented_input(r, u, 120)
+    pr = A._Projected(x, y[119:], DT, 12)
+    th = np.array([30.2, 0.088, 3.55e-3])
+    coef, _ = pr.solve(th)
+    jac = pr.response_jacobian(th)
+    h = np.array([1e-4 * th[0], 1e-4 * th[1], 1e-3 * DT])
+    for j in range(3):
+        tp, tm = th.copy(), th.copy()
+        tp[j] += h[j]
+        tm[j] -= h[j]
+        fd = coef[0] * (pr.basis(tp)[:, 0] - pr.basis(tm)[:, 0]) / (2 * h[j])
+        # the same central difference, of the coefficients instead of the filtered responses:
+        # equal to second order in the step (~1e-8 relative)
+        np.testing.assert_allclose(jac[:, j], fd, rtol=0, atol=1e-6 * np.max(np.abs(fd)))
+
+
+def test_after_a_held_out_window_a_window_that_determines_nothing_does_not_delay_the_restart():
+    def est(f):
+        return A.Estimate(f, 0.09, 3e-3, 1.0, 0.01 * f, 0.005, 0.05e-3, 0.01, 0.01, 2000, DT)
+
+    fu = A.Fusion(2.0, DT)
+    for i in range(5):
+        fu.add(2.0 + 0.5 * i, est(30.0))
+    fu.add(4.5, est(27.0))  # held out: the change lies within the window ending at 4.5
+    assert fu.held_out
+    fu.undetermined(5.0)
+    fu.add(5.5, est(27.0))  # confirms: the stretch restarts from the first window that saw it
+    # windows beginning after 4.5 are clean and combine: the one ending at 6.5 with 7.0
+    assert len(fu.add(6.5, est(27.0)) and fu) == 1
+    assert len(fu.add(7.0, est(27.0)) and fu) == 2
+
+
+@pytest.mark.parametrize("start", [DESIGN, PlantModel(36.0, 0.12, 2.4e-3)])
+def test_without_noise_the_search_lands_on_the_plant(start):
+    # the exact sampled plant in the loop, no noise: the FIR is exact (r -> u is a rational map
+    # rung down within its taps to e^-5.5) and the search must find the plant itself from a
+    # start 10-20 % off in frequency and a sample off in delay
+    r, u, y = closed_loop(TRUE, DESIGN, 2000, 5, 0.0, 0.0)
+    est = A.estimate_closed_loop(r, u, y, DT, start)
+    assert est.informative
+    # the FIR's truncation (e^-5.5 of the ring-down) is the only error left: well below the
+    # estimator's 3 % / 0.25 sample targets, 0.1 % and 0.02 sample
+    assert est.freq_hz == pytest.approx(TRUE.freq_hz, rel=1e-3)
+    assert est.delay_s == pytest.approx(TRUE.delay_s, abs=0.02 * DT)
+    assert est.gain == pytest.approx(TRUE.gain, rel=1e-3)
