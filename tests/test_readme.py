@@ -19,21 +19,37 @@ def test_readme_first_screen_has_the_two_commands_ci_runs():
     assert block[1] in (ROOT / ".ci" / "run").read_text()
 
 
-def test_readme_pipeline_runs_as_pasted(tmp_path):
+def test_readme_pipeline_runs_as_pasted(tmp_path, monkeypatch, capsys):
     """The README's pipeline block (bench chirp -> identify --save -> tune --plant --save ->
     export c/st -> run on the twin -> identify the run's log) runs line by line as a user pastes
-    it, and each step leaves the file the next one reads."""
+    it, and each step leaves the file the next one reads.
+
+    The first line runs through bash and the installed console script, as pasted; the others
+    are the same words given to :func:`rdht.cli.main` in this process (what the console script
+    calls), because a fresh interpreter per line costs its imports and proves nothing more once
+    one line has gone through the shell. A line is only run in process when the shell could not
+    read it differently: no character bash treats specially beyond word splitting and quotes."""
+    import shlex
     import shutil
     import subprocess
+
+    from rdht.cli import main
 
     text = (ROOT / "README.md").read_text()
     block = re.search(r"<!-- pipeline -->\n```bash\n(.*?)```", text, re.S).group(1).strip().splitlines()
     assert block and all(line.startswith("rdht ") for line in block)
     rdht = shutil.which("rdht")
     assert rdht, "the rdht console script is not installed"
-    for line in block:
-        proc = subprocess.run(["bash", "-c", line], cwd=tmp_path, capture_output=True, text=True, timeout=300)
-        assert proc.returncode == 0, f"{line!r} failed: {proc.stderr[-2000:]}"
+    first, *rest = block
+    proc = subprocess.run(["bash", "-c", first], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, f"{first!r} failed: {proc.stderr[-2000:]}"
+    monkeypatch.chdir(tmp_path)
+    for line in rest:
+        assert not set(line) & set("$`\\*?[]{}~!|&;<>()#"), f"{line!r} needs the shell to be read"
+        words = shlex.split(line)
+        capsys.readouterr()
+        code = main(words[1:])
+        assert code == 0, f"{line!r} failed: {capsys.readouterr().err[-2000:]}"
     for made in (
         "log.csv",
         "plant.json",
