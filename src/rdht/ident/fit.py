@@ -22,6 +22,7 @@ Two model conventions:
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -313,20 +314,33 @@ def initial_guess(frf: FrequencyResponse, free_gain: bool = False) -> tuple[floa
     return fn, zeta, max(tau, 0.0), gain
 
 
-def _grid_starts(f, h, model, dt, free_gain, criterion, max_delay_s, n_best=3):
-    """The best (freq_hz, zeta, delay_s, gain) of a coarse grid over the whole search space,
-    evaluated at once: delay-free responses G for every (w, zeta), the delay as a matrix of
-    phasors, and the criterion from two matrix products (the gain, when free, and the mean of
-    the error, for the "std" criterion, are solved for in closed form)."""
-    lo, hi = float(f[0]), float(f[-1])
-    take = np.unique(np.linspace(0, f.size - 1, min(f.size, 160)).round().astype(int))
-    fs_, hs = f[take], h[take]
+@functools.lru_cache(maxsize=16)
+def _grid_responses(fs_bytes: bytes, model, dt):
+    """The coarse grid of :func:`_grid_starts` and its delay-free responses at the frequencies
+    ``fs_bytes`` (float64): (freq_hz, zeta, G), G of shape (C, n), read-only. The grid depends
+    only on those frequencies, the model and ``dt``, so fits over the same frequencies (a
+    family, a scenario's truths) sample its models once."""
+    fs_ = np.frombuffer(fs_bytes, dtype=float)
+    lo, hi = float(fs_[0]), float(fs_[-1])
     f_top = 0.45 / dt if dt else 20.0 * hi
     fn = np.geomspace(max(FREQ_HZ_MIN * 10, lo / 4.0), max(f_top, 2 * hi), 44)
     zeta = np.geomspace(0.004, 8.0, 18)
     fg, zg = np.meshgrid(fn, zeta, indexing="ij")
     fg, zg = fg.ravel(), zg.ravel()
     g = _delay_free_response(fs_, fg[:, None], zg[:, None], model, dt)  # (C, n)
+    for a in (fg, zg, g):
+        a.setflags(write=False)
+    return fg, zg, g
+
+
+def _grid_starts(f, h, model, dt, free_gain, criterion, max_delay_s, n_best=3):
+    """The best (freq_hz, zeta, delay_s, gain) of a coarse grid over the whole search space,
+    evaluated at once: delay-free responses G for every (w, zeta), the delay as a matrix of
+    phasors, and the criterion from two matrix products (the gain, when free, and the mean of
+    the error, for the "std" criterion, are solved for in closed form)."""
+    take = np.unique(np.linspace(0, f.size - 1, min(f.size, 160)).round().astype(int))
+    fs_, hs = f[take], h[take]
+    fg, zg, g = _grid_responses(np.asarray(fs_, dtype=float).tobytes(), model, dt)
     dtau = 0.1 / (2 * np.pi * float(fs_[-1]))  # phase step of 0.1 rad at the top of the band
     taus = np.arange(0.0, max_delay_s + 0.5 * dtau, dtau)
     ph = np.exp(-2j * np.pi * fs_[:, None] * taus[None, :])  # (n, T)
