@@ -21,8 +21,15 @@ HIDDEN = {
 
 @pytest.fixture(scope="module")
 def hidden_logs():
+    # two chirps (without the biased one) and 3 s per test: every parameter the full set
+    # determines is still determined, each hidden value comes back within ~1 % (the bounds
+    # below are 6 % and 3 %); each replay of the fit costs the logs' summed length
     truth = F.with_values(paper_bench(1.5), HIDDEN)
-    return truth, F.run_tests(truth, seed=4, duration_s=4.0, noise=False)
+    return truth, F.run_tests(truth, seed=4, duration_s=3.0, chirps=F.CHIRP_CASES[:2], noise=False)
+
+
+def _first(logs, kind):
+    return next(lg for lg in logs if lg.kind == kind)
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +91,7 @@ def test_calibrate_command_writes_a_twin_file_the_bench_reads(written):
 
 
 def test_non_convergence_says_so_and_writes_nothing(tmp_path, hidden_logs, capsys):
-    lg = hidden_logs[1][0]
+    lg = _first(hidden_logs[1], "chirp")
     path = tmp_path / "c.csv"
     F.write_test_log(lg, path)
     out = tmp_path / "twin.json"
@@ -95,7 +102,7 @@ def test_non_convergence_says_so_and_writes_nothing(tmp_path, hidden_logs, capsy
 
 
 def test_bad_logs_are_refused_in_one_sentence(tmp_path, hidden_logs, capsys):
-    lg = hidden_logs[1][-1]  # the backdrive log: no theta_o when written as a chirp kind? it has T_d, T_o
+    lg = _first(hidden_logs[1], "backdrive")  # it has T_d and T_o, no theta_m
     path = tmp_path / "b.csv"
     F.write_test_log(lg, path)
     assert main(["twin", "calibrate", f"static:{path}", "--out", str(tmp_path / "t.json")]) == 2
@@ -105,13 +112,13 @@ def test_bad_logs_are_refused_in_one_sentence(tmp_path, hidden_logs, capsys):
         F.calibrate([slow])
     with pytest.raises(F.CalibrationError, match="at least one log"):
         F.calibrate([])
-    chirp = hidden_logs[1][0]
+    chirp = _first(hidden_logs[1], "chirp")
     with pytest.raises(F.CalibrationError, match="a static log's command must be slow"):
         F.calibrate([F.TestLog("static", "mislabelled", dict(chirp.columns, theta_m=chirp.columns["T_p"]), 1e-3)])
     still = dict(lg.columns, theta_o=np.zeros(lg.n))
     with pytest.raises(F.CalibrationError, match="a backdrive log's link must move"):
         F.calibrate([F.TestLog("backdrive", "still", still, 1e-3)])
-    static = hidden_logs[1][3]
+    static = _first(hidden_logs[1], "static")
     with pytest.raises(F.CalibrationError, match="a chirp log's command must sweep"):
         F.calibrate([F.TestLog("chirp", "slow", dict(static.columns), 1e-3)])
     assert F.parse_log_argument("static:a.csv") == ("static", "a.csv")
