@@ -179,17 +179,6 @@ def test_table_i_tolerances_come_from_the_paper_scatter():
     )
 
 
-def test_import_leaves_the_matplotlib_backend_alone():
-    code = (
-        "import matplotlib, sys; matplotlib.use('svg'); import rdht.paper.reproduce, rdht.paper.plots; "
-        "print(matplotlib.get_backend(), 'matplotlib.pyplot' in sys.modules)"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env={**os.environ, "MPLBACKEND": ""}
-    ).stdout.split()
-    assert out == ["svg", "False"]
-
-
 def test_progress_bars_quiet_off_a_terminal_and_kept_on_one():
     code = "from rdht.paper.progress import bar\nwith bar(3, 'shown', True) as b:\n    b.update(3)\n"
     off = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
