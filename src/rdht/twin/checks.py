@@ -6,6 +6,7 @@ and a vibration metric for the w_t sweep (fig. 6).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 
@@ -108,6 +109,8 @@ def _fitted_delay(model, freq_hz, delay=True, hold=True) -> float:
     return fit_sopdt(frf, (1.0, 80.0), model="continuous").plant.delay_s - _PROBE_DELAY_S
 
 
+# a pure function of frozen inputs with a frozen result: a run and its tests ask for the same ones
+@functools.lru_cache(maxsize=16)
 def delay_budget(hose_m: float, params: TwinParams | None = None) -> DelayBudget:
     """Split the twin's identified delay for a hose of ``hose_m`` metres (see DelayBudget)."""
     base = (params or paper_bench()).with_hose(hose_m)
