@@ -98,6 +98,7 @@ def test_output_folder_check(tmp_path, monkeypatch):
 
 
 def test_sighup_and_sigterm_become_interrupted():
+    before = signal.getsignal(signal.SIGHUP)  # SIG_DFL, or SIG_IGN under nohup
     restore = _files.end_signals_raise()
     try:
         for sig in (signal.SIGHUP, signal.SIGTERM):
@@ -107,4 +108,4 @@ def test_sighup_and_sigterm_become_interrupted():
             assert info.value.signum == sig and isinstance(info.value, KeyboardInterrupt)
     finally:
         restore()
-    assert signal.getsignal(signal.SIGHUP) is signal.SIG_DFL
+    assert signal.getsignal(signal.SIGHUP) is before  # the disposition it found, given back
