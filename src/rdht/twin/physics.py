@@ -624,50 +624,20 @@ def _tick(p, x, ring, head, k, u_open, setpoint, theta_ref, n_a, n_b, n_f, close
 
 
 @njit(cache=True, nogil=True)
-def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, log):
-    """Run ``commands.size`` ticks. Open loop: T_d = commands[k]. Closed loop: T_d from the
-    controller kernel ``ctl`` on (setpoint[k], measured T_p). Writes ``log[k, channel]``.
-    ``theta_ref`` has one more sample than the run (tip reference angle at each tick edge);
-    ``noise[k]`` holds the sensors' noise of tick k for (p_A, p_B, F_o) in Pa, Pa, N."""
+def _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, rng, noise_std, closed_loop, ctl, log):
+    """The loop of :func:`run` (``rng`` None: the noise from ``noise[k]``) and of
+    :func:`run_drawing` (the noise drawn from ``rng`` per tick and scaled by ``noise_std``);
+    numba compiles each as its own specialization, the other branch pruned."""
     q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
     head = k0 % ring.size  # where the ring stores this tick's command
-    for k in range(commands.size):
-        head = _tick(
-            p,
-            x,
-            ring,
-            head,
-            k,
-            commands[k],
-            setpoint,
-            theta_ref,
-            noise[k, 0],
-            noise[k, 1],
-            noise[k, 2],
-            closed_loop,
-            ctl,
-            log,
-            q_a,
-            v_a,
-            q_b,
-            v_b,
-        )
-
-
-@njit(cache=True, nogil=True)
-def run_drawing(p, x, ring, k0, commands, setpoint, theta_ref, rng, noise_std, closed_loop, ctl, log):
-    """:func:`run` with the sensors' noise drawn per tick inside the loop from the NumPy
-    Generator ``rng`` (numba's support of ``Generator.standard_normal``, which advances ``rng``
-    itself): standard normals for (p_A, p_B, F_o), in that order, times ``noise_std`` (Pa, Pa,
-    N). The same numbers as ``rng.standard_normal((n, 3)) * noise_std`` handed to :func:`run`,
-    without the (n, 3) array."""
-    q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
-    head = k0 % ring.size
     s_a, s_b, s_f = noise_std[0], noise_std[1], noise_std[2]
     for k in range(commands.size):
-        n_a = rng.standard_normal() * s_a  # in the order of rng.standard_normal((n, 3))
-        n_b = rng.standard_normal() * s_b
-        n_f = rng.standard_normal() * s_f
+        if rng is None:
+            n_a, n_b, n_f = noise[k, 0], noise[k, 1], noise[k, 2]
+        else:  # in the order of rng.standard_normal((n, 3))
+            n_a = rng.standard_normal() * s_a
+            n_b = rng.standard_normal() * s_b
+            n_f = rng.standard_normal() * s_f
         head = _tick(
             p,
             x,
@@ -688,6 +658,25 @@ def run_drawing(p, x, ring, k0, commands, setpoint, theta_ref, rng, noise_std, c
             q_b,
             v_b,
         )
+
+
+@njit(cache=True, nogil=True)
+def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, log):
+    """Run ``commands.size`` ticks. Open loop: T_d = commands[k]. Closed loop: T_d from the
+    controller kernel ``ctl`` on (setpoint[k], measured T_p). Writes ``log[k, channel]``.
+    ``theta_ref`` has one more sample than the run (tip reference angle at each tick edge);
+    ``noise[k]`` holds the sensors' noise of tick k for (p_A, p_B, F_o) in Pa, Pa, N."""
+    _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, None, np.ones(3), closed_loop, ctl, log)
+
+
+@njit(cache=True, nogil=True)
+def run_drawing(p, x, ring, k0, commands, setpoint, theta_ref, rng, noise_std, closed_loop, ctl, log):
+    """:func:`run` with the sensors' noise drawn per tick inside the loop from the NumPy
+    Generator ``rng`` (numba's support of ``Generator.standard_normal``, which advances ``rng``
+    itself): standard normals for (p_A, p_B, F_o), in that order, times ``noise_std`` (Pa, Pa,
+    N). The same numbers as ``rng.standard_normal((n, 3)) * noise_std`` handed to :func:`run`,
+    without the (n, 3) array."""
+    _run(p, x, ring, k0, commands, setpoint, theta_ref, np.zeros((0, 3)), rng, noise_std, closed_loop, ctl, log)
 
 
 def settle(p: np.ndarray, x: np.ndarray, ring: np.ndarray, command: float, n_samples: int) -> int:
