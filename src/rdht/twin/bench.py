@@ -140,8 +140,8 @@ class Bench:
         False gives a noise-free bench (ideal sensors: no noise, offset, gain error).
 
     A bench's runs draw their noise from its one generator in turn (inside the compiled loop,
-    which takes the generator's state and hands it back): run one bench from one thread at a
-    time, and give parallel runs a bench each.
+    which advances the generator itself): run one bench from one thread at a time, and give
+    parallel runs a bench each.
     """
 
     def __init__(
