@@ -34,6 +34,7 @@ from rdht import _files
 from rdht._validate import InputError
 from rdht.control import equations as eq
 from rdht.control.adaptive import LOG_COLUMNS, Adaptation, AdaptiveController, AdaptSettings, dither, set_coefficients
+from rdht.run import realtime
 
 #: status words shared with the estimator: posted design sequence number, the design acknowledged
 #: by the 1 ms path, stop request, counters (updates, rejected, fallbacks, starved, estimates),
@@ -268,7 +269,6 @@ def _estimator_main(shm_name, n_ring, ctl_path, settings, csv_path, summary_path
             use0, t0 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
             status[_READY] = 1.0
             skipped, drained = _estimate_while_running(ad, rings, head, status, box, n, log)
-            log.write(ad.rows)
             use1, t1 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
         summary = ad.summary(delay_includes_link=includes_link)
         summary.update(
@@ -293,7 +293,7 @@ MAX_LAG_S = 2.0
 DRAIN_S = 10.0
 
 
-def _estimate_while_running(ad: Adaptation, rings, head, status, box, n: int, log=None) -> tuple[int, int]:
+def _estimate_while_running(ad: Adaptation, rings, head, status, box, n: int, log) -> tuple[int, int]:
     """The estimator's loop until the stop request: the windows end on a grid of one hop (from
     the first full window), taken in order while it is at most :data:`MAX_LAG_S` behind, else
     the newest due one (those passed over are counted and returned); after the stop request,
@@ -321,12 +321,9 @@ def _estimate_while_running(ad: Adaptation, rings, head, status, box, n: int, lo
         skipped += behind
         k = next_k + behind * hop
         next_k = k + hop
-        if k_head - k > n - win:  # overwritten already (only when starved for seconds)
-            skipped += 1
-            continue
         idx = np.arange(k - win, k) & (n - 1)
         r, u, y = (ring[idx] for ring in rings)
-        if int(head[0]) - k > n - win:  # overwritten while copying
+        if int(head[0]) - k > n - win:  # overwritten already or while copying (starved for seconds)
             skipped += 1
             continue
         coeffs = ad.update(k * dt, r, u, y, decide=drain_until is None)
@@ -338,8 +335,7 @@ def _estimate_while_running(ad: Adaptation, rings, head, status, box, n: int, lo
             if status[_ACK] == status[_SEQ]:
                 ad.installed_at(status[_AT] * dt)
         _post_status(ad, status)
-        if log is not None:
-            log.write(ad.rows)
+        log.write(ad.rows)
     return skipped, drained
 
 
@@ -393,12 +389,8 @@ def _keep_heap() -> str:
     when the 1 ms loop's timer wakes it on the same core, so it delays the loop's wake-up; once
     the heap is kept, a steady estimate faults in no page. Returns what was obtained ("kept",
     or "unchanged" where the C library has no mallopt)."""
-    import ctypes
-    import ctypes.util
-
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or None)
-        mallopt = libc.mallopt
+        mallopt = realtime._libc().mallopt
     except (OSError, AttributeError):
         return "unchanged"
     ok = mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD) == 1
