@@ -392,7 +392,12 @@ def _paths_taken(driver, r, y, reset):
     return lines, branches, np.frombuffer(out, dtype="<f8")
 
 
-@pytest.mark.skipif(not (shutil.which("gcc") and shutil.which("gcov")), reason="needs gcc and its gcov")
+# off CI a machine without gcov skips it; with CI=true it must run (the short streams above
+# rest on it), as .ci/run's C compiler check requires cc
+@pytest.mark.skipif(
+    os.environ.get("CI") != "true" and not (shutil.which("gcc") and shutil.which("gcov")),
+    reason="needs gcc and its gcov",
+)
 @pytest.mark.parametrize("structure", STRUCTURES)
 def test_the_short_streams_take_every_path_the_long_one_takes(fmus, open_loop_reference, structure, tmp_path):
     """Why the bit-for-bit tests above check with N_OPEN_LOOP (and N_WHOLE_TABLE) samples what
