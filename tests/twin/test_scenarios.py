@@ -1,7 +1,6 @@
 """Twin scenarios: presets move the plant as documented, segments carry the state exactly,
 scenario files are validated."""
 
-import functools
 import json
 import math
 from dataclasses import replace
@@ -13,9 +12,6 @@ from rdht._validate import InputError
 from rdht.twin import physics
 from rdht.twin import scenarios as S
 from rdht.twin.live import LiveTwin
-
-#: the truth of a parameter set, fitted once (every preset starts on the same bench)
-_truth = functools.cache(S.plant_truth)
 
 
 def _drive(twin, n, seed=1):
@@ -77,15 +73,15 @@ def test_the_delay_step_delays_the_response_by_two_samples():
 )
 def test_presets_move_the_plant_frequency_as_documented(name, lo, hi):
     sc = S.PRESETS[name]
-    f0 = _truth(sc.params_at(0.0)).freq_hz
-    f1 = _truth(sc.params_at(sc.duration_s)).freq_hz
+    f0 = S.plant_truth(sc.params_at(0.0)).freq_hz
+    f1 = S.plant_truth(sc.params_at(sc.duration_s)).freq_hz
     assert lo <= f1 / f0 <= hi
 
 
 def test_the_delay_step_preset_adds_two_milliseconds_to_the_identified_delay():
     sc = S.PRESETS["delay-step"]
-    d0 = _truth(sc.params_at(0.0)).delay_s
-    d1 = _truth(sc.params_at(sc.duration_s)).delay_s
+    d0 = S.plant_truth(sc.params_at(0.0)).delay_s
+    d1 = S.plant_truth(sc.params_at(sc.duration_s)).delay_s
     assert d1 - d0 == pytest.approx(2e-3, abs=0.05e-3)  # the fit resolves delay to ~0.01 ms
 
 
@@ -181,7 +177,7 @@ def test_a_chirp_after_the_posture_change_identifies_the_new_plant():
     k0 = 10_500
     frf = estimate_frf(log["T_d"][k0:], log["T_p"][k0:], fs_hz=1000.0, warn=False)
     fit = fit_sopdt(frf, (1.0, 80.0), model="sampled")
-    truth = _truth(sc.params_at(15.0))
+    truth = S.plant_truth(sc.params_at(15.0))
     assert fit.plant.freq_hz == pytest.approx(truth.freq_hz, rel=0.02)
     assert fit.plant.delay_s == pytest.approx(truth.delay_s, abs=0.1e-3)
 

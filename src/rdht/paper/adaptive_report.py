@@ -7,7 +7,6 @@ truth. One run per scenario on "ordinary setpoint activity" (no dither); the stu
 
 from __future__ import annotations
 
-import functools
 import math
 import os
 
@@ -26,8 +25,6 @@ def _runs(model, seed_for):
     from rdht.twin.adaptive_sim import ordinary_setpoint, run_scenario, tracking_error_rms
 
     ctl = TorqueController.design(model, TARGET_HZ, TARGET_ZETA)
-    # a scenario holds its parameters between events: one fit per distinct set, not per window
-    plant_truth = functools.cache(S.plant_truth)
     out = {}
     for name in SCENARIOS:
         sc = S.PRESETS[name]
@@ -36,9 +33,9 @@ def _runs(model, seed_for):
         fixed = run_scenario(sc, ctl, sp, seed=seed)
         adapt = run_scenario(sc, ctl, sp, seed=seed, adapt=AdaptSettings())
         t_est = np.array([r["t_s"] for r in adapt.rows])
-        truths = [plant_truth(sc.params_at(max(0.0, t - 1.0))) for t in t_est]  # window centres
+        truths = [S.plant_truth(sc.params_at(max(0.0, t - 1.0))) for t in t_est]  # window centres
         end = sc.events[-1].t_s + sc.events[-1].ramp_s
-        delay_end = plant_truth(sc.params_at(sc.duration_s)).delay_s
+        delay_end = S.plant_truth(sc.params_at(sc.duration_s)).delay_s
         out[name] = {
             "scenario": sc,
             "t_est": t_est,

@@ -22,6 +22,7 @@ Scenario files (JSON)::
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -365,9 +366,12 @@ class PlantTruth:
     gain: float
 
 
+@functools.lru_cache(maxsize=256)
 def plant_truth(params: TwinParams, condition=None, band_hz: tuple[float, float] = (1.0, 80.0)) -> PlantTruth:
     """Fit of equation (2) to the linearised twin's T_d -> T_p response (exact delay, the 1 kHz
-    hold) over ``band_hz``, with unit coherence: what a noise-free identification returns."""
+    hold) over ``band_hz``, with unit coherence: what a noise-free identification returns.
+    Kept per parameter set (frozen parameters in, a frozen truth out): a scenario holds its
+    parameters between events, so its windows ask for few distinct sets."""
     from rdht.ident.fit import fit_sopdt
     from rdht.ident.frf import FrequencyResponse
 
