@@ -687,7 +687,7 @@ class Studio:
         from rdht import workflow
 
         c = self.certification(st) if certification is None else certification
-        ctl = self.controller(st, certificate=c.certificate) if ctl is None else ctl
+        ctl = self.controller(st) if ctl is None else ctl
         plant = self.plant(st.dt_s)
         sets = source = None
         if c.certificate is not None:
@@ -713,9 +713,9 @@ class Studio:
         unless ``force``; then it is written and the reason returned (None otherwise).
         """
         c = self.certification(st)
-        # "auto" compares its candidates on the certificate's model error only, which does not
-        # depend on the target: the kept certificate's, so the design is the one the page shows
-        ctl = self.controller(st, certificate=None if st.structure == "auto" else c.certificate)
+        # the design the page shows ("auto" compares its candidates on the kept certificate's
+        # model error, which does not depend on the target)
+        ctl = self.controller(st)
         refusal = self.save_refusal(st, ctl, c)
         if refusal is not None and not force:
             raise InputError(f"not saved: {refusal}; tick 'save anyway' to save it anyway")
