@@ -8,6 +8,7 @@ import os
 import signal
 
 import pytest
+from fake_law import FakeLaw
 
 from rdht.cli import main
 from rdht.ident.io import read_log
@@ -47,8 +48,8 @@ def test_signals_while_finishing_are_noted_and_ignored(tmp_path, monkeypatch, si
 
 
 def test_a_signal_in_the_loop_then_one_while_finishing_keep_the_first(tmp_path, monkeypatch):
-    class _Kill:
-        closed_loop, dt, torque_limit, safe_output = False, 1e-3, 5.0, 0.0
+    class _Kill(FakeLaw):
+        closed_loop, torque_limit = False, 5.0
 
         def __init__(self):
             self.k = 0
@@ -58,9 +59,6 @@ def test_a_signal_in_the_loop_then_one_while_finishing_keep_the_first(tmp_path, 
             if self.k == 10:
                 os.kill(os.getpid(), signal.SIGINT)
             return setpoint
-
-        def fault(self):
-            return 0
 
     runner = Runner(
         _Kill(), parse_setpoint("step:1", 1.0, 1e-3), LiveTwin(settle_s=0.0), log_path=tmp_path / "r.csv", rt_priority=0
