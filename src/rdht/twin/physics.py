@@ -658,16 +658,17 @@ def _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, rng, noise_std, c
         _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog)
 
 
-@njit(cache=True, nogil=True)
 def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, log):
     """Run ``commands.size`` ticks. Open loop: T_d = commands[k]. Closed loop: T_d from the
     controller kernel ``ctl`` on (setpoint[k], measured T_p). Writes ``log[k, channel]``.
     ``theta_ref`` has one more sample than the run (tip reference angle at each tick edge);
-    ``noise[k]`` holds the sensors' noise of tick k for (p_A, p_B, F_o) in Pa, Pa, N."""
+    ``noise[k]`` holds the sensors' noise of tick k for (p_A, p_B, F_o) in Pa, Pa, N.
+
+    A Python function over the compiled loop :func:`_run`: a compiled wrapper would be compiled
+    again, with the whole loop inlined into it, for every layout of the arrays it is given."""
     _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, None, np.ones(3), closed_loop, ctl, log)
 
 
-@njit(cache=True, nogil=True)
 def run_drawing(p, x, ring, k0, commands, setpoint, theta_ref, rng, noise_std, closed_loop, ctl, log):
     """:func:`run` with the sensors' noise drawn inside the loop from the NumPy Generator
     ``rng`` (numba's support of ``Generator.standard_normal``, which advances ``rng`` itself),
