@@ -11,6 +11,8 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
+import time
 
 # One BLAS thread per process, set before numpy is first imported (here, for the controller, the
 # xdist workers it starts and every subprocess of a test): xdist already runs one worker per
@@ -181,13 +183,21 @@ def _stamp_warm(root: pathlib.Path) -> None:
         os.replace(part, path)
 
 
+#: set by the process that starts a warm-up, for the xdist workers it starts: the file the warm-up
+#: writes when it is over (numba's cache then holds what it compiled, or the tests compile on
+#: demand); read and removed from the environment at import, so that no test's process inherits it
+_WARM_ENV = "RDHT_TEST_NUMBA_WARM_UP_DONE"
+_WARMING_MARKER = os.environ.pop(_WARM_ENV, None)
+
+
 class _NumbaWarmUp:
-    """The warm-up's processes, started before the tests are collected and awaited before the
-    first test runs (see :func:`pytest_sessionstart`). A copy whose cache is as a completed
-    warm-up of the same sources left it is not warmed up again."""
+    """The warm-up's processes, started before the tests are collected (see
+    :func:`pytest_sessionstart`) and awaited by a thread, which then writes ``marker``. A copy
+    whose cache is as a completed warm-up of the same sources left it is not warmed up again."""
 
     def __init__(self):
         self.cwd = tempfile.TemporaryDirectory()  # a neutral folder: no src/ on the path by accident
+        self.marker = pathlib.Path(self.cwd.name) / "done"
         self.procs: list[subprocess.Popen] = []
         self.shared: list[tuple[pathlib.Path, pathlib.Path]] = []
         copies = _package_copies()
@@ -210,9 +220,14 @@ class _NumbaWarmUp:
                         stderr=subprocess.DEVNULL,
                     )
                 )
+        self.thread = threading.Thread(target=self._finish, name="numba-warm-up", daemon=True)
+        if self.procs:
+            self.thread.start()
+        else:
+            self._finish()
 
-    def finish(self, timeout_s: float = 600.0) -> None:
-        """Wait for every process (killed after ``timeout_s``), then share the cache."""
+    def _finish(self, timeout_s: float = 600.0) -> None:
+        """Wait for every process (killed after ``timeout_s``), share the cache, write the marker."""
         for proc in self.procs:
             try:
                 proc.wait(timeout=timeout_s)
@@ -225,21 +240,71 @@ class _NumbaWarmUp:
             for root, other in self.shared:
                 with contextlib.suppress(OSError):  # a read-only install: its tests compile on demand
                     _share_numba_cache(root, other)
-        self.procs, self.shared, self.warmed = [], [], []
+        self.marker.touch()
+
+    def close(self) -> None:
+        """Wait for the thread, then remove the neutral folder (and the marker in it)."""
+        if self.thread.is_alive():
+            self.thread.join()
         self.cwd.cleanup()
 
 
+class _CompileGate:
+    """Holds back every numba compilation (or load from the cache) in this process until the
+    file ``marker`` exists, then gets out of the way.
+
+    numba's dispatcher calls its ``_compile_for_args`` whenever a compiled function is called with
+    types it holds no machine code for; a call it holds code for never reaches the gate. So a test
+    that calls no compiled function runs while the warm-up compiles, and one that does waits there,
+    for the cache the warm-up fills, instead of compiling the same functions beside it. Waiting is
+    all the gate does: past it, numba compiles or loads exactly as without it."""
+
+    def __init__(self, marker: str, timeout_s: float = 600.0):
+        from numba.core.dispatcher import Dispatcher
+
+        self.marker, self.timeout_s, self.lock = pathlib.Path(marker), timeout_s, threading.Lock()
+        self.owned = "_compile_for_args" in vars(Dispatcher)
+        self.original = Dispatcher._compile_for_args
+        gate = self
+
+        def _compile_for_args(dispatcher, *args, **kws):
+            gate.wait()
+            return gate.original(dispatcher, *args, **kws)
+
+        Dispatcher._compile_for_args = _compile_for_args
+
+    def wait(self) -> None:
+        """Poll for the marker (given up after ``timeout_s``), then restore numba's method."""
+        from numba.core.dispatcher import Dispatcher
+
+        with self.lock:
+            if "_compile_for_args" not in vars(Dispatcher) or Dispatcher._compile_for_args is self.original:
+                return  # opened by another thread meanwhile
+            end = time.monotonic() + self.timeout_s
+            while not self.marker.exists() and time.monotonic() < end:
+                time.sleep(0.01)
+            if self.owned:
+                Dispatcher._compile_for_args = self.original
+            else:
+                del Dispatcher._compile_for_args
+
+
 _WARM_UP: list[_NumbaWarmUp] = []
+_GATE: list[_CompileGate] = []
+if _WARMING_MARKER is not None and not pathlib.Path(_WARMING_MARKER).exists():
+    _GATE.append(_CompileGate(_WARMING_MARKER))  # an xdist worker of a session that warms up
 
 
 def pytest_sessionstart(session):
-    """Fill numba's on-disk cache, for each copy of the package, while the tests are collected.
+    """Fill numba's on-disk cache, for each copy of the package, while the tests are collected
+    and the first of them run.
 
     On a fresh clone the cache is empty: each xdist worker, and the first console-script
     subprocesses, would otherwise compile the same functions at the same time. Here the
     controller process (or the only process without xdist) starts the compilation of src/ in
-    two subprocesses and returns; the workers collect meanwhile, and the first test starts
-    only when the compilation is done (:func:`_await_warm_up`). The installed copy, when it is
+    two subprocesses and returns; the workers collect meanwhile, take the modules that call no
+    compiled code first (:mod:`module_schedule`), and hold back the first compilation of each
+    process until the warm-up is over (:class:`_CompileGate`). The installed copy, when it is
     the same code, gets src/'s cache files (:func:`_share_numba_cache`); a different copy is
     compiled beside src/. A cache a completed warm-up filled, of the same sources, interpreter
     and numba, is not warmed up again (:func:`_cache_state`): that would cost the processes their
@@ -249,18 +314,24 @@ def pytest_sessionstart(session):
     config = session.config
     if hasattr(config, "workerinput") or config.option.collectonly or os.environ.get("NUMBA_DISABLE_JIT") == "1":
         return
-    _WARM_UP.append(_NumbaWarmUp())
+    warm_up = _NumbaWarmUp()
+    _WARM_UP.append(warm_up)
+    if not warm_up.procs:
+        return
+    if config.pluginmanager.getplugin("dsession") is not None:
+        os.environ[_WARM_ENV] = str(warm_up.marker)  # for the workers xdist starts next
+    else:
+        _GATE.append(_CompileGate(str(warm_up.marker)))  # the tests of this process
 
 
 def _await_warm_up() -> None:
     while _WARM_UP:
-        _WARM_UP.pop().finish()
+        _WARM_UP.pop().close()
 
 
 def pytest_collection_finish(session):
-    """The tests are collected (in each xdist worker, or the only process): without xdist the
-    cache must be filled before the first runs; in every process, what collection left alive
-    is moved out of the garbage collector's sight.
+    """The tests are collected (in each xdist worker, or the only process): what collection left
+    alive is moved out of the garbage collector's sight.
 
     Everything alive now (the imported modules, the test items and their parameters) lives
     until the session ends, so the collector only re-traverses it: a full collection of that
@@ -270,30 +341,32 @@ def pytest_collection_finish(session):
     before."""
     gc.collect()
     gc.freeze()
-    _await_warm_up()
 
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(session, config, items):
     """In an xdist worker: the modules in the order the workers are to take them, heaviest
     first (:mod:`module_schedule`; xdist hands the units out in this order under
-    ``--no-loadscope-reorder``). Every worker orders the same collection the same way, so their
-    collections stay identical. Without xdist the order of collection is kept. First among the
-    hooks, so that an order asked for on the command line (``--failed-first``) still applies."""
+    ``--no-loadscope-reorder``), those marked ``nojit`` first while the warm-up runs. Every worker
+    orders the same collection the same way (each knows of the warm-up from the environment it
+    was started with, not from its progress), so their collections stay identical. Without xdist
+    the order of collection is kept. First among the hooks, so that an order asked for on the
+    command line (``--failed-first``) still applies."""
     if not hasattr(config, "workerinput"):
         return
-    order = module_schedule.heaviest_first([item.nodeid for item in items], module_schedule.read_costs())
+    first = module_schedule.read_no_jit() if _WARMING_MARKER is not None else frozenset()
+    order = module_schedule.heaviest_first([item.nodeid for item in items], module_schedule.read_costs(), first)
     items[:] = [items[i] for i in order]
 
 
 @pytest.hookimpl(optionalhook=True)
 def pytest_xdist_node_collection_finished(node, ids):
-    """With xdist: the controller schedules no test before the cache is filled."""
-    _await_warm_up()
+    """With xdist: the workers are started, and have the warm-up's marker from their environment."""
+    os.environ.pop(_WARM_ENV, None)
 
 
 def pytest_sessionfinish(session):
-    """A session that ends before its tests (a collection error) still waits for its warm-up."""
+    """The session waits for its warm-up (a session shorter than the compilation too)."""
     _await_warm_up()
 
 
