@@ -84,9 +84,13 @@ def test_dahl_step_is_the_exact_exponential_update(a, f):
 def _open_loop_log(p, n, run):
     """The log of ``run(x, ring, log)`` from rest, ``n`` ticks."""
     x, ring = physics.initial_state(p)
-    log = np.zeros((physics.N_CHANNELS, n)).T  # Bench.run's layout: the kernel compiled for it is reused
+    # Bench.run's layout, so that the loop compiled for it is reused; a log of one row would be
+    # C-contiguous as well (numba would compile the loop for that layout, for this test alone),
+    # so it has a second row, which a run of one tick must leave as it is
+    log = np.zeros((physics.N_CHANNELS, max(n, 2))).T
     run(x, ring, log)
-    return log
+    assert not log[n:].any()
+    return log[:n]
 
 
 @pytest.mark.parametrize("n", [1, physics._NOISE_BLOCK - 1, physics._NOISE_BLOCK, 2 * physics._NOISE_BLOCK + 1])

@@ -117,12 +117,14 @@ def _run_external(p, x, ring, k0, sp, ref, noise, ctl, log, dt) -> None:
     scratch = np.zeros(physics.N_CHANNELS)
     cmd = np.zeros(1)
     no_ctl = np.zeros(1)
+    # the tick's log row, copied into the log after it: a row of the channel-major log is neither
+    # C- nor Fortran-contiguous, a layout numba would compile the whole loop for once more
+    row = np.zeros((1, physics.N_CHANNELS))
     for k in range(sp.size):
         physics.sense(p, x, ref[k], (ref[k + 1] - ref[k]) / dt, noise[k], scratch)
         cmd[0] = ctl.step(sp[k], scratch[physics.C_TP])
-        physics.run(
-            p, x, ring, k0 + k, cmd, sp[k : k + 1], ref[k : k + 2], noise[k : k + 1], False, no_ctl, log[k : k + 1]
-        )
+        physics.run(p, x, ring, k0 + k, cmd, sp[k : k + 1], ref[k : k + 2], noise[k : k + 1], False, no_ctl, row)
+        log[k] = row[0]
 
 
 class Bench:
