@@ -3,7 +3,36 @@
 import pathlib
 import re
 
+import pytest
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+class _VirtualTime:
+    """The :mod:`time` module as the runner sees it, with a virtual ``perf_counter_ns``: it
+    advances only by what ``sleep`` is asked to wait, so a runner-clocked run computes its
+    schedule, jitter and latencies as if every wait were exact, at no real time. Everything
+    else is the real module's."""
+
+    def __init__(self) -> None:
+        import time
+
+        self._time = time
+        self._now_ns = time.perf_counter_ns()
+        self.slept_s = 0.0
+
+    def __getattr__(self, name):
+        return getattr(self._time, name)
+
+    def perf_counter_ns(self) -> int:
+        return self._now_ns
+
+    def perf_counter(self) -> float:
+        return self._now_ns * 1e-9
+
+    def sleep(self, seconds: float) -> None:
+        self.slept_s += seconds
+        self._now_ns += round(seconds * 1e9)
 
 
 def test_readme_python_example_runs():
@@ -28,12 +57,18 @@ def test_readme_pipeline_runs_as_pasted(tmp_path, monkeypatch, capsys):
     are the same words given to :func:`rdht.cli.main` in this process (what the console script
     calls), because a fresh interpreter per line costs its imports and proves nothing more once
     one line has gone through the shell. A line is only run in process when the shell could not
-    read it differently: no character bash treats specially beyond word splitting and quotes."""
+    read it differently: no character bash treats specially beyond word splitting and quotes.
+
+    The two ``rdht run --io twin`` lines run on the runner's clock made virtual (:class:`_VirtualTime`):
+    the runner ticks the twin once per period and the twin's samples depend only on the commands,
+    never on when they were sent, so the logs are the ones a paced run writes; only the waits are
+    skipped (the runs' whole durations, idle real time). The pacing itself is tests/run's."""
     import shlex
     import shutil
     import subprocess
 
     from rdht.cli import main
+    from rdht.run import runner
 
     text = (ROOT / "README.md").read_text()
     block = re.search(r"<!-- pipeline -->\n```bash\n(.*?)```", text, re.S).group(1).strip().splitlines()
@@ -44,12 +79,20 @@ def test_readme_pipeline_runs_as_pasted(tmp_path, monkeypatch, capsys):
     proc = subprocess.run(["bash", "-c", first], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, f"{first!r} failed: {proc.stderr[-2000:]}"
     monkeypatch.chdir(tmp_path)
+    clock = _VirtualTime()
+    monkeypatch.setattr(runner, "time", clock)
     for line in rest:
         assert not set(line) & set("$`\\*?[]{}~!|&;<>()#"), f"{line!r} needs the shell to be read"
         words = shlex.split(line)
         capsys.readouterr()
         code = main(words[1:])
         assert code == 0, f"{line!r} failed: {capsys.readouterr().err[-2000:]}"
+    # every twin run went through the virtual clock, each of its ticks waited for (to well under
+    # one 1 ms period: the waits are whole periods of integer nanoseconds)
+    runs = [shlex.split(line) for line in rest if line.startswith("rdht run ")]
+    assert runs and all("--duration" in w for w in runs)
+    paced_s = sum(float(w[w.index("--duration") + 1]) for w in runs)
+    assert clock.slept_s == pytest.approx(paced_s, abs=1e-4), (clock.slept_s, paced_s)
     for made in (
         "log.csv",
         "plant.json",
