@@ -2,22 +2,27 @@
 
 Drawing only: every number drawn is computed elsewhere and passed in. Figures are
 :class:`matplotlib.figure.Figure` objects on their own Agg canvas: nothing here touches pyplot's
-global state or the user's backend.
+global state or the user's backend. matplotlib is imported by the first figure, not with this
+module, so a run stopped before its figures (``rdht reproduce`` interrupted in its experiments)
+never loads it.
 """
 
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
-import matplotlib
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.layout_engine import PlaceHolderLayoutEngine
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def new_figure(figsize=(8, 6)) -> Figure:
     """A figure with its own Agg canvas, outside pyplot."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=figsize)
     FigureCanvasAgg(fig)
     return fig
@@ -28,6 +33,9 @@ def save(fig: Figure, path: str | os.PathLike) -> None:
     which makes room for legends outside the axes) sets the margins: no second layout pass, and
     no layout engine left on the figure, whose placeholder would make ``savefig`` draw it once
     more before drawing it into the file."""
+    import matplotlib
+    from matplotlib.layout_engine import PlaceHolderLayoutEngine
+
     path = os.fspath(path)
     root, ext = os.path.splitext(path)
     tmp = root + ".part" + ext
