@@ -2,6 +2,7 @@
 
 import pathlib
 import re
+import time
 
 import pytest
 
@@ -15,8 +16,6 @@ class _VirtualTime:
     else is the real module's."""
 
     def __init__(self) -> None:
-        import time
-
         self._time = time
         self._now_ns = time.perf_counter_ns()
         self.slept_s = 0.0
