@@ -53,15 +53,44 @@ def ctl_files(tmp_path_factory):
     return out
 
 
+def readme_fmu_section() -> tuple[list[str], str]:
+    """(the shell commands, the Python example) of the README's FMU section."""
+    import pathlib
+
+    text = (pathlib.Path(__file__).resolve().parents[2] / "README.md").read_text()
+    section = text[text.index("### FMU (FMI 3.0 and 2.0 co-simulation)") :]
+    commands = re.search(r"```bash\n(.*?)```", section, re.S).group(1).strip().splitlines()
+    return commands, re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
 @pytest.fixture(scope="module")
-def fmus(ctl_files, tmp_path_factory):
-    """{(structure, fmi): path of the .fmu}, exported through the command line."""
-    out = {}
-    for s, path in ctl_files.items():
-        for v in VERSIONS:
-            d = tmp_path_factory.mktemp(f"fmu-{s}-{v}")
-            assert main(["export", str(path), "--target", "fmu", "--out", str(d), "--fmi", v]) == 0
-            out[s, v] = d / f"ctl_{s}.fmu"
+def readme_folder(ctl_files, tmp_path_factory):
+    """A folder in which the README's FMU commands ran as written (``rdht`` as
+    :func:`rdht.cli.main`), its ctl.json the smith design: they write the module's smith FMUs
+    (:func:`fmus`), so the commands a reader copies are the export every test here checks."""
+    import shlex
+
+    d = tmp_path_factory.mktemp("readme")
+    shutil.copy(ctl_files["smith"], d / "ctl.json")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(d)
+        for line in readme_fmu_section()[0]:
+            argv = shlex.split(line.split("#")[0])
+            assert argv[0] == "rdht" and main(argv[1:]) == 0, line
+    return d
+
+
+@pytest.fixture(scope="module")
+def fmus(ctl_files, readme_folder, tmp_path_factory):
+    """{(structure, fmi): path of the .fmu}, exported through the command line: the smith
+    design's by the README's commands (fmu/ctl.fmu, FMI 3; fmu2/ctl.fmu, FMI 2)."""
+    out = {("smith", "3"): readme_folder / "fmu" / "ctl.fmu", ("smith", "2"): readme_folder / "fmu2" / "ctl.fmu"}
+    for v in VERSIONS:
+        d = tmp_path_factory.mktemp(f"fmu-filtered_smith-{v}")
+        path = ctl_files["filtered_smith"]
+        assert main(["export", str(path), "--target", "fmu", "--out", str(d), "--fmi", v]) == 0
+        out["filtered_smith", v] = d / "ctl_filtered_smith.fmu"
+    assert set(out) == {(s, v) for s in STRUCTURES for v in VERSIONS}
     return out
 
 
@@ -83,7 +112,7 @@ def test_fmpy_validator_reports_no_problems(fmus, structure, fmi):
 @pytest.mark.parametrize("fmi", VERSIONS)
 def test_archive_holds_the_binary_for_this_platform_and_the_sources(fmus, fmi):
     path = fmus["smith", fmi]
-    ident = "ctl_smith"
+    ident = path.stem
     folder = "x86_64-linux" if fmi == "3" else "linux64"
     with zipfile.ZipFile(path) as zf:
         names = set(zf.namelist())
@@ -160,31 +189,6 @@ def test_binary_exports_exactly_the_standard_functions(fmus, fmi, tmp_path):
     declared = {f"fmi{fmi}{n}" for n in declared}
     assert len(declared) > 40
     assert _exported(fmus["smith", fmi], fmi, tmp_path) == declared
-
-
-@pytest.mark.parametrize("fmi", VERSIONS)
-def test_wrapper_compiles_cleanly_with_strict_warnings(ctl_files, fmi, tmp_path):
-    ctl = TorqueController.load(ctl_files["smith"], design_only=True)
-    src = fmuexport.sources(ctl, "ctl", fmi, "{token}")
-    for name, text in src.items():
-        (tmp_path / name).write_text(text)
-    cc = fmuexport.find_compiler()
-    flags = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-ffp-contract=off", "-fPIC", "-shared"]
-    proc = subprocess.run(
-        [
-            *cc,
-            *flags,
-            "-I",
-            str(tmp_path),
-            "-o",
-            str(tmp_path / "x.so"),
-            str(tmp_path / "rdht_ctl.c"),
-            str(tmp_path / fmuexport.WRAPPER[fmi]),
-        ],
-        capture_output=True,
-        text=True,
-    )
-    assert proc.returncode == 0 and not proc.stderr, proc.stderr
 
 
 # --- simulate_fmu on an input table == the Python kernel, bit for bit ---------------------------
@@ -597,22 +601,32 @@ def _steps_as_the_kernel(path, unzipdir, ctl_file, seed):
     fc.close()
 
 
-def test_sources_build_elsewhere_from_the_build_description(fmus, ctl_files, tmp_path):
-    """What an importer on another platform does: compile the files buildDescription.xml
-    lists, with its include directory, and get the same controller."""
-    path = fmus["smith", "3"]
+@pytest.mark.parametrize("fmi", VERSIONS)
+def test_sources_build_elsewhere_cleanly_with_strict_warnings(fmus, ctl_files, fmi, tmp_path):
+    """What an importer on another platform does: compile the files the build description
+    lists (FMI 3: buildDescription.xml, with its include directory; FMI 2: the SourceFiles of
+    modelDescription.xml, from sources/), here with the strict flags of a firmware build:
+    no diagnostic at all, and the binary is the same controller."""
+    path = fmus["smith", fmi]
     d = extract(str(path), unzipdir=str(tmp_path / "u"))
-    (bc,) = read_build_description(d)
-    sfs = bc.sourceFileSets[0]
     src = os.path.join(d, "sources")
-    lib = os.path.join(d, "binaries", "x86_64-linux", bc.modelIdentifier + ".so")
+    if fmi == "3":
+        (bc,) = read_build_description(d)
+        include = bc.sourceFileSets[0].includeDirectories
+    else:
+        (bc,) = read_model_description(d).buildConfigurations
+        include = ["."]  # FMI 2 names no include directory: the importer adds sources/
+    folder = "x86_64-linux" if fmi == "3" else "linux64"
+    lib = os.path.join(d, "binaries", folder, bc.modelIdentifier + ".so")
     os.remove(lib)
-    inc = [f"-I{os.path.join(src, i)}" for i in sfs.includeDirectories]
-    subprocess.run(
-        [*fmuexport.find_compiler(), "-std=c99", "-O2", "-ffp-contract=off", "-fPIC", "-shared", *inc, "-o", lib]
-        + [os.path.join(src, f) for f in sfs.sourceFiles],
-        check=True,
+    flags = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-ffp-contract=off", "-fPIC", "-shared"]
+    proc = subprocess.run(
+        [*fmuexport.find_compiler(), *flags, *(f"-I{os.path.join(src, i)}" for i in include), "-o", lib]
+        + [os.path.join(src, f) for f in bc.sourceFileSets[0].sourceFiles],
+        capture_output=True,
+        text=True,
     )
+    assert proc.returncode == 0 and not proc.stderr, proc.stderr
     _steps_as_the_kernel(path, d, ctl_files["smith"], seed=9)
 
 
@@ -629,7 +643,7 @@ def test_fmpy_rebuilds_the_binary_from_the_sources(fmus, ctl_files, fmi, tmp_pat
     path = fmus["smith", fmi]
     d = extract(str(path), unzipdir=str(tmp_path / "u"))
     folder = "x86_64-linux" if fmi == "3" else "linux64"
-    os.remove(os.path.join(d, "binaries", folder, "ctl_smith.so"))
+    os.remove(os.path.join(d, "binaries", folder, f"{path.stem}.so"))
     build_platform_binary(d, build_dir=None)
     _steps_as_the_kernel(path, d, ctl_files["smith"], seed=4)
 
@@ -681,23 +695,15 @@ def test_model_identifier_is_a_c_identifier():
     assert fmuexport.model_identifier("150cm") == "rdht_150cm"
 
 
-def test_readme_fmu_commands_and_fmpy_example_run_as_written(ctl_files, tmp_path, monkeypatch):
-    import pathlib
-    import shlex
-
-    text = (pathlib.Path(__file__).resolve().parents[2] / "README.md").read_text()
-    section = text[text.index("### FMU (FMI 3.0 and 2.0 co-simulation)") :]
-    commands = re.search(r"```bash\n(.*?)```", section, re.S).group(1).strip().splitlines()
-    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
-    shutil.copy(ctl_files["smith"], tmp_path / "ctl.json")
-    monkeypatch.chdir(tmp_path)
-    for line in commands:
-        argv = shlex.split(line.split("#")[0])
-        assert argv[0] == "rdht" and main(argv[1:]) == 0, line
-    assert validate_fmu("fmu/ctl.fmu") == [] and validate_fmu("fmu2/ctl.fmu") == []
+def test_readme_fmu_commands_and_fmpy_example_run_as_written(readme_folder, fmus, monkeypatch):
+    """The commands ran in :func:`readme_folder` and wrote the smith FMUs that
+    test_fmpy_validator_reports_no_problems validates (FMI 3.0 and 2.0); the Python example,
+    run there as written, gives the kernel's commands."""
+    monkeypatch.chdir(readme_folder)
+    assert fmus["smith", "3"] == readme_folder / "fmu/ctl.fmu" and fmus["smith", "2"] == readme_folder / "fmu2/ctl.fmu"
     assert read_model_description("fmu2/ctl.fmu").fmiVersion == "2.0"
     ns: dict = {}
-    exec(compile(code, "README.md", "exec"), ns)
+    exec(compile(readme_fmu_section()[1], "README.md", "exec"), ns)
     ctl = TorqueController.load("ctl.json")
     u = ns["u"]
     expected = [ctl.step(r, y) for r, y in zip(u["setpoint"], u["measurement"], strict=True)]
@@ -763,16 +769,19 @@ def test_the_same_design_gives_the_same_archive_and_needs_no_fmpy(fmus, ctl_file
         "from rdht.control.controller import TorqueController\n"
         "from rdht.export import fmu\n"
         f"ctl = TorqueController.load({str(ctl_files['smith'])!r}, design_only=True)\n"
-        f"print(fmu.write(ctl, {str(tmp_path)!r}, 'ctl_smith'))\n"
+        f"print(fmu.write(ctl, {str(tmp_path)!r}, {fmus['smith', '3'].stem!r}))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
-    assert out == str(tmp_path / "ctl_smith.fmu") and zipfile.is_zipfile(out)
-    data = (tmp_path / "ctl_smith.fmu").read_bytes()
+    assert out == str(tmp_path / fmus["smith", "3"].name) and zipfile.is_zipfile(out)
+    data = (tmp_path / fmus["smith", "3"].name).read_bytes()
     assert data == fmus["smith", "3"].read_bytes()
     assert token(data) != token(fmus["filtered_smith", "3"].read_bytes())
 
 
-def test_a_directory_where_the_fmu_goes_is_refused_and_kept(ctl_files, tmp_path, capsys):
+def test_a_directory_where_the_fmu_goes_is_refused_and_kept(ctl_files, tmp_path, capsys, monkeypatch):
+    """Refused before the compile (a compiler that fails would raise): one sentence, the
+    directory and what it holds kept."""
+    monkeypatch.setenv("CC", shutil.which("false"))
     (tmp_path / "ctl_smith.fmu").mkdir()
     (tmp_path / "ctl_smith.fmu" / "mine.txt").write_text("kept")
     rc = main(["export", str(ctl_files["smith"]), "--target", "fmu", "--out", str(tmp_path)])

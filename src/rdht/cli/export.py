@@ -40,6 +40,12 @@ def _out_dir(path: str) -> tuple[str, bool]:
     return path, True
 
 
+def _not_written(out: str, exc: OSError) -> UserError:
+    """The one sentence for a file of the export that could not be written into ``out``."""
+    what = f"{exc.filename}: " if exc.filename else ""
+    return UserError(f"--out {out}: cannot write {what}{exc.strerror or exc}; nothing was written")
+
+
 def _cmd_export(args) -> int:
     from rdht import workflow
     from rdht.control.controller import TorqueController
@@ -57,6 +63,16 @@ def _cmd_export(args) -> int:
     # ValueError (one sentence) on a bad file; the generators need the coefficients, not numba
     ctl = TorqueController.load(args.ctl, design_only=True)
     name = os.path.splitext(os.path.basename(args.ctl))[0]
+    if args.target == "fmu" and args.out.strip() and os.path.isdir(args.out):
+        from rdht.export import fmu
+        from rdht.export.files import check_target
+
+        # the compile takes a while: a name in --out the archive may not take is refused first
+        out = os.path.abspath(args.out)
+        try:
+            check_target(os.path.join(out, fmu.file_name(name)))
+        except OSError as exc:
+            raise _not_written(out, exc) from None
     # generated (an FMU compiled) before --out is touched: a failure leaves nothing
     files = workflow.export_files(ctl, args.target, precision=args.precision, fmi=args.fmi or "3", name=name)
     out, created = _out_dir(args.out)
@@ -68,8 +84,7 @@ def _cmd_export(args) -> int:
                 os.rmdir(out)
         if not isinstance(exc, OSError):
             raise
-        what = f"{exc.filename}: " if exc.filename else ""
-        raise UserError(f"--out {out}: cannot write {what}{exc.strerror or exc}; nothing was written") from None
+        raise _not_written(out, exc) from None
     for p in paths:
         print(p)
     return 0

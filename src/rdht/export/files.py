@@ -12,9 +12,15 @@ import tempfile
 from rdht import _files
 
 
-def _check_target(final: str) -> None:
-    """A generated file may replace a regular file, or take a free name; nothing else (a
-    directory, a device, a FIFO) is touched."""
+def check_target(final: str) -> None:
+    """Refuse a path a generated file may not take: it may replace a regular file, or take a
+    free name; nothing else (a directory, a device, a FIFO) is touched.
+
+    Raises
+    ------
+    IsADirectoryError, FileExistsError
+        With ``final`` as the error's ``filename``.
+    """
     try:
         st = os.lstat(final)
     except FileNotFoundError:
@@ -59,7 +65,7 @@ def write_all(out_dir, files: dict[str, str | bytes]) -> list[str]:
     try:
         for name, text in files.items():
             final = os.path.join(out_dir, name)
-            _check_target(final)
+            check_target(final)
             fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=f".{name}.", suffix=".tmp")
             tmps.append((tmp, final))
             os.chmod(tmp, 0o666 & ~_files._umask())  # what a plain open() would give, not mkstemp's 0600
@@ -70,7 +76,7 @@ def write_all(out_dir, files: dict[str, str | bytes]) -> list[str]:
                 os.fsync(fh.fileno())
         with _files._signals_blocked():
             for _, final in tmps:
-                _check_target(final)  # again: the folder may have changed while writing
+                check_target(final)  # again: the folder may have changed while writing
             for tmp, final in tmps:
                 kept[final] = _keep(final) if os.path.lexists(final) else None
                 os.replace(tmp, final)

@@ -206,6 +206,11 @@ def model_identifier(name: str) -> str:
     return ident
 
 
+def file_name(name: str) -> str:
+    """The FMU's file name for the model name ``name``: ``<modelIdentifier>.fmu``."""
+    return model_identifier(name) + ".fmu"
+
+
 def _token(ctl, ident: str, fmi: str) -> str:
     payload = json.dumps(
         {"coefficients": ctl.coefficients, "meta": cexport.meta_of(ctl), "id": ident, "fmi": fmi},
@@ -546,7 +551,7 @@ def build(ctl, name: str, fmi: str = "3") -> tuple[str, bytes]:
         _zip_entry(zf, f"binaries/{folder}/{ident}{ext}", binary, 0o755)
         for fname in sorted(src):
             _zip_entry(zf, f"sources/{fname}", src[fname].encode(), 0o644)
-    return ident + ".fmu", buf.getvalue()
+    return file_name(name), buf.getvalue()
 
 
 def write_archive(out_dir, file_name: str, data: bytes) -> str:
