@@ -18,7 +18,6 @@ non-finite operand, any non-finite result and any ordered comparison with a NaN 
 from __future__ import annotations
 
 import math
-import operator
 import re
 
 KEYWORDS = {
@@ -456,65 +455,27 @@ class STFunctionBlock:
         """Whether floating-point exceptions trap (fixed at construction: the body is compiled for it)."""
         return self._fp
 
-    # evaluation: the tree is compiled once into nested functions (no walk per cycle)
+    # evaluation: the tree is compiled once into one Python function (no walk per cycle)
     def _int(self, v: int) -> int:
         if not DINT_RANGE[0] <= v <= DINT_RANGE[1]:
             raise STError(f"DINT overflow: {v}")
         return v
 
     def _compile(self, stmts):
-        """The statements as one function of no arguments."""
-        steps = tuple(self._statement(st) for st in stmts)
-
-        def run():
-            for step in steps:
-                step()
-
-        return run
-
-    def _statement(self, st):
-        mem = self._mem
-        kind = st[0]
-        if kind == "assign":
-            _, name, index, value = st
-            v = self._expr(value)
-            if index is None:
-
-                def assign():
-                    mem[name] = v()
-
-                return assign
-            ix = self._expr(index)
-
-            def assign_elem():
-                val = v()
-                i = ix()
-                arr = mem[name]
-                if not 0 <= i < len(arr):
-                    raise STError(f"index {i} outside {name}[0..{len(arr) - 1}]")
-                arr[i] = val
-
-            return assign_elem
-        if kind == "if":
-            cond, then, orelse = self._cond(st[1]), self._compile(st[2]), self._compile(st[3])
-
-            def if_():
-                (then if cond() else orelse)()
-
-            return if_
-        if kind == "for":
-            _, name, lo, hi, body = st
-            lo, hi, body, to_int = self._expr(lo), self._expr(hi), self._compile(body), self._int
-
-            def for_():
-                i, end = lo(), hi()
-                mem[name] = i
-                while mem[name] <= end:
-                    body()
-                    mem[name] = to_int(mem[name] + 1)
-
-            return for_
-        raise STError(f"unknown statement {kind}")  # pragma: no cover - the parser builds no other node
+        """The statements as one function of no arguments: Python source generated from the
+        tree (each operation and each check of the subset a few lines of it), compiled once."""
+        gen = _PythonSource(self._fp)
+        gen.statements(stmts, 1)
+        source = "def run(m):\n" + "\n".join(gen.lines or ["    pass"]) + "\n"
+        scope = {
+            "isfinite": math.isfinite,
+            "finite": self._finite,
+            "STError": STError,
+            "STFloatingPointError": STFloatingPointError,
+        }
+        exec(compile(source, f"<ST {self.name}>", "exec"), scope)
+        run, mem = scope["run"], self._mem
+        return lambda: run(mem)
 
     def _finite(self, *vals) -> None:
         """Raise on the first non-finite value of ``vals`` (a trapping floating-point unit)."""
@@ -522,102 +483,132 @@ class STFunctionBlock:
             if not math.isfinite(v):
                 raise STFloatingPointError(f"arithmetic on or producing a non-finite value ({v!r})")
 
-    def _expr(self, n):
-        mem = self._mem
-        kind = n[0]
+
+class _PythonSource:
+    """The Python lines of a statement list of the tree, in the order the tree evaluates it:
+    every operand into a temporary first (left before right, an element's value before its
+    index), then the operation and its checks (DINT range, array bounds and, with
+    ``fp_exceptions``, a non-finite operand or result and an ordered comparison with a NaN)."""
+
+    def __init__(self, fp_exceptions: bool) -> None:
+        self.fp = fp_exceptions
+        self.lines: list[str] = []
+        self.k = 0
+
+    def emit(self, depth: int, line: str) -> None:
+        self.lines.append("    " * depth + line)
+
+    def temp(self) -> str:
+        self.k += 1
+        return f"t{self.k}"
+
+    def statements(self, stmts, depth: int) -> None:
+        if not stmts:
+            self.emit(depth, "pass")
+        for st in stmts:
+            self.statement(st, depth)
+
+    def statement(self, st, depth: int) -> None:
+        kind = st[0]
+        if kind == "assign":
+            _, name, index, value = st
+            v = self.expr(value, depth)
+            if index is None:
+                self.emit(depth, f"m[{name!r}] = {v}")
+                return
+            i = self.expr(index, depth)
+            self.bounds(name, i, depth)
+            self.emit(depth, f"m[{name!r}][{i}] = {v}")
+        elif kind == "if":
+            self.emit(depth, f"if {self.cond(st[1], depth)}:")
+            self.statements(st[2], depth + 1)
+            self.emit(depth, "else:")
+            self.statements(st[3], depth + 1)
+        elif kind == "for":
+            _, name, lo, hi, body = st
+            i, end = self.expr(lo, depth), self.expr(hi, depth)
+            self.emit(depth, f"m[{name!r}] = {i}")
+            self.emit(depth, f"while m[{name!r}] <= {end}:")
+            self.statements(body, depth + 1)
+            nxt = self.temp()
+            self.emit(depth + 1, f"{nxt} = m[{name!r}] + 1")
+            self.dint(nxt, depth + 1)
+            self.emit(depth + 1, f"m[{name!r}] = {nxt}")
+        else:  # pragma: no cover - the parser builds no other node
+            raise STError(f"unknown statement {kind}")
+
+    def dint(self, t: str, depth: int) -> None:
+        lo, hi = DINT_RANGE
+        self.emit(depth, f"if not {lo} <= {t} <= {hi}:")
+        self.emit(depth + 1, f'raise STError(f"DINT overflow: {{{t}}}")')
+
+    def bounds(self, name: str, i: str, depth: int) -> None:
+        self.emit(depth, f"if not 0 <= {i} < len(m[{name!r}]):")
+        self.emit(depth + 1, f'raise STError(f"index {{{i}}} outside {name}[0..{{len(m[{name!r}]) - 1}}]")')
+
+    def checked(self, depth: int, *vals: str) -> None:
+        """With fp_exceptions: raise on the first non-finite of ``vals`` (temporaries)."""
+        if self.fp:
+            self.emit(depth, f"if not ({' and '.join(f'isfinite({v})' for v in vals)}):")
+            self.emit(depth + 1, f"finite({', '.join(vals)})")
+
+    def expr(self, n, depth: int) -> str:
+        """Emit the lines that compute expression ``n``; the temporary that holds it."""
+        kind, t = n[0], self.temp()
         if kind == "var":
-            name = n[1]
-            return lambda: mem[name]
-        if kind == "lit":
-            value = n[1]
-            return lambda: value
-        if kind == "bin":
+            self.emit(depth, f"{t} = m[{n[1]!r}]")
+        elif kind == "lit":
+            self.emit(depth, f"{t} = {n[1]!r}")
+        elif kind == "member":
+            self.emit(depth, f"{t} = m[{n[1]!r}][{n[2]!r}]")
+        elif kind == "elem":
+            i = self.expr(n[2], depth)
+            self.bounds(n[1], i, depth)
+            self.emit(depth, f"{t} = m[{n[1]!r}][{i}]")
+        elif kind == "bin":
             _, op, a, b, typ = n
-            a, b, op = self._expr(a), self._expr(b), _ARITHMETIC[op]
-            if typ != "LREAL":
-                to_int = self._int
-                return lambda: to_int(op(a(), b()))
-            if not self._fp:
-                return lambda: op(a(), b())
-            finite, isfinite = self._finite, math.isfinite
-
-            def real():
-                x, y = a(), b()
-                if not (isfinite(x) and isfinite(y)):
-                    finite(x, y)
-                r = op(x, y)
-                if not isfinite(r):
-                    finite(r)
-                return r
-
-            return real
-        if kind == "neg":
-            x = self._expr(n[1])
+            x, y = self.expr(a, depth), self.expr(b, depth)
+            if typ == "LREAL":
+                self.checked(depth, x, y)
+            self.emit(depth, f"{t} = {x} {op} {y}")
+            if typ == "LREAL":
+                self.checked(depth, t)
+            else:
+                self.dint(t, depth)
+        elif kind == "neg":
+            x = self.expr(n[1], depth)
+            if n[2] == "LREAL":
+                self.checked(depth, x)
+            self.emit(depth, f"{t} = -{x}")
             if n[2] != "LREAL":
-                to_int = self._int
-                return lambda: to_int(-x())
-            if not self._fp:
-                return lambda: -x()
-            finite, isfinite = self._finite, math.isfinite
+                self.dint(t, depth)
+        else:  # pragma: no cover
+            raise STError(f"unknown expression {kind}")
+        return t
 
-            def neg():
-                v = x()
-                if not isfinite(v):
-                    finite(v)
-                return -v
-
-            return neg
-        if kind == "member":
-            name, fld = n[1], n[2]
-            return lambda: mem[name][fld]
-        if kind == "elem":
-            name, ix = n[1], self._expr(n[2])
-
-            def elem():
-                arr = mem[name]
-                i = ix()
-                if not 0 <= i < len(arr):
-                    raise STError(f"index {i} outside {name}[0..{len(arr) - 1}]")
-                return arr[i]
-
-            return elem
-        raise STError(f"unknown expression {kind}")  # pragma: no cover
-
-    def _cond(self, c):
-        mem = self._mem
+    def cond(self, c, depth: int) -> str:
+        """Emit the lines that compute condition ``c``; the temporary that holds it."""
         kind = c[0]
-        if kind == "bool":
-            name = c[1]
-            return lambda: mem[name]
-        if kind == "not":
-            name = c[1]
-            return lambda: not mem[name]
-        if kind == "and":
-            parts = tuple(self._cond(t) for t in c[1])
-            return lambda: all([p() for p in parts])  # both sides evaluated, as on a PLC
+        if kind in ("bool", "not"):
+            t = self.temp()
+            self.emit(depth, f"{t} = {'not ' if kind == 'not' else ''}m[{c[1]!r}]")
+            return t
+        if kind == "and":  # every side evaluated, as on a PLC
+            parts = [self.cond(p, depth) for p in c[1]]
+            t = self.temp()
+            self.emit(depth, f"{t} = {' and '.join(parts)}")
+            return t
         _, op, a, b = c
-        a, b, cmp = self._expr(a), self._expr(b), _COMPARISON[op]
-        if op in ("=", "<>") or not self._fp:  # equality is quiet on a NaN
-            return lambda: cmp(a(), b())
-
-        def ordered():
-            x, y = a(), b()
-            if isinstance(x, float) and (x != x or y != y):
-                raise STFloatingPointError(f"ordered comparison {op} with a NaN")
-            return cmp(x, y)
-
-        return ordered
+        x, y = self.expr(a, depth), self.expr(b, depth)
+        if self.fp and op not in ("=", "<>"):  # equality is quiet on a NaN
+            self.emit(depth, f"if isinstance({x}, float) and ({x} != {x} or {y} != {y}):")
+            self.emit(depth + 1, f'raise STFloatingPointError("ordered comparison {op} with a NaN")')
+        t = self.temp()
+        self.emit(depth, f"{t} = {x} {_PY_COMPARISON[op]} {y}")
+        return t
 
 
-_ARITHMETIC = {"+": operator.add, "-": operator.sub, "*": operator.mul}
-_COMPARISON = {
-    "=": operator.eq,
-    "<>": operator.ne,
-    "<": operator.lt,
-    "<=": operator.le,
-    ">": operator.gt,
-    ">=": operator.ge,
-}
+_PY_COMPARISON = {"=": "==", "<>": "!=", "<": "<", "<=": "<=", ">": ">", ">=": ">="}
 
 
 class InterpretedController:

@@ -213,35 +213,31 @@ def test_c_open_loop_random_stream_bit_identical(c_builds):
     assert len(r) >= 20_000 and np.array_equal(u_c, u_py)
 
 
-def test_c_compiles_cleanly_without_contraction_flag_too(tmp_path):
-    """-std=c99 -Wall -Wextra -Werror -pedantic, the flags a firmware build uses (and the header comment says
-    why the tests add -ffp-contract=off)."""
-    ctl = controllers()["design-smith"]
-    for prec in cexport.PRECISIONS:
-        d = tmp_path / prec
-        d.mkdir()
-        cexport.write(ctl, d, prec)
-        text = (d / "rdht_ctl.c").read_text()
-        assert "#include <" not in text and "malloc" not in text and "printf" not in text
-        cexport.build_shared(d, cflags=("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"))
-        assert "-ffp-contract=off" in (d / "rdht_ctl.h").read_text()
-
-
-def test_c_object_has_no_writable_globals_and_no_calls(tmp_path):
-    """nm on the compiled object: only code and read-only data (the const coefficients), no
-    .data/.bss (no globals), no undefined symbol (no heap, no I/O, no library call at all)."""
+def test_c_object_compiles_cleanly_without_contraction_flag_and_has_no_globals_and_no_calls(tmp_path):
+    """-std=c99 -Wall -Wextra -Werror -pedantic -O2, the flags a firmware build uses: no
+    diagnostic (and the header comment says why the tests add -ffp-contract=off). nm on that
+    object: only code and read-only data (the const coefficients), no .data/.bss (no
+    globals), no undefined symbol (no heap, no I/O, no library call at all)."""
     import shutil
 
     nm = shutil.which("nm")
     assert nm, "nm (binutils) is needed to inspect the object file"
+    firmware = [f for f in cexport.CFLAGS if f != "-ffp-contract=off"]
+    assert firmware == ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
     for prec in cexport.PRECISIONS:
-        cexport.write(controllers()["filtered-d2"], tmp_path, prec)
-        obj = tmp_path / f"rdht_ctl_{prec}.o"
-        subprocess.run(
-            [cexport.find_compiler(), *cexport.CFLAGS, "-c", str(tmp_path / "rdht_ctl.c"), "-o", str(obj)],
-            check=True,
+        d = tmp_path / prec
+        d.mkdir()
+        cexport.write(controllers()["filtered-d2"], d, prec)
+        text = (d / "rdht_ctl.c").read_text()
+        assert "#include <" not in text and "malloc" not in text and "printf" not in text
+        assert "-ffp-contract=off" in (d / "rdht_ctl.h").read_text()
+        obj = d / f"rdht_ctl_{prec}.o"
+        proc = subprocess.run(
+            [cexport.find_compiler(), *firmware, "-c", str(d / "rdht_ctl.c"), "-o", str(obj)],
             capture_output=True,
+            text=True,
         )
+        assert proc.returncode == 0 and not proc.stderr.strip(), proc.stderr
         syms = [
             line.split()
             for line in subprocess.run([nm, str(obj)], capture_output=True, text=True, check=True).stdout.splitlines()

@@ -33,7 +33,7 @@ VERSIONS = ("3", "2")
 #: every path of the kernel a 100,000-sample one takes (what
 #: test_the_short_streams_take_every_path_the_long_one_takes shows, line by line and branch by
 #: branch), in three consecutive calls (the first, a middle and the last)
-N_OPEN_LOOP = 6_000
+N_OPEN_LOOP = 3_000
 #: samples of the one plain simulate_fmu call over a whole table (its cost per step grows with
 #: the table); the same coverage test shows it too takes the long stream's paths
 N_WHOLE_TABLE = 3_000
@@ -243,8 +243,9 @@ def input_table(r, y, reset, dt, t0=0.0):
 
 #: samples per simulate_fmu call: FMPy binary-searches the table's time column, a strided view
 #: it copies on every step, so one call over a table of n rows costs O(n) per step; the
-#: stream goes through one FMU instance as consecutive calls (initialize once, terminate once)
-CHUNK = 2_000
+#: stream goes through one FMU instance as consecutive calls (initialize once, terminate once),
+#: three of them for N_OPEN_LOOP (a first, a middle and a last)
+CHUNK = 1_000
 
 
 def simulate_in_chunks(path, r, y, reset, dt):
