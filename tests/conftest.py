@@ -250,43 +250,52 @@ class _NumbaWarmUp:
 
 
 class _CompileGate:
-    """Holds back every numba compilation (or load from the cache) in this process until the
-    file ``marker`` exists, then gets out of the way.
+    """Holds back every numba compilation (or load from the cache) and every process start in this
+    process until the file ``marker`` exists, then gets out of the way.
 
     numba's dispatcher calls its ``_compile_for_args`` whenever a compiled function is called with
     types it holds no machine code for; a call it holds code for never reaches the gate. So a test
     that calls no compiled function runs while the warm-up compiles, and one that does waits there,
-    for the cache the warm-up fills, instead of compiling the same functions beside it. Waiting is
-    all the gate does: past it, numba compiles or loads exactly as without it."""
+    for the cache the warm-up fills, instead of compiling the same functions beside it; a process a
+    test starts (a console script, a worker of the adaptation) might compile, and waits likewise
+    before it starts. Waiting is all the gate does: past it, everything runs exactly as without it."""
 
     def __init__(self, marker: str, timeout_s: float = 600.0):
+        import multiprocessing.process
+
         from numba.core.dispatcher import Dispatcher
 
-        self.marker, self.timeout_s, self.lock = pathlib.Path(marker), timeout_s, threading.Lock()
-        self.owned = "_compile_for_args" in vars(Dispatcher)
-        self.original = Dispatcher._compile_for_args
-        gate = self
+        self.marker, self.timeout_s, self.lock, self.open = pathlib.Path(marker), timeout_s, threading.Lock(), False
+        self.held = [
+            (Dispatcher, "_compile_for_args"),
+            (subprocess.Popen, "__init__"),
+            (multiprocessing.process.BaseProcess, "start"),
+        ]
+        self.saved = [(owner, name, vars(owner).get(name), getattr(owner, name)) for owner, name in self.held]
+        for owner, name, _, original in self.saved:
+            setattr(owner, name, self._holding(original))
 
-        def _compile_for_args(dispatcher, *args, **kws):
-            gate.wait()
-            return gate.original(dispatcher, *args, **kws)
+    def _holding(self, original):
+        def held(*args, **kws):
+            self.wait()
+            return original(*args, **kws)
 
-        Dispatcher._compile_for_args = _compile_for_args
+        return held
 
     def wait(self) -> None:
-        """Poll for the marker (given up after ``timeout_s``), then restore numba's method."""
-        from numba.core.dispatcher import Dispatcher
-
+        """Poll for the marker (given up after ``timeout_s``), then restore what was held."""
         with self.lock:
-            if "_compile_for_args" not in vars(Dispatcher) or Dispatcher._compile_for_args is self.original:
-                return  # opened by another thread meanwhile
+            if self.open:
+                return
             end = time.monotonic() + self.timeout_s
             while not self.marker.exists() and time.monotonic() < end:
                 time.sleep(0.01)
-            if self.owned:
-                Dispatcher._compile_for_args = self.original
-            else:
-                del Dispatcher._compile_for_args
+            for owner, name, own, _ in self.saved:
+                if own is None:
+                    delattr(owner, name)  # inherited: the base class's again
+                else:
+                    setattr(owner, name, own)
+            self.open = True
 
 
 _WARM_UP: list[_NumbaWarmUp] = []
