@@ -283,16 +283,38 @@ def _sums(d, a, b, w, ws, lam):
     S_ab, each with its tail beyond the outermost aliases added as a 1/w^2 tail in closed form
     (the slowest decay any of them has: a held command's ZOH, or a sampled measurement of a
     motion with a direct 1/s response), scaled from the outermost terms."""
-    n = (w.shape[1] - 1) // 2
-    inv = 1.0 / (d - lam[:, None])
-    out = []
-    for terms in (np.abs(a) ** 2 * inv, np.abs(b) ** 2 * inv, np.conj(a) * b * inv):
-        total = np.sum(terms, axis=1)
-        if n > 0:
-            c = 0.5 * (terms[:, 0] * w[:, 0] ** 2 + terms[:, -1] * w[:, -1] ** 2)
-            total = total + c * _tail(w[:, n], ws, n)
-        out.append(total)
-    return tuple(out)
+    return _AliasSums(d, a, b, w, ws).at(lam)
+
+
+class _AliasSums:
+    """What :func:`_sums` needs that does not depend on the shift (the numerators |a|^2, |b|^2
+    and conj(a) b, the outermost aliases' w^2 and the closed-form tail) and the scratch arrays
+    it fills: formed once per bisection, which evaluates the sums at up to a few hundred shifts
+    of arrays of (frequencies x aliases), so that no evaluation allocates them again."""
+
+    def __init__(self, d, a, b, w, ws) -> None:
+        n = (w.shape[1] - 1) // 2
+        self.d = d
+        self.numerators = (np.abs(a) ** 2, np.abs(b) ** 2, np.conj(a) * b)
+        self.w_first_sq, self.w_last_sq = w[:, 0] ** 2, w[:, -1] ** 2
+        self.tail = _tail(w[:, n], ws, n) if n > 0 else None
+        shape = np.broadcast_shapes(np.shape(d), *(np.shape(x) for x in self.numerators))
+        self._inv = np.empty(shape)
+        self._terms = {x.dtype: np.empty(shape, dtype=x.dtype) for x in self.numerators}
+
+    def at(self, lam):
+        """(S_aa, S_bb, S_ab) with D shifted by ``lam`` (per row), as :func:`_sums`."""
+        inv = np.subtract(self.d, lam[:, None], out=self._inv)
+        np.divide(1.0, inv, out=inv)
+        out = []
+        for num in self.numerators:
+            terms = np.multiply(num, inv, out=self._terms[num.dtype])
+            total = np.sum(terms, axis=1)
+            if self.tail is not None:
+                c = 0.5 * (terms[:, 0] * self.w_first_sq + terms[:, -1] * self.w_last_sq)
+                total = total + c * self.tail
+            out.append(total)
+        return tuple(out)
 
 
 def _rank_two_min(aa, bb, ab):
@@ -309,15 +331,16 @@ def _smallest_eigenvalue(d, a, b, w, ws, tol):
     nb = np.sqrt(np.sum(np.abs(b) ** 2, axis=1) + 0.5 * (np.abs(b[:, 0]) ** 2 + np.abs(b[:, -1]) ** 2))
     lo = dmin - 2.0 * na * nb * 1.5 - 1e-12
     hi = dmin.copy()
+    sums = _AliasSums(d, a, b, w, ws)
     for _ in range(60):  # the bound used an estimate of the tail: widen it until it holds
-        bad = ~(_rank_two_min(*_sums(d, a, b, w, ws, lo)) > 0.0)
+        bad = ~(_rank_two_min(*sums.at(lo)) > 0.0)
         if not np.any(bad):
             break
         lo = np.where(bad, dmin - 2.0 * (dmin - lo), lo)
     scale = np.maximum(np.abs(lo), np.abs(hi)) + 1e-300
     for _ in range(200):
         mid = 0.5 * (lo + hi)
-        ok = _rank_two_min(*_sums(d, a, b, w, ws, mid)) > 0.0
+        ok = _rank_two_min(*sums.at(mid)) > 0.0
         lo = np.where(ok, mid, lo)
         hi = np.where(ok, hi, mid)
         if np.all(hi - lo <= tol * scale):
