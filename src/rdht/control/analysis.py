@@ -212,8 +212,7 @@ def _plant_q(dp: DiscretePlant) -> tuple[np.ndarray, np.ndarray]:
 def _loop(controller: TorqueController) -> loop.LoopPolynomials:
     """The controller's loop polynomials: its PID, its predictor model (none without
     predictor) and its model-error filter F(z) (``config.error_filter``; F = 1 for "smith")."""
-    cfg = controller.config
-    return loop.loop_polynomials(cfg.pid, cfg.error_filter, cfg.predictor())
+    return controller.config.loop
 
 
 def _characteristic_q(controller: TorqueController, plant: PlantModel) -> np.ndarray:

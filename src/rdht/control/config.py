@@ -10,6 +10,7 @@ rules as a controller built in Python.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,6 +20,7 @@ from rdht._validate import InputError
 from rdht.control import equations as eq
 from rdht.control import kernel
 from rdht.control.filters import Biquad, ErrorFilter
+from rdht.control.loop import LoopPolynomials, loop_polynomials
 from rdht.control.structures import STRUCTURES
 from rdht.control.tuning import DiscretePid, tune_discrete
 from rdht.model.plant import DiscretePlant, PlantModel
@@ -157,6 +159,13 @@ class ControllerConfig:
         if not self.smith:
             return None
         return self.model.discretize(self.pid.dt_s, delay=self.delay_handling)
+
+    @functools.cached_property
+    def loop(self) -> LoopPolynomials:
+        """The loop polynomials of this controller (its PID, predictor model and F), formed once
+        per configuration: the stability tests of one design (its model, the plant frequency
+        off either way, a refusal to save it) then share the loop's own factors."""
+        return loop_polynomials(self.pid, self.error_filter, self.predictor())
 
     def coefficients(self) -> dict:
         """Every kernel parameter by name (the exact numbers every back end uses)."""

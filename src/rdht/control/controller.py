@@ -290,7 +290,7 @@ class TorqueController:
                 raise InputError("structure 'auto' compares predictor structures: it needs smith=True")
             frf_index = None
             if certificate is not None:
-                from rdht.control import robust  # scipy: loaded only when a certificate is given
+                from rdht.control import robust  # only when a certificate is given
 
                 def frf_index(filt):
                     return robust.filter_index(certificate.error, plant, pid, filt, dt, certificate.beyond_band_error)

@@ -56,7 +56,6 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import ss2tf
 
 from rdht import _validate
 from rdht.control import structures
@@ -579,6 +578,8 @@ class LinearPlant:
     def sampled_q(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(num, den) in ascending q = 1/z of the exact ZOH sampling, fractional delay kept
         (the same modified z-transform as :class:`rdht.model.plant.DiscretePlant`)."""
+        from scipy.signal import ss2tf  # scipy only for a plant richer than (2)
+
         ratio = self.delay_s / dt_s
         d = math.floor(ratio + 1e-12)
         eps = max(0.0, ratio - d) * dt_s

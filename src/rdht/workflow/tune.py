@@ -328,7 +328,7 @@ def certificate_summary(
     per_plant = options not in ({}, default_structure_options(structure))
     d = cert.design(structure)
     if per_plant:
-        from rdht.control import robust  # scipy: only when a measured FRF certifies
+        from rdht.control import robust  # only when a measured FRF certifies
 
         mt = structure_max_target(cert, structure, options, target_zeta, dt_s)
         at = robust.robust_index(
