@@ -485,3 +485,27 @@ def test_identity_filter_gives_the_smith_loop_bit_for_bit(filtered):
     assert np.array_equal(
         analysis.disturbance_response(ctl, true, f), pz * (1.0 + c * extra) / (1.0 + c * (pz + extra))
     )
+
+
+def test_a_controllers_kept_loop_is_the_fresh_one_and_a_retune_forms_it_again():
+    """ControllerConfig.loop (formed once per configuration) holds, bit for bit, the polynomials
+    loop_polynomials forms afresh, and the same verdicts; a retune replaces the configuration,
+    so its loop is formed again from the new gains."""
+    from rdht.control.loop import loop_polynomials
+
+    plant = PlantModel(32.0, 0.08, 3.25e-3)
+    ctl = TorqueController.design(plant, 25.0, 0.7, structure="filtered_smith", design_only=True)
+    cfg = ctl.config
+    kept = analysis._loop(ctl)
+    assert kept is analysis._loop(ctl) is cfg.loop
+    fresh = loop_polynomials(cfg.pid, cfg.error_filter, cfg.predictor())
+    for name in ("cn", "cd", "a", "n0", "nd", "fn", "fd"):
+        assert getattr(kept, name).tobytes() == getattr(fresh, name).tobytes()
+    for true in (plant, PlantModel(32.0 * 0.9, 0.08, 3.25e-3), PlantModel(32.0, 0.08, 30e-3)):
+        assert kept.is_stable(*analysis._plant_q(true.discretize(ctl.dt))) == fresh.is_stable(
+            *analysis._plant_q(true.discretize(ctl.dt))
+        )
+    ctl.retune(10.0, 0.7)
+    assert analysis._loop(ctl) is not kept
+    assert analysis._loop(ctl).cn.tobytes() == loop_polynomials(ctl.pid, cfg.error_filter, cfg.predictor()).cn.tobytes()
+    assert analysis._loop(ctl).cn.tobytes() != kept.cn.tobytes()

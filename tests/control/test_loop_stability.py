@@ -252,3 +252,30 @@ def test_nominal_stability_is_exact_on_the_factors():
             math.exp(-0.08 * 2 * math.pi * 32 * dt),
             rel_tol=1e-9,
         )
+
+
+def test_the_factors_roots_and_verdicts_in_one_pass_are_numpys_one_by_one():
+    """The stability test's one-pass helpers give, bit for bit, what numpy gives polynomial by
+    polynomial: roots_each is np.roots (values and dtype, leading and trailing zeros, double and
+    complex roots, mixed degrees in one call), _stable_each is stable_q of each row, _allclose
+    is np.allclose (also with a non-finite entry)."""
+    from rdht.control import loop as L
+
+    rng = np.random.default_rng(11)
+    polys = [np.array([1.0, -2.0, 1.0]), np.array([0.0, 0.0, 3.0, 1.0, 0.0]), np.array([4.0]), np.zeros(3)]
+    for _ in range(400):
+        p = rng.normal(size=int(rng.integers(1, 7))) * 10.0 ** int(rng.integers(-5, 5))
+        polys.append(np.concatenate([np.zeros(int(rng.integers(0, 2))), p, np.zeros(int(rng.integers(0, 3)))]))
+    for p, got in zip(polys, L.roots_each(polys), strict=True):
+        ref = np.roots(p)
+        assert got.dtype == ref.dtype and got.tobytes() == ref.tobytes(), p
+    rows = [p for p in polys if p.size and p[0] != 0.0]
+    for i in range(0, len(rows), 5):
+        chunk = rows[i : i + 5]
+        assert L._stable_each(chunk).tolist() == [bool(L.stable_q(c)[0]) for c in chunk]
+    for _ in range(500):
+        x = rng.normal(size=3)
+        y = x * (1.0 + rng.normal(size=3) * 10.0 ** int(rng.integers(-12, -6)))
+        assert L._allclose(x, y, 1e-9, 1e-12) == np.allclose(x, y, rtol=1e-9, atol=1e-12)
+    for x, y in (([1.0, np.inf], [1.0, np.inf]), ([1.0, np.nan], [1.0, np.nan]), ([1.0, 2.0], [1.0, np.inf])):
+        assert L._allclose(np.array(x), np.array(y), 1e-9, 1e-12) == np.allclose(x, y, rtol=1e-9, atol=1e-12)

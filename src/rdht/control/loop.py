@@ -8,7 +8,6 @@ goes through :class:`LoopPolynomials`, so the loop is written down once.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -132,9 +131,7 @@ class LoopPolynomials:
         if self.a.size < 2 or not np.any(self.n0):
             return None
         k = self.cn[0] / self.a[0]
-        if self.cn.size != self.a.size or not np.allclose(
-            self.cn, k * self.a, rtol=1e-9, atol=1e-12 * max(1.0, abs(k))
-        ):
+        if self.cn.size != self.a.size or not _allclose(self.cn, k * self.a, 1e-9, 1e-12 * max(1.0, abs(k))):
             return None
         return float(k)
 
@@ -223,6 +220,7 @@ class LoopPolynomials:
         degree = max(max(int(sh) for sh in shifts), own.d_shift) + width + 8
         t = _dense_grid(ctx.base, active, degree)
         w_t, r_t, nd_t = ctx.parts_on(t)
+        q_t = ctx.q0 if t is ctx.base else np.exp(-1j * t)
         out = np.zeros(len(shifts), dtype=bool)
         for i, (sh, core) in enumerate(zip(shifts, cores, strict=True)):
             sh = int(sh)
@@ -230,7 +228,7 @@ class LoopPolynomials:
             def fun(theta, sh=sh, core=core):
                 return _one_plus_l(theta, *ctx.parts(theta), sh, core)
 
-            v = _one_plus_l(t, w_t, r_t, nd_t, sh, core)
+            v = _one_plus_l(t, w_t, r_t, nd_t, sh, core, q_t)
             turns, touches = _winding_count(fun, t, v)
             out[i] = (not touches) and ctx.dp_inside + turns == 0
             if first_unstable and not out[i]:
@@ -248,10 +246,10 @@ class LoopPolynomials:
         tc = P.polyadd(self.cd, k * self.n0)
         sections = self.f_sections or ((self.fn, self.fd),)
         known = [self.a, tc] + [den for _, den in sections]
-        stable = all(bool(stable_q(c)[0]) for c in known)
-        nd = np.trim_zeros(self.nd, "b")
+        stable = bool(np.all(_stable_each(known)))
+        nd = _trim(np.asarray(self.nd, float))
         d_shift = int(np.argmax(nd != 0.0))
-        seeds = np.concatenate([np.roots(np.asarray(c, float)) for c in known if np.size(c) > 1]) if stable else None
+        seeds = np.concatenate(roots_each([c for c in known if np.size(c) > 1])) if stable else None
         return _OwnFactors(
             k=k, tc=tc, sections=sections, stable=stable, d_shift=d_shift, nd_core=nd[d_shift:], seeds=seeds
         )
@@ -307,6 +305,60 @@ def _same(x: np.ndarray, y: np.ndarray) -> bool:
     return x.shape == y.shape and bool(np.array_equal(x, y))
 
 
+def _allclose(x: np.ndarray, y: np.ndarray, rtol: float, atol: float) -> bool:
+    """``np.allclose(x, y, rtol, atol)`` (|x - y| <= atol + rtol |y| everywhere), without its
+    generic overhead for the finite arrays of a design; numpy's own test otherwise."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        diff = np.abs(x - y)
+    if not (np.all(np.isfinite(diff)) and np.all(np.isfinite(y))):
+        return bool(np.allclose(x, y, rtol=rtol, atol=atol))
+    return bool(np.all(diff <= atol + rtol * np.abs(y)))
+
+
+def roots_each(polys) -> list[np.ndarray]:
+    """``[np.roots(p) for p in polys]`` (real coefficients, highest power first), the same
+    numbers: the companion matrices of one size go to one stacked eigenvalue call (each is
+    still solved alone by LAPACK), as a stability test finds the roots of its factors, a few
+    quadratics, on every call."""
+    out: list = [None] * len(polys)
+    by_size: dict = {}
+    for i, p in enumerate(polys):
+        p = np.asarray(p, dtype=float)
+        nz = np.flatnonzero(p)
+        if nz.size == 0:
+            out[i] = np.array([])
+            continue
+        trailing = p.size - int(nz[-1]) - 1  # roots at 0, as np.roots appends them
+        p = p[int(nz[0]) : int(nz[-1]) + 1]
+        if p.size < 2:
+            out[i] = np.zeros(trailing)
+            continue
+        companion = np.diag(np.ones(p.size - 2), -1)
+        companion[0, :] = -p[1:] / p[0]
+        by_size.setdefault(p.size, []).append((i, companion, trailing))
+    for items in by_size.values():
+        w = np.linalg.eigvals(np.stack([m for _, m, _ in items]))
+        for (i, _, trailing), wi in zip(items, w, strict=True):
+            if np.iscomplexobj(wi) and np.all(wi.imag == 0):  # real when its own roots are (np.roots)
+                wi = wi.real
+            out[i] = np.concatenate([wi, np.zeros(trailing, wi.dtype)])
+    return out
+
+
+def _stable_each(polys) -> np.ndarray:
+    """``stable_q`` of each polynomial (ascending q) in one pass: rows padded with trailing zeros,
+    which leave the Schur-Cohn recursion's verdict of a row unchanged (its steps at a zero
+    coefficient subtract exact zeros), as long as every row is within its degree."""
+    rows = [np.asarray(c, dtype=float) for c in polys]
+    width = max(c.size for c in rows)
+    if width - 1 > _SCHUR_MAX_DEGREE:
+        return np.array([bool(stable_q(c)[0]) for c in rows])
+    padded = np.zeros((len(rows), width))
+    for j, c in enumerate(rows):
+        padded[j, : c.size] = c
+    return stable_q(padded)
+
+
 #: true denominators whose :class:`_Against` one loop keeps (:meth:`LoopPolynomials._against`)
 _AGAINST_MEMO_SIZE = 4
 
@@ -346,16 +398,15 @@ class _Against:
     def of(cls, loop: LoopPolynomials, own: _OwnFactors, dp_q: np.ndarray) -> _Against:
         """Everything of ``loop`` against ``dp_q`` that does not depend on the true numerator."""
         # roots of Dp inside the unit q disk: unstable true-plant poles (none for a real plant)
-        dp_roots = np.roots(dp_q[::-1]) if dp_q.size > 1 else np.zeros(0)
+        dp_roots = roots_each([dp_q[::-1]])[0] if dp_q.size > 1 else np.zeros(0)
         seeds = own.seeds
         if dp_roots.size:
             seeds = np.concatenate([seeds, 1.0 / dp_roots[np.abs(dp_roots) > 0]])
         base = _base_grid(seeds)
-        half = cls(
-            own, loop.a, dp_q, _same(dp_q, loop.a), int(np.sum(np.abs(dp_roots) < 1.0)), base, None, None, None, None
-        )
-        w0, r0, nd0 = half.parts(base)
-        return dataclasses.replace(half, q0=np.exp(-1j * base), w0=w0, r0=r0, nd0=nd0)
+        q0 = np.exp(-1j * base)
+        same_den = _same(dp_q, loop.a)
+        w0, r0, nd0 = _parts(own, loop.a, dp_q, same_den, base, q0)
+        return cls(own, loop.a, dp_q, same_den, int(np.sum(np.abs(dp_roots) < 1.0)), base, q0, w0, r0, nd0)
 
     def parts_on(self, t: np.ndarray):
         """:meth:`parts` on a grid ``t`` that holds :attr:`base` (:func:`_dense_grid`): the
@@ -381,19 +432,23 @@ class _Against:
     def parts(self, theta):
         """(K F / Tc, A / Dp or None, Nd) at q = e^{-j theta}: what does not depend on the
         true plant's numerator (q^n as exp(-j n theta): one exp, not n products)."""
-        own = self.own
-        q = np.exp(-1j * theta)
-        f = np.ones_like(q)
-        for num, den in own.sections:
-            f = f * horner(q, num) / horner(q, den)
-        ratio = None if self.same_den else horner(q, self.a) / horner(q, self.dp_q)
-        nd_q = np.exp(-1j * own.d_shift * theta) * horner(q, own.nd_core)
-        return own.k * f / horner(q, own.tc), ratio, nd_q
+        return _parts(self.own, self.a, self.dp_q, self.same_den, theta, np.exp(-1j * theta))
 
 
-def _one_plus_l(theta, w, ratio, nd_q, sh: int, core: np.ndarray):
-    """1 + L at q = e^{-j theta} for the true numerator q^sh core(q), from :meth:`_Against.parts`."""
-    np_q_ = np.exp(-1j * sh * theta) * horner(np.exp(-1j * theta), core)
+def _parts(own: _OwnFactors, a: np.ndarray, dp_q: np.ndarray, same_den: bool, theta, q):
+    """:meth:`_Against.parts` at ``theta``, with q = e^{-j theta} given."""
+    f = np.ones_like(q)
+    for num, den in own.sections:
+        f = f * horner(q, num) / horner(q, den)
+    ratio = None if same_den else horner(q, a) / horner(q, dp_q)
+    nd_q = np.exp(-1j * own.d_shift * theta) * horner(q, own.nd_core)
+    return own.k * f / horner(q, own.tc), ratio, nd_q
+
+
+def _one_plus_l(theta, w, ratio, nd_q, sh: int, core: np.ndarray, q=None):
+    """1 + L at q = e^{-j theta} for the true numerator q^sh core(q), from :meth:`_Against.parts`
+    (``q``: e^{-j theta} when already formed)."""
+    np_q_ = np.exp(-1j * sh * theta) * horner(np.exp(-1j * theta) if q is None else q, core)
     return 1.0 + w * (np_q_ - nd_q if ratio is None else ratio * np_q_ - nd_q)
 
 
@@ -453,23 +508,31 @@ def _base_grid(seed_roots) -> np.ndarray:
     theta = 0, and points around the angle of every known root ``seed_roots`` (z-plane poles
     and zeros of the loop's factors) at offsets of 1/8 to 1024 times its distance to the circle,
     where a lightly damped factor turns the argument by up to pi over that distance."""
-    theta = [np.linspace(0.0, math.pi, 257)]
+    theta = [_UNIFORM]
     r = np.asarray(seed_roots, complex)
     r = r[np.abs(r) > 0]
     if r.size:
         ang = np.abs(np.angle(r))
         scale = np.maximum(np.abs(np.log(np.abs(r))), 1e-12)
-        offs = np.concatenate([[0.0], np.ravel(np.outer([1, -1], 2.0 ** np.arange(-3, 11)))])
-        theta.append(np.ravel(ang[:, None] + scale[:, None] * offs[None, :]))
+        theta.append(np.ravel(ang[:, None] + scale[:, None] * _OFFSETS[None, :]))
         lo = float(np.min(np.maximum(np.abs(np.log(r)), 1e-12)))
         theta.append(np.logspace(math.log10(lo) - 3, math.log10(math.pi), 200))
     return np.unique(np.clip(np.concatenate(theta), 0.0, math.pi))
+
+
+#: :func:`_base_grid`'s uniform points and its offsets around a root (in its distances to the circle)
+_UNIFORM = np.linspace(0.0, math.pi, 257)
+_UNIFORM.setflags(write=False)
+_OFFSETS = np.concatenate([[0.0], np.ravel(np.outer([1, -1], 2.0 ** np.arange(-3, 11)))])
+_OFFSETS.setflags(write=False)
 
 
 def _dense_grid(base: np.ndarray, active: np.ndarray, degree: int) -> np.ndarray:
     """``base`` (:func:`_base_grid`) with >= 16 points per turn of q^degree inside every interval
     ``active[i]`` = [base[i], base[i + 1]] (where |L| may reach 1/2: :func:`_winding_count`)."""
     idx = np.nonzero(active)[0]
+    if not idx.size:  # no interval where |L| may reach 1/2: the base grid itself
+        return base
     lo, width = base[idx], base[idx + 1] - base[idx]
     parts = np.ceil(width * (16.0 * max(int(degree), 1) / math.pi)).astype(np.int64)
     inner = np.maximum(parts - 1, 0)  # points strictly inside each active interval
