@@ -251,3 +251,36 @@ def test_tune_auto_certifies_the_per_plant_F_it_chose(tmp_path, capsys):
     rule = next(r for r in d["structures"] if r["structure"] == "filtered_smith" and "label" not in r)
     assert d["robust"]["certified_target_freq_hz"] != rule["certified_target_freq_hz"]
     assert any(a <= 20 <= b for a, b in d["robust"]["certified_target_freq_hz"])
+
+
+def test_a_kept_structure_choice_is_the_fresh_one_and_another_input_is_chosen_afresh():
+    """structure="auto"'s choice is kept by content: a second design gets, field for field, what
+    choose_structure computes afresh (the same record in the controller); another target, plant
+    or a certificate (the index on the measured FRF joins the comparison) is chosen again."""
+    from rdht.control import controller as C
+
+    plant, f_t = CASES[2]
+    C._CHOICES.clear()
+    first = TorqueController.design(plant, f_t, 0.7071, dt=DT, structure="auto", design_only=True)
+    again = TorqueController.design(plant, f_t, 0.7071, dt=DT, structure="auto", design_only=True)
+    assert (C._CHOICES.misses, C._CHOICES.hits) == (1, 1)
+    fresh = structures.choose_structure(plant, tune_discrete(plant, f_t, 0.7071, DT), f_t)
+    assert first.structure_choice == again.structure_choice == fresh.to_dict()
+    assert again.coefficients == first.coefficients and again.structure_options == fresh.options
+    other = TorqueController.design(plant, f_t + 1.0, 0.7071, dt=DT, structure="auto", design_only=True)
+    assert C._CHOICES.misses == 2 and other.structure_choice == (
+        structures.choose_structure(plant, tune_discrete(plant, f_t + 1.0, 0.7071, DT), f_t + 1.0).to_dict()
+    )
+    true = pair_plant(45.0, 55.0)
+    frf = measured(true, seed=2)
+    from rdht.ident.fit import fit_sopdt
+
+    fit = fit_sopdt(frf, (1.0, 80.0), model="sampled")
+    cert = robust.certify(frf, fit.model_response(frf.freq_hz), fit.plant, 0.7071, DT, target_freq_hz=20.0)
+    plain = TorqueController.design(fit.plant, 20.0, 0.7071, dt=DT, structure="auto", design_only=True)
+    with_cert = TorqueController.design(
+        fit.plant, 20.0, 0.7071, dt=DT, structure="auto", certificate=cert, design_only=True
+    )
+    assert C._CHOICES.misses == 4
+    assert "index on the measured FRF" in with_cert.structure_choice["reason"]
+    assert "index on the measured FRF" not in plain.structure_choice["reason"]

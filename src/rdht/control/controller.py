@@ -30,6 +30,7 @@ import warnings
 import numpy as np
 
 from rdht import _validate
+from rdht._memo import Memo, content_key
 from rdht._validate import InputError
 from rdht.control import ctlfile, kernel, structures
 from rdht.control import equations as eq
@@ -91,6 +92,36 @@ def _from_config(name: str, doc: str) -> property:
     """A read-only property of :class:`TorqueController` giving its configuration's ``name``
     (the controller's fixed settings live in one frozen configuration object)."""
     return property(operator.attrgetter(f"_config.{name}"), doc=doc)
+
+
+#: structure "auto"'s choices, by content: a report, the studio page and a saved file ask for
+#: the same plant's choice again
+_CHOICES = Memo(maxsize=64)
+
+
+def _structure_choice(plant: PlantModel, pid, target_freq_hz: float, dt: float, certificate):
+    """:func:`rdht.control.structures.choose_structure` of the design, with the index on the
+    measured FRF of ``certificate`` (None: the model alone), kept by content (the plant, the
+    PID, the target, the period and the certificate's model error): the choice is a pure
+    function of them, and the one costly step of an "auto" design. The kept choice is only
+    read (its options copied, its record made afresh by the constructor)."""
+
+    def compute():
+        frf_index = None
+        if certificate is not None:
+            from rdht.control import robust  # only when a certificate is given
+
+            def frf_index(filt):
+                return robust.filter_index(certificate.error, plant, pid, filt, dt, certificate.beyond_band_error)
+
+        return structures.choose_structure(plant, pid, target_freq_hz, frf_index=frf_index)
+
+    measured = None if certificate is None else (certificate.error, certificate.beyond_band_error)
+    try:
+        key = content_key("choose_structure", plant, pid, float(target_freq_hz), float(dt), measured)
+    except TypeError:  # a stand-in certificate that cannot be keyed by content: computed, not kept
+        return compute()
+    return _CHOICES.get(key, compute)
 
 
 class TorqueController:
@@ -288,14 +319,7 @@ class TorqueController:
                 )
             if not smith:
                 raise InputError("structure 'auto' compares predictor structures: it needs smith=True")
-            frf_index = None
-            if certificate is not None:
-                from rdht.control import robust  # only when a certificate is given
-
-                def frf_index(filt):
-                    return robust.filter_index(certificate.error, plant, pid, filt, dt, certificate.beyond_band_error)
-
-            choice = structures.choose_structure(plant, pid, f, frf_index=frf_index)
+            choice = _structure_choice(plant, pid, f, dt, certificate)
             structure, structure_options = choice.structure, choice.options
         filt = STRUCTURES[structure](plant, pid, dt, **(structure_options or {}))
         return cls(
