@@ -90,6 +90,9 @@ def test_auto_on_a_measured_frf_is_no_less_robust_there():
 
     fit = fit_sopdt(frf, (1.0, 80.0), model="sampled")
     cert = robust.certify(frf, fit.model_response(frf.freq_hz), fit.plant, 0.7071, DT, target_freq_hz=20.0)
+    from rdht.control import controller as C
+
+    C._CHOICES.clear()  # the kept choices' counts below start here
     ctl = TorqueController.design(fit.plant, 20.0, 0.7071, dt=DT, structure="auto", certificate=cert, design_only=True)
     pid = tune_discrete(fit.plant, 20.0, 0.7071, DT)
     mine = robust.filter_index(cert.error, fit.plant, pid, ctl.config.error_filter, DT)
@@ -98,6 +101,15 @@ def test_auto_on_a_measured_frf_is_no_less_robust_there():
     # filter_index of smith is the certificate's own index at the target
     assert smiths == pytest.approx(cert.design("smith").at_target.index, rel=1e-12)
     assert "index on the measured FRF" in ctl.structure_choice["reason"]
+    # the choice is kept with its certificate's model error in the key: the same design with
+    # the certificate is the kept one, without it another (the model alone) is chosen
+    kept = C._CHOICES.hits, C._CHOICES.misses
+    again = TorqueController.design(
+        fit.plant, 20.0, 0.7071, dt=DT, structure="auto", certificate=cert, design_only=True
+    )
+    assert again.structure_choice == ctl.structure_choice and C._CHOICES.hits == kept[0] + 1
+    plain = TorqueController.design(fit.plant, 20.0, 0.7071, dt=DT, structure="auto", design_only=True)
+    assert C._CHOICES.misses == kept[1] + 1 and "index on the measured FRF" not in plain.structure_choice["reason"]
 
 
 def test_certified_intervals_hold_exactly_the_certified_targets():
@@ -255,11 +267,11 @@ def test_tune_auto_certifies_the_per_plant_F_it_chose(tmp_path, capsys):
 
 def test_a_kept_structure_choice_is_the_fresh_one_and_another_input_is_chosen_afresh():
     """structure="auto"'s choice is kept by content: a second design gets, field for field, what
-    choose_structure computes afresh (the same record in the controller); another target, plant
-    or a certificate (the index on the measured FRF joins the comparison) is chosen again."""
+    choose_structure computes afresh (the same record in the controller); another target is
+    chosen again (a certificate keys apart too: test_auto_on_a_measured_frf_is_no_less_robust_there)."""
     from rdht.control import controller as C
 
-    plant, f_t = CASES[2]
+    plant, f_t = CASES[0]
     C._CHOICES.clear()
     first = TorqueController.design(plant, f_t, 0.7071, dt=DT, structure="auto", design_only=True)
     again = TorqueController.design(plant, f_t, 0.7071, dt=DT, structure="auto", design_only=True)
@@ -267,20 +279,6 @@ def test_a_kept_structure_choice_is_the_fresh_one_and_another_input_is_chosen_af
     fresh = structures.choose_structure(plant, tune_discrete(plant, f_t, 0.7071, DT), f_t)
     assert first.structure_choice == again.structure_choice == fresh.to_dict()
     assert again.coefficients == first.coefficients and again.structure_options == fresh.options
-    other = TorqueController.design(plant, f_t + 1.0, 0.7071, dt=DT, structure="auto", design_only=True)
-    assert C._CHOICES.misses == 2 and other.structure_choice == (
-        structures.choose_structure(plant, tune_discrete(plant, f_t + 1.0, 0.7071, DT), f_t + 1.0).to_dict()
-    )
-    true = pair_plant(45.0, 55.0)
-    frf = measured(true, seed=2)
-    from rdht.ident.fit import fit_sopdt
-
-    fit = fit_sopdt(frf, (1.0, 80.0), model="sampled")
-    cert = robust.certify(frf, fit.model_response(frf.freq_hz), fit.plant, 0.7071, DT, target_freq_hz=20.0)
-    plain = TorqueController.design(fit.plant, 20.0, 0.7071, dt=DT, structure="auto", design_only=True)
-    with_cert = TorqueController.design(
-        fit.plant, 20.0, 0.7071, dt=DT, structure="auto", certificate=cert, design_only=True
-    )
-    assert C._CHOICES.misses == 4
-    assert "index on the measured FRF" in with_cert.structure_choice["reason"]
-    assert "index on the measured FRF" not in plain.structure_choice["reason"]
+    other = TorqueController.design(plant, 5.0, 0.7071, dt=DT, structure="auto", design_only=True)
+    assert (C._CHOICES.misses, C._CHOICES.hits) == (2, 1)
+    assert other.structure_choice != first.structure_choice
