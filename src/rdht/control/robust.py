@@ -341,6 +341,12 @@ def design_index(
     target cannot be designed (no design, so nothing certified): what a target scan and an
     adaptive supervisor compare with 1 / safety, from the kept Q F of :func:`design_weight`."""
     f, bound = _full_bound(err, dt_s, beyond_band_error)
+    return _index_on(f, bound, model, target_freq_hz, target_zeta, dt_s, structure, options)
+
+
+def _index_on(f, bound, model, target_freq_hz, target_zeta, dt_s, structure, options) -> float:
+    """:func:`design_index` with the bound on its grid ``f`` already formed (:func:`_full_bound`,
+    the same for every target of a scan)."""
     qf = design_weight(model, target_freq_hz, target_zeta, dt_s, f, structure, options)
     return math.inf if qf is None else float(np.max(np.abs(qf) * bound))
 
@@ -478,11 +484,10 @@ def max_target(
     if not (0 < lo < hi):
         raise ValueError(f"search_hz must be (low, high) with 0 < low < high, got {search_hz!r}")
 
+    f, bound = _full_bound(err, dt_s, beyond_band_error)  # design_index's, formed once for the scan
+
     def ok(wt: float) -> bool:
-        index = design_index(
-            err, model, wt, target_zeta, dt_s, structure=structure, beyond_band_error=beyond_band_error, options=options
-        )
-        return index * safety <= 1.0
+        return _index_on(f, bound, model, wt, target_zeta, dt_s, structure, options) * safety <= 1.0
 
     cache: dict = {}
 
