@@ -502,8 +502,11 @@ def _smith_reference(plant: PlantModel, pid: DiscretePid, target_freq_hz: float,
     y, exact = disturbance_step(pid, smith_f, dp, n)
     peak, settle = _settling(y, exact, dt)
     loop = margins.design_loop(pid, smith_f, plant)
-    search_s = margins.default_delay_search_s(plant, target_freq_hz)
-    rob = margins.robustness(loop, plant, dt, margins.FREQ_ERRORS, search_s, 1e-6)
+    try:  # the kept robustness (delay edges and +/-10 %), which the structures' report asks for again
+        rob = robustness(pid, smith_f, plant, target_freq_hz=target_freq_hz)
+    except ValueError:  # unstable on its own model: measured all the same, as the candidates are
+        search_s = margins.default_delay_search_s(plant, target_freq_hz)
+        rob = margins.robustness(loop, plant, dt, margins.FREQ_ERRORS, search_s, 1e-6)
     freq_range = margins.frequency_margins(loop, plant, dt)
     index = None if frf_index is None else float(frf_index(smith_f))
     return _SmithReference(Candidate("smith", {}, smith_f, peak, settle, index, True), rob, freq_range)
