@@ -59,6 +59,16 @@ class LinearModel:
         return wn[order] / (2 * math.pi), -lam.real[order] / wn[order]
 
 
+def wall_groups(n: int) -> np.ndarray:
+    """Which nodes of a line of ``n`` segments share a hose-wall state: a 0/1 matrix, one row per
+    state (pairs of interior nodes, a last unpaired one alone), one column per node."""
+    starts = list(range(1, n, 2))
+    g = np.zeros((len(starts), n + 1))
+    for k, j in enumerate(starts):
+        g[k, j : min(j + 2, n)] = 1.0
+    return g
+
+
 def _derivative(p: np.ndarray, z: np.ndarray, u: float) -> tuple[np.ndarray, np.ndarray]:
     """Time derivative of the linear state z and the outputs (T_p, T_o) at z."""
     n = int(p[P.n_seg])
@@ -70,6 +80,8 @@ def _derivative(p: np.ndarray, z: np.ndarray, u: float) -> tuple[np.ndarray, np.
     i_wo = i_tho + 1
     i_y = i_wo + 1
     i_vy = i_y + 1
+    # then the interior nodes' wall states, a standard linear solid's (tau > 0)
+    i_s = i_wo + 1 if pinned else i_vy + 1
     aer, b = p[P.aer], p[P.lever]
     wm, wo = z[i_wm], z[i_wo]
     q = z[i_q : i_q + n]
@@ -82,7 +94,13 @@ def _derivative(p: np.ndarray, z: np.ndarray, u: float) -> tuple[np.ndarray, np.
     c[0], c[n] = p[P.c_prox], p[P.c_dist]
     beta = np.full(n + 1, p[P.beta_int])
     beta[0], beta[n] = p[P.beta_prox], p[P.beta_dist]
-    pr = (v + beta * inflow) / c
+    # the hose wall's relaxation (physics._lines_substep): per pair of interior nodes,
+    # ds/dt = (beta mean(dV/dt) - s) / tau, and p = (V + s) / C at both
+    tau, groups = p[P.tau_int], wall_groups(n)
+    mean_inflow = groups @ inflow / groups.sum(axis=1)
+    wall = beta * inflow
+    wall[1:n] = groups[:, 1:n].T @ (z[i_s : i_s + groups.shape[0]] if tau > 0.0 else beta[1] * mean_inflow)
+    pr = (v + wall) / c
     y_tip, v_tip = (0.0, 0.0) if pinned else (z[i_y], z[i_vy])
     f_lc = p[P.k_lc] * (b * z[i_tho] - y_tip) + p[P.c_lc] * (b * wo - v_tip)
     d = np.zeros_like(z)
@@ -98,6 +116,8 @@ def _derivative(p: np.ndarray, z: np.ndarray, u: float) -> tuple[np.ndarray, np.
     if not pinned:
         d[i_y] = v_tip
         d[i_vy] = (f_lc - p[P.k_env] * y_tip - p[P.c_env] * v_tip) / p[P.m_tip]
+    if tau > 0.0:
+        d[i_s : i_s + groups.shape[0]] = (beta[1] * mean_inflow - z[i_s : i_s + groups.shape[0]]) / tau
     return d, np.array([2 * aer * pr[n], b * f_lc])
 
 
@@ -107,7 +127,8 @@ def linear_model(
     """The linearised twin for what holds the tip (default: clamped, as :func:`physics.pack`)."""
     p = physics.pack(params, tip_mass_kg, tip_damping_n_s_m, tip_stiffness_n_m)
     n = int(p[P.n_seg])
-    nx = 3 + (2 * n + 1) + 2 + (0 if p[P.pinned] > 0 else 2)
+    n_wall = wall_groups(n).shape[0] if p[P.tau_int] > 0 else 0
+    nx = 3 + (2 * n + 1) + 2 + (0 if p[P.pinned] > 0 else 2) + n_wall
     a = np.zeros((nx, nx))
     c = np.zeros((2, nx))
     for i in range(nx):

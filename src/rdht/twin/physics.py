@@ -66,6 +66,7 @@ PARAM_FIELDS = (
     "beta_prox",
     "beta_int",
     "beta_dist",
+    "tau_int",
     "p0",
     # output side friction (Coulomb at no load, growth per Nm transmitted, viscous, break-away)
     "fc_o",
@@ -98,11 +99,14 @@ PARAM_FIELDS = (
     "n_ring",
     # derived once here for the substep loop: current-loop decay per substep and its average
     # over the substep, h / I_seg,
-    # 1 / (1 + h R_seg / I_seg), cos and sin of the cogging compensation's phase error
+    # 1 / (1 + h R_seg / I_seg), the hose wall's relaxation over a substep (exp(-h / tau) and
+    # beta (1 - exp(-h / tau)), see _lines_substep), cos and sin of the cogging compensation's phase error
     "decay",
     "decay_avg",
     "h_i",
     "damp",
+    "wall_e",
+    "wall_g",
     "cog_cp",
     "cog_sp",
     # reciprocals the substep loop multiplies by: the nodes' compliances (proximal, interior,
@@ -126,7 +130,8 @@ PARAM_FIELDS = (
 P = namedtuple("ParamIndex", PARAM_FIELDS)(*range(len(PARAM_FIELDS)))
 N_PARAMS = len(PARAM_FIELDS)
 
-# scalar state; the two lines follow (per side: n_seg flows, then n_seg + 1 node volumes)
+# scalar state; the two lines follow (per side: n_seg flows, then n_seg + 1 node volumes, then
+# the n_seg + 1 nodes' hose-wall relaxation states, m^3; the end nodes' stay 0)
 # (motor angle, speed, torque, friction; output angle, speed, acceleration, friction; then the
 # tip's position and velocity and the substep count)
 _DRIVE_STATE = ("theta_m", "omega_m", "torque_m", "fric_m", "theta_o", "omega_o", "accel_o", "fric_o")
@@ -149,14 +154,15 @@ X_THM, X_WM, X_TM, X_THO, X_WO, X_J = X.theta_m, X.omega_m, X.torque_m, X.theta_
 
 def state_size(n_seg: int) -> int:
     """Length of the state vector for a line of ``n_seg`` segments per side."""
-    return N_SCALAR_STATE + 2 * (2 * n_seg + 1)
+    return N_SCALAR_STATE + 2 * (3 * n_seg + 2)
 
 
 def line_offsets(n_seg: int) -> tuple[int, int, int, int]:
-    """Start of (flows A, volumes A, flows B, volumes B) in the state vector."""
+    """Start of (flows A, volumes A, flows B, volumes B) in the state vector (each side's
+    volumes are followed by its nodes' wall states)."""
     qa = N_SCALAR_STATE
     va = qa + n_seg
-    qb = va + n_seg + 1
+    qb = va + 2 * (n_seg + 1)
     vb = qb + n_seg
     return qa, va, qb, vb
 
@@ -179,7 +185,7 @@ def pack(
     # highest mode) inside the leapfrog's limit h w < 2 with a margin (h w <= 1.8), and each
     # end's Kelvin-Voigt loss (damping rate beta w^2 for the rotor / link on that end's
     # compliance, and for the end node on its segment) with h beta w^2 <= 1, and the hose
-    # wall's loss on the line's highest mode (w^2 = 4 / (I_seg C_seg)) likewise
+    # wall (:func:`_wall_substeps`)
     i_seg, c_seg = t.hose_inertance_kg_m4 / n, t.hose_compliance_m3_pa / n
     c_p = t.input_side_compliance_m3_pa + 0.5 * c_seg
     c_d = t.output_side_compliance_m3_pa + 0.5 * c_seg
@@ -188,10 +194,16 @@ def pack(
         1.8 * math.sqrt(i_seg * c_seg) / 2.0,
         1.0 / max(t.input_side_loss_s * max(k2 / c_p / params.motor_side_inertia_kg_m2, 1.0 / (i_seg * c_p)), 1e-30),
         1.0 / max(t.output_side_loss_s * max(k2 / c_d / o.link_inertia_kg_m2, 1.0 / (i_seg * c_d)), 1e-30),
-        1.0 / max(t.hose_wall_loss_s * 4.0 / (i_seg * c_seg), 1e-30),
     )
-    n_sub = max(params.substeps, math.ceil(params.sample_period_s / h_max))
+    n_sub = _wall_substeps(
+        max(params.substeps, math.ceil(params.sample_period_s / h_max)),
+        params.sample_period_s,
+        4.0 / (i_seg * c_seg),
+        t.hose_wall_loss_s,
+        t.hose_wall_relaxation_s,
+    )
     h = params.sample_period_s / n_sub
+    wall_e = math.exp(-h / t.hose_wall_relaxation_s) if t.hose_wall_relaxation_s > 0.0 else 0.0
     pinned = math.isinf(tip_mass_kg)
     m_tip = 0.0 if pinned else o.handle_mass_kg + tip_mass_kg
     d_sub = t.command_delay_s / h  # in substeps, fractional
@@ -224,6 +236,7 @@ def pack(
         "beta_prox": t.input_side_loss_s,
         "beta_int": t.hose_wall_loss_s,
         "beta_dist": t.output_side_loss_s,
+        "tau_int": t.hose_wall_relaxation_s,
         "p0": t.preload_pa,
         # output side friction
         "fc_o": t.output_coulomb_friction_nm + o.bearing_coulomb_friction_nm,
@@ -259,6 +272,8 @@ def pack(
         "decay_avg": 1.0 - tau_i / h * decay,
         "h_i": h / i_seg,
         "damp": 1.0 / (1.0 + h * r_seg / i_seg),
+        "wall_e": wall_e,
+        "wall_g": t.hose_wall_loss_s * (1.0 - wall_e),
         "cog_cp": math.cos(m.cogging_compensation_phase_rad),
         "cog_sp": math.sin(m.cogging_compensation_phase_rad),
         "inv_c_prox": 1.0 / c_p,
@@ -279,6 +294,29 @@ def pack(
     return p
 
 
+def _wall_substeps(n_sub: int, dt: float, w2: float, beta: float, tau: float) -> int:
+    """The least substeps per sample from ``n_sub`` on at which the hose wall keeps the
+    leapfrog stable on the line's stiffest segment mode (``w2`` = 4 / (I_seg C_seg), rad^2/s^2).
+    A Kelvin-Voigt wall (``tau`` = 0) is an explicit damping, h beta w^2 <= 1. A standard linear
+    solid's relaxation is exact; what it changes is the stiffness a substep sees, by the factor
+    1 + r at most, r = beta (1 - exp(-h / tau)) / h, and only on modes with a mean inflow over
+    the wall's pairs of nodes (:func:`_lines_substep`): a mode of the discrete line at the
+    fraction x = sin^2(k pi / 2n) of its top frequency keeps about the fraction 1 - x of its
+    mean, so its stiffness grows to x (1 + r (1 - x)) of the top mode's, which for r <= 1 is
+    largest at the top mode itself (x = 1), unchanged. Above r = 1 the substep is sized for the
+    full 1 + r (as an unpaired node has it). Either must keep h w inside the margin (h w <= 1.8)."""
+    while True:
+        h = dt / n_sub
+        if tau > 0.0:
+            r = beta * -math.expm1(-h / tau) / h
+            ok = h * h * w2 * (1.0 if r <= 1.0 else 1.0 + r) <= 1.8**2
+        else:
+            ok = h * beta * w2 <= 1.0
+        if ok:
+            return n_sub
+        n_sub += 1
+
+
 def initial_state(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """State at rest with zero torque, and the command ring buffer."""
     return np.zeros(state_size(int(p[P.n_seg]))), np.zeros(int(p[P.n_ring]))
@@ -286,16 +324,18 @@ def initial_state(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def state_by_name(p: np.ndarray, x: np.ndarray) -> dict:
     """The state ``x`` as a dict: the scalar fields by name, the lines' flows (m^3/s) and node
-    volumes (m^3) per side, and the node pressures (Pa, at rest rates)."""
+    volumes (m^3) and wall states (m^3) per side, and the node pressures (Pa, the end nodes' at
+    rest rates)."""
     n = int(p[P.n_seg])
     qa, va, qb, vb = line_offsets(n)
     d = {name: float(x[i]) for name, i in zip(STATE_FIELDS, X, strict=False)}
     d["q_A"], d["V_A"] = x[qa : qa + n].copy(), x[va : va + n + 1].copy()
     d["q_B"], d["V_B"] = x[qb : qb + n].copy(), x[vb : vb + n + 1].copy()
+    d["s_A"], d["s_B"] = x[va + n + 1 : qb].copy(), x[vb + n + 1 : vb + 2 * (n + 1)].copy()
     c = np.full(n + 1, p[P.c_int])
     c[0], c[-1] = p[P.c_prox], p[P.c_dist]
-    d["p_A"] = np.maximum(0.0, p[P.p0] + d["V_A"] / c)
-    d["p_B"] = np.maximum(0.0, p[P.p0] + d["V_B"] / c)
+    d["p_A"] = np.maximum(0.0, p[P.p0] + (d["V_A"] + d["s_A"]) / c)
+    d["p_B"] = np.maximum(0.0, p[P.p0] + (d["V_B"] + d["s_B"]) / c)
     return d
 
 
@@ -369,25 +409,70 @@ def _node(vol, d, c, beta, inv_c, p0):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _wall_node(vol, d, c, s, inv_c, p0):
+    """An interior node's volume after a drift of ``c`` with the net inflow ``d`` (m^3/s), and its
+    pressure p = max(0, p0 + (V + s) / C) with its hose wall's relaxation state ``s`` (m^3)."""
+    v = vol + c * d
+    y = p0 + (v + s) * inv_c
+    return v, (y if y > 0.0 else 0.0)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, p0, h_i, damp, ends, mid):
     """One substep of both lines in place (flows ``q_*``, node volumes ``v_*``): each node's
     volume drifts by ``c`` (half a step, or a whole one where the second half of a substep and
     the first of the next see the same flows), its pressure follows, then each flow is updated
     from the pressure difference across it, friction implicit (``damp`` = 1 / (1 + h R / I),
     ``h_i`` = h / I). The pistons move ``w_in``, ``w_out`` (m^3/s) into side A's ends and out
-    of side B's. ``ends`` = (1/C, beta) of the proximal and distal nodes, ``mid`` those of the
-    interior ones. Returns the pressures (Pa) at the proximal and distal nodes of A and B."""
+    of side B's. ``ends`` = (1/C, beta) of the proximal and distal nodes, ``mid`` = (1/C, e, g)
+    of the interior ones.
+
+    The hose wall is a standard linear solid: a relaxation state s (m^3, after the n + 1
+    volumes in ``v_*``) adds s / C to the pressure and relaxes towards beta dV/dt with the
+    time constant tau, ds/dt = (beta dV/dt - s) / tau, taken exactly over the substep for the
+    inflow held (``e`` = exp(-h / tau), ``g`` = beta (1 - e); tau = 0 is a Kelvin-Voigt wall,
+    s = beta dV/dt). Its state is resolved on pairs of interior nodes (the state at the pair's
+    first node, driven by the pair's mean inflow; a last unpaired node has its own): the
+    line's low modes, which the wall damps, are smooth over two segments, while the
+    segment-to-segment mode at the top of the discrete line, which sets the integration's
+    stability limit, has no mean inflow over a pair, so the wall's stiffness at high
+    frequencies does not raise that limit. Returns the pressures (Pa) at the proximal and
+    distal nodes of A and B."""
     ic_p, be_p, ic_d, be_d = ends
-    ic_i, be_i = mid
+    ic_i, e_w, g_w = mid
+    g_half = 0.5 * g_w
+    m = n + 1
     fa, fb = q_a[0], q_b[0]
     xa, pa = _node(v_a[0], w_in - fa, c, be_p, ic_p, p0)
     xb, pb = _node(v_b[0], -w_in - fb, c, be_p, ic_p, p0)
     v_a[0], v_b[0] = xa, xb
     pa0, pb0 = pa, pb
-    for j in range(1, n):
+    for k in range((n - 1) // 2):
+        # the interior pair (j, j + 1) with its wall state at j
+        j = 2 * k + 1
+        ga, gb, ka, kb = q_a[j], q_b[j], q_a[j + 1], q_b[j + 1]
+        sa = e_w * v_a[m + j] + g_half * (fa - ka)
+        sb = e_w * v_b[m + j] + g_half * (fb - kb)
+        v_a[m + j], v_b[m + j] = sa, sb
+        xa, ya = _wall_node(v_a[j], fa - ga, c, sa, ic_i, p0)
+        xb, yb = _wall_node(v_b[j], fb - gb, c, sb, ic_i, p0)
+        ua, za = _wall_node(v_a[j + 1], ga - ka, c, sa, ic_i, p0)
+        ub, zb = _wall_node(v_b[j + 1], gb - kb, c, sb, ic_i, p0)
+        v_a[j], v_b[j], v_a[j + 1], v_b[j + 1] = xa, xb, ua, ub
+        q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
+        q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
+        q_a[j] = (ga + h_i * (ya - za)) * damp
+        q_b[j] = (gb + h_i * (yb - zb)) * damp
+        pa, pb, fa, fb = za, zb, ka, kb
+    if n % 2 == 0:
+        j = n - 1
+        # an unpaired last interior node
         ga, gb = q_a[j], q_b[j]
-        xa, ya = _node(v_a[j], fa - ga, c, be_i, ic_i, p0)
-        xb, yb = _node(v_b[j], fb - gb, c, be_i, ic_i, p0)
+        sa = e_w * v_a[m + j] + g_w * (fa - ga)
+        sb = e_w * v_b[m + j] + g_w * (fb - gb)
+        v_a[m + j], v_b[m + j] = sa, sb
+        xa, ya = _wall_node(v_a[j], fa - ga, c, sa, ic_i, p0)
+        xb, yb = _wall_node(v_b[j], fb - gb, c, sb, ic_i, p0)
         v_a[j], v_b[j] = xa, xb
         q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
         q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
@@ -411,12 +496,13 @@ def _drift(q, vol, n, w_in, w_out, hh):
 
 @njit(cache=True, nogil=True)
 def _line_views(x, n):
-    """Views of ``x``'s flows and volumes of side A, then of side B (see :func:`line_offsets`)."""
+    """Views of ``x``'s flows and volumes of side A, then of side B (see :func:`line_offsets`);
+    each volumes' view holds the n + 1 node volumes, then the nodes' wall states."""
     qa = N_SCALAR_STATE
     va = qa + n
-    qb = va + n + 1
+    qb = va + 2 * (n + 1)
     vb = qb + n
-    return x[qa:va], x[va:qb], x[qb:vb], x[vb : vb + n + 1]
+    return x[qa:va], x[va:qb], x[qb:vb], x[vb : vb + 2 * (n + 1)]
 
 
 @njit(cache=True, nogil=True)
@@ -509,7 +595,7 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog):
     w_ref = (th_ref1 - th_ref0) * p[P.inv_dt]
     p0, h_i, damp = p[P.p0], p[P.h_i], p[P.damp]
     ends = (p[P.inv_c_prox], p[P.beta_prox], p[P.inv_c_dist], p[P.beta_dist])
-    mid = (p[P.inv_c_int], p[P.beta_int])
+    mid = (p[P.inv_c_int], p[P.wall_e], p[P.wall_g])
     cog_a, cog_n, cog_g = p[P.cog_a], p[P.cog_n], p[P.cog_g]
     lim, b_m, b_o = p[P.tlim], p[P.b_m], p[P.b_o]
     fc_m, fc_o0, mu_o = p[P.fc_m], p[P.fc_o], p[P.mu_o]
