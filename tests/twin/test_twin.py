@@ -302,7 +302,8 @@ def test_state_layout_is_declared_once_and_read_back_by_name():
     assert list(physics.P) == list(range(physics.N_PARAMS))
     x, ring = physics.initial_state(p)
     n = params.transmission.line_segments
-    assert x.size == physics.state_size(n) == physics.N_SCALAR_STATE + 2 * (2 * n + 1)
+    # per side: n flows, n + 1 node volumes and n + 1 hose-wall states
+    assert x.size == physics.state_size(n) == physics.N_SCALAR_STATE + 2 * (3 * n + 2)
     ring[:] = 2.0
     for _ in range(800):  # 0.8 s at 2 Nm: settled, so the node rates are ~0
         physics.advance(p, x, ring, 0.0, 0.0)

@@ -94,12 +94,14 @@ def _derivative(p: np.ndarray, z: np.ndarray, u: float) -> tuple[np.ndarray, np.
     c[0], c[n] = p[P.c_prox], p[P.c_dist]
     beta = np.full(n + 1, p[P.beta_int])
     beta[0], beta[n] = p[P.beta_prox], p[P.beta_dist]
-    # the hose wall's relaxation (physics._lines_substep): per pair of interior nodes,
-    # ds/dt = (beta mean(dV/dt) - s) / tau, and p = (V + s) / C at both
+    # the hose wall: Kelvin-Voigt (tau = 0), or a standard linear solid whose relaxation
+    # (physics._interior_linear_solid) is one state per pair of interior nodes,
+    # ds/dt = (beta mean(dV/dt) - s) / tau, with p = (V + s) / C at both
     tau, groups = p[P.tau_int], wall_groups(n)
-    mean_inflow = groups @ inflow / groups.sum(axis=1)
     wall = beta * inflow
-    wall[1:n] = groups[:, 1:n].T @ (z[i_s : i_s + groups.shape[0]] if tau > 0.0 else beta[1] * mean_inflow)
+    if tau > 0.0:
+        mean_inflow = groups @ inflow / groups.sum(axis=1)
+        wall[1:n] = groups[:, 1:n].T @ z[i_s : i_s + groups.shape[0]]
     pr = (v + wall) / c
     y_tip, v_tip = (0.0, 0.0) if pinned else (z[i_y], z[i_vy])
     f_lc = p[P.k_lc] * (b * z[i_tho] - y_tip) + p[P.c_lc] * (b * wo - v_tip)

@@ -97,7 +97,7 @@ class TransmissionParams:
     effective_bulk_modulus_pa: float = 2.45567e8
     # oscillatory-flow friction factor on the Poiseuille resistance (Womersley number ~40 at
     # the resonance, plus fittings) [calibrated]
-    hose_friction_factor: float = 11.2824
+    hose_friction_factor: float = 18.1476
     # cylinder + belt + diaphragm at each end, per side [calibrated with the measured static
     # stiffness, 230 Nm/rad, as a target]. The two ends use the same parts (paper sec. II-A),
     # yet Table I's frequencies scale as 1/sqrt(L) (fixed compliance, fluid mass ~ L), not 1/L
@@ -120,8 +120,8 @@ class TransmissionParams:
     # (studies/second_resonance.py). Not the default: the loss is updated explicitly, and on
     # the line's stiffest segment mode it needs 31-34 substeps per sample instead of 4 (3x the
     # run time; an implicit update measured 1.8x, see the README's "Results it reproduces").
-    hose_wall_loss_s: float = 1.3e-3
-    hose_wall_relaxation_s: float = 1.3e-3
+    hose_wall_loss_s: float = 0.0
+    hose_wall_relaxation_s: float = 0.0
     preload_pa: float = 6.0e5  # [assumed] static pressure of both lines
     # Coulomb friction of each side's diaphragms, cylinders and belt [calibrated to fig. 8], within the
     # range of rolling diaphragms: a diaphragm's rolling hysteresis is ~0.1-1 % of its force

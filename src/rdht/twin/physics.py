@@ -100,7 +100,7 @@ PARAM_FIELDS = (
     # derived once here for the substep loop: current-loop decay per substep and its average
     # over the substep, h / I_seg,
     # 1 / (1 + h R_seg / I_seg), the hose wall's relaxation over a substep (exp(-h / tau) and
-    # beta (1 - exp(-h / tau)), see _lines_substep), cos and sin of the cogging compensation's phase error
+    # beta (1 - exp(-h / tau)) / C_seg, see _lines_substep), cos and sin of the cogging compensation's phase error
     "decay",
     "decay_avg",
     "h_i",
@@ -131,7 +131,8 @@ P = namedtuple("ParamIndex", PARAM_FIELDS)(*range(len(PARAM_FIELDS)))
 N_PARAMS = len(PARAM_FIELDS)
 
 # scalar state; the two lines follow (per side: n_seg flows, then n_seg + 1 node volumes, then
-# the n_seg + 1 nodes' hose-wall relaxation states, m^3; the end nodes' stay 0)
+# the n_seg + 1 nodes' hose-wall relaxation pressures, Pa: one per pair of interior nodes, at
+# the pair's first, the others stay 0)
 # (motor angle, speed, torque, friction; output angle, speed, acceleration, friction; then the
 # tip's position and velocity and the substep count)
 _DRIVE_STATE = ("theta_m", "omega_m", "torque_m", "fric_m", "theta_o", "omega_o", "accel_o", "fric_o")
@@ -273,7 +274,7 @@ def pack(
         "h_i": h / i_seg,
         "damp": 1.0 / (1.0 + h * r_seg / i_seg),
         "wall_e": wall_e,
-        "wall_g": t.hose_wall_loss_s * (1.0 - wall_e),
+        "wall_g": t.hose_wall_loss_s * (1.0 - wall_e) / c_seg,
         "cog_cp": math.cos(m.cogging_compensation_phase_rad),
         "cog_sp": math.sin(m.cogging_compensation_phase_rad),
         "inv_c_prox": 1.0 / c_p,
@@ -322,9 +323,18 @@ def initial_state(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.zeros(state_size(int(p[P.n_seg]))), np.zeros(int(p[P.n_ring]))
 
 
+def _node_walls(s: np.ndarray, n: int) -> np.ndarray:
+    """Each node's hose-wall relaxation pressure from the stored states ``s`` (Pa, one per pair
+    of interior nodes, at the pair's first node; see :func:`_lines_substep`)."""
+    out = np.zeros(n + 1)
+    for j in range(1, n):
+        out[j] = s[j - (j - 1) % 2]
+    return out
+
+
 def state_by_name(p: np.ndarray, x: np.ndarray) -> dict:
     """The state ``x`` as a dict: the scalar fields by name, the lines' flows (m^3/s) and node
-    volumes (m^3) and wall states (m^3) per side, and the node pressures (Pa, the end nodes' at
+    volumes (m^3) and hose-wall states (Pa, :func:`_node_walls`) per side, and the node pressures (Pa, the end nodes' at
     rest rates)."""
     n = int(p[P.n_seg])
     qa, va, qb, vb = line_offsets(n)
@@ -334,8 +344,8 @@ def state_by_name(p: np.ndarray, x: np.ndarray) -> dict:
     d["s_A"], d["s_B"] = x[va + n + 1 : qb].copy(), x[vb + n + 1 : vb + 2 * (n + 1)].copy()
     c = np.full(n + 1, p[P.c_int])
     c[0], c[-1] = p[P.c_prox], p[P.c_dist]
-    d["p_A"] = np.maximum(0.0, p[P.p0] + (d["V_A"] + d["s_A"]) / c)
-    d["p_B"] = np.maximum(0.0, p[P.p0] + (d["V_B"] + d["s_B"]) / c)
+    d["p_A"] = np.maximum(0.0, p[P.p0] + d["V_A"] / c + _node_walls(d["s_A"], n))
+    d["p_B"] = np.maximum(0.0, p[P.p0] + d["V_B"] / c + _node_walls(d["s_B"], n))
     return d
 
 
@@ -409,11 +419,11 @@ def _node(vol, d, c, beta, inv_c, p0):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _wall_node(vol, d, c, s, inv_c, p0):
+def _wall_node(vol, d, c, base, inv_c):
     """An interior node's volume after a drift of ``c`` with the net inflow ``d`` (m^3/s), and its
-    pressure p = max(0, p0 + (V + s) / C) with its hose wall's relaxation state ``s`` (m^3)."""
+    pressure p = max(0, base + V / C) (``base`` = p0 + its hose wall's relaxation pressure, Pa)."""
     v = vol + c * d
-    y = p0 + (v + s) * inv_c
+    y = base + v * inv_c
     return v, (y if y > 0.0 else 0.0)
 
 
@@ -424,59 +434,71 @@ def _lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, p0, h_i, damp, ends, m
     the first of the next see the same flows), its pressure follows, then each flow is updated
     from the pressure difference across it, friction implicit (``damp`` = 1 / (1 + h R / I),
     ``h_i`` = h / I). The pistons move ``w_in``, ``w_out`` (m^3/s) into side A's ends and out
-    of side B's. ``ends`` = (1/C, beta) of the proximal and distal nodes, ``mid`` = (1/C, e, g)
-    of the interior ones.
+    of side B's. ``ends`` = (1/C, beta) of the proximal and distal nodes, ``mid`` = (1/C, beta,
+    e, g) of the interior ones: their hose wall is Kelvin-Voigt where it has no relaxation
+    time (e = 0), else a standard linear solid.
 
-    The hose wall is a standard linear solid: a relaxation state s (m^3, after the n + 1
-    volumes in ``v_*``) adds s / C to the pressure and relaxes towards beta dV/dt with the
-    time constant tau, ds/dt = (beta dV/dt - s) / tau, taken exactly over the substep for the
-    inflow held (``e`` = exp(-h / tau), ``g`` = beta (1 - e); tau = 0 is a Kelvin-Voigt wall,
-    s = beta dV/dt). Its state is resolved on pairs of interior nodes (the state at the pair's
-    first node, driven by the pair's mean inflow; a last unpaired node has its own): the
-    line's low modes, which the wall damps, are smooth over two segments, while the
-    segment-to-segment mode at the top of the discrete line, which sets the integration's
-    stability limit, has no mean inflow over a pair, so the wall's stiffness at high
-    frequencies does not raise that limit. Returns the pressures (Pa) at the proximal and
-    distal nodes of A and B."""
+    The standard linear solid: a relaxation pressure s (Pa, stored after the n + 1 volumes in
+    ``v_*``) adds to the node's pressure and relaxes towards beta (dV/dt) / C with the time
+    constant tau, ds/dt = (beta (dV/dt) / C - s) / tau, taken exactly over the substep for the
+    inflow held (e = exp(-h / tau), g = beta (1 - e) / C). The state is resolved on pairs of
+    interior nodes (stored at the pair's first node, driven by the pair's mean inflow; a last
+    unpaired node has its own): the line's low modes, which the wall damps, are smooth over
+    two segments, while the segment-to-segment mode at the top of the discrete line, which
+    sets the integration's stability limit, has no mean inflow over a pair, so the wall's
+    stiffness at high frequencies does not lower that limit (:func:`_wall_substeps`). Returns
+    the pressures (Pa) at the proximal and distal nodes of A and B."""
     ic_p, be_p, ic_d, be_d = ends
-    ic_i, e_w, g_w = mid
-    g_half = 0.5 * g_w
-    m = n + 1
+    ic_i, be_i, e_w, g_w = mid
     fa, fb = q_a[0], q_b[0]
     xa, pa = _node(v_a[0], w_in - fa, c, be_p, ic_p, p0)
     xb, pb = _node(v_b[0], -w_in - fb, c, be_p, ic_p, p0)
     v_a[0], v_b[0] = xa, xb
     pa0, pb0 = pa, pb
-    for k in range((n - 1) // 2):
-        # the interior pair (j, j + 1) with its wall state at j
-        j = 2 * k + 1
-        ga, gb, ka, kb = q_a[j], q_b[j], q_a[j + 1], q_b[j + 1]
-        sa = e_w * v_a[m + j] + g_half * (fa - ka)
-        sb = e_w * v_b[m + j] + g_half * (fb - kb)
-        v_a[m + j], v_b[m + j] = sa, sb
-        xa, ya = _wall_node(v_a[j], fa - ga, c, sa, ic_i, p0)
-        xb, yb = _wall_node(v_b[j], fb - gb, c, sb, ic_i, p0)
-        ua, za = _wall_node(v_a[j + 1], ga - ka, c, sa, ic_i, p0)
-        ub, zb = _wall_node(v_b[j + 1], gb - kb, c, sb, ic_i, p0)
-        v_a[j], v_b[j], v_a[j + 1], v_b[j + 1] = xa, xb, ua, ub
-        q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
-        q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
-        q_a[j] = (ga + h_i * (ya - za)) * damp
-        q_b[j] = (gb + h_i * (yb - zb)) * damp
-        pa, pb, fa, fb = za, zb, ka, kb
-    if n % 2 == 0:
-        j = n - 1
-        # an unpaired last interior node
-        ga, gb = q_a[j], q_b[j]
-        sa = e_w * v_a[m + j] + g_w * (fa - ga)
-        sb = e_w * v_b[m + j] + g_w * (fb - gb)
-        v_a[m + j], v_b[m + j] = sa, sb
-        xa, ya = _wall_node(v_a[j], fa - ga, c, sa, ic_i, p0)
-        xb, yb = _wall_node(v_b[j], fb - gb, c, sb, ic_i, p0)
-        v_a[j], v_b[j] = xa, xb
-        q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
-        q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
-        pa, pb, fa, fb = ya, yb, ga, gb
+    if e_w > 0.0:
+        # a standard linear solid, its state per pair of interior nodes
+        m = n + 1
+        g_half = 0.5 * g_w
+        j = 1
+        while j + 1 < n:
+            # the interior pair (j, j + 1) with its wall state at j
+            ga, gb, ka, kb = q_a[j], q_b[j], q_a[j + 1], q_b[j + 1]
+            sa = e_w * v_a[m + j] + g_half * (fa - ka)
+            sb = e_w * v_b[m + j] + g_half * (fb - kb)
+            v_a[m + j], v_b[m + j] = sa, sb
+            xa, ya = _wall_node(v_a[j], fa - ga, c, sa + p0, ic_i)
+            xb, yb = _wall_node(v_b[j], fb - gb, c, sb + p0, ic_i)
+            ua, za = _wall_node(v_a[j + 1], ga - ka, c, sa + p0, ic_i)
+            ub, zb = _wall_node(v_b[j + 1], gb - kb, c, sb + p0, ic_i)
+            v_a[j], v_b[j], v_a[j + 1], v_b[j + 1] = xa, xb, ua, ub
+            q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
+            q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
+            q_a[j] = (ga + h_i * (ya - za)) * damp
+            q_b[j] = (gb + h_i * (yb - zb)) * damp
+            pa, pb, fa, fb = za, zb, ka, kb
+            j += 2
+        if j < n:
+            # an unpaired last interior node
+            ga, gb = q_a[j], q_b[j]
+            sa = e_w * v_a[m + j] + g_w * (fa - ga)
+            sb = e_w * v_b[m + j] + g_w * (fb - gb)
+            v_a[m + j], v_b[m + j] = sa, sb
+            xa, ya = _wall_node(v_a[j], fa - ga, c, sa + p0, ic_i)
+            xb, yb = _wall_node(v_b[j], fb - gb, c, sb + p0, ic_i)
+            v_a[j], v_b[j] = xa, xb
+            q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
+            q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
+            pa, pb, fa, fb = ya, yb, ga, gb
+    else:
+        # Kelvin-Voigt, p = max(0, p0 + (V + beta dV/dt) / C)
+        for j in range(1, n):
+            ga, gb = q_a[j], q_b[j]
+            xa, ya = _node(v_a[j], fa - ga, c, be_i, ic_i, p0)
+            xb, yb = _node(v_b[j], fb - gb, c, be_i, ic_i, p0)
+            v_a[j], v_b[j] = xa, xb
+            q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
+            q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
+            pa, pb, fa, fb = ya, yb, ga, gb
     xa, ya = _node(v_a[n], fa - w_out, c, be_d, ic_d, p0)
     xb, yb = _node(v_b[n], fb + w_out, c, be_d, ic_d, p0)
     v_a[n], v_b[n] = xa, xb
@@ -595,7 +617,7 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog):
     w_ref = (th_ref1 - th_ref0) * p[P.inv_dt]
     p0, h_i, damp = p[P.p0], p[P.h_i], p[P.damp]
     ends = (p[P.inv_c_prox], p[P.beta_prox], p[P.inv_c_dist], p[P.beta_dist])
-    mid = (p[P.inv_c_int], p[P.wall_e], p[P.wall_g])
+    mid = (p[P.inv_c_int], p[P.beta_int], p[P.wall_e], p[P.wall_g])
     cog_a, cog_n, cog_g = p[P.cog_a], p[P.cog_n], p[P.cog_g]
     lim, b_m, b_o = p[P.tlim], p[P.b_m], p[P.b_o]
     fc_m, fc_o0, mu_o = p[P.fc_m], p[P.fc_o], p[P.mu_o]
