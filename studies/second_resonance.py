@@ -107,26 +107,33 @@ def damping_for_ratio(params, zeta: float) -> float:
 
 
 WALL_LOSS_S = 7e-4  # the hose wall's Kelvin-Voigt loss the study tries (params.py: its range)
+# the standard linear solid the study tries: low-frequency loss time and relaxation time, so
+# the wall's stiffness at high frequencies is twice its static one (params.py: the range)
+SLS_LOSS_S, SLS_RELAXATION_S = 1.3e-3, 1.3e-3
 
 
-def friction_factor_for_wall_loss(loss_s: float = WALL_LOSS_S) -> float:
+def friction_factor_for_wall_loss(loss_s: float = WALL_LOSS_S, relaxation_s: float = 0.0) -> float:
     """The hose friction factor that keeps Table I's damping once the hose wall has the loss
-    ``loss_s``: the least-squares fit of the three rows' zeta errors (the twin's clamped 10 s
-    chirps identified by the paper's criterion, ``rdht.twin.calibrate``) over the friction
-    factor alone, the other calibrated parameters kept."""
+    ``loss_s`` (and the relaxation time ``relaxation_s``: a standard linear solid): the
+    least-squares fit of the three rows' zeta errors (the twin's clamped 10 s chirps
+    identified by the paper's criterion, ``rdht.twin.calibrate``) over the friction factor
+    alone, the other calibrated parameters kept."""
     base = paper_bench()
 
     def cost(ff):
-        t = replace(base.transmission, hose_wall_loss_s=loss_s, hose_friction_factor=ff)
+        t = replace(
+            base.transmission, hose_wall_loss_s=loss_s, hose_wall_relaxation_s=relaxation_s, hose_friction_factor=ff
+        )
         errs = table1_errors(identify_twin(replace(base, transmission=t), duration_s=10.0))
         return sum(e["zeta_rel_err"] ** 2 for e in errs.values())
 
     return float(minimize_scalar(cost, bounds=(1.0, base.transmission.hose_friction_factor), method="bounded").x)
 
 
-def certificate_cases(wall_case: dict) -> list[tuple[str, dict]]:
+def certificate_cases(wall_case: dict, sls_case: dict) -> list[tuple[str, dict]]:
     """The parameter changes whose certificate the study checks: the lighter link, the load
-    cell's damping at 4 % and 5 % of critical, and a viscoelastic hose wall (``wall_case``)."""
+    cell's damping at 4 % and 5 % of critical, and a viscoelastic hose wall, Kelvin-Voigt
+    (``wall_case``) and a standard linear solid (``sls_case``)."""
     base = paper_bench(1.5)
     return [
         ("paper bench", {}),
@@ -136,6 +143,7 @@ def certificate_cases(wall_case: dict) -> list[tuple[str, dict]]:
             for z in (0.04, 0.05)
         ),
         ("viscoelastic hose wall", wall_case),
+        ("standard-linear-solid hose wall", sls_case),
     ]
 
 
@@ -165,12 +173,15 @@ def main() -> None:
     ff = base.transmission.hose_friction_factor
     wall_case = {"transmission.hose_wall_loss_s": WALL_LOSS_S}
     wall_case["transmission.hose_friction_factor"] = friction_factor_for_wall_loss(WALL_LOSS_S)
+    sls_case = {"transmission.hose_wall_loss_s": SLS_LOSS_S, "transmission.hose_wall_relaxation_s": SLS_RELAXATION_S}
+    sls_case["transmission.hose_friction_factor"] = friction_factor_for_wall_loss(SLS_LOSS_S, SLS_RELAXATION_S)
     cases = [
         {},
         {"transmission.hose_friction_factor": ff * math.sqrt(95.0 / 32.0)},
         *({"output.load_cell_damping_n_s_m": damping_for_ratio(base, z)} for z in (0.04, 0.05, 0.07)),
         {"output.load_cell_damping_n_s_m": 10.0},
         wall_case,
+        sls_case,
         {"output.link_inertia_kg_m2": 0.010},
         {"output.link_inertia_kg_m2": 0.012},
         {"output.link_inertia_kg_m2": 0.013},
@@ -179,7 +190,7 @@ def main() -> None:
     ]
     for c in cases:
         print(_row(c))
-    print("\n".join(certificate_rows(certificate_cases(wall_case))))
+    print("\n".join(certificate_rows(certificate_cases(wall_case, sls_case))))
 
 
 if __name__ == "__main__":

@@ -322,7 +322,9 @@ def _cause_second_peak_p(r) -> str:
         "hose, the nearer the line's next fluid-column mode comes to it and the more it lifts |P_p| in 80-100 Hz. "
         f"The twin damps that mode only by the hose's friction, which barely damps it; the hose wall's viscoelastic "
         f"loss, which would, is {1e3 * t.hose_wall_loss_s:.2g} ms in this twin (0.7 ms keeps |P_p| below the tolerance "
-        "at all three lengths, but its explicit update needs 8x the substeps). A lighter link (above the 0-100 Hz "
+        "at all three lengths, but its explicit update needs 8x the substeps; a standard-linear-solid wall of 1.3 ms / "
+        "1.3 ms keeps 4 substeps and the tolerance, but the twin runs 1.14x slower and its 1 m line converges only "
+        "to 2 %, README). A lighter link (above the 0-100 Hz "
         "chirp) or a more damped link mode would lower the excess too, but then the robust certificate from that "
         "chirp would no longer bound the twin's onset (studies/second_resonance.py)"
     )

@@ -109,17 +109,22 @@ class TransmissionParams:
     input_side_stiffness_n_m: float = 3.17336e5
     output_side_loss_s: float = 8.36416e-4  # [calibrated] Kelvin-Voigt loss time of the output side
     input_side_loss_s: float = 8.36416e-4  # [calibrated, tied to the output side: the same parts]
-    # viscoelastic loss of the hose wall, a Kelvin-Voigt loss time on the line's compliance
-    # [assumed 0: lumped into the friction factor]. A braided hose's wall is lossy (its dynamic
-    # bulk modulus is not its static one: Johnston, Way, Drew & Longmore, J. Vib. Acoust. 132(2)
+    # viscoelastic loss of the hose wall [assumed 0: lumped into the friction factor]. A braided
+    # hose's wall is lossy, and its dynamic bulk modulus is "significantly and consistently
+    # higher" than its static one (Johnston, Way, Drew & Longmore, J. Vib. Acoust. 132(2)
     # 021011, 2010; Yu & Kojima, J. Acoust. Soc. Am. 104(6), 1998), with the loss factors of
-    # elastomers (0.1-1). 0.7 ms (loss factor 0.16 at the first resonance, 0.47 at 96 Hz, of the
-    # wall's 89 % share of the compliance), with the friction factor refitted to 14.01 for Table
-    # I's damping, damps the line's higher modes: fig. 3's P_p then stays "hardly visible" at
-    # all three lengths and the robust certificate below the twin's onset
-    # (studies/second_resonance.py). Not the default: the loss is updated explicitly, and on
-    # the line's stiffest segment mode it needs 31-34 substeps per sample instead of 4 (3x the
-    # run time; an implicit update measured 1.8x, see the README's "Results it reproduces").
+    # elastomers (0.1-1). hose_wall_loss_s is beta, the loss time at low frequencies (a
+    # Kelvin-Voigt wall's loss factor w beta, on the line's compliance); hose_wall_relaxation_s
+    # is tau: 0 keeps the wall Kelvin-Voigt, > 0 makes it a standard linear solid whose stiffness
+    # rises from the static one at low frequencies to (1 + beta / tau) times it at high ones,
+    # with the largest loss factor (beta / tau) / (2 sqrt(1 + beta / tau)) at
+    # 1 / (2 pi tau sqrt(1 + beta / tau)). A Kelvin-Voigt wall's loss is updated explicitly, so
+    # it needs substeps in proportion to beta; a standard linear solid's relaxation is exact and
+    # keeps four substeps up to beta / tau = 1 (physics._wall_substeps). What a wall of 1.3 ms /
+    # 1.3 ms (a factor 2 between static and high-frequency stiffness, loss factor 0.23 at the
+    # first resonance and 0.35 at the link's mode, with the friction factor refitted for Table
+    # I) does to the comparisons, the certificate and the run time: studies/second_resonance.py
+    # and the README's "Results it reproduces". Not the default: see there.
     hose_wall_loss_s: float = 0.0
     hose_wall_relaxation_s: float = 0.0
     preload_pa: float = 6.0e5  # [assumed] static pressure of both lines
@@ -399,7 +404,11 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "transmission.output_side_loss_s": (0.0, 1e-2, "Kelvin-Voigt loss times of elastomers and belts"),
     "transmission.input_side_loss_s": (0.0, 1e-2, "Kelvin-Voigt loss times of elastomers and belts"),
     "transmission.hose_wall_loss_s": (0.0, 1e-2, "viscoelastic hose walls"),
-    "transmission.hose_wall_relaxation_s": (0.0, 1e-2, "viscoelastic hose walls"),
+    "transmission.hose_wall_relaxation_s": (
+        0.0,
+        1e-2,
+        "viscoelastic hose walls: relaxation at 16 Hz-kHz, dynamic over static modulus (Johnston et al. 2010)",
+    ),
     "transmission.preload_pa": (0.0, 4e6, "rolling diaphragms' rated pressures, <= 40 bar"),
     "transmission.input_coulomb_friction_nm": (0.0, 2.0, "diaphragm hysteresis and seals, 0-10 % of peak"),
     "transmission.output_coulomb_friction_nm": (0.0, 2.0, "diaphragm hysteresis and seals, 0-10 % of peak"),
