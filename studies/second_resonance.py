@@ -10,7 +10,9 @@ link on the load cell's spring. The linearised twin (``rdht.twin.linear``) answe
 milliseconds, without noise; the full run's numbers are in ``rdht reproduce``'s metrics.json.
 
 A lighter link moves the mode above the paper's 0-100 Hz chirp; a more damped link mode (the
-load cell's bolted joints) or a viscoelastic hose wall lowers the excess. The second part asks
+load cell's bolted joints) or a viscoelastic hose wall lowers the excess, the wall either
+Kelvin-Voigt (its explicit update needs many substeps) or a standard linear solid (an exact
+relaxation, resolved on pairs of line nodes, which keeps the twin's four substeps). The second part asks
 what each does to the robust certificate (``rdht.control.robust``) on the twin: the model error |dM| of
 the SOPDT fit per band on the linearised twin (above 100 Hz the line's higher modes make it far
 larger than 1), the error the certificate assumes beyond its FRF (the largest bound over the
