@@ -173,8 +173,12 @@ class StudioProcess:
         )
         self.stdout_lines: list[str] = []
         self.stderr_lines: list[str] = []
-        for stream, sink in ((self.proc.stdout, self.stdout_lines), (self.proc.stderr, self.stderr_lines)):
-            threading.Thread(target=self._pump, args=(stream, sink), daemon=True).start()
+        self._pumps = [
+            threading.Thread(target=self._pump, args=(stream, sink), daemon=True)
+            for stream, sink in ((self.proc.stdout, self.stdout_lines), (self.proc.stderr, self.stderr_lines))
+        ]
+        for pump in self._pumps:
+            pump.start()
         self.url = None
         end = time.monotonic() + START_TIMEOUT_S
         while time.monotonic() < end:
@@ -204,7 +208,8 @@ class StudioProcess:
                 self.proc.kill()
                 self.proc.wait()
                 raise AssertionError("rdht studio did not stop on SIGINT") from None
-        time.sleep(0.1)  # let the pumps read the last lines
+        for pump in self._pumps:  # each ends at its pipe's end: every last line is read
+            pump.join(STOP_TIMEOUT_S)
         return self.proc.returncode
 
 

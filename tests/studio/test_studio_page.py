@@ -10,7 +10,6 @@ import zipfile
 
 import pytest
 import studio_fixtures
-from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.by import By
 from selenium.webdriver.common.keys import Keys
 from studio_fixtures import browser_fixture, measured_dir_fixture, open_page, rdht, settled, studio_fixture, wait_for  # noqa: F401 (pytest fixtures)
@@ -78,6 +77,10 @@ def test_page_loads_with_the_plant_file(page, measured_dir):
 
 
 def test_moving_the_target_slider_updates_plots_and_numbers(page, measured_dir):
+    # imported here: the pointer actions' modules are the one heavy part of selenium's
+    # imports, and each test process collects this module whether it runs it or not
+    from selenium.webdriver.common.action_chains import ActionChains
+
     kp0 = cell(page, "kp")
     bode0 = path_d(page, "cl_mag", "#1f5fa8")
     step0 = path_d(page, "sp_step", "#1f5fa8")

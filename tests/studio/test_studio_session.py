@@ -202,10 +202,54 @@ def test_a_log_and_an_frf_file_load_like_identify(measured_dir, tmp_path):
 
 
 def test_export_zip_is_deterministic(loaded):
+    """The same design's archive twice, byte for byte: the studio's (kept per settings: the
+    page's Export of these settings, when it ran before in this process, or built here) and one
+    built afresh from the design (:func:`session.export_zip`, its FMU compiled again)."""
     st, _ = session.parse_settings(FIELDS)
     a, names = loaded.export_zip(st)
-    b, _ = loaded.export_zip(st)
-    assert a == b and "c/rdht_ctl.c" in names and any(n.startswith("st/") for n in names)
+    b, names_b = session.export_zip(loaded.controller(st))
+    assert a == b and names == names_b and "c/rdht_ctl.c" in names and any(n.startswith("st/") for n in names)
+    # asked again: the kept archive, its names a list of the caller's own
+    again, names_again = loaded.export_zip(st)
+    assert again == a and names_again == names and names_again is not names
+
+
+def test_an_export_is_kept_per_settings(loaded, monkeypatch):
+    """Each settings' archive is its own design's (here C and Structured Text only: which
+    archive is kept does not depend on what is inside it, and no FMU is compiled), kept for
+    those settings only."""
+    monkeypatch.setattr(session, "export_targets", lambda: ("c", "st"))
+    fresh = session.Studio(loaded.source)  # nothing kept yet
+    st, _ = session.parse_settings(FIELDS)
+    st2, _ = session.parse_settings({**FIELDS, "torque_limit_nm": 7.5})  # another u_max in the code
+    a = fresh.export_zip(st)
+    b = fresh.export_zip(st2)
+    assert a != b and len(fresh._exports) == 2
+    assert a == session.export_zip(fresh.controller(st)) and b == session.export_zip(fresh.controller(st2))
+    assert fresh.export_zip(st) == a and fresh._exports.hits == 1
+
+
+def test_a_design_asked_again_is_the_one_computed_afresh(loaded):
+    """A design asked again is the dict computed afresh for its settings, bit for bit, and
+    the caller's own (changing it changes nothing kept); another target, or its certified set
+    known since, gives a fresh design."""
+    fresh = session.Studio(loaded.source)  # nothing kept, its certified set not scanned yet
+    st, _ = session.parse_settings(FIELDS)
+    first = fresh.design(st)
+    assert first["certificate"]["set"] is None
+    kp = first["gains"]["kp"]
+    first["gains"]["kp"] = kp + 1.0
+    first["bode"]["freq_hz"].clear()
+    again = fresh.design(st)
+    assert again == fresh._design(st, None) and again["gains"]["kp"] == kp and len(again["bode"]["freq_hz"]) > 0
+    cs = fresh.certified(st.target_zeta, st.dt_s, st.structure)
+    known = fresh.design(st)
+    assert known["certificate"]["set"] == cs and known == fresh._design(st, cs)
+    assert known["certificate"]["set"] is not cs  # the caller's own copy of it too
+    st26, _ = session.parse_settings({**FIELDS, "target_freq_hz": 26})
+    other = fresh.design(st26)
+    assert other["gains"]["kp"] != known["gains"]["kp"] and other == fresh._design(st26, cs)
+    assert fresh._designs.misses == 3 and fresh._designs.hits == 1
 
 
 def test_a_poor_fit_warns_in_rdht_tunes_words(tmp_path):

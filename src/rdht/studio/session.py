@@ -40,10 +40,15 @@ TWIN_HOSE_M = 1.5
 #: delay ranges, structure "auto"'s designs and Save's verdicts kept (one per design asked for:
 #: a slider moved back redraws at once)
 _PER_DESIGN_CACHE = 256
+#: designs kept as the page draws them (a slider moved back, a page loaded again: drawn at
+#: once); fewer than the other per-design caches, each holds a few thousand numbers
+_DESIGN_CACHE = 32
 #: region points per axis of the interaction map (``rdht hri --grid``'s default)
 HRI_GRID = 40
 #: interaction maps kept (one per design and arm asked for)
 _HRI_CACHE = 16
+#: export archives kept (one per design exported; each holds a compiled FMU)
+_EXPORT_CACHE = 4
 
 
 # ---------------------------------------------------------------------------------------------
@@ -277,6 +282,21 @@ def _phase_deg(h) -> np.ndarray:
     return np.degrees(np.unwrap(np.angle(h)))
 
 
+def _fresh(x):
+    """A copy of a JSON-ready value whose dicts and lists are new (numbers and text are
+    immutable, so shared): what a kept design hands out, so no caller can change the kept one."""
+    if isinstance(x, dict):
+        return {k: _fresh(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_fresh(v) for v in x]
+    return x
+
+
+def _fresh_export(kept: tuple) -> tuple[bytes, list[str]]:
+    """A kept export (bytes, names) with the names as a new list."""
+    return kept[0], list(kept[1])
+
+
 class Studio:
     """A loaded source and the caches of its slow parts (the certificate's scans); thread-safe
     (designs are computed one at a time, certified-set scans one at a time beside them)."""
@@ -291,10 +311,13 @@ class Studio:
         # the delay ranges have their own lock too: a design never waits for one
         self._robust_lock = threading.Lock()
         self._delay_ranges = Memo(_PER_DESIGN_CACHE)
-        # structure "auto"'s designs (its choice scans candidate filters) and the interaction
-        # reports, kept per settings: the same settings always give the same ones
+        # structure "auto"'s designs (its choice scans candidate filters), the designs as drawn,
+        # the interaction reports and the export archives, kept per settings: the same settings
+        # always give the same ones (a drawn design also per whether its certified set is known)
         self._auto_designs = Memo(_PER_DESIGN_CACHE)
+        self._designs = Memo(_DESIGN_CACHE, copy=_fresh)
         self._interactions = Memo(_HRI_CACHE)
+        self._exports = Memo(_EXPORT_CACHE, copy=_fresh_export)
         # Save's verdicts (save_refusal), kept per settings
         self._refusal_lock = threading.Lock()
         self._refusals = Memo(_PER_DESIGN_CACHE)
@@ -410,11 +433,19 @@ class Studio:
     def design(self, st: Settings) -> dict:
         """Gains, closed-loop Bode against G_t, setpoint and input-disturbance steps (linear, on
         the model, per Nm), delay-free margins, robust index at the target, warnings: what a
-        slider move redraws at once (the delay range follows apart, :meth:`delay_range`)."""
-        with self._lock:
-            return self._design(st)
+        slider move redraws at once (the delay range follows apart, :meth:`delay_range`).
 
-    def _design(self, st: Settings) -> dict:
+        Kept per settings and per whether the certified set it names is known yet (the one
+        thing besides the settings that its answer depends on): asked again, the same dict, new.
+        """
+        with self._lock:
+            chosen = st
+            if st.structure == "auto":  # the set of the structure it chooses (its design is kept)
+                chosen = dataclasses.replace(st, structure=self.controller(st).structure)
+            cert_set = self._known_set(chosen)
+            return self._designs.get((st, cert_set is not None), lambda: self._design(st, cert_set))
+
+    def _design(self, st: Settings, cert_set: dict | None) -> dict:
         from rdht.control import analysis
         from rdht.control import structures as S
         from rdht.control.tuning import target_model, tune
@@ -453,7 +484,7 @@ class Studio:
         # G_t's step on a finer grid where the sample period is coarse
         t_fine = np.linspace(0.0, t_sp[-1], max(n_sp, 400))
         margins = analysis.delay_free_margins(kb, plant)
-        index = self._index_at(st, plant)
+        index = self._index_at(st, plant, cert_set)
         warnings = self._warnings(st, plant, index)
         out = {
             "settings": _settings_dict(asked),
@@ -551,10 +582,18 @@ class Studio:
             return None
         return PlantModel(p.freq_hz, p.zeta, p.delay_s - dt_s / 2, p.gain)
 
-    def _index_at(self, st: Settings, plant: PlantModel) -> dict | None:
-        """The robust index at the target (cheap: one evaluation), with the certified set when
-        it is already known for this damping, period and structure (its scan is requested
-        apart, :meth:`certified`, so that a slider move never waits for it)."""
+    def _known_set(self, st: Settings) -> dict | None:
+        """The certified set of these settings' damping, period and structure when its scan
+        is done (:meth:`certified`), else None."""
+        model = self._cert_model(st.dt_s)
+        if model is None:
+            return None
+        return self._certified.get((st.target_zeta, self._cert_dt(st.dt_s), st.structure, model))
+
+    def _index_at(self, st: Settings, plant: PlantModel, cert_set: dict | None) -> dict | None:
+        """The robust index at the target (cheap: one evaluation), with ``cert_set``, the
+        certified set when it is already known for this damping, period and structure (its scan
+        is requested apart, :meth:`certified`, so that a slider move never waits for it)."""
         from rdht.control import robust
 
         model = self._cert_model(st.dt_s)
@@ -572,7 +611,7 @@ class Studio:
             "safety": robust.SAFETY,
             "at_target": at,
             "certified": at is not None and at["index"] * robust.SAFETY <= 1.0,
-            "set": self._certified.get((st.target_zeta, dt, st.structure, model)),
+            "set": cert_set,
         }
 
     def certified(self, target_zeta: float, dt_s: float, structure: str) -> dict | None:
@@ -723,8 +762,15 @@ class Studio:
 
     def export_zip(self, st: Settings) -> tuple[bytes, list[str]]:
         """The generated code (C99, Structured Text and, where the exporter exists, an FMU) as a
-        zip archive, and the names inside it."""
-        return export_zip(self.controller(st))
+        zip archive, and the names inside it: :func:`export_zip` of these settings' design,
+        kept per settings (the archive is a function of the design alone; the FMU is compiled
+        once for an export asked again, to another path)."""
+
+        def build() -> tuple[bytes, tuple[str, ...]]:
+            data, names = export_zip(self.controller(st))
+            return data, tuple(names)
+
+        return self._exports.get(st, build)
 
 
 def _settings_dict(st: Settings) -> dict:
