@@ -136,28 +136,31 @@ def test_a_target_at_the_plant_frequency_warns(page, measured_dir):
     assert "natural frequency" in text
 
 
-@pytest.mark.parametrize(
-    ("field", "value", "reason"),
-    [
-        ("target_zeta", "20", r"target_zeta must lie in \[0.1, 10\], got 20"),
-        ("target_freq_hz", "600", r"below the Nyquist frequency 500 Hz"),
-        ("dt_ms", "0", r"dt_ms must lie in \[0.001, 1000\] ms, got 0"),
-        ("torque_limit_nm", "-1", r"torque_limit_nm must lie in \(0, 1e\+09\] Nm, got -1"),
-    ],
-)
-def test_a_typed_value_out_of_range_is_refused_in_place(page, field, value, reason):
+#: each field, a value out of its range, the reason the page shows beside it, and a good value
+REFUSED = [
+    ("target_zeta", "20", r"target_zeta must lie in \[0.1, 10\], got 20", "0.8"),
+    ("target_freq_hz", "600", r"below the Nyquist frequency 500 Hz", "22"),
+    ("dt_ms", "0", r"dt_ms must lie in \[0.001, 1000\] ms, got 0", "1"),
+    ("torque_limit_nm", "-1", r"torque_limit_nm must lie in \(0, 1e\+09\] Nm, got -1", "10"),
+]
+
+
+def test_a_typed_value_out_of_range_is_refused_in_place(page):
+    """Each field in turn, on one page: the refusal of each is undone by its good value (checked)
+    before the next, so each starts from a page with no refused field, as on a fresh one."""
     import re
 
-    before = page.execute_script("return JSON.stringify(window.studio.design.settings)")
-    type_into(page, field, value)
-    msg = page.find_element(By.ID, f"{field}-reason").text
-    assert re.search(reason, msg), msg
-    assert "bad" in page.find_element(By.ID, field).get_attribute("class")
-    # nothing was redesigned
-    assert page.execute_script("return JSON.stringify(window.studio.design.settings)") == before
-    # a good value clears the refusal
-    type_into(page, field, {"target_zeta": "0.8", "target_freq_hz": "22", "dt_ms": "1", "torque_limit_nm": "10"}[field])
-    assert page.find_element(By.ID, f"{field}-reason").text == ""
+    for field, value, reason, good in REFUSED:
+        before = page.execute_script("return JSON.stringify(window.studio.design.settings)")
+        type_into(page, field, value)
+        msg = page.find_element(By.ID, f"{field}-reason").text
+        assert re.search(reason, msg), (field, msg)
+        assert "bad" in page.find_element(By.ID, field).get_attribute("class"), field
+        # nothing was redesigned
+        assert page.execute_script("return JSON.stringify(window.studio.design.settings)") == before, field
+        # a good value clears the refusal
+        type_into(page, field, good)
+        assert page.find_element(By.ID, f"{field}-reason").text == "", field
 
 
 def test_save_writes_the_ctl_json_rdht_tune_writes(page, measured_dir):
