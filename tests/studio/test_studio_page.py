@@ -63,6 +63,14 @@ def test_page_loads_with_the_plant_file(page, measured_dir):
         n = page.execute_script(f"return document.querySelectorAll('#plot-{plot} path').length")
         assert n >= 1, plot
     assert path_d(page, "plant_mag", "#c0392b")  # measured points
+    # a design's plots, redrawn on the settled page, each in its box's pixels (the widths are
+    # read for the five before any is redrawn)
+    widths = page.execute_script(
+        "drawDesign();"
+        "return ['cl_mag', 'cl_phase', 'd_mag', 'sp_step', 'd_step'].map((k) => studio.plots[k].svg)"
+        ".map((s) => [s.viewBox.baseVal.width, Math.max(200, Math.round(s.clientWidth))])"
+    )
+    assert all(drawn == box for drawn, box in widths), widths
     # the numbers are rdht tune's for the defaults (25 Hz, 0.7071, smith, 1 ms)
     out = studio_fixtures.tune_json(
         measured_dir, "--target-freq-hz", "25", "--target-zeta", "0.7071", "--structure", "smith"

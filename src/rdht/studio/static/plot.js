@@ -61,13 +61,22 @@ class Plot {
     this.m = { l: 52, r: 10, t: 32, b: 32 }; // the title on the first line, the legend on the second
   }
 
+  // the box's width for the next draw, read now: a page drawing several plots reads them all
+  // first (one layout of the page), since a plot's width read after another plot was redrawn
+  // lays the page out again, once per plot; redrawing a plot does not change another's width
+  measure() {
+    this.measured = this.svg.clientWidth;
+  }
+
   // data: {series: [{x, y, color, dash, width, label, dots}], bands: [[x0, x1, color]],
   //        xlim: [a, b], ylim: [a, b], hlines: [{y, color, dash}]}
   draw(data) {
     const svg = this.svg;
+    const boxWidth = this.measured ?? svg.clientWidth; // measure()'s, once, else read here
+    this.measured = undefined;
     while (svg.firstChild) svg.removeChild(svg.firstChild);
     // the drawing's units are the box's pixels: text and lines keep their shape at any width
-    this.width = Math.max(200, Math.round(svg.clientWidth || this.width));
+    this.width = Math.max(200, Math.round(boxWidth || this.width));
     svg.setAttribute("viewBox", `0 0 ${this.width} ${this.height}`);
     const { l, r, t, b } = this.m;
     const W = this.width - l - r;

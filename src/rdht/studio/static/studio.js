@@ -335,7 +335,13 @@ async function requestCertified() {
 // drawing
 // ---------------------------------------------------------------------------------------------
 
+// each plot's width read before any of them is redrawn (Plot.measure)
+function measurePlots(keys) {
+  for (const k of keys) studio.plots[k].measure();
+}
+
 function drawPlant() {
+  measurePlots(["plant_mag", "plant_phase", "coherence"]);
   const st = studio.state;
   const m = st.measured;
   const model = st.model;
@@ -393,6 +399,7 @@ function drawCertified() {
 }
 
 function drawDesign() {
+  measurePlots(["cl_mag", "cl_phase", "d_mag", "sp_step", "d_step"]);
   const d = studio.design;
   const b = studio.baseline;
   const tw = studio.twin;
