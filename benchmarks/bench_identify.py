@@ -54,6 +54,13 @@ class _ExpmDiscretePlant(DiscretePlant):
         return expm_discretize(plant, dt_s, eps_s)
 
 
+def _expm_coefficients(freq_hz, zeta, delay_s, gain, dt_s):
+    """plant.sampled_coefficients from the expm baseline's sampling (what the fit's residual and
+    grid search call)."""
+    dp = _ExpmDiscretePlant.from_plant(PlantModel(freq_hz, zeta, delay_s, gain), dt_s)
+    return plant_module.SampledCoefficients(*dp._coefficients, dp.delay_samples)
+
+
 #: the imports no ``rdht identify`` can avoid: numpy, and scipy's welch / csd (frf), chirp
 #: (excitation) and least_squares (fit)
 FLOOR = "import numpy, scipy.optimize, scipy.signal"
@@ -109,12 +116,13 @@ def main(repeat: int = 5, n_load: int = 2) -> list[Row]:
     def fit_expm():
         fit_module.clear_caches()
         plant_module._sampled.cache_clear()
-        saved = fit_module.DiscretePlant
-        fit_module.DiscretePlant = _ExpmDiscretePlant  # only where fit.py looks it up
+        saved = fit_module.DiscretePlant, fit_module.sampled_coefficients
+        # only where fit.py looks them up
+        fit_module.DiscretePlant, fit_module.sampled_coefficients = _ExpmDiscretePlant, _expm_coefficients
         try:
             fit_sopdt(frf)
         finally:
-            fit_module.DiscretePlant = saved
+            fit_module.DiscretePlant, fit_module.sampled_coefficients = saved
 
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "chirp20s.csv")

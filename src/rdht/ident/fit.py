@@ -36,7 +36,7 @@ from rdht import _validate
 from rdht._memo import Memo, content_key
 from rdht._validate import InputError
 from rdht.ident.frf import FrequencyResponse
-from rdht.model.plant import DiscretePlant, PlantModel
+from rdht.model.plant import DiscretePlant, PlantModel, response_at, sampled_coefficients
 
 # bounds of the search (a fit that ends on one of them is reported as poor)
 FREQ_HZ_MIN = 1e-3
@@ -165,20 +165,20 @@ def response(f, freq_hz, zeta, delay_s, gain, model, dt=None):
     shape = np.broadcast_shapes(params[0].shape, f.shape)
     # one model per index of the leading axes (a parameter is constant along the last one)
     flat = [p.reshape(-1, p.shape[-1])[:, 0].tolist() if p.ndim else [float(p)] for p in params]
-    plants = [DiscretePlant.from_plant(PlantModel(*x), dt) for x in zip(*flat, strict=True)]
-    if len(plants) == 1:
-        return np.broadcast_to(plants[0].frequency_response(f), shape).copy()
+    if len(flat[0]) == 1:
+        plant = DiscretePlant.from_plant(PlantModel(*(x[0] for x in flat)), dt)
+        return np.broadcast_to(plant.frequency_response(f), shape).copy()
     # many models (the grid search): their coefficients, sampled one by one, and every
     # response at once, in DiscretePlant.frequency_response's own arithmetic (tests check it)
+    dt = _validate.positive("dt_s", dt)
     out = np.empty(shape, dtype=complex)
-    coef = np.array([dp._coefficients for dp in plants])  # (models, 7): a1, a2, m0, m1, m2, b1, b2
-    shift = np.array([dp.delay_samples + 1 for dp in plants])
-    zi = np.exp(-1j * ((2.0 * np.pi * plants[0].dt_s) * f))
+    coef = np.array([sampled_coefficients(*x, dt) for x in zip(*flat, strict=True)])  # a1..b2, d
+    shift = coef[:, 7].astype(int) + 1
+    zi = np.exp(-1j * ((2.0 * np.pi * dt) * f))
     for k in np.unique(shift):  # q^(d+1) by integer power, per whole-sample delay
         rows = np.nonzero(shift == k)[0]
-        a1, a2, m0, m1, m2 = (coef[rows, j].reshape((-1,) + (1,) * f.ndim) for j in range(5))
-        den = 1.0 + zi * (a1 + zi * a2)
-        out.reshape((-1, *f.shape))[rows] = (m0 + zi * (m1 + zi * m2)) * zi ** int(k) / den
+        c = [coef[rows, j].reshape((-1,) + (1,) * f.ndim) for j in range(5)]
+        out.reshape((-1, *f.shape))[rows] = response_at(c, zi, zi ** int(k))
     return out
 
 
@@ -208,12 +208,12 @@ class _Response:
                 / (s * s + 2.0 * np.asarray(zeta, dtype=float) * w * s + w * w)
                 * np.exp(-s * np.asarray(delay_s, dtype=float))
             )
-        dp = DiscretePlant.from_plant(PlantModel(float(freq_hz), float(zeta), float(delay_s), float(gain)), self.dt)
-        k = dp.delay_samples + 1
+        c = sampled_coefficients(float(freq_hz), float(zeta), float(delay_s), float(gain), self.dt)
+        k = c.delay_samples + 1
         power = self._zi_powers.get(k)
         if power is None:
             power = self._zi_powers[k] = self._zi**k
-        return dp._at(self._zi, power)
+        return response_at(c, self._zi, power)
 
 
 class _GridTerms(NamedTuple):

@@ -370,17 +370,13 @@ class DiscretePlant:
     def _coefficients(self) -> tuple[float, float, float, float, float, float, float]:
         """(a1, a2, m0, m1, m2, b1, b2): den z^2 + a1 z + a2; delayed numerator
         (m0 z^2 + m1 z + m2) z^-(d+1); delay-free numerator b1 z + b2 (all floats)."""
-        (p00, p01), (p10, p11) = self.phi.tolist()
-        c0, c1 = self.c.tolist()
-
-        def num(g):  # C adj(zI - Phi) g = b1 z + b2, adj(zI - Phi) = [[z - p11, p01], [p10, z - p00]]
-            g0, g1 = g.tolist()
-            return c0 * g0 + c1 * g1, c0 * (p01 * g1 - p11 * g0) + c1 * (p10 * g0 - p00 * g1)
-
-        nb1, nb2 = num(self.gamma_b)
-        na1, na2 = num(self.gamma_a)
-        b1, b2 = num(self.gamma)
-        return -(p00 + p11), p00 * p11 - p01 * p10, nb1, nb2 + na1, na2, b1, b2
+        return _transfer_coefficients(
+            *self.phi.ravel().tolist(),
+            self.gamma.tolist(),
+            self.gamma_a.tolist(),
+            self.gamma_b.tolist(),
+            self.c.tolist(),
+        )
 
     @functools.cached_property
     def poles(self) -> np.ndarray:
@@ -398,13 +394,12 @@ class DiscretePlant:
     def _at(self, zi, zi_d1, z=None) -> np.ndarray:
         """H at q = zi = 1/z, written in powers of q (Horner); ``zi_d1`` = q^(d+1) when known,
         False for the delay-free part."""
-        a1, a2, m0, m1, m2, b1, b2 = self._coefficients
-        den = 1.0 + zi * (a1 + zi * a2)
         if zi_d1 is False:
-            return zi * (b1 + zi * b2) / den
+            a1, a2, _, _, _, b1, b2 = self._coefficients
+            return zi * (b1 + zi * b2) / (1.0 + zi * (a1 + zi * a2))
         if zi_d1 is None:
             zi_d1 = zi ** (self.delay_samples + 1)
-        return (m0 + zi * (m1 + zi * m2)) * zi_d1 / den
+        return response_at(self._coefficients, zi, zi_d1)
 
     def frequency_response(self, freq_hz, delayed: bool = True) -> np.ndarray:
         """H(e^{j 2 pi f dt}) at the frequencies ``freq_hz``; ``delayed=False`` gives the delay-free part."""
@@ -465,13 +460,7 @@ def _sampled(cls: type, plant: PlantModel, dt_s: float, delay: str) -> DiscreteP
     and the delay handling. The same few plants are sampled again and again (every tuning,
     every stability test and delay scan of a design), and the result is immutable: a frozen
     dataclass whose arrays are read-only."""
-    ratio = plant.delay_s / dt_s
-    if delay == "round":
-        ratio = float(round(ratio))
-    d = math.floor(ratio + 1e-12)
-    frac = max(0.0, ratio - d)
-    if frac < 1e-12:
-        frac = 0.0
+    d, frac = _delay_split(plant.delay_s / dt_s, delay)
     phi, gamma, gamma_a, gamma_b = cls._zoh_matrices(plant, dt_s, frac * dt_s)
     out = cls(
         dt_s=dt_s,
@@ -486,6 +475,83 @@ def _sampled(cls: type, plant: PlantModel, dt_s: float, delay: str) -> DiscreteP
     for a in (out.phi, out.gamma, out.gamma_a, out.gamma_b, out.c):
         a.setflags(write=False)
     return out
+
+
+def _delay_split(ratio: float, delay: str = "exact") -> tuple[int, float]:
+    """(whole samples d, fraction in [0, 1)) of a delay of ``ratio`` sample periods; "round"
+    rounds it to whole samples first."""
+    if delay == "round":
+        ratio = float(round(ratio))
+    d = math.floor(ratio + 1e-12)
+    frac = max(0.0, ratio - d)
+    if frac < 1e-12:
+        frac = 0.0
+    return d, frac
+
+
+def _transfer_coefficients(p00, p01, p10, p11, gamma, gamma_a, gamma_b, c) -> tuple:
+    """(a1, a2, m0, m1, m2, b1, b2) of :attr:`DiscretePlant._coefficients` from Phi's entries
+    and the input and output vectors (pairs of floats), with the 2x2 adjugate written out."""
+    c0, c1 = c
+
+    def num(g):  # C adj(zI - Phi) g = b1 z + b2, adj(zI - Phi) = [[z - p11, p01], [p10, z - p00]]
+        g0, g1 = g
+        return c0 * g0 + c1 * g1, c0 * (p01 * g1 - p11 * g0) + c1 * (p10 * g0 - p00 * g1)
+
+    nb1, nb2 = num(gamma_b)
+    na1, na2 = num(gamma_a)
+    b1, b2 = num(gamma)
+    return -(p00 + p11), p00 * p11 - p01 * p10, nb1, nb2 + na1, na2, b1, b2
+
+
+class SampledCoefficients(NamedTuple):
+    """The exactly sampled plant's transfer function as numbers (:func:`sampled_coefficients`):
+    H(q) = (m0 + m1 q + m2 q^2) q^(delay_samples + 1) / (1 + a1 q + a2 q^2), q = z^-1; the
+    delay-free part is q (b1 + b2 q) / (1 + a1 q + a2 q^2)."""
+
+    a1: float
+    a2: float
+    m0: float
+    m1: float
+    m2: float
+    b1: float
+    b2: float
+    delay_samples: int
+
+
+def sampled_coefficients(freq_hz: float, zeta: float, delay_s: float, gain: float, dt_s: float) -> SampledCoefficients:
+    """The coefficients of ``PlantModel(freq_hz, zeta, delay_s, gain).discretize(dt_s)``, the
+    same floats, without building the plant, its matrices or a memo entry.
+
+    For a caller that samples a new plant at every evaluation (a fit's residual and its grid
+    of starts): the same closed form (:func:`rdht.model.sampling.sample_delayed_floats`) and
+    the same arithmetic as :class:`DiscretePlant`, so the response is the same to the last bit.
+
+    Parameters
+    ----------
+    freq_hz, zeta, gain : float
+        As :class:`PlantModel`, each finite and > 0.
+    delay_s : float
+        Pure delay, s, finite and >= 0 (sampled convention).
+    dt_s : float
+        Sample period, s, finite and > 0.
+    """
+    if not (0.0 < freq_hz < math.inf and 0.0 < zeta < math.inf and 0.0 < gain < math.inf):
+        raise InputError(f"freq_hz, zeta and gain must be finite and > 0, got {freq_hz!r}, {zeta!r}, {gain!r}")
+    if not (0.0 <= delay_s < math.inf and 0.0 < dt_s < math.inf):
+        raise InputError(f"delay_s must be finite and >= 0 and dt_s finite and > 0, got {delay_s!r}, {dt_s!r}")
+    d, frac = _delay_split(delay_s / dt_s)
+    f = sampling.sample_delayed_floats(2.0 * np.pi * freq_hz, zeta, gain, dt_s, frac * dt_s)
+    return SampledCoefficients(*_transfer_coefficients(*f[:4], f[4:6], f[6:8], f[8:10], (1.0, 0.0)), d)
+
+
+def response_at(coefficients, zi, zi_d1) -> np.ndarray:
+    """H(q) of the coefficients (a1, a2, m0, m1, m2, ...) at q = ``zi`` (Horner in powers of q),
+    given ``zi_d1`` = q^(d+1): the one evaluation of :meth:`DiscretePlant.frequency_response`
+    and of the fit's model."""
+    a1, a2, m0, m1, m2 = coefficients[:5]
+    den = 1.0 + zi * (a1 + zi * a2)
+    return (m0 + zi * (m1 + zi * m2)) * zi_d1 / den
 
 
 def sampled_responses_over_delays(plant: PlantModel, dt_s: float, freq_hz, delays_s) -> np.ndarray:

@@ -206,28 +206,28 @@ def sample_delayed(omega_rad_s: float, zeta: float, gain: float, dt_s: float, ep
     gamma_b integrates over the last dt - eps of the sample, gamma_a over the first eps,
     propagated to the end of the sample: gamma_a = exp(A (dt - eps)) Gamma(eps).
     """
-    full = sample(omega_rad_s, zeta, gain, dt_s)
-    if eps_s == 0.0:
-        out = np.array([full.phi00, full.phi01, full.phi10, full.phi11, full.g0, full.g1, 0.0, 0.0, full.g0, full.g1])
-    else:
-        rest = sample(omega_rad_s, zeta, gain, dt_s - eps_s)
-        head = sample(omega_rad_s, zeta, gain, eps_s)
-        out = np.array(
-            [
-                full.phi00,
-                full.phi01,
-                full.phi10,
-                full.phi11,
-                full.g0,
-                full.g1,
-                rest.phi00 * head.g0 + rest.phi01 * head.g1,
-                rest.phi10 * head.g0 + rest.phi11 * head.g1,
-                rest.g0,
-                rest.g1,
-            ]
-        )
+    out = np.array(sample_delayed_floats(omega_rad_s, zeta, gain, dt_s, eps_s))
     # one allocation; the four results are views of it
     return out[:4].reshape(2, 2), out[4:6], out[6:8], out[8:10]
+
+
+def sample_delayed_floats(omega_rad_s: float, zeta: float, gain: float, dt_s: float, eps_s: float) -> tuple:
+    """:func:`sample_delayed` as ten floats, no array: phi (row major), gamma, gamma_a, gamma_b.
+
+    The same arithmetic, for a caller that samples a new plant at every evaluation (a fit's
+    residual) and reads the numbers, not the matrices."""
+    full = sample(omega_rad_s, zeta, gain, dt_s)
+    if eps_s == 0.0:
+        return (*full, 0.0, 0.0, full.g0, full.g1)
+    rest = sample(omega_rad_s, zeta, gain, dt_s - eps_s)
+    head = sample(omega_rad_s, zeta, gain, eps_s)
+    return (
+        *full,
+        rest.phi00 * head.g0 + rest.phi01 * head.g1,
+        rest.phi10 * head.g0 + rest.phi11 * head.g1,
+        rest.g0,
+        rest.g1,
+    )
 
 
 def van_loan_zoh(a: np.ndarray, b: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
