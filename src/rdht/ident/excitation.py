@@ -129,10 +129,10 @@ def write_columns(path: str | os.PathLike, columns: dict[str, np.ndarray], units
     # the sidecar first: when the CSV is there, its units are too
     _files.write_text(units_path(path), json.dumps(meta, indent=2) + "\n")
     with _files.atomic_write(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(names)
-        for row in data:
-            w.writerow([repr(float(x)) for x in row])
+        csv.writer(fh).writerow(names)
+        # each number as repr(float), the shortest text that reads back to it, in the rows
+        # csv.writer would write (finite numbers need no quoting), joined at C speed
+        fh.writelines(",".join(map(repr, row)) + "\r\n" for row in data.tolist())
 
 
 def _time(duration_s: float, fs_hz: float) -> np.ndarray:
