@@ -282,28 +282,30 @@ def _residual(x, model_at, h, free_gain, criterion, leak=None, coef=None):
         e = e - e.mean()
     r = np.concatenate([e.real, e.imag])
     if leak is not None:
-        b = _leak_basis(x, leak, criterion)
+        terms = _leak_terms(x, leak, criterion)
         if coef is None:
-            coef = _leak_coefficients(b, r)
-        r = r - np.einsum("ki,i->k", b, coef)
+            coef = _leak_coefficients(terms, r)
+        r = r - np.einsum("ki,i->k", terms["basis"], coef)
     return r
 
 
 class _Leak(NamedTuple):
     """What the leakage term needs of one record: z^-1 at its frequencies, the input's DFT,
-    the numerator's degree and the powers z^-i, i = 0..degree, as columns (n, degree + 1)."""
+    the numerator's degree and the powers z^-i, i = 0..degree, as columns (n, degree + 1);
+    ``kept`` holds the last basis and its normal matrix (:func:`_leak_terms`)."""
 
     zi: np.ndarray
     u: np.ndarray
     degree: int
     dt: float
     powers: np.ndarray
+    kept: dict
 
     @classmethod
     def of(cls, f, u, degree: int, dt: float) -> _Leak:
         """The leakage term of a record with input DFT ``u`` at ``f`` (Hz), sampled at ``dt``."""
         zi = np.exp(-2j * np.pi * f * dt)
-        return cls(zi, u, degree, dt, zi[:, None] ** np.arange(degree + 1)[None, :])
+        return cls(zi, u, degree, dt, zi[:, None] ** np.arange(degree + 1)[None, :], {})
 
 
 def _leak_basis(x, leak, criterion):
@@ -314,23 +316,42 @@ def _leak_basis(x, leak, criterion):
     a real polynomial of degree ~ the delay in samples + 2 (Pintelon & Schoukens, System
     Identification, ch. 6): the FRF Y / U carries I / (A U). Its coefficients enter linearly
     and are solved for in closed form at every evaluation (variable projection)."""
-    zi, dt = leak.zi, leak.dt
-    p1, p2 = _poles(2 * np.pi * x[0], x[1])
-    a = (1 - np.exp(p1 * dt) * zi) * (1 - np.exp(p2 * dt) * zi)
-    basis = leak.powers / (a * leak.u)[:, None]  # (n, m)
-    if criterion == "std":
-        basis = basis - basis.mean(axis=0)
-    return np.concatenate([basis.real, basis.imag])  # (2n, m) real
+    return _leak_terms(x, leak, criterion)["basis"]
 
 
-def _leak_coefficients(b, r):
-    """Least-squares coefficients of the basis ``b`` for ``r``, from a column-scaled Gram
-    matrix summed without BLAS (einsum): no per-residual BLAS call, no thread oversubscription."""
-    g = np.einsum("ki,kj->ij", b, b)
+def _leak_terms(x, leak, criterion) -> dict:
+    """The basis of :func:`_leak_basis` at ``x``'s natural frequency and damping (the only
+    parameters it depends on), kept for the last pair: a finite-difference Jacobian's delay
+    and gain columns, and the covariance's, ask for the same one again. Read-only arrays; the
+    normal matrix is added by :func:`_leak_coefficients` when first needed."""
+    key = (float(x[0]), float(x[1]), criterion)
+    if leak.kept.get("key") != key:
+        zi, dt = leak.zi, leak.dt
+        p1, p2 = _poles(2 * np.pi * x[0], x[1])
+        a = (1 - np.exp(p1 * dt) * zi) * (1 - np.exp(p2 * dt) * zi)
+        basis = leak.powers / (a * leak.u)[:, None]  # (n, m)
+        if criterion == "std":
+            basis = basis - basis.mean(axis=0)
+        basis = np.concatenate([basis.real, basis.imag])  # (2n, m) real
+        basis.setflags(write=False)
+        leak.kept.clear()
+        leak.kept.update(key=key, basis=basis)
+    return leak.kept
+
+
+def _leak_coefficients(terms: dict, r):
+    """Least-squares coefficients of the kept basis (:func:`_leak_terms`) for ``r``, from a
+    column-scaled Gram matrix summed without BLAS (einsum): no per-residual BLAS call, no
+    thread oversubscription."""
+    b = terms["basis"]
+    if "normal" not in terms:
+        g = np.einsum("ki,kj->ij", b, b)
+        scale = np.sqrt(np.maximum(np.diag(g), 1e-300))
+        terms["normal"] = (g / np.outer(scale, scale) + 1e-12 * np.eye(g.shape[0]), scale)
+    normal, scale = terms["normal"]
     rhs = np.einsum("ki,k->i", b, r)
-    scale = np.sqrt(np.maximum(np.diag(g), 1e-300))
     try:
-        return np.linalg.solve(g / np.outer(scale, scale) + 1e-12 * np.eye(g.shape[0]), rhs / scale) / scale
+        return np.linalg.solve(normal, rhs / scale) / scale
     except np.linalg.LinAlgError:
         return np.zeros(b.shape[1])
 
@@ -342,8 +363,7 @@ def _covariance(x, args, leak, criterion, lower, upper, variance=None):
     coef = None
     if leak is not None:
         r0 = _residual(x, *args[:-1], None)
-        b = _leak_basis(x, leak, criterion)
-        coef = _leak_coefficients(b, r0)
+        coef = _leak_coefficients(_leak_terms(x, leak, criterion), r0)
     cols = []
     for i in range(x.size):
         step = 1e-6 * max(abs(x[i]), 1e-3)
