@@ -1,6 +1,8 @@
 """Excitation signals and their CSV writer (rdht.ident.excitation): bounded sizes and values,
 units written beside the table."""
 
+import csv
+import io
 import json
 import os
 
@@ -29,6 +31,27 @@ def test_write_columns_refuses_non_finite_and_writes_units(tmp_path):
     # the CSV itself stays a plain table any reader loads
     data = np.genfromtxt(tmp_path / "x.csv", delimiter=",", names=True)
     assert list(data.dtype.names) == ["t", "T_d", "freq_hz", "odd"]
+
+
+def test_write_columns_writes_csv_writers_rows_of_shortest_reprs(tmp_path):
+    """Every number as repr(float) (the shortest text that reads back to the same float), in
+    the rows the csv module writes (a header that needs quoting is quoted, CRLF line ends)."""
+    rng = np.random.default_rng(1)
+    cols = {
+        "t": np.arange(50) * 1e-3,
+        "a, b": rng.normal(size=50) * 10.0 ** rng.integers(-300, 300, 50),
+        "z": np.r_[-0.0, 0.0, 5e-324, -1.7976931348623157e308, 1 / 3, rng.normal(size=45)],
+    }
+    excitation.write_columns(tmp_path / "x.csv", cols)
+    want = io.StringIO(newline="")
+    w = csv.writer(want)
+    w.writerow(list(cols))
+    for row in np.column_stack(list(cols.values())):
+        w.writerow([repr(float(x)) for x in row])
+    raw = (tmp_path / "x.csv").read_bytes()
+    assert raw == want.getvalue().encode()
+    back = np.array([[float(c) for c in line.split(",")] for line in raw.decode().split("\r\n")[1:-1]])
+    assert back.tobytes() == np.column_stack(list(cols.values())).tobytes()  # every number read back exactly
 
 
 def test_chirp_refuses_infinite_values(tmp_path, capsys):

@@ -128,3 +128,29 @@ def test_the_grid_terms_are_read_only():
     for a in terms:
         with pytest.raises(ValueError, match="read-only"):
             a[(0,) * a.ndim] = 1.0
+
+
+def test_the_kept_leakage_basis_is_a_fresh_ones_bit_for_bit(record_frf):
+    """The leakage basis a fit keeps for its last natural frequency and damping: the same
+    arrays for another delay or gain (the basis does not depend on them), a fresh computation
+    for another damping or criterion, equal to the last bit to one from an empty keep."""
+    b = record_frf.band(1.0, 80.0)
+
+    def fresh(x, criterion):
+        leak = fit_module._Leak.of(b.freq_hz, b.input_dft, 6, 1e-3)
+        return fit_module._leak_basis(np.array(x), leak, criterion)
+
+    leak = fit_module._Leak.of(b.freq_hz, b.input_dft, 6, 1e-3)
+    r = np.ones(2 * b.freq_hz.size)
+    first = fit_module._leak_basis(np.array([32.0, 0.083, 3.2]), leak, "std")
+    coef = fit_module._leak_coefficients(leak.kept, r)
+    assert fit_module._leak_basis(np.array([32.0, 0.083, 4.1, 1.2]), leak, "std") is first
+    assert fit_module._leak_coefficients(leak.kept, r).tobytes() == coef.tobytes()
+    assert first.tobytes() == fresh([32.0, 0.083, 3.2], "std").tobytes()
+    with pytest.raises(ValueError, match="read-only"):
+        first[0, 0] = 1.0
+    for x, criterion in (([32.0, 0.084, 3.2], "std"), ([32.0, 0.083, 3.2], "rms")):
+        other = fit_module._leak_basis(np.array(x), leak, criterion)
+        assert other is not first and other.tobytes() != first.tobytes()
+        assert other.tobytes() == fresh(x, criterion).tobytes()
+        assert fit_module._leak_coefficients(leak.kept, r).tobytes() != coef.tobytes()
