@@ -78,10 +78,12 @@ def test_cli_flag_errors(argv, match, capsys, tmp_path, monkeypatch):
 
 def test_status_line_only_when_asked_or_on_a_terminal(capsys):
     sp = parse_setpoint("step:0.1", 0.3, 1e-3)
-    Runner(OpenLoop(5.0, 1e-3), sp, LiveTwin(settle_s=0.0), rt_priority=0, status=True).run()
+    # the line is printed every 250 samples, whatever the clock: the twin without it
+    kw = {"rt_priority": 0, "real_time": False}
+    Runner(OpenLoop(5.0, 1e-3), sp, LiveTwin(settle_s=0.0), status=True, **kw).run()
     err = capsys.readouterr().err
     assert "\r t " in err and "samples 251" in err
-    Runner(OpenLoop(5.0, 1e-3), sp, LiveTwin(settle_s=0.0), rt_priority=0).run()  # stderr is not a TTY here
+    Runner(OpenLoop(5.0, 1e-3), sp, LiveTwin(settle_s=0.0), **kw).run()  # stderr is not a TTY here
     assert "\r" not in capsys.readouterr().err
 
 

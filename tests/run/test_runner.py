@@ -113,3 +113,46 @@ def test_stops_write_the_log_and_say_why(tmp_path, what, reason, code):
     assert stats["final_command"]["command_nm"] == 0.0
     if reason == "error":
         assert "boom" in stats["stop"]["message"] and isinstance(stats["stop"]["error"], RuntimeError)
+
+
+def test_a_twin_run_without_the_clock_is_the_paced_run_in_simulated_time(tmp_path):
+    # the tests that check what a twin run computes (its commands, stops, counts, status
+    # lines) run it without the clock: here the two give the same samples, commands and log
+    # but the latency column, which times this machine, for a closed loop through a step with
+    # sensor noise (the seeded twin is deterministic)
+    from rdht.control.controller import TorqueController
+    from rdht.model.plant import PlantModel
+    from rdht.run.runner import ClosedLoop
+
+    sp = parse_setpoint("step:1@0.05", 0.25, 1e-3)
+    ctl = TorqueController.design(PlantModel.from_table1(150), 25.0, 0.7071)
+    runs = {}
+    for real_time in (True, False):
+        ctl.reset()
+        log = tmp_path / f"run_{real_time}.csv"
+        stats = Runner(
+            ClosedLoop(ctl), sp, LiveTwin(seed=3), log_path=log, rt_priority=0, status=False, real_time=real_time
+        ).run()
+        runs[real_time] = stats, np.genfromtxt(log, delimiter=",", names=True)
+    (paced, paced_log), (unpaced, unpaced_log) = runs[True], runs[False]
+    assert paced["counts"] == {**unpaced["counts"], "late_answers": paced["counts"]["late_answers"]}
+    assert unpaced["counts"]["late_answers"] == 0 and unpaced["period_jitter_us"] is None
+    assert set(paced["period_jitter_us"]) == {"p50", "p99", "p99.9", "max"}
+    assert paced["stop"] == unpaced["stop"] == {"reason": "completed", "exit_code": 0, "message": ""}
+    for name in paced_log.dtype.names:
+        if name != "latency_us":
+            np.testing.assert_array_equal(unpaced_log[name], paced_log[name], err_msg=name)
+    assert np.ptp(paced_log["T_p"]) > 0.5  # the loop moved
+    # the paced run kept the clock: 250 periods cannot pass in less (a bound, not a timing)
+    assert paced["wall_s"] >= 0.25
+
+
+def test_a_udp_run_keeps_its_devices_clock():
+    from rdht.run.runner import UdpLink
+
+    link = UdpLink("127.0.0.1", 0)
+    try:
+        with pytest.raises(ValueError, match="real_time must be True for a UDP link"):
+            Runner(OpenLoop(5.0, 1e-3), parse_setpoint("step:1", 0.01, 1e-3), link, real_time=False)
+    finally:
+        link.close()

@@ -137,9 +137,9 @@ def test_a_log_that_cannot_be_written_keeps_the_stop_and_the_statistics(tmp_path
     monkeypatch.setattr(RunLog, "close", _no_space)
     stats_path = tmp_path / "s.json"
     sp = parse_setpoint("step:1", 0.2, 1e-3)
-    runner = Runner(
-        law, sp, LiveTwin(settle_s=0.0), log_path=tmp_path / "run.csv", stats_path=stats_path, rt_priority=0
-    )
+    # what is written after the stop is the question, not the clock: the twin without it
+    twin = LiveTwin(settle_s=0.0)
+    runner = Runner(law, sp, twin, log_path=tmp_path / "run.csv", stats_path=stats_path, rt_priority=0, real_time=False)
     stats = runner.run()
     on_disk = json.loads(stats_path.read_text())
     for s in (stats, on_disk):

@@ -105,7 +105,9 @@ class _Pattern(FakeLaw):
 )
 def test_saturation_rule(pattern, trips):
     sp = parse_setpoint("step:0", 0.2, 1e-3)
-    stats = Runner(_Pattern(pattern), sp, LiveTwin(settle_s=0.0), rt_priority=0, status=False).run()
+    # the rule counts samples, not time: the twin without the clock (see tests/run/test_runner.py)
+    twin = LiveTwin(settle_s=0.0)
+    stats = Runner(_Pattern(pattern), sp, twin, rt_priority=0, status=False, real_time=False).run()
     # the rule on the commands sent (one beyond the limit is replaced by the safe output, 0)
     assert saturation_trips([x if abs(x) <= 2.0 else 0.0 for x in pattern], 2.0, 50) == trips
     if trips is None:
@@ -118,7 +120,8 @@ def test_saturation_rule(pattern, trips):
 def test_open_loop_counts_saturation_but_is_not_stopped_by_it(tmp_path):
     # the setpoint is the command: held at the limit on purpose, it is counted, and runs out
     sp = parse_setpoint("step:2", 0.2, 1e-3)
-    stats = Runner(OpenLoop(2.0, 1e-3), sp, LiveTwin(settle_s=0.0), rt_priority=0, status=False).run()
+    twin = LiveTwin(settle_s=0.0)  # counts of samples: without the clock
+    stats = Runner(OpenLoop(2.0, 1e-3), sp, twin, rt_priority=0, status=False, real_time=False).run()
     assert stats["stop"]["exit_code"] == EXIT_COMPLETED
     assert stats["counts"]["saturated"] == 200 and stats["max_saturation_ms"] is None
 

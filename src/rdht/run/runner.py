@@ -9,7 +9,9 @@ Two I/O back ends share one per-sample path:
   answer is as prompt as every other;
 - ``twin[:HOSE_CM]``, runner-clocked: the digital twin (:class:`rdht.twin.live.LiveTwin`)
   ticked in real time, behaving as the device does (it applies the last command at its next
-  tick, so a dry run has the link's one-tick delay too).
+  tick, so a dry run has the link's one-tick delay too). Without the clock (``real_time``
+  False) the twin is ticked as fast as the loop computes: the same samples, commands and log
+  in simulated time, for a run whose timing is not the question.
 
 Lost samples: the controller's discrete time advances once per sample period. For each
 sample missing before a newer one, the controller is stepped with the last measurement held
@@ -348,6 +350,11 @@ class Runner:
         the samples at the limit until the command has stayed within it for as long.
     stats_path : str, optional
         Statistics JSON to write at the end (atomically, after the log).
+    real_time : bool
+        Twin: True (default) ticks it once per period on the clock; False ticks it as fast as
+        the loop computes (the same samples, commands and log but the latency column; no
+        period jitter or late answers are recorded, as there is no period to keep). A UDP run
+        is clocked by its device: True only.
     """
 
     def __init__(
@@ -363,6 +370,7 @@ class Runner:
         connect_timeout_s: float = 10.0,
         max_saturation_s: float = 0.05,
         stats_path=None,
+        real_time: bool = True,
     ) -> None:
         if not (watchdog_s > 0 and math.isfinite(watchdog_s)):
             raise InputError(f"watchdog_s must be a finite number > 0, got {watchdog_s!r}")
@@ -373,6 +381,8 @@ class Runner:
         for name, value in (("watchdog_s", watchdog_s), ("connect_timeout_s", connect_timeout_s)):
             if value > MAX_WAIT_S:
                 raise InputError(f"{name} must be at most {MAX_WAIT_S:g} s, got {value!r}")
+        if not real_time and isinstance(link, UdpLink):
+            raise InputError("real_time must be True for a UDP link: its device keeps the clock")
         if abs(setpoint.dt_s - law.dt) > 1e-12:
             raise InputError(f"the setpoint is sampled at {setpoint.dt_s!r} s, the control law runs at {law.dt!r} s")
         peak = float(np.max(np.abs(setpoint.values)))
@@ -392,6 +402,7 @@ class Runner:
         # samples at the limit that stop the run; open loop: never (the setpoint is the command)
         self.max_saturated = max(1, math.ceil(self.max_saturation_s / self.dt - 1e-9)) if law.closed_loop else 0
         self.rt_priority = int(rt_priority)
+        self.real_time = bool(real_time)
         self.status = sys.stderr.isatty() if status is None else bool(status)
         self.io_text = io_text
         self.stats_path = None if stats_path is None else str(stats_path)
@@ -669,9 +680,12 @@ class Runner:
                 self._last = (dev, last_seq)
 
     def _loop_twin(self) -> dict:
-        """Runner-clocked: tick the twin once per period, in real time."""
+        """Runner-clocked: tick the twin once per period, in real time (or, without the
+        clock, one tick after the other)."""
         twin = self.link
-        print(f"rdht run: running on {self.io_text or 'the twin'} in real time", file=sys.stderr, flush=True)
+        paced = self.real_time
+        how = "in real time" if paced else "without the clock (simulated time)"
+        print(f"rdht run: running on {self.io_text or 'the twin'} {how}", file=sys.stderr, flush=True)
         clock = time.perf_counter_ns
         sleep = time.sleep
         body = _SampleBody(self)
@@ -687,18 +701,18 @@ class Runner:
                 if self._signal:
                     k -= 1
                     return self._signal_stop()
-                wait = t_sched - clock()
-                if wait > 0:
-                    sleep(wait * 1e-9)
-                t_wake = clock()
-                jit((t_wake - t_sched) * 1e-3)
+                if paced:
+                    wait = t_sched - clock()
+                    if wait > 0:
+                        sleep(wait * 1e-9)
+                    jit((clock() - t_sched) * 1e-3)
                 tp, to = twin.tick(u_prev)  # the tick: measure, then hold the last command
                 t_rx = clock()
                 u, fault = command(k, tp)
                 u_prev = u
                 t_tx = clock()
                 t_sched += period
-                if t_tx > t_sched:  # answered after the next tick was due
+                if paced and t_tx > t_sched:  # answered after the next tick was due
                     late += 1
                 stop = answered(k, k, tp, to, u, fault, t_tx - t_rx)
                 if stop is not None:
@@ -779,7 +793,7 @@ class Runner:
             "saturated_fraction": c["saturated"] / answered,
             "latency_us": self.latency.percentiles(),
             "compute_us": self.compute.percentiles(),
-            "period_jitter_us": None if udp else self.jitter.percentiles(),
+            "period_jitter_us": None if udp else self.jitter.percentiles(),  # None without the clock: nothing added
             "realtime": rt.as_dict(),
             "log": self.log.path,
         }
