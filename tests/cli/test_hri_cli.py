@@ -30,13 +30,14 @@ def chirp_log(ctl, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def twin_report(ctl):
-    """``rdht hri CTL --json --grid 3``: the report on the twin's own output side (read by the
-    tests that compare a file's output side with it)."""
+def twin_report(ctl, tmp_path_factory):
+    """``rdht hri CTL --json --grid 3 --plot hri.png``: the report on the twin's own output side
+    (read by the tests that compare a file's output side with it) and its plot's path."""
+    png = tmp_path_factory.mktemp("hri_plot") / "hri.png"
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        assert main(["hri", ctl, "--json", "--grid", "3"]) == 0
-    return json.loads(out.getvalue())
+        assert main(["hri", ctl, "--json", "--grid", "3", "--plot", str(png)]) == 0
+    return json.loads(out.getvalue()), png
 
 
 def _error(capsys):
@@ -45,13 +46,13 @@ def _error(capsys):
     return err[0]
 
 
-def test_json_has_the_issue_keys(ctl, capsys, tmp_path):
-    png = tmp_path / "hri.png"
-    assert main(["hri", ctl, "--json", "--grid", "5", "--plot", str(png)]) == 0
-    d = json.loads(capsys.readouterr().out)
+def test_json_has_the_issue_keys(twin_report):
+    # the fixture's report: a 3 x 3 grid (of stiffness and damping, at two inertias) is as
+    # much a grid of the JSON as a larger one
+    d, png = twin_report
     for key in ("passive", "min_real_part", "non_passive_band_hz", "stable_region", "zwidth"):
         assert key in d
-    assert len(d["stable_region"]) == 5 * 5 * 2
+    assert len(d["stable_region"]) == 3 * 3 * 2
     p = d["stable_region"][0]
     assert set(p) == {"stiffness_nm_per_rad", "damping_nms_per_rad", "inertia_kgm2", "stable"}
     assert {z["damping_nms_per_rad"] for z in d["zwidth"]} >= {0.0}
@@ -130,7 +131,7 @@ def test_plant_file_and_output_side_file(ctl, twin_report, tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert "side.json" in out["source"] and "plant.json" in out["source"]
     # more damping at the output than the twin's viscous 0.02: the effective damping is higher
-    assert out["min_real_part"] > twin_report["min_real_part"]
+    assert out["min_real_part"] > twin_report[0]["min_real_part"]
     side.write_text(json.dumps({**d, "stiffnes": 1.0}))
     assert main(["hri", ctl, "--output-side", str(side)]) == 2
     assert "unknown key 'stiffnes'" in _error(capsys)
@@ -168,8 +169,8 @@ def test_output_side_file_with_the_motor_side_is_the_twins(ctl, twin_report, tmp
     side.write_text(json.dumps(d))
     assert main(["hri", ctl, "--output-side", str(side), "--json", "--grid", "3"]) == 0
     from_file = json.loads(capsys.readouterr().out)
-    assert from_file["min_real_part"] == twin_report["min_real_part"]
-    assert from_file["stable_region"] == twin_report["stable_region"]
+    assert from_file["min_real_part"] == twin_report[0]["min_real_part"]
+    assert from_file["stable_region"] == twin_report[0]["stable_region"]
     del d["motor_inertia_kgm2"]
     side.write_text(json.dumps(d))
     assert main(["hri", ctl, "--output-side", str(side)]) == 2
