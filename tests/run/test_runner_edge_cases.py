@@ -57,7 +57,7 @@ def _lockstep_device(port, stride, out):
     """A device: sends seq 0, ``stride``, 2 ``stride``, ... (every 50 ms until the runner's loop
     answers the first, what queued before the loop being discarded), then in lockstep, its seq
     advancing by ``stride`` (2: every other measurement lost), until the safe stop comes; keeps
-    every datagram, the stop's copies too."""
+    every datagram, the stop's copies too (all that came by the end of the run)."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     seq = 0
@@ -75,9 +75,11 @@ def _lockstep_device(port, stride, out):
         while out["got"][-1][3] != FLAG_STOP:
             sock.sendto(measurement(out["got"][-1][1] + stride, 0.0), ("127.0.0.1", port))
             out["got"].append(struct.unpack("<4sIdI", sock.recvfrom(64)[0]))
-        # the stop's copies are sent one after the other, without a measurement between; any
-        # copy beyond them would come as promptly
-        sock.settimeout(0.2)
+        # the stop's copies are sent one after the other, without a measurement between: once
+        # the run has returned, every datagram it sent is queued here (loopback delivers a
+        # datagram within its sendto), any copy beyond them too
+        out["done"].wait(20.0)  # a bound, not a measurement
+        sock.setblocking(False)
         while True:
             out["got"].append(struct.unpack("<4sIdI", sock.recvfrom(64)[0]))
     except (TimeoutError, OSError):

@@ -143,12 +143,13 @@ def test_the_open_loop_limit_has_the_controllers_bound(capsys):
 def test_nothing_listening_ends_at_the_connect_timeout(tmp_path, capsys):
     stats_path = tmp_path / "stats.json"
     argv = ["run", "--open-loop", "--io", "udp:127.0.0.1:0", "--setpoint", "step:1", "--duration", "1"]
-    argv += ["--connect-timeout", "0.3", "--rt-priority", "0", "--stats-json", str(stats_path)]
+    # nothing will come: the run waits out the timeout whatever its length, a short one here
+    argv += ["--connect-timeout", "0.1", "--rt-priority", "0", "--stats-json", str(stats_path)]
     assert main(argv) == EXIT_NO_DEVICE
     stats = json.loads(stats_path.read_text())
-    assert stats["stop"]["reason"] == "connect_timeout" and stats["connect_timeout_s"] == 0.3
+    assert stats["stop"]["reason"] == "connect_timeout" and stats["connect_timeout_s"] == 0.1
     assert stats["counts"]["samples"] == 0 and stats["final_command"] is None
-    assert "stop: connect_timeout (exit 6): no measurement from the device within 0.3 s" in capsys.readouterr().out
+    assert "stop: connect_timeout (exit 6): no measurement from the device within 0.1 s" in capsys.readouterr().out
 
 
 def test_the_connect_timeout_default_is_documented():
