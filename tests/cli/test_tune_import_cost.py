@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import subprocess
 import sys
 
@@ -72,7 +73,11 @@ def imports(tmp_path_factory):
     ``python -X importtime`` process running them all in turn, then the two designs."""
     tmp = tmp_path_factory.mktemp("imports")
     commands = {k: [a.format(tmp=tmp) for a in argv] for k, argv in _COMMANDS.items()}
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    # the FMU's C compiler is a stand-in that writes the (empty) library where cc would: what is
+    # checked here is what rdht imports, which does not depend on what the compiler does in its
+    # own process (the compiled FMU, simulated, is tests/export's)
+    cc = shlex.join(["sh", "-c", 'while [ "$1" != -o ]; do shift; done; : > "$2"'])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), "CC": cc}
     out = subprocess.run(
         [sys.executable, "-X", "importtime", "-c", _SCRIPT, json.dumps(commands)],
         capture_output=True,
