@@ -793,7 +793,7 @@ class Runner:
             "saturated_fraction": c["saturated"] / answered,
             "latency_us": self.latency.percentiles(),
             "compute_us": self.compute.percentiles(),
-            "period_jitter_us": None if udp else self.jitter.percentiles(),  # None without the clock: nothing added
+            "period_jitter_us": None if udp else self.jitter.percentiles(),  # None without the clock (none added)
             "realtime": rt.as_dict(),
             "log": self.log.path,
         }
