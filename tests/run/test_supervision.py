@@ -105,7 +105,9 @@ class _Pattern(FakeLaw):
 )
 def test_saturation_rule(pattern, trips):
     sp = parse_setpoint("step:0", 0.2, 1e-3)
-    stats = Runner(_Pattern(pattern), sp, LiveTwin(settle_s=0.0), rt_priority=0, status=False).run()
+    # the rule counts samples, not time: the twin without the clock (see tests/run/test_runner.py)
+    twin = LiveTwin(settle_s=0.0)
+    stats = Runner(_Pattern(pattern), sp, twin, rt_priority=0, status=False, real_time=False).run()
     # the rule on the commands sent (one beyond the limit is replaced by the safe output, 0)
     assert saturation_trips([x if abs(x) <= 2.0 else 0.0 for x in pattern], 2.0, 50) == trips
     if trips is None:
@@ -118,7 +120,8 @@ def test_saturation_rule(pattern, trips):
 def test_open_loop_counts_saturation_but_is_not_stopped_by_it(tmp_path):
     # the setpoint is the command: held at the limit on purpose, it is counted, and runs out
     sp = parse_setpoint("step:2", 0.2, 1e-3)
-    stats = Runner(OpenLoop(2.0, 1e-3), sp, LiveTwin(settle_s=0.0), rt_priority=0, status=False).run()
+    twin = LiveTwin(settle_s=0.0)  # counts of samples: without the clock
+    stats = Runner(OpenLoop(2.0, 1e-3), sp, twin, rt_priority=0, status=False, real_time=False).run()
     assert stats["stop"]["exit_code"] == EXIT_COMPLETED
     assert stats["counts"]["saturated"] == 200 and stats["max_saturation_ms"] is None
 
@@ -140,12 +143,13 @@ def test_the_open_loop_limit_has_the_controllers_bound(capsys):
 def test_nothing_listening_ends_at_the_connect_timeout(tmp_path, capsys):
     stats_path = tmp_path / "stats.json"
     argv = ["run", "--open-loop", "--io", "udp:127.0.0.1:0", "--setpoint", "step:1", "--duration", "1"]
-    argv += ["--connect-timeout", "0.3", "--rt-priority", "0", "--stats-json", str(stats_path)]
+    # nothing will come: the run waits out the timeout whatever its length, a short one here
+    argv += ["--connect-timeout", "0.1", "--rt-priority", "0", "--stats-json", str(stats_path)]
     assert main(argv) == EXIT_NO_DEVICE
     stats = json.loads(stats_path.read_text())
-    assert stats["stop"]["reason"] == "connect_timeout" and stats["connect_timeout_s"] == 0.3
+    assert stats["stop"]["reason"] == "connect_timeout" and stats["connect_timeout_s"] == 0.1
     assert stats["counts"]["samples"] == 0 and stats["final_command"] is None
-    assert "stop: connect_timeout (exit 6): no measurement from the device within 0.3 s" in capsys.readouterr().out
+    assert "stop: connect_timeout (exit 6): no measurement from the device within 0.1 s" in capsys.readouterr().out
 
 
 def test_the_connect_timeout_default_is_documented():
