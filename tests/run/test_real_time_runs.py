@@ -264,7 +264,7 @@ def scenario_device_given(tmp, ctl):
 def scenario_drop_then_kill(tmp, ctl, emu, port):
     """5 % of the datagrams dropped both ways for some 1500 samples, then the emulator is killed:
     the device is the process that goes away, the runner runs in this process. ``emu``, sending
-    to ``port``, was started before the run before it (it imports meanwhile)."""
+    to ``port``, was started with the module's other processes (it imports meanwhile)."""
     log, stats = tmp / "drop.csv", tmp / "drop.json"
     argv = _udp_argv(ctl, log, stats, "--setpoint", "step:1.0@0.3", "--duration", "60", io=f"udp:127.0.0.1:{port}")
     argv += ["--watchdog-ms", "200", "--rt-priority", "0", *CONNECT_TIMEOUT]
@@ -375,23 +375,18 @@ def _outcome(f, *args, **kwargs):
 def results(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("udp")
     ctl = write_ctl(tmp / "ctl.json")
-    emu = None
+    port = free_udp_port()
+    extra = {"drop": {"emu": Emulator(tmp, "drop", port, "--drop", "0.05", "--seed", "3"), "port": port}}
     try:
         with ThreadPoolExecutor(len(PROCESSES)) as ex:
             futures = {name: ex.submit(_outcome, f, tmp, ctl) for name, f in PROCESSES.items()}
             # meanwhile the in-process runs, one after the other in the main thread (the runner's
             # signal handlers are the main thread's)
-            out = {}
-            for name, f in IN_PROCESS.items():
-                if name == "silent":  # the drop run's emulator imports while this one waits
-                    port = free_udp_port()
-                    emu = Emulator(tmp, "drop", port, "--drop", "0.05", "--seed", "3")
-                kwargs = {"emu": emu, "port": port} if name == "drop" else {}
-                out[name] = _outcome(f, tmp, ctl, **kwargs)
+            out = {name: _outcome(f, tmp, ctl, **extra.get(name, {})) for name, f in IN_PROCESS.items()}
             out.update({name: fut.result() for name, fut in futures.items()})
     finally:
-        if emu is not None and emu.proc.poll() is None:  # its scenario failed before the kill
-            emu.proc.kill()
+        if extra["drop"]["emu"].proc.poll() is None:  # its scenario failed before the kill
+            extra["drop"]["emu"].proc.kill()
     return out
 
 
