@@ -126,6 +126,33 @@ def scenario_step(tmp, ctl):
     }
 
 
+def scenario_drop_then_kill(tmp, ctl):
+    """5 % of the datagrams dropped both ways for some 1500 samples, then the emulator is killed."""
+    port = free_udp_port()
+    emu = Emulator(tmp, "drop", port, "--drop", "0.05", "--seed", "3")
+    run, _port, log, stats = start_runner(
+        tmp,
+        "drop",
+        str(ctl),
+        "--setpoint",
+        "step:1.0@0.3",
+        "--duration",
+        "60",
+        "--watchdog-ms",
+        "200",
+        *CONNECT_TIMEOUT,
+        io=f"udp:127.0.0.1:{port}",
+    )
+    emu.started()
+    emu.wait_ticks(emu.tick + 1500)  # the loop listens: ticks from here on are its samples
+    emu.proc.kill()
+    t_kill = time.monotonic()
+    rc, _out, err = finish(run)
+    wall = time.monotonic() - t_kill
+    emu.wait()
+    return {"rc": rc, "err": err, "wall_s": wall, "stats": json.loads(stats.read_text()), "log": log}
+
+
 def _second_signals_while_writing(proc, directory):
     """SIGINT and SIGTERM in turn, sent as soon as a temporary file of the log, its sidecar or
     the statistics appears in ``directory`` (they are being written), and again while one is
@@ -188,8 +215,8 @@ def scenario_sigint(tmp, ctl):
 
 
 # -- scenarios with the runner in this process and the test as the device ------------------------
-def _udp_argv(ctl, log, stats, *args, io="udp:127.0.0.1:0"):
-    return ["run", str(ctl), "--io", io, "--log", str(log), "--stats-json", str(stats), *args]
+def _udp_argv(ctl, log, stats, *args):
+    return ["run", str(ctl), "--io", "udp:127.0.0.1:0", "--log", str(log), "--stats-json", str(stats), *args]
 
 
 def _lockstep(argv, stats, dev, other, device):
@@ -259,27 +286,6 @@ def scenario_device_given(tmp, ctl):
         return answers, dev.answer()
 
     return {**_lockstep(argv, tmp / "given.json", dev, other, device), "device": f"{host}:{dport}"}
-
-
-def scenario_drop_then_kill(tmp, ctl, emu, port):
-    """5 % of the datagrams dropped both ways for some 1500 samples, then the emulator is killed:
-    the device is the process that goes away, the runner runs in this process. ``emu``, sending
-    to ``port``, was started with the module's other processes (it imports meanwhile)."""
-    log, stats = tmp / "drop.csv", tmp / "drop.json"
-    argv = _udp_argv(ctl, log, stats, "--setpoint", "step:1.0@0.3", "--duration", "60", io=f"udp:127.0.0.1:{port}")
-    argv += ["--watchdog-ms", "200", "--rt-priority", "0", *CONNECT_TIMEOUT]
-    killed = []
-
-    def device(_port):
-        emu.started()
-        emu.wait_ticks(emu.tick + 1500)  # the loop listens: ticks from here on are its samples
-        emu.proc.kill()
-        killed.append(time.monotonic())
-
-    rc, err, _ = run_in_process(argv, device)
-    wall = time.monotonic() - killed[0]
-    emu.wait()
-    return {"rc": rc, "err": err, "wall_s": wall, "stats": json.loads(stats.read_text()), "log": log}
 
 
 def scenario_device_silent(tmp, ctl):
@@ -352,6 +358,7 @@ def scenario_chirp(tmp, ctl):
 
 PROCESSES = {
     "step": scenario_step,
+    "drop": scenario_drop_then_kill,
     "sigint": scenario_sigint,
     "adapt": scenario_adapt,
 }
@@ -359,14 +366,13 @@ IN_PROCESS = {
     "scripted": scenario_scripted,
     "given": scenario_device_given,
     "silent": scenario_device_silent,
-    "drop": scenario_drop_then_kill,
     "chirp": scenario_chirp,
 }
 
 
-def _outcome(f, *args, **kwargs):
+def _outcome(f, *args):
     try:
-        return f(*args, **kwargs)
+        return f(*args)
     except Exception as exc:  # reported by the test of that scenario
         return exc
 
@@ -375,18 +381,12 @@ def _outcome(f, *args, **kwargs):
 def results(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("udp")
     ctl = write_ctl(tmp / "ctl.json")
-    port = free_udp_port()
-    extra = {"drop": {"emu": Emulator(tmp, "drop", port, "--drop", "0.05", "--seed", "3"), "port": port}}
-    try:
-        with ThreadPoolExecutor(len(PROCESSES)) as ex:
-            futures = {name: ex.submit(_outcome, f, tmp, ctl) for name, f in PROCESSES.items()}
-            # meanwhile the in-process runs, one after the other in the main thread (the runner's
-            # signal handlers are the main thread's)
-            out = {name: _outcome(f, tmp, ctl, **extra.get(name, {})) for name, f in IN_PROCESS.items()}
-            out.update({name: fut.result() for name, fut in futures.items()})
-    finally:
-        if extra["drop"]["emu"].proc.poll() is None:  # its scenario failed before the kill
-            extra["drop"]["emu"].proc.kill()
+    with ThreadPoolExecutor(len(PROCESSES)) as ex:
+        futures = {name: ex.submit(_outcome, f, tmp, ctl) for name, f in PROCESSES.items()}
+        # meanwhile the in-process runs, one after the other in the main thread (the runner's
+        # signal handlers are the main thread's)
+        out = {name: _outcome(f, tmp, ctl) for name, f in IN_PROCESS.items()}
+        out.update({name: fut.result() for name, fut in futures.items()})
     return out
 
 
