@@ -10,7 +10,6 @@ import zipfile
 
 import pytest
 import studio_fixtures
-from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.by import By
 from selenium.webdriver.common.keys import Keys
 from studio_fixtures import browser_fixture, measured_dir_fixture, open_page, rdht, settled, studio_fixture, wait_for  # noqa: F401 (pytest fixtures)
@@ -64,6 +63,14 @@ def test_page_loads_with_the_plant_file(page, measured_dir):
         n = page.execute_script(f"return document.querySelectorAll('#plot-{plot} path').length")
         assert n >= 1, plot
     assert path_d(page, "plant_mag", "#c0392b")  # measured points
+    # a design's plots, redrawn on the settled page, each in its box's pixels (the widths are
+    # read for the five before any is redrawn)
+    widths = page.execute_script(
+        "drawDesign();"
+        "return ['cl_mag', 'cl_phase', 'd_mag', 'sp_step', 'd_step'].map((k) => studio.plots[k].svg)"
+        ".map((s) => [s.viewBox.baseVal.width, Math.max(200, Math.round(s.clientWidth))])"
+    )
+    assert all(drawn == box for drawn, box in widths), widths
     # the numbers are rdht tune's for the defaults (25 Hz, 0.7071, smith, 1 ms)
     out = studio_fixtures.tune_json(
         measured_dir, "--target-freq-hz", "25", "--target-zeta", "0.7071", "--structure", "smith"
@@ -78,6 +85,10 @@ def test_page_loads_with_the_plant_file(page, measured_dir):
 
 
 def test_moving_the_target_slider_updates_plots_and_numbers(page, measured_dir):
+    # imported here: the pointer actions' modules are the one heavy part of selenium's
+    # imports, and each test process collects this module whether it runs it or not
+    from selenium.webdriver.common.action_chains import ActionChains
+
     kp0 = cell(page, "kp")
     bode0 = path_d(page, "cl_mag", "#1f5fa8")
     step0 = path_d(page, "sp_step", "#1f5fa8")
@@ -133,28 +144,31 @@ def test_a_target_at_the_plant_frequency_warns(page, measured_dir):
     assert "natural frequency" in text
 
 
-@pytest.mark.parametrize(
-    ("field", "value", "reason"),
-    [
-        ("target_zeta", "20", r"target_zeta must lie in \[0.1, 10\], got 20"),
-        ("target_freq_hz", "600", r"below the Nyquist frequency 500 Hz"),
-        ("dt_ms", "0", r"dt_ms must lie in \[0.001, 1000\] ms, got 0"),
-        ("torque_limit_nm", "-1", r"torque_limit_nm must lie in \(0, 1e\+09\] Nm, got -1"),
-    ],
-)
-def test_a_typed_value_out_of_range_is_refused_in_place(page, field, value, reason):
+#: each field, a value out of its range, the reason the page shows beside it, and a good value
+REFUSED = [
+    ("target_zeta", "20", r"target_zeta must lie in \[0.1, 10\], got 20", "0.8"),
+    ("target_freq_hz", "600", r"below the Nyquist frequency 500 Hz", "22"),
+    ("dt_ms", "0", r"dt_ms must lie in \[0.001, 1000\] ms, got 0", "1"),
+    ("torque_limit_nm", "-1", r"torque_limit_nm must lie in \(0, 1e\+09\] Nm, got -1", "10"),
+]
+
+
+def test_a_typed_value_out_of_range_is_refused_in_place(page):
+    """Each field in turn, on one page: the refusal of each is undone by its good value (checked)
+    before the next, so each starts from a page with no refused field, as on a fresh one."""
     import re
 
-    before = page.execute_script("return JSON.stringify(window.studio.design.settings)")
-    type_into(page, field, value)
-    msg = page.find_element(By.ID, f"{field}-reason").text
-    assert re.search(reason, msg), msg
-    assert "bad" in page.find_element(By.ID, field).get_attribute("class")
-    # nothing was redesigned
-    assert page.execute_script("return JSON.stringify(window.studio.design.settings)") == before
-    # a good value clears the refusal
-    type_into(page, field, {"target_zeta": "0.8", "target_freq_hz": "22", "dt_ms": "1", "torque_limit_nm": "10"}[field])
-    assert page.find_element(By.ID, f"{field}-reason").text == ""
+    for field, value, reason, good in REFUSED:
+        before = page.execute_script("return JSON.stringify(window.studio.design.settings)")
+        type_into(page, field, value)
+        msg = page.find_element(By.ID, f"{field}-reason").text
+        assert re.search(reason, msg), (field, msg)
+        assert "bad" in page.find_element(By.ID, field).get_attribute("class"), field
+        # nothing was redesigned
+        assert page.execute_script("return JSON.stringify(window.studio.design.settings)") == before, field
+        # a good value clears the refusal
+        type_into(page, field, good)
+        assert page.find_element(By.ID, f"{field}-reason").text == "", field
 
 
 def test_save_writes_the_ctl_json_rdht_tune_writes(page, measured_dir):

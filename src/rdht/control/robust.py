@@ -56,7 +56,6 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import ss2tf
 
 from rdht import _validate
 from rdht.control import structures
@@ -342,6 +341,12 @@ def design_index(
     target cannot be designed (no design, so nothing certified): what a target scan and an
     adaptive supervisor compare with 1 / safety, from the kept Q F of :func:`design_weight`."""
     f, bound = _full_bound(err, dt_s, beyond_band_error)
+    return _index_on(f, bound, model, target_freq_hz, target_zeta, dt_s, structure, options)
+
+
+def _index_on(f, bound, model, target_freq_hz, target_zeta, dt_s, structure, options) -> float:
+    """:func:`design_index` with the bound on its grid ``f`` already formed (:func:`_full_bound`,
+    the same for every target of a scan)."""
     qf = design_weight(model, target_freq_hz, target_zeta, dt_s, f, structure, options)
     return math.inf if qf is None else float(np.max(np.abs(qf) * bound))
 
@@ -479,11 +484,10 @@ def max_target(
     if not (0 < lo < hi):
         raise ValueError(f"search_hz must be (low, high) with 0 < low < high, got {search_hz!r}")
 
+    f, bound = _full_bound(err, dt_s, beyond_band_error)  # design_index's, formed once for the scan
+
     def ok(wt: float) -> bool:
-        index = design_index(
-            err, model, wt, target_zeta, dt_s, structure=structure, beyond_band_error=beyond_band_error, options=options
-        )
-        return index * safety <= 1.0
+        return _index_on(f, bound, model, wt, target_zeta, dt_s, structure, options) * safety <= 1.0
 
     cache: dict = {}
 
@@ -579,6 +583,8 @@ class LinearPlant:
     def sampled_q(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(num, den) in ascending q = 1/z of the exact ZOH sampling, fractional delay kept
         (the same modified z-transform as :class:`rdht.model.plant.DiscretePlant`)."""
+        from scipy.signal import ss2tf  # scipy only for a plant richer than (2)
+
         ratio = self.delay_s / dt_s
         d = math.floor(ratio + 1e-12)
         eps = max(0.0, ratio - d) * dt_s
