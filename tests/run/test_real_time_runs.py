@@ -310,12 +310,12 @@ def scenario_device_silent(tmp, ctl):
 
 # -- on the twin in real time --------------------------------------------------------------------
 ADAPT_PLANT = PlantModel(32.77, 0.089, 3.086e-3)  # the twin's own identification (sampled)
-# the delay step of the --adapt run and the run's end: 2 s on either side of the step (a 1 s
-# window wholly before it and, after it, the two estimates in a row that confirm a move this
-# large, then a 1 s window wholly after the design change). Not shorter: the first update (the
-# one-tick link learnt) comes at 1.25 s, and a step closer to it has later windows span two
-# design changes, whose estimates then wander by more than the bounds below
-ADAPT_STEP_S, ADAPT_RUN_S = 2.0, 4.0
+# the delay step of the --adapt run and the run's end: 1.5 s before it (the estimator's first
+# 1 s window ends at 1 s, its first update, the one-tick link learnt, follows at 1.25 s: the
+# last window by the step, 0.5-1.5 s, is wholly before it) and 2 s after it (the two estimates
+# in a row that confirm a move this large, the second from a 1 s window wholly after the step,
+# then a 1 s window wholly after the design change)
+ADAPT_STEP_S, ADAPT_RUN_S = 1.5, 3.5
 
 
 def scenario_adapt(tmp, ctl):
