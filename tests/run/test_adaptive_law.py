@@ -1,5 +1,5 @@
 """rdht run --adapt's control law: the 1 ms path records and installs what the estimator posts
-(the estimator process beside the loop, end to end: tests/run/test_real_time_runs.py)."""
+(the estimator process beside the loop, end to end: tests/run/test_run_adapt.py)."""
 
 import numpy as np
 import pytest

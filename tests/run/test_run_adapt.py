@@ -1,11 +1,12 @@
-"""rdht run --adapt's bad input (the run end to end, on the twin with a scenario:
-tests/run/test_real_time_runs.py)."""
+"""rdht run --adapt end to end on the twin with a scenario, and its bad input."""
 
+import csv
 import json
 
 import pytest
 
 from rdht.cli import main
+from rdht.control.adaptive import LOG_COLUMNS
 from rdht.control.controller import TorqueController
 from rdht.model.plant import PlantModel
 
@@ -32,6 +33,47 @@ def _scenario(tmp_path, **change):
     p = tmp_path / "sc.json"
     p.write_text(json.dumps(d))
     return p
+
+
+def test_adapt_on_the_twin_follows_a_delay_step_and_reports(ctl_json, tmp_path):
+    # one run checks the estimator process beside the loop end to end: its estimates on the
+    # steady plant, the update after the step, the stats and the sidecar log. 2 s on either
+    # side of the step: a 1 s window wholly before it and, after it, the two estimates in a row
+    # that confirm a move this large, then a 1 s window wholly after the design change
+    log, stats = tmp_path / "run.csv", tmp_path / "stats.json"
+    args = f"run {ctl_json} --io twin:150 --scenario {_scenario(tmp_path)} --setpoint step:1@0.2 --duration 4"
+    args += f" --adapt --adapt-window 1.0 --adapt-dither 0.1 --log {log} --stats-json {stats} --rt-priority 0"
+    assert main(args.split()) == 0
+    st = json.loads(stats.read_text())
+    ad = st["adaptation"]
+    assert {"updates", "rejected", "fallbacks", "final_estimate"} <= set(ad)
+    fe = ad["final_estimate"]
+    assert fe["delay_includes_link"] is True
+    with open(tmp_path / "run.adapt.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == ad["estimates"] and set(rows[0]) == set(LOG_COLUMNS)
+    assert not [p.name for p in tmp_path.iterdir() if ".tmp" in p.name]  # no temporary file left
+    # before the step (the last window ending by 2.0 s: a loaded machine may have the estimator
+    # pass over some): the twin's command path (3.07 ms) plus the runner's one-tick link,
+    # ~4.1 ms, and its 32.7 Hz, to +/- 0.5 sample and 5 %
+    before = [r for r in rows if float(r["t_s"]) <= 2.0][-1]
+    assert before["informative"] == "1"
+    assert 3.6 < float(before["delay_ms_sampled"]) < 4.6
+    assert abs(float(before["freq_hz"]) / 32.7 - 1) < 0.05
+    # after it: + 2 ms, ~6.1 ms, to +/- 0.4 sample (1 s windows), and a design that has it
+    assert abs(fe["delay_ms_sampled"] - 6.1) < 0.4
+    assert ad["updates"] >= 1 and ad["fallbacks"] == 0
+    assert float(rows[-1]["design_delay_ms_sampled"]) > 5.0
+    # the estimator process's own use of the machine while the loop ran, its estimates within it
+    use = ad["estimator_process"]
+    assert 0.0 <= use["kernel_s"] <= use["cpu_s"] and ad["cpu_s"] <= use["cpu_s"] + 0.05  # rusage ticks
+    assert use["loop_s"] == pytest.approx(st["counts"]["samples"] * 1e-3)
+    assert use["core_fraction"] == pytest.approx(use["cpu_s"] / use["loop_s"])
+    # with the heap kept (glibc), an estimate reuses the pages of the one before: a few page
+    # faults per estimate, where a heap that is not kept faults in a thousand or more each time
+    assert ad["estimator_heap"] in ("kept", "unchanged")
+    if ad["estimator_heap"] == "kept":
+        assert use["minor_faults"] < 200 * ad["estimates"], use
 
 
 @pytest.mark.parametrize(

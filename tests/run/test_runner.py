@@ -1,6 +1,6 @@
 """The runner (rdht.run.runner) on the twin, in process: the I/O spec, the command guard, and
 stops by a signal or an error that write the log and say why (the cross-process paths are in
-tests/run/test_real_time_runs.py)."""
+tests/run/test_udp_device.py)."""
 
 import math
 import os

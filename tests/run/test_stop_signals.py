@@ -1,6 +1,6 @@
 """A stopped run keeps its log and statistics: a second signal while they are written is
 noted and changes nothing (here in process and deterministically; with real processes and real
-signals in tests/run/test_real_time_runs.py); outputs that would overwrite one another are
+signals in tests/run/test_udp_device.py); outputs that would overwrite one another are
 refused; a failed log write leaves no partial file."""
 
 import json

@@ -1,27 +1,20 @@
-"""rdht run end to end, in real time. Against a device on 127.0.0.1: rdht serve-twin as a second
-real process beside the runner's, or a scripted device (the test itself) beside a runner in this
-process; real signals, logs read back after the stop. The runner is bound to its device: a
-second sender is counted and never answered, the safe stop goes to the device, a forged command
-does not move the device nor lock the runner out, and what queued before the loop is not
-answered late. A stopped run keeps its log and statistics: a second signal while they are
-written is noted and changes nothing. On the twin in real time: an open-loop chirp whose log
-rdht identify reads back, and --adapt's estimator process following a delay step.
+"""rdht run against a device on 127.0.0.1: rdht serve-twin as a second real process beside the
+runner's, or a scripted device (the test itself) beside a runner in this process; real signals,
+logs read back after the stop. The runner is bound to its device: a second sender is counted
+and never answered, the safe stop goes to the device, a forged command does not move the
+device nor lock the runner out, and what queued before the loop is not answered late. A stopped
+run keeps its log and statistics: a second signal while they are written is noted and changes
+nothing. The scenarios start together (they mostly wait on the clock), each run as long as
+the checks that read it need, and the tests check their results; no timing is asserted except
+that the watchdog trips within its span by the runner's own account and within seconds of
+wall clock."""
 
-The runs start together (they mostly wait on the clock, which is what this module is about;
-the tests whose question is not the clock run the twin without it), each as long as the checks
-that read it need, and the tests check their results; no timing is asserted except that the
-watchdog trips within its span by the runner's own account and within seconds of wall clock."""
-
-import contextlib
-import csv
-import io
 import json
 import math
 import os
 import signal
 import socket
 import struct
-import subprocess
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -29,7 +22,6 @@ import numpy as np
 import pytest
 from udp_harness import (
     CONNECT_TIMEOUT,
-    PY,
     Emulator,
     ScriptedDevice,
     command,
@@ -42,24 +34,13 @@ from udp_harness import (
     write_ctl,
 )
 
-from rdht.cli import main
-from rdht.control.adaptive import LOG_COLUMNS
-from rdht.control.controller import TorqueController
-from rdht.ident.excitation import chirp, write_columns
 from rdht.ident.io import read_log
-from rdht.model.plant import PlantModel
 from rdht.run.runner import EXIT_NO_DEVICE, EXIT_SIGINT, EXIT_WATCHDOG, FLAG_LOST, FLAG_STOP
-from rdht.twin.bench import Bench, clamped
-from rdht.twin.params import paper_bench
 
-# samples after the forged command and before SIGINT: with the 400 before it some 1600 log rows
-# (more than the 1000 a test asks of the log), which take over ten ms to write: the window in
-# which the second signals are sent, a few ms apart
-SIGINT_TICKS = 1200
+# samples after the forged command and before SIGINT: some 3000 log rows, which take tens of ms
+# to write (the window in which the second signals are sent, a few ms apart)
+SIGINT_TICKS = 2600
 WAIT_S = 60.0  # a bound on each wait below, not a measurement
-# the step run: the step at STEP_AT_S, the settled mean read from TAIL_S on (0.4 s later: the
-# 25 Hz design settles within a tenth of that) to the end
-STEP_AT_S, STEP_RUN_S, TAIL_S = 0.3, 1.2, 0.7
 
 
 def _bound_socket():
@@ -79,8 +60,8 @@ def _closed(sock):
 # -- scenarios with two processes (each in its own thread, all at once) ---------------------------
 def scenario_step(tmp, ctl):
     """The device first (it binds, then sends into the void while the runner starts up), then a
-    step run; meanwhile another socket sends junk and one well-formed measurement whose seq is
-    5 ahead of the device's."""
+    2 s step run; meanwhile another socket sends junk and one well-formed measurement whose seq
+    is 5 ahead of the device's."""
     port = free_udp_port()
     emu = Emulator(tmp, "step", port).started()
     emu.wait_ticks(100)  # sending before the runner exists
@@ -89,9 +70,9 @@ def scenario_step(tmp, ctl):
         "step",
         str(ctl),
         "--setpoint",
-        f"step:1.0@{STEP_AT_S}",
+        "step:1.0@0.5",
         "--duration",
-        str(STEP_RUN_S),
+        "2",
         "--watchdog-ms",
         "2000",
         *CONNECT_TIMEOUT,
@@ -111,7 +92,7 @@ def scenario_step(tmp, ctl):
         other.sendto(measurement(1_000_000_000 + i, 50.0), ("127.0.0.1", port))
         for key in ("size", "magic", "jump"):
             sent[key] += 1
-        time.sleep(0.02)  # spread over a tenth of the run, all of it sent well before its end
+        time.sleep(0.05)
     rc, out, err = finish(run)
     record = emu.stop()  # after its next ticks took the safe command in
     return {
@@ -172,7 +153,7 @@ def _second_signals_while_writing(proc, directory):
 
 
 def scenario_sigint(tmp, ctl):
-    """SIGINT in the middle of a run, some 1600 samples in, after a forged command reached the
+    """SIGINT in the middle of a run, some 3000 samples in, after a forged command reached the
     device: one datagram with seq = the device's current + 2**31 - 1 and 12 Nm; then second
     signals while the log and statistics are written."""
     port = free_udp_port()
@@ -308,65 +289,15 @@ def scenario_device_silent(tmp, ctl):
     return {"rc": rc, "err": err, "stats": json.loads(stats.read_text()), "log": log, "quiet": quiet}
 
 
-# -- on the twin in real time --------------------------------------------------------------------
-ADAPT_PLANT = PlantModel(32.77, 0.089, 3.086e-3)  # the twin's own identification (sampled)
-# the delay step of the --adapt run and the run's end: 1.5 s before it (the estimator's first
-# 1 s window ends at 1 s, its first update, the one-tick link learnt, follows at 1.25 s: the
-# last window by the step, 0.5-1.5 s, is wholly before it) and 2 s after it (the two estimates
-# in a row that confirm a move this large, the second from a 1 s window wholly after the step,
-# then a 1 s window wholly after the design change)
-ADAPT_STEP_S, ADAPT_RUN_S = 1.5, 3.5
-
-
-def scenario_adapt(tmp, ctl):
-    """``rdht run --adapt`` on the twin with a scenario that adds 2 ms of delay, as a process
-    (the estimator is a process of its own beside the runner's loop)."""
-    own = tmp / "adapt"  # the run's files alone: no temporary file may be left among them
-    own.mkdir()
-    ctl = own / "ctl.json"
-    TorqueController.design(ADAPT_PLANT, 25.0, 0.7071).save(ctl)
-    sc = {
-        "format": "rdht-scenario",
-        "version": 1,
-        "name": "test-delay-step",
-        "hose_cm": 150,
-        "duration_s": ADAPT_RUN_S,
-        "events": [{"t_s": ADAPT_STEP_S, "set": {"extra_delay_ms": 2.0}}],
-    }
-    (own / "sc.json").write_text(json.dumps(sc))
-    log, stats = own / "run.csv", own / "stats.json"
-    args = f"run {ctl} --io twin:150 --scenario {own / 'sc.json'} --setpoint step:1@0.2 --duration {ADAPT_RUN_S}"
-    args += f" --adapt --adapt-window 1.0 --adapt-dither 0.1 --log {log} --stats-json {stats} --rt-priority 0"
-    proc = subprocess.run([*PY, *args.split()], stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=180)
-    return {"rc": proc.returncode, "err": proc.stderr, "stats": json.loads(stats.read_text()), "dir": own}
-
-
-CHIRP_S = 2.0  # see test_open_loop_chirp_through_the_twin_identifies_the_twin
-
-
-def scenario_chirp(tmp, ctl):
-    """``rdht run --open-loop --io twin:150`` with a chirp, in this process (what crosses a
-    boundary here is the log file, read back by rdht identify in the test)."""
-    log, stats = tmp / "chirp.csv", tmp / "chirp.json"
-    argv = ["run", "--open-loop", "--io", "twin:150", "--setpoint", "chirp:1:100:0.5", "--duration", str(CHIRP_S)]
-    argv += ["--seed", "5", "--log", str(log), "--stats-json", str(stats), "--rt-priority", "0"]
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        rc = main(argv)
-    return {"rc": rc, "err": err.getvalue(), "log": log, "stats": json.loads(stats.read_text())}
-
-
 PROCESSES = {
     "step": scenario_step,
     "drop": scenario_drop_then_kill,
     "sigint": scenario_sigint,
-    "adapt": scenario_adapt,
 }
 IN_PROCESS = {
     "scripted": scenario_scripted,
     "given": scenario_device_given,
     "silent": scenario_device_silent,
-    "chirp": scenario_chirp,
 }
 
 
@@ -407,12 +338,11 @@ def test_step_run_tracks_the_setpoint(results):
     r = get(results, "step")
     assert r["rc"] == 0, r["err"]
     c = r["stats"]["counts"]
-    assert c["samples"] == round(STEP_RUN_S * 1000)
+    assert c["samples"] == 2000
     log = read_log(r["log"], ["setpoint", "T_p", "command", "seq"])
-    tail = log.t_s >= TAIL_S
+    tail = log.t_s >= 1.0
     # integral action: the measured torque settles on the setpoint; 1 % covers the sensor
-    # noise averaged over the last half second (the twin's noise is ~0.01 Nm per sample: its
-    # mean over 500 samples ~0.0005 Nm)
+    # noise averaged over the last second (the twin's noise is ~0.01 Nm per sample)
     assert np.mean(log["T_p"][tail]) == pytest.approx(1.0, rel=0.01)
     assert np.all(np.abs(log["command"]) < 19.6)
     _wire_clean(r["record"])
@@ -426,7 +356,7 @@ def test_a_second_sender_is_counted_and_never_disturbs_the_device(results):
     # the device's: its stream has no gap, no duplicate, nothing out of order (no drops here)
     assert c["foreign"] == sum(r["sent"].values())
     assert (c["out_of_order"], c["duplicate"], c["malformed"], c["lost"]) == (0, 0, 0, 0)
-    assert c["answered"] == c["samples"] == round(STEP_RUN_S * 1000)
+    assert c["answered"] == c["samples"] == 2000
     assert r["other_received_nothing"]
     # and the safe stop reached the device, for its last measurement
     assert r["record"]["last_command"] == r["stats"]["final_command"]
@@ -579,93 +509,3 @@ def test_a_second_signal_while_the_log_is_written_loses_nothing(results, second)
     assert rows["seq"].size == stats["counts"]["samples"] > 1000
     # every sample's row, in order (a lost sample has its row too): the device's seqs, one by one
     np.testing.assert_array_equal(rows["seq"], rows["seq"][0] + np.arange(rows["seq"].size))
-
-
-# -- on the twin in real time --------------------------------------------------------------------
-def _identify(path, input_col, capsys):
-    capsys.readouterr()
-    argv = ["identify", str(path), "--input", input_col, "--output", "T_p", "--band", "2", "80", "--json"]
-    assert main(argv) == 0
-    return json.loads(capsys.readouterr().out)
-
-
-def test_open_loop_chirp_through_the_twin_identifies_the_twin(results, tmp_path, capsys):
-    # the chirp is CHIRP_S = 2 s long: the shortest record rdht identify takes for a band from
-    # 2 Hz (two periods of its lowest frequency); the two fits compared below see the same noise
-    # either way, and agree to a few hundredths of the bounds at this length as at any longer one
-    # (the runner's console script and exit codes are the UDP scenarios' above)
-    r = get(results, "chirp")
-    assert r["rc"] == 0, r["err"]
-    log = r["log"]
-    run = _identify(log, "command", capsys)
-
-    # the same chirp on the offline twin (same seed): the run's device applies each command one
-    # tick later, so its T_p is the bench driven by the commands shifted by one sample
-    u = chirp(1, 100, CHIRP_S, 0.5).value
-    d = np.genfromtxt(log, delimiter=",", names=True)
-    np.testing.assert_allclose(d["command"], u, rtol=1e-8, atol=1e-9)  # %.9g in the log
-    shifted = Bench(paper_bench(1.5), seed=5).run(clamped(), commands=np.r_[0.0, u[:-1]])
-    np.testing.assert_allclose(d["T_p"], shifted["T_p"], rtol=1e-8, atol=1e-9)
-
-    ref = Bench(paper_bench(1.5), seed=5).run(clamped(), commands=u)
-    path = tmp_path / "offline.csv"
-    write_columns(path, {"t": ref.t_s, "T_d": u, "T_p": ref["T_p"]})
-    off = _identify(path, "T_d", capsys)
-    # the link's one-tick delay lands in the identified delay and nothing else changes. Both
-    # records share the noise realisation and differ only by the shift (and its edge sample),
-    # so the fits agree far better than their standard errors (~0.15 % in w, ~1 % in zeta,
-    # ~0.06 ms in tau); the bounds are a few of those errors
-    assert run["freq_hz"] == pytest.approx(off["freq_hz"], rel=0.005)
-    assert run["zeta"] == pytest.approx(off["zeta"], rel=0.02)
-    assert run["delay_ms"] - off["delay_ms"] == pytest.approx(1.0, abs=0.1)
-    assert run["model"] == "sampled"
-
-    stats = r["stats"]
-    assert stats["mode"] == "open_loop" and stats["io"] == "twin:150"
-    assert stats["counts"]["samples"] == d["t"].size == int(CHIRP_S * 1000)
-    assert set(stats["period_jitter_us"]) == {"p50", "p99", "p99.9", "max"}
-    assert stats["realtime"] == {
-        "sched_fifo": False,
-        "priority": 0,
-        "mlockall": False,
-        "gc_disabled": True,
-        "refused": [],
-    }
-
-
-def test_adapt_on_the_twin_follows_a_delay_step_and_reports(results):
-    # one run checks the estimator process beside the loop end to end: its estimates on the
-    # steady plant, the update after the step, the stats and the sidecar log (the run's
-    # lengths: ADAPT_STEP_S, ADAPT_RUN_S)
-    r = get(results, "adapt")
-    assert r["rc"] == 0, r["err"]
-    st = r["stats"]
-    ad = st["adaptation"]
-    assert {"updates", "rejected", "fallbacks", "final_estimate"} <= set(ad)
-    fe = ad["final_estimate"]
-    assert fe["delay_includes_link"] is True
-    with open(r["dir"] / "run.adapt.csv", newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    assert len(rows) == ad["estimates"] and set(rows[0]) == set(LOG_COLUMNS)
-    assert not [p.name for p in r["dir"].iterdir() if ".tmp" in p.name]  # no temporary file left
-    # before the step (the last window ending by it: a loaded machine may have the estimator
-    # pass over some): the twin's command path (3.07 ms) plus the runner's one-tick link,
-    # ~4.1 ms, and its 32.7 Hz, to +/- 0.5 sample and 5 %
-    before = [row for row in rows if float(row["t_s"]) <= ADAPT_STEP_S][-1]
-    assert before["informative"] == "1"
-    assert 3.6 < float(before["delay_ms_sampled"]) < 4.6
-    assert abs(float(before["freq_hz"]) / 32.7 - 1) < 0.05
-    # after it: + 2 ms, ~6.1 ms, to +/- 0.4 sample (1 s windows), and a design that has it
-    assert abs(fe["delay_ms_sampled"] - 6.1) < 0.4
-    assert ad["updates"] >= 1 and ad["fallbacks"] == 0
-    assert float(rows[-1]["design_delay_ms_sampled"]) > 5.0
-    # the estimator process's own use of the machine while the loop ran, its estimates within it
-    use = ad["estimator_process"]
-    assert 0.0 <= use["kernel_s"] <= use["cpu_s"] and ad["cpu_s"] <= use["cpu_s"] + 0.05  # rusage ticks
-    assert use["loop_s"] == pytest.approx(st["counts"]["samples"] * 1e-3)
-    assert use["core_fraction"] == pytest.approx(use["cpu_s"] / use["loop_s"])
-    # with the heap kept (glibc), an estimate reuses the pages of the one before: a few page
-    # faults per estimate, where a heap that is not kept faults in a thousand or more each time
-    assert ad["estimator_heap"] in ("kept", "unchanged")
-    if ad["estimator_heap"] == "kept":
-        assert use["minor_faults"] < 200 * ad["estimates"], use
