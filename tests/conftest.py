@@ -228,19 +228,21 @@ class _NumbaWarmUp:
 
     def _finish(self, timeout_s: float = 600.0) -> None:
         """Wait for every process (killed after ``timeout_s``), share the cache, write the marker."""
-        for proc in self.procs:
-            try:
-                proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-        if all(proc.returncode == 0 for proc in self.procs):
-            for root in self.warmed:
-                _stamp_warm(root)
-            for root, other in self.shared:
-                with contextlib.suppress(OSError):  # a read-only install: its tests compile on demand
-                    _share_numba_cache(root, other)
-        self.marker.touch()
+        try:
+            for proc in self.procs:
+                try:
+                    proc.wait(timeout=timeout_s)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+            if all(proc.returncode == 0 for proc in self.procs):
+                for root in self.warmed:
+                    _stamp_warm(root)
+                for root, other in self.shared:
+                    with contextlib.suppress(OSError):  # a read-only install: its tests compile on demand
+                        _share_numba_cache(root, other)
+        finally:  # whatever went wrong, the workers' gates open (they would otherwise wait it out)
+            self.marker.touch()
 
     def close(self) -> None:
         """Wait for the thread, then remove the neutral folder (and the marker in it)."""

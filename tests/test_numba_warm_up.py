@@ -44,8 +44,10 @@ def test_a_compilation_waits_for_the_warm_up_and_then_numba_is_as_before(tmp_pat
         thread.start()
     # held back (an open gate would have compiled and run it well within the wait, and started
     # the process: a failure here is a gate that lets one through; a slow machine can only hide it)
-    assert not done[0].wait(0.5) and not done[1].is_set()
-    marker.touch()
+    try:
+        assert not done[0].wait(0.5) and not done[1].is_set()
+    finally:  # the gate is this process's: a failed check must not leave it shut
+        marker.touch()
     assert done[0].wait(60.0) and done[1].wait(60.0)
     for thread in threads:
         thread.join()

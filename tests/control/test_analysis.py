@@ -509,3 +509,20 @@ def test_a_controllers_kept_loop_is_the_fresh_one_and_a_retune_forms_it_again():
     assert analysis._loop(ctl) is not kept
     assert analysis._loop(ctl).cn.tobytes() == loop_polynomials(ctl.pid, cfg.error_filter, cfg.predictor()).cn.tobytes()
     assert analysis._loop(ctl).cn.tobytes() != kept.cn.tobytes()
+
+
+def test_a_configuration_with_its_loop_formed_pickles_and_deep_copies_as_before():
+    """The kept loop (its memo holds a lock) is not part of a configuration's state: once a
+    stability test has formed it, the configuration still pickles and deep-copies, to an equal
+    configuration that forms its own loop again."""
+    import copy
+    import pickle
+
+    plant = PlantModel(32.0, 0.08, 3.25e-3)
+    ctl = TorqueController.design(plant, 25.0, 0.7, design_only=True)
+    assert analysis.is_stable(ctl, plant)
+    assert "loop" in ctl.config.__dict__
+    for other in (pickle.loads(pickle.dumps(ctl.config)), copy.deepcopy(ctl.config)):
+        assert other == ctl.config and "loop" not in other.__dict__
+        assert other.loop.cn.tobytes() == ctl.config.loop.cn.tobytes()
+    assert copy.deepcopy(ctl).config == ctl.config

@@ -160,6 +160,13 @@ class ControllerConfig:
             return None
         return self.model.discretize(self.pid.dt_s, delay=self.delay_handling)
 
+    def __getstate__(self) -> dict:
+        """The configuration's fields without its kept loop (formed again on demand), so that a
+        configuration pickles and deep-copies the same whether or not its loop was formed."""
+        state = dict(self.__dict__)
+        state.pop("loop", None)
+        return state
+
     @functools.cached_property
     def loop(self) -> LoopPolynomials:
         """The loop polynomials of this controller (its PID, predictor model and F), formed once

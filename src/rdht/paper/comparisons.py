@@ -323,8 +323,8 @@ def _cause_second_peak_p(r) -> str:
         f"The twin damps that mode only by the hose's friction, which barely damps it; the hose wall's viscoelastic "
         f"loss, which would, is {1e3 * t.hose_wall_loss_s:.2g} ms in this twin (0.7 ms keeps |P_p| below the tolerance "
         "at all three lengths, but its explicit update needs 8x the substeps; a standard-linear-solid wall of 1.3 ms / "
-        "1.3 ms keeps 4 substeps and the tolerance, but the twin runs 1.14x slower and its 1 m line converges only "
-        "to 2 %, README). A lighter link (above the 0-100 Hz "
+        "1.3 ms keeps 4 substeps and the tolerance, but costs the twin its run-time target and its 1 m line converges "
+        "only to 2 %, README). A lighter link (above the 0-100 Hz "
         "chirp) or a more damped link mode would lower the excess too, but then the robust certificate from that "
         "chirp would no longer bound the twin's onset (studies/second_resonance.py)"
     )

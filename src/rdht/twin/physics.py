@@ -308,7 +308,9 @@ def _wall_substeps(n_sub: int, dt: float, w2: float, beta: float, tau: float) ->
     full 1 + r (as an unpaired node has it). Either must keep h w inside the margin (h w <= 1.8)."""
     while True:
         h = dt / n_sub
-        if tau > 0.0:
+        # the kernel's test: a relaxation that underflows over the substep (tau far below h) is
+        # run as the Kelvin-Voigt wall, so it is sized as one
+        if tau > 0.0 and math.exp(-h / tau) > 0.0:
             r = beta * -math.expm1(-h / tau) / h
             ok = h * h * w2 * (1.0 if r <= 1.0 else 1.0 + r) <= 1.8**2
         else:
