@@ -352,9 +352,10 @@ class Runner:
         Statistics JSON to write at the end (atomically, after the log).
     real_time : bool
         Twin: True (default) ticks it once per period on the clock; False ticks it as fast as
-        the loop computes (the same samples, commands and log but the latency column; no
-        period jitter or late answers are recorded, as there is no period to keep). A UDP run
-        is clocked by its device: True only.
+        the loop computes (for a fixed law, the same samples, commands and log but the latency
+        column; an adaptive law's design updates arrive at its estimator's pace, so they land
+        on other samples; no period jitter or late answers are recorded, as there is no period
+        to keep). A UDP run is clocked by its device: True only.
     """
 
     def __init__(
