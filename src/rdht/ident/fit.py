@@ -144,6 +144,19 @@ def _poles(w, zeta):
     return -w * (zeta - r), -w * (zeta + r)
 
 
+def _continuous(s, freq_hz, zeta, delay_s, gain):
+    """The continuous (2) at ``s`` = 2 pi j f (the one arithmetic of :func:`response` and
+    :class:`_Response`)."""
+    w = 2 * np.pi * np.asarray(freq_hz, dtype=float)
+    return (
+        np.asarray(gain, dtype=float)
+        * w
+        * w
+        / (s * s + 2.0 * np.asarray(zeta, dtype=float) * w * s + w * w)
+        * np.exp(-s * np.asarray(delay_s, dtype=float))
+    )
+
+
 def response(f, freq_hz, zeta, delay_s, gain, model, dt=None):
     """Response of (2) at ``f`` (Hz), continuous or exactly ZOH-sampled at ``dt``; every
     parameter may be an array (broadcast against ``f`` on the last axis).
@@ -152,15 +165,7 @@ def response(f, freq_hz, zeta, delay_s, gain, model, dt=None):
     the package (closed form in :mod:`rdht.model.sampling`: no matrix exponential, no BLAS)."""
     f = np.asarray(f, dtype=float)
     if model == "continuous":
-        w = 2 * np.pi * np.asarray(freq_hz, dtype=float)
-        s = 2j * np.pi * f
-        return (
-            np.asarray(gain, dtype=float)
-            * w
-            * w
-            / (s * s + 2.0 * np.asarray(zeta, dtype=float) * w * s + w * w)
-            * np.exp(-s * np.asarray(delay_s, dtype=float))
-        )
+        return _continuous(2j * np.pi * f, freq_hz, zeta, delay_s, gain)
     params = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (freq_hz, zeta, delay_s, gain)))
     shape = np.broadcast_shapes(params[0].shape, f.shape)
     # one model per index of the leading axes (a parameter is constant along the last one)
@@ -199,15 +204,7 @@ class _Response:
     def __call__(self, freq_hz: float, zeta: float, delay_s: float, gain: float) -> np.ndarray:
         """The response at the fit's frequencies of (2) with these parameters."""
         if self.model == "continuous":
-            s = self._s
-            w = 2 * np.pi * np.asarray(freq_hz, dtype=float)
-            return (
-                np.asarray(gain, dtype=float)
-                * w
-                * w
-                / (s * s + 2.0 * np.asarray(zeta, dtype=float) * w * s + w * w)
-                * np.exp(-s * np.asarray(delay_s, dtype=float))
-            )
+            return _continuous(self._s, freq_hz, zeta, delay_s, gain)
         c = sampled_coefficients(float(freq_hz), float(zeta), float(delay_s), float(gain), self.dt)
         k = c.delay_samples + 1
         power = self._zi_powers.get(k)
