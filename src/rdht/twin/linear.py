@@ -69,8 +69,9 @@ def wall_groups(n: int) -> np.ndarray:
     return g
 
 
-def _derivative(p: np.ndarray, z: np.ndarray, u: float) -> tuple[np.ndarray, np.ndarray]:
-    """Time derivative of the linear state z and the outputs (T_p, T_o) at z."""
+def _derivative(p: np.ndarray, z: np.ndarray, u: float, groups: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Time derivative of the linear state z and the outputs (T_p, T_o) at z; ``groups`` is
+    :func:`wall_groups` for a standard-linear-solid wall (tau > 0), else None."""
     n = int(p[P.n_seg])
     pinned = p[P.pinned] > 0.0
     i_thm, i_wm, i_tm = 0, 1, 2
@@ -95,11 +96,11 @@ def _derivative(p: np.ndarray, z: np.ndarray, u: float) -> tuple[np.ndarray, np.
     beta = np.full(n + 1, p[P.beta_int])
     beta[0], beta[n] = p[P.beta_prox], p[P.beta_dist]
     # the hose wall: Kelvin-Voigt (tau = 0), or a standard linear solid whose relaxation
-    # (physics._interior_linear_solid) is one state per pair of interior nodes,
+    # (physics._lines_substep) is one state per pair of interior nodes,
     # ds/dt = (beta mean(dV/dt) - s) / tau, with p = (V + s) / C at both
-    tau, groups = p[P.tau_int], wall_groups(n)
+    tau = p[P.tau_int]
     wall = beta * inflow
-    if tau > 0.0:
+    if groups is not None:
         mean_inflow = groups @ inflow / groups.sum(axis=1)
         wall[1:n] = groups[:, 1:n].T @ z[i_s : i_s + groups.shape[0]]
     pr = (v + wall) / c
@@ -118,7 +119,7 @@ def _derivative(p: np.ndarray, z: np.ndarray, u: float) -> tuple[np.ndarray, np.
     if not pinned:
         d[i_y] = v_tip
         d[i_vy] = (f_lc - p[P.k_env] * y_tip - p[P.c_env] * v_tip) / p[P.m_tip]
-    if tau > 0.0:
+    if groups is not None:
         d[i_s : i_s + groups.shape[0]] = (beta[1] * mean_inflow - z[i_s : i_s + groups.shape[0]]) / tau
     return d, np.array([2 * aer * pr[n], b * f_lc])
 
@@ -129,15 +130,16 @@ def linear_model(
     """The linearised twin for what holds the tip (default: clamped, as :func:`physics.pack`)."""
     p = physics.pack(params, tip_mass_kg, tip_damping_n_s_m, tip_stiffness_n_m)
     n = int(p[P.n_seg])
-    n_wall = wall_groups(n).shape[0] if p[P.tau_int] > 0 else 0
+    groups = wall_groups(n) if p[P.tau_int] > 0 else None  # formed once for every column
+    n_wall = 0 if groups is None else groups.shape[0]
     nx = 3 + (2 * n + 1) + 2 + (0 if p[P.pinned] > 0 else 2) + n_wall
     a = np.zeros((nx, nx))
     c = np.zeros((2, nx))
     for i in range(nx):
         e = np.zeros(nx)
         e[i] = 1.0
-        a[:, i], c[:, i] = _derivative(p, e, 0.0)
-    bvec, _ = _derivative(p, np.zeros(nx), 1.0)
+        a[:, i], c[:, i] = _derivative(p, e, 0.0, groups)
+    bvec, _ = _derivative(p, np.zeros(nx), 1.0, groups)
     return LinearModel(a, bvec, c, params.transmission.command_delay_s, params.sample_period_s)
 
 
