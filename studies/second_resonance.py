@@ -82,18 +82,22 @@ def _model_error_row(params) -> str:
     return "|dM| max: " + ", ".join(parts)
 
 
-def _certificate_row(params, f1_hz: float) -> str:
-    """The certificate from the twin's 10 s chirp 0-f1_hz (seed 3, as the tests' twin check)."""
-    idn = beyond.identify_twin(Bench(params, seed=3), chirp_s=10.0, f1_hz=f1_hz)
+def _identified(params, f1_hz: float):
+    """The twin's 10 s chirp 0-f1_hz identified (seed 3, as the tests' twin check)."""
+    return beyond.identify_twin(Bench(params, seed=3), chirp_s=10.0, f1_hz=f1_hz)
+
+
+def _certificate_row(idn, f1_hz: float) -> str:
+    """The certificate of ``idn``, the identified chirp 0-f1_hz (:func:`_identified`)."""
     beyond_err = robust.default_beyond_band_error(idn.certificate.error)
     top = {st: idn.certificate.design(st).max_target.max_target_freq_hz for st in beyond.STRUCTURES}
     tops = ", ".join(f"{st} {v:.1f} Hz" for st, v in top.items())
     return f"chirp 0-{f1_hz:g} Hz: error assumed beyond it {beyond_err:.2f}; certified max w_t {tops}"
 
 
-def _onsets(params) -> str:
-    """The twin's onset per structure (the w_t sweep of ``rdht.paper.beyond``, 10-130 Hz)."""
-    plant = beyond.identify_twin(Bench(params, seed=3), chirp_s=10.0).fit.plant
+def _onsets(params, plant) -> str:
+    """The twin's onset per structure (the w_t sweep of ``rdht.paper.beyond``, 10-130 Hz) for the
+    design ``plant`` (the 0-100 Hz chirp's fit, :func:`_identified`)."""
     freqs = np.arange(10.0, 130.1, 2.5)
     parts = []
     for st in beyond.STRUCTURES:
@@ -163,8 +167,9 @@ def certificate_rows(cases) -> list[str]:
         rows.append(
             f"{label}: {what} (150 cm; link mode zeta {p.output.link_mode_damping_ratio:.3f}; {n_sub} substeps per sample)"
         )
-        rows += ["    " + _model_error_row(p), "    " + _certificate_row(p, 100.0)]
-        rows += ["    " + _certificate_row(p, 200.0), "    " + _onsets(p)]
+        idn = _identified(p, 100.0)  # the certificate's chirp and the onsets' design model
+        rows += ["    " + _model_error_row(p), "    " + _certificate_row(idn, 100.0)]
+        rows += ["    " + _certificate_row(_identified(p, 200.0), 200.0), "    " + _onsets(p, idn.fit.plant)]
     return rows
 
 
