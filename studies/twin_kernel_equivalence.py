@@ -5,14 +5,18 @@ a git revision, beside the revision's own runs with every command moved by one u
 configuration whose runs a one-ulp change already moves (the tip slack, the lines unloading to
 zero pressure, a loop near its stability limit) cannot tell rounding from a change, and is shown
 apart. On the others, a kernel that only reassociates arithmetic stays within the one-ulp
-perturbation's own difference.
+perturbation's own difference. Beside it, the exact check: each run's logged channels hashed
+(sha256) and compared bit for bit, also for the per-tick paths (software in the loop: a controller
+outside the compiled loop, stepped per tick; LiveTwin), and for every twin file given with
+``--twin`` (the same runs on that file's bench at each hose length).
 
-    python studies/twin_kernel_equivalence.py [--base main] [--seconds 3]
+    python studies/twin_kernel_equivalence.py [--base main] [--seconds 3] [--twin twin.json ...]
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import io
 import os
 import subprocess
@@ -33,8 +37,29 @@ from rdht.control.controller import TorqueController
 from rdht.ident.excitation import chirp
 from rdht.model.plant import PlantModel
 from rdht.twin import Bench, clamped, free_link, hand, imposed_motion
+from rdht.twin.live import LiveTwin
+from rdht.twin.twinfile import load
 
-out_path, seconds, eps = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
+out_path, seconds, eps, twin = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
+base_params = load(twin) if twin else None
+
+
+class Outside:
+    # a controller outside the compiled loop (software in the loop): the kernel's own, stepped
+    # per tick from Python, so Bench.run takes its per-tick path
+    def __init__(self, ctl):
+        self.ctl, self.dt = ctl, ctl.dt
+
+    def copy(self):
+        return Outside(self.ctl.copy())
+
+    def prime(self, command):
+        self.ctl.prime(command)
+
+    def step(self, setpoint, measurement):
+        return self.ctl.step(setpoint, measurement)
+
+
 table1 = {1.0: (40.86, 0.0994, 3.10e-3), 1.5: (32.02, 0.0831, 3.75e-3), 2.0: (28.35, 0.0898, 3.94e-3)}
 # the closed loops: the paper's design on its own hose, a slower one beyond Table I's lengths
 designs = {0.5: (1.0, 10.0), 1.0: (1.0, 25.0), 1.5: (1.5, 25.0), 2.0: (2.0, 25.0), 3.0: (2.0, 10.0)}
@@ -45,13 +70,20 @@ for hose, (plant_of, wt) in designs.items():
     f, z, d = table1[plant_of]
     ctl = TorqueController.design(PlantModel(freq_hz=f, zeta=z, delay_s=d), wt, math.sqrt(0.5))
     for noise in (True, False):
-        bench = Bench.with_hose(hose, seed=3, noise=noise)
+        params = base_params.with_hose(hose) if base_params else None
+        bench = Bench(params, seed=3, noise=noise) if params else Bench.with_hose(hose, seed=3, noise=noise)
         for name, make in conditions.items():
             cond = make(bench)
             for amp, bias in ((0.5, 0.0), (4.0, 1.0), (15.0, 0.0)):
                 u = chirp(0.0, 100.0, seconds, amp, bias=bias).value * (1.0 + eps)
                 runs = {"open": bench.run(cond, commands=u, settle_s=0.2),
                         "closed": bench.run(cond, controller=ctl, setpoint=u * (0.5 if amp < 10 else 1.0), settle_s=0.2)}
+                if amp == 4.0:  # the per-tick paths on one amplitude (they run in Python per tick)
+                    sp = u * 0.5
+                    runs["outside"] = bench.run(cond, controller=Outside(ctl), setpoint=sp, settle_s=0.2)
+                    live = LiveTwin(bench.params, cond, seed=3, noise=noise, settle_s=0.2)
+                    ticks = [(live.tick(float(c)), live.channels)[1] for c in u]
+                    runs["live"] = type("Log", (), {"channels": {c: np.array([t[c] for t in ticks]) for c in ticks[0]}})
                 for loop, log in runs.items():
                     for ch, v in log.channels.items():
                         out[f"{loop} {hose} m, noise {noise}, {name}, {amp} Nm/{ch}"] = v
@@ -59,10 +91,11 @@ np.savez(out_path, **out)
 """
 
 
-def _runs(pythonpath: Path, out: Path, seconds: float, eps: float) -> dict:
-    """The child's runs with the package under ``pythonpath``, as {configuration/channel: array}."""
+def _runs(pythonpath: Path, out: Path, seconds: float, eps: float, twin: str = "") -> dict:
+    """The child's runs with the package under ``pythonpath`` on the twin file ``twin`` (empty:
+    the embedded default), as {configuration/channel: array}."""
     env = dict(os.environ, PYTHONPATH=str(pythonpath))
-    subprocess.run([sys.executable, "-c", CHILD, str(out), str(seconds), str(eps)], env=env, check=True)
+    subprocess.run([sys.executable, "-c", CHILD, str(out), str(seconds), str(eps), twin], env=env, check=True)
     with np.load(out) as z:
         return {k: z[k] for k in z.files}
 
@@ -77,11 +110,39 @@ def _worst(a: dict, b: dict) -> dict:
     return rel
 
 
+def _digest(runs: dict) -> str:
+    """sha256 over every run's logged channels, in a fixed order."""
+    h = hashlib.sha256()
+    for key in sorted(runs):
+        h.update(key.encode())
+        h.update(np.ascontiguousarray(runs[key], dtype=float).tobytes())
+    return h.hexdigest()
+
+
+def _exact(name: str, base: dict, new: dict) -> None:
+    """Print whether ``new`` reproduces ``base`` bit for bit, else where it differs most."""
+    hb, hn = _digest(base), _digest(new)
+    if hb == hn:
+        print(f"{name}: bit-identical, {len(base)} logged channels (sha256 {hn[:16]})")
+        return
+    differ = [k for k in base if not np.array_equal(base[k], new[k])]
+    cfgs = sorted({k.rsplit("/", 1)[0] for k in differ})
+    rel = _worst(base, new)
+    worst = max(cfgs, key=lambda c: rel[c])
+    print(
+        f"{name}: NOT bit-identical: {len(cfgs)} of {len(rel)} configurations differ, largest relative"
+        f" difference {rel[worst]:.2e} ({worst})"
+    )
+
+
 def main() -> None:
     """Run both packages' configurations and print how far this tree's are from the revision's."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--base", default="main", help="git revision to compare against (default main)")
     ap.add_argument("--seconds", type=float, default=3.0, help="length of each run, s (default 3)")
+    ap.add_argument(
+        "--twin", action="append", default=[], help="a twin file whose runs are checked bit for bit too (repeatable)"
+    )
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -93,6 +154,16 @@ def main() -> None:
         base = _runs(tmp / "base" / "src", tmp / "base.npz", args.seconds, 0.0)
         ulp = _runs(tmp / "base" / "src", tmp / "ulp.npz", args.seconds, float(np.finfo(float).eps))
         new = _runs(ROOT / "src", tmp / "new.npz", args.seconds, 0.0)
+        files = {}
+        for i, path in enumerate(args.twin):
+            twin = str(Path(path).resolve())
+            files[path] = (
+                _runs(tmp / "base" / "src", tmp / f"base{i}.npz", args.seconds, 0.0, twin),
+                _runs(ROOT / "src", tmp / f"new{i}.npz", args.seconds, 0.0, twin),
+            )
+    _exact("the embedded default twin", base, new)
+    for path, (b, n) in files.items():
+        _exact(f"twin file {path}", b, n)
     own, change = _worst(base, ulp), _worst(base, new)
     calm = [c for c in own if own[c] < 1e-9]
     print(f"{len(calm)} of {len(own)} configurations move by < 1e-9 under a one-ulp change of the commands")
