@@ -100,7 +100,7 @@ PARAM_FIELDS = (
     # derived once here for the substep loop: current-loop decay per substep and its average
     # over the substep, h / I_seg,
     # 1 / (1 + h R_seg / I_seg), the hose wall's relaxation over a substep (exp(-h / tau) and
-    # beta (1 - exp(-h / tau)) / C_seg, see _lines_substep), cos and sin of the cogging compensation's phase error
+    # beta (1 - exp(-h / tau)) / C_seg, see _wall_lines_substep), cos and sin of the cogging compensation's phase error
     "decay",
     "decay_avg",
     "h_i",
@@ -301,7 +301,7 @@ def _wall_substeps(n_sub: int, dt: float, w2: float, beta: float, tau: float) ->
     A Kelvin-Voigt wall (``tau`` = 0) is an explicit damping, h beta w^2 <= 1. A standard linear
     solid's relaxation is exact; what it changes is the stiffness a substep sees, by the factor
     1 + r at most, r = beta (1 - exp(-h / tau)) / h, and only on modes with a mean inflow over
-    the wall's pairs of nodes (:func:`_lines_substep`): a mode of the discrete line at the
+    the wall's pairs of nodes (:func:`_wall_lines_substep`): a mode of the discrete line at the
     fraction x = sin^2(k pi / 2n) of its top frequency keeps about the fraction 1 - x of its
     mean, so its stiffness grows to x (1 + r (1 - x)) of the top mode's, which for r <= 1 is
     largest at the top mode itself (x = 1), unchanged. Above r = 1 the substep is sized for the
@@ -327,7 +327,7 @@ def initial_state(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _node_walls(s: np.ndarray, n: int) -> np.ndarray:
     """Each node's hose-wall relaxation pressure from the stored states ``s`` (Pa, one per pair
-    of interior nodes, at the pair's first node; see :func:`_lines_substep`)."""
+    of interior nodes, at the pair's first node; see :func:`_wall_lines_substep`)."""
     out = np.zeros(n + 1)
     for j in range(1, n):
         out[j] = s[j - (j - 1) % 2]
@@ -437,19 +437,47 @@ def _lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, p0, h_i, damp, ends, m
     from the pressure difference across it, friction implicit (``damp`` = 1 / (1 + h R / I),
     ``h_i`` = h / I). The pistons move ``w_in``, ``w_out`` (m^3/s) into side A's ends and out
     of side B's. ``ends`` = (1/C, beta) of the proximal and distal nodes, ``mid`` = (1/C, beta,
-    e, g) of the interior ones: their hose wall is Kelvin-Voigt where it has no relaxation
-    time (e = 0), else a standard linear solid.
+    e, g) of the interior ones, whose hose wall here is Kelvin-Voigt (no relaxation time, e = 0;
+    :func:`_wall_lines_substep` is the standard linear solid's). Returns the pressures (Pa) at
+    the proximal and distal nodes of A and B."""
+    ic_p, be_p, ic_d, be_d = ends
+    ic_i, be_i = mid[0], mid[1]
+    fa, fb = q_a[0], q_b[0]
+    xa, pa = _node(v_a[0], w_in - fa, c, be_p, ic_p, p0)
+    xb, pb = _node(v_b[0], -w_in - fb, c, be_p, ic_p, p0)
+    v_a[0], v_b[0] = xa, xb
+    pa0, pb0 = pa, pb
+    # p = max(0, p0 + (V + beta dV/dt) / C)
+    for j in range(1, n):
+        ga, gb = q_a[j], q_b[j]
+        xa, ya = _node(v_a[j], fa - ga, c, be_i, ic_i, p0)
+        xb, yb = _node(v_b[j], fb - gb, c, be_i, ic_i, p0)
+        v_a[j], v_b[j] = xa, xb
+        q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
+        q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
+        pa, pb, fa, fb = ya, yb, ga, gb
+    xa, ya = _node(v_a[n], fa - w_out, c, be_d, ic_d, p0)
+    xb, yb = _node(v_b[n], fb + w_out, c, be_d, ic_d, p0)
+    v_a[n], v_b[n] = xa, xb
+    q_a[n - 1] = (fa + h_i * (pa - ya)) * damp
+    q_b[n - 1] = (fb + h_i * (pb - yb)) * damp
+    return pa0, pb0, ya, yb
 
-    The standard linear solid: a relaxation pressure s (Pa, stored after the n + 1 volumes in
-    ``v_*``) adds to the node's pressure and relaxes towards beta (dV/dt) / C with the time
-    constant tau, ds/dt = (beta (dV/dt) / C - s) / tau, taken exactly over the substep for the
-    inflow held (e = exp(-h / tau), g = beta (1 - e) / C). The state is resolved on pairs of
-    interior nodes (stored at the pair's first node, driven by the pair's mean inflow; a last
-    unpaired node has its own): the line's low modes, which the wall damps, are smooth over
-    two segments, while the segment-to-segment mode at the top of the discrete line, which
-    sets the integration's stability limit, has no mean inflow over a pair, so the wall's
-    stiffness at high frequencies does not lower that limit (:func:`_wall_substeps`). Returns
-    the pressures (Pa) at the proximal and distal nodes of A and B."""
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _wall_lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, p0, h_i, damp, ends, mid):
+    """:func:`_lines_substep` with a standard-linear-solid hose wall on the interior nodes
+    (``mid`` = (1/C, beta, e, g), e > 0).
+
+    A relaxation pressure s (Pa, stored after the n + 1 volumes in ``v_*``) adds to the node's
+    pressure and relaxes towards beta (dV/dt) / C with the time constant tau,
+    ds/dt = (beta (dV/dt) / C - s) / tau, taken exactly over the substep for the inflow held
+    (e = exp(-h / tau), g = beta (1 - e) / C). The state is resolved on pairs of interior nodes
+    (stored at the pair's first node, driven by the pair's mean inflow; a last unpaired node
+    has its own): the line's low modes, which the wall damps, are smooth over two segments,
+    while the segment-to-segment mode at the top of the discrete line, which sets the
+    integration's stability limit, has no mean inflow over a pair, so the wall's stiffness at
+    high frequencies does not lower that limit (:func:`_wall_substeps`)."""
     ic_p, be_p, ic_d, be_d = ends
     ic_i, be_i, e_w, g_w = mid
     fa, fb = q_a[0], q_b[0]
@@ -457,50 +485,38 @@ def _lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, p0, h_i, damp, ends, m
     xb, pb = _node(v_b[0], -w_in - fb, c, be_p, ic_p, p0)
     v_a[0], v_b[0] = xa, xb
     pa0, pb0 = pa, pb
-    if e_w > 0.0:
-        # a standard linear solid, its state per pair of interior nodes
-        m = n + 1
-        g_half = 0.5 * g_w
-        j = 1
-        while j + 1 < n:
-            # the interior pair (j, j + 1) with its wall state at j
-            ga, gb, ka, kb = q_a[j], q_b[j], q_a[j + 1], q_b[j + 1]
-            sa = e_w * v_a[m + j] + g_half * (fa - ka)
-            sb = e_w * v_b[m + j] + g_half * (fb - kb)
-            v_a[m + j], v_b[m + j] = sa, sb
-            xa, ya = _wall_node(v_a[j], fa - ga, c, sa + p0, ic_i)
-            xb, yb = _wall_node(v_b[j], fb - gb, c, sb + p0, ic_i)
-            ua, za = _wall_node(v_a[j + 1], ga - ka, c, sa + p0, ic_i)
-            ub, zb = _wall_node(v_b[j + 1], gb - kb, c, sb + p0, ic_i)
-            v_a[j], v_b[j], v_a[j + 1], v_b[j + 1] = xa, xb, ua, ub
-            q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
-            q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
-            q_a[j] = (ga + h_i * (ya - za)) * damp
-            q_b[j] = (gb + h_i * (yb - zb)) * damp
-            pa, pb, fa, fb = za, zb, ka, kb
-            j += 2
-        if j < n:
-            # an unpaired last interior node
-            ga, gb = q_a[j], q_b[j]
-            sa = e_w * v_a[m + j] + g_w * (fa - ga)
-            sb = e_w * v_b[m + j] + g_w * (fb - gb)
-            v_a[m + j], v_b[m + j] = sa, sb
-            xa, ya = _wall_node(v_a[j], fa - ga, c, sa + p0, ic_i)
-            xb, yb = _wall_node(v_b[j], fb - gb, c, sb + p0, ic_i)
-            v_a[j], v_b[j] = xa, xb
-            q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
-            q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
-            pa, pb, fa, fb = ya, yb, ga, gb
-    else:
-        # Kelvin-Voigt, p = max(0, p0 + (V + beta dV/dt) / C)
-        for j in range(1, n):
-            ga, gb = q_a[j], q_b[j]
-            xa, ya = _node(v_a[j], fa - ga, c, be_i, ic_i, p0)
-            xb, yb = _node(v_b[j], fb - gb, c, be_i, ic_i, p0)
-            v_a[j], v_b[j] = xa, xb
-            q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
-            q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
-            pa, pb, fa, fb = ya, yb, ga, gb
+    m = n + 1
+    g_half = 0.5 * g_w
+    j = 1
+    while j + 1 < n:
+        # the interior pair (j, j + 1) with its wall state at j
+        ga, gb, ka, kb = q_a[j], q_b[j], q_a[j + 1], q_b[j + 1]
+        sa = e_w * v_a[m + j] + g_half * (fa - ka)
+        sb = e_w * v_b[m + j] + g_half * (fb - kb)
+        v_a[m + j], v_b[m + j] = sa, sb
+        xa, ya = _wall_node(v_a[j], fa - ga, c, sa + p0, ic_i)
+        xb, yb = _wall_node(v_b[j], fb - gb, c, sb + p0, ic_i)
+        ua, za = _wall_node(v_a[j + 1], ga - ka, c, sa + p0, ic_i)
+        ub, zb = _wall_node(v_b[j + 1], gb - kb, c, sb + p0, ic_i)
+        v_a[j], v_b[j], v_a[j + 1], v_b[j + 1] = xa, xb, ua, ub
+        q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
+        q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
+        q_a[j] = (ga + h_i * (ya - za)) * damp
+        q_b[j] = (gb + h_i * (yb - zb)) * damp
+        pa, pb, fa, fb = za, zb, ka, kb
+        j += 2
+    if j < n:
+        # an unpaired last interior node
+        ga, gb = q_a[j], q_b[j]
+        sa = e_w * v_a[m + j] + g_w * (fa - ga)
+        sb = e_w * v_b[m + j] + g_w * (fb - gb)
+        v_a[m + j], v_b[m + j] = sa, sb
+        xa, ya = _wall_node(v_a[j], fa - ga, c, sa + p0, ic_i)
+        xb, yb = _wall_node(v_b[j], fb - gb, c, sb + p0, ic_i)
+        v_a[j], v_b[j] = xa, xb
+        q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
+        q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
+        pa, pb, fa, fb = ya, yb, ga, gb
     xa, ya = _node(v_a[n], fa - w_out, c, be_d, ic_d, p0)
     xb, yb = _node(v_b[n], fb + w_out, c, be_d, ic_d, p0)
     v_a[n], v_b[n] = xa, xb
@@ -588,17 +604,27 @@ def _cogging_phase(p, x):
     return math.sin(a), math.cos(a)
 
 
-@njit(cache=True, nogil=True)
 def advance(p, x, ring, th_ref0, th_ref1):
     """Integrate one sample period. The command for each substep comes from ``ring`` with the
     command-path delay; the reference tip angle moves linearly from th_ref0 to th_ref1."""
+    _advance(p, x, ring, th_ref0, th_ref1, _wall(p))
+
+
+@njit(cache=True, nogil=True)
+def _advance(p, x, ring, th_ref0, th_ref1, wall):
+    """:func:`advance` for the hose wall ``wall`` (:func:`_wall`)."""
     q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
     s_cog, c_cog = _cogging_phase(p, x)
-    _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog)
+    _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall)
+
+
+def _wall(p):
+    """None for a Kelvin-Voigt hose wall, else (e, g) of its standard linear solid."""
+    return (float(p[P.wall_e]), float(p[P.wall_g])) if p[P.wall_e] > 0.0 else None
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, forceinline=True)
-def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog):
+def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall):
     """One sample period (:func:`advance`) with the lines' views of ``x`` given (made once per
     run, not per tick): drift-kick-drift per substep (half a step of positions and volumes with
     the current velocities and flows, a full step of velocities and flows with the forces there,
@@ -606,7 +632,10 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog):
     the next substep's first, see :func:`_lines_substep`; the sample's last half step is taken
     at its end, so that a run and its ticks one by one compute the same bits). Inlined
     into its callers by the compiler (``forceinline``: its floating-point freedoms stay its own),
-    so that a tick passes no array structures through a call."""
+    so that a tick passes no array structures through a call. ``wall`` (:func:`_wall`) is None
+    for a Kelvin-Voigt hose wall, else the standard linear solid's (e, g): numba compiles each
+    kind as its own specialisation with the other's line pass pruned, so neither wall's code
+    shares registers or layout with the other's."""
     nsub = int(p[P.n_sub])
     h = p[P.h]
     hh = 0.5 * h
@@ -646,7 +675,12 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog):
         th_o += hh * wo
         if not pinned:
             tip_p += hh * tip_v
-        pa0, pb0, pan, pbn = _lines_substep(q_a, v_a, q_b, v_b, n, aer * wm, aer * wo, c, p0, h_i, damp, ends, mid)
+        if wall is None:
+            pa0, pb0, pan, pbn = _lines_substep(q_a, v_a, q_b, v_b, n, aer * wm, aer * wo, c, p0, h_i, damp, ends, mid)
+        else:
+            pa0, pb0, pan, pbn = _wall_lines_substep(
+                q_a, v_a, q_b, v_b, n, aer * wm, aer * wo, c, p0, h_i, damp, ends, mid
+            )
         c = h
         # motor: drive current loop on command + cogging compensation, saturated; the current
         # loop's exact response over the substep, its average drives the rotor
@@ -724,10 +758,11 @@ _NOISE_BLOCK = 256  # ticks of noise drawn at a time by run_drawing
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, rng, noise_std, closed_loop, ctl, log):
+def _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, rng, noise_std, closed_loop, ctl, log, wall):
     """The loop of :func:`run` (``rng`` None: the noise from ``noise[k]``) and of
     :func:`run_drawing` (the noise drawn from ``rng`` and scaled by ``noise_std``);
-    numba compiles each as its own specialization, the other branch pruned. Per tick: measure,
+    numba compiles each as its own specialization, the other branch pruned, and so for the
+    hose wall ``wall`` (:func:`_wall`, see :func:`_step`). Per tick: measure,
     log, the command (``commands[k]`` open loop, else the kernel's), store it in the ring, step
     the plant. The tick is written out here rather than called: an inlined function's array
     arguments would be reference-counted (atomically) on every tick."""
@@ -765,7 +800,7 @@ def _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, rng, noise_std, c
         log[k, C_TD] = u
         ring[head] = u
         head = head + 1 if head + 1 < n_ring else 0
-        _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog)
+        _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall)
 
 
 def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, log):
@@ -776,7 +811,7 @@ def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, 
 
     A Python function over the compiled loop :func:`_run`: a compiled wrapper would be compiled
     again, with the whole loop inlined into it, for every layout of the arrays it is given."""
-    _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, None, np.ones(3), closed_loop, ctl, log)
+    _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, None, np.ones(3), closed_loop, ctl, log, _wall(p))
 
 
 def run_drawing(p, x, ring, k0, commands, setpoint, theta_ref, rng, noise_std, closed_loop, ctl, log):
@@ -786,7 +821,9 @@ def run_drawing(p, x, ring, k0, commands, setpoint, theta_ref, rng, noise_std, c
     ``noise_std`` (Pa, Pa, N). The same numbers as ``rng.standard_normal((n, 3)) * noise_std``
     handed to :func:`run`, without the (n, 3) array, and ``rng`` left where that bulk draw
     leaves it."""
-    _run(p, x, ring, k0, commands, setpoint, theta_ref, np.zeros((0, 3)), rng, noise_std, closed_loop, ctl, log)
+    _run(
+        p, x, ring, k0, commands, setpoint, theta_ref, np.zeros((0, 3)), rng, noise_std, closed_loop, ctl, log, _wall(p)
+    )
 
 
 def settle(p: np.ndarray, x: np.ndarray, ring: np.ndarray, command: float, n_samples: int) -> int:
