@@ -8,13 +8,15 @@ Where a tick's CPU time goes is shown beside it: the compiled loop alone on prep
 without noise, with the controller kernel and open loop). Since the host's speed varies by the hour, the same child measures a machine reference
 on code that never changes (a pure-Python sum and a fixed compiled chain of multiply-adds); the
 target stays absolute. Compile time is measured separately: a fresh process with an empty numba cache
-(compile) and one with the cache filled (load).
+(compile) and one with the cache filled (load). The twin is the embedded default at 1.5 m of hose, or
+a twin file's (``--twin``, at the same hose length).
 
-    python benchmarks/bench_twin.py
+    python benchmarks/bench_twin.py [--twin twin.json]
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -33,9 +35,13 @@ from rdht.model.plant import PlantModel
 from rdht.twin import Bench, clamped
 from rdht.ident.excitation import chirp
 import_s = time.perf_counter() - t0
-seconds = float(sys.argv[1])
+seconds, twin = float(sys.argv[1]), sys.argv[3]
 ctl = TorqueController.design(PlantModel(freq_hz=32.77, zeta=0.0889, delay_s=3.09e-3), 25.0, math.sqrt(0.5))
-bench = Bench.with_hose(1.5, seed=0)
+if twin:  # a twin file's bench, at the default's hose length
+    from rdht.twin.twinfile import load
+    bench = Bench(load(twin).with_hose(1.5), seed=0)
+else:
+    bench = Bench.with_hose(1.5, seed=0)
 sp = chirp(0.0, 100.0, seconds, 0.5).value
 t1 = time.perf_counter()
 bench.run(clamped(bench.params), controller=ctl, setpoint=sp[:10], settle_s=0.0)
@@ -88,22 +94,27 @@ print(json.dumps({"ref_python_s": ref_py, "ref_chain_s": ref_nb, "import_s": imp
 """
 
 
-def child(seconds: float, env_extra: dict, repeat: int = 3) -> dict:
-    """Run the timing child in a fresh process with ``env_extra`` and return what it measured."""
+def child(seconds: float, env_extra: dict, repeat: int = 3, twin: str = "") -> dict:
+    """Run the timing child in a fresh process with ``env_extra`` on the twin file ``twin`` (empty:
+    the embedded default) and return what it measured."""
     env = dict(os.environ, **env_extra)
     out = subprocess.run(
-        [sys.executable, "-c", CHILD, str(seconds), str(repeat)], env=env, capture_output=True, text=True, check=True
+        [sys.executable, "-c", CHILD, str(seconds), str(repeat), twin],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
     )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def _measure(cache: str, repeat: int) -> tuple[np.ndarray, ...]:
+def _measure(cache: str, repeat: int, twin: str = "") -> tuple[np.ndarray, ...]:
     """(compiled s per tick, pure-Python s per tick, compiled CPU s per tick, the CPU s per
     tick of the compiled loop alone, closed loop with the noise drawn, closed and open loop without
     noise, and the machine references: CPU s of a pure-Python ``sum(range(10**7))`` and per step of
     a fixed compiled chain), over ``repeat`` runs."""
-    warm = child(100.0, {"NUMBA_CACHE_DIR": cache}, repeat)
-    py = child(0.5, {"NUMBA_DISABLE_JIT": "1"}, max(2, repeat // 2))
+    warm = child(100.0, {"NUMBA_CACHE_DIR": cache}, repeat, twin)
+    py = child(0.5, {"NUMBA_DISABLE_JIT": "1"}, max(2, repeat // 2), twin)
     per_tick = warm["seconds"] * 1000
     return (
         np.array(warm["runs_s"]) / per_tick,
@@ -117,15 +128,16 @@ def _measure(cache: str, repeat: int) -> tuple[np.ndarray, ...]:
     )
 
 
-def main(repeat: int = 3, n_load: int = 2) -> list[Row]:
-    """The benchmark's rows: compiled and pure-Python speed, idle and loaded, and compile / load times."""
+def main(repeat: int = 3, n_load: int = 2, twin: str = "") -> list[Row]:
+    """The benchmark's rows: compiled and pure-Python speed, idle and loaded, and compile / load
+    times, for the twin file ``twin`` (empty: the embedded default)."""
     with tempfile.TemporaryDirectory() as cache:
-        cold_i = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1)
-        cached_i = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1)
-        c_i, p_i, u_i, kd_i, kc_i, ko_i, rp_i, rc_i = _measure(cache, repeat)
+        cold_i = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1, twin)
+        cached_i = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1, twin)
+        c_i, p_i, u_i, kd_i, kc_i, ko_i, rp_i, rc_i = _measure(cache, repeat, twin)
         with cpu_load(n_load):
-            c_l, p_l, u_l, kd_l, kc_l, ko_l, rp_l, rc_l = _measure(cache, repeat)
-            cached_l = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1)
+            c_l, p_l, u_l, kd_l, kc_l, ko_l, rp_l, rc_l = _measure(cache, repeat, twin)
+            cached_l = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1, twin)
     rt_i, rt_l = 1e-3 / c_i, 1e-3 / c_l
     # "on one core": the run's own CPU time (thread_time), which other processes on a shared
     # machine do not inflate; the wall-clock factor beside it
@@ -160,4 +172,18 @@ def main(repeat: int = 3, n_load: int = 2) -> list[Row]:
 
 
 if __name__ == "__main__":
-    print_rows("digital twin: 100 s closed-loop chirp at 1 kHz", main())
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--twin", default="", help="a twin file to measure (default: the embedded twin)")
+    args = ap.parse_args()
+    if args.twin:  # a bad file is said here in one sentence, not as the child's traceback
+        from rdht._validate import InputError
+        from rdht.twin.twinfile import load
+
+        try:
+            load(args.twin)
+        except InputError as exc:
+            ap.error(str(exc))
+    title = "digital twin: 100 s closed-loop chirp at 1 kHz"
+    if args.twin:
+        title += f" ({args.twin} at 1.5 m)"
+    print_rows(title, main(twin=os.path.abspath(args.twin) if args.twin else ""))

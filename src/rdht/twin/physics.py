@@ -478,51 +478,53 @@ def _wall_lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, p0, h_i, damp, en
     while the segment-to-segment mode at the top of the discrete line, which sets the
     integration's stability limit, has no mean inflow over a pair, so the wall's stiffness at
     high frequencies does not lower that limit (:func:`_wall_substeps`)."""
+    pa0, pan = _wall_line(q_a, v_a, n, w_in, w_out, c, p0, h_i, damp, ends, mid)
+    pb0, pbn = _wall_line(q_b, v_b, n, -w_in, -w_out, c, p0, h_i, damp, ends, mid)
+    return pa0, pb0, pan, pbn
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _wall_line(q, v, n, w_in, w_out, c, p0, h_i, damp, ends, mid):
+    """One line of :func:`_wall_lines_substep` (pistons ``w_in`` into the proximal end, ``w_out``
+    out of the distal one, m^3/s); returns the end nodes' pressures, Pa. One line at a time:
+    the nodes of a line are independent of each other within the pass already, and one line's
+    values fit the processor's registers where two lines' spill."""
     ic_p, be_p, ic_d, be_d = ends
-    ic_i, be_i, e_w, g_w = mid
-    fa, fb = q_a[0], q_b[0]
-    xa, pa = _node(v_a[0], w_in - fa, c, be_p, ic_p, p0)
-    xb, pb = _node(v_b[0], -w_in - fb, c, be_p, ic_p, p0)
-    v_a[0], v_b[0] = xa, xb
-    pa0, pb0 = pa, pb
+    ic_i, e_w, g_w = mid[0], mid[2], mid[3]
     m = n + 1
     g_half = 0.5 * g_w
-    j = 1
-    while j + 1 < n:
-        # the interior pair (j, j + 1) with its wall state at j
-        ga, gb, ka, kb = q_a[j], q_b[j], q_a[j + 1], q_b[j + 1]
-        sa = e_w * v_a[m + j] + g_half * (fa - ka)
-        sb = e_w * v_b[m + j] + g_half * (fb - kb)
-        v_a[m + j], v_b[m + j] = sa, sb
-        xa, ya = _wall_node(v_a[j], fa - ga, c, sa + p0, ic_i)
-        xb, yb = _wall_node(v_b[j], fb - gb, c, sb + p0, ic_i)
-        ua, za = _wall_node(v_a[j + 1], ga - ka, c, sa + p0, ic_i)
-        ub, zb = _wall_node(v_b[j + 1], gb - kb, c, sb + p0, ic_i)
-        v_a[j], v_b[j], v_a[j + 1], v_b[j + 1] = xa, xb, ua, ub
-        q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
-        q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
-        q_a[j] = (ga + h_i * (ya - za)) * damp
-        q_b[j] = (gb + h_i * (yb - zb)) * damp
-        pa, pb, fa, fb = za, zb, ka, kb
-        j += 2
-    if j < n:
+    f = q[0]
+    x, p = _node(v[0], w_in - f, c, be_p, ic_p, p0)
+    v[0] = x
+    p_first = p
+    for i in range((n - 1) // 2):
+        # the interior pair (j, j + 1) with its wall state at m + j
+        j = 2 * i + 1
+        w = m + j
+        g, k = q[j], q[j + 1]
+        s = e_w * v[w] + g_half * (f - k)
+        v[w] = s
+        x, y = _wall_node(v[j], f - g, c, s + p0, ic_i)
+        u, z = _wall_node(v[j + 1], g - k, c, s + p0, ic_i)
+        v[j], v[j + 1] = x, u
+        q[j - 1] = (f + h_i * (p - y)) * damp
+        q[j] = (g + h_i * (y - z)) * damp
+        p, f = z, k
+    if n % 2 == 0:
         # an unpaired last interior node
-        ga, gb = q_a[j], q_b[j]
-        sa = e_w * v_a[m + j] + g_w * (fa - ga)
-        sb = e_w * v_b[m + j] + g_w * (fb - gb)
-        v_a[m + j], v_b[m + j] = sa, sb
-        xa, ya = _wall_node(v_a[j], fa - ga, c, sa + p0, ic_i)
-        xb, yb = _wall_node(v_b[j], fb - gb, c, sb + p0, ic_i)
-        v_a[j], v_b[j] = xa, xb
-        q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
-        q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
-        pa, pb, fa, fb = ya, yb, ga, gb
-    xa, ya = _node(v_a[n], fa - w_out, c, be_d, ic_d, p0)
-    xb, yb = _node(v_b[n], fb + w_out, c, be_d, ic_d, p0)
-    v_a[n], v_b[n] = xa, xb
-    q_a[n - 1] = (fa + h_i * (pa - ya)) * damp
-    q_b[n - 1] = (fb + h_i * (pb - yb)) * damp
-    return pa0, pb0, ya, yb
+        j = n - 1
+        w = m + j
+        g = q[j]
+        s = e_w * v[w] + g_w * (f - g)
+        v[w] = s
+        x, y = _wall_node(v[j], f - g, c, s + p0, ic_i)
+        v[j] = x
+        q[j - 1] = (f + h_i * (p - y)) * damp
+        p, f = y, g
+    x, y = _node(v[n], f - w_out, c, be_d, ic_d, p0)
+    v[n] = x
+    q[n - 1] = (f + h_i * (p - y)) * damp
+    return p_first, y
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
