@@ -8,10 +8,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from rdht.ident.excitation import chirp
 from rdht.ident.frf import estimate_frf, log_grid
-from rdht.twin import Bench, paper_bench, physics
+from rdht.twin import Bench, clamped, paper_bench, physics
 from rdht.twin.calibrate import identify_twin
 from rdht.twin.linear import linear_model
+from rdht.twin.live import LiveTwin
 
 # the wall studies/second_resonance.py tries: loss time = relaxation time (the high-frequency
 # stiffness twice the static one), the friction factor refitted for Table I's damping
@@ -102,3 +104,24 @@ def test_linear_model_matches_the_kernel_with_the_wall():
     _, z_w = linear_model(params).modes()
     _, z_0 = linear_model(paper_bench(1.5)).modes()
     assert z_w[1] > z_0[1] + 0.005
+
+
+@pytest.mark.parametrize("walled", [True, False])
+def test_each_wall_runs_its_own_compiled_pass_and_ticks_equal_the_run(walled):
+    """The compiled loop and the per-tick step (LiveTwin, through ``physics.advance``) take the
+    line pass of the wall ``physics.pack`` describes, each compiled on its own: tick by tick
+    equals the bench's run to the last bit (same physics, same seeded sensor errors and noise
+    stream), and the wall states move under a standard linear solid and stay exactly 0 under
+    the Kelvin-Voigt wall, which has none."""
+    params = _walled(1.5) if walled else paper_bench(1.5)
+    u = chirp(0.0, 100.0, 0.6, 2.0).value  # from 0 Nm, where both settle
+    ref = Bench(params, seed=4).run(clamped(params), commands=u)
+    twin = LiveTwin(params, seed=4)
+    y = np.array([twin.tick(c) for c in u])
+    np.testing.assert_array_equal(y[:, 0], ref["T_p"])
+    np.testing.assert_array_equal(y[:, 1], ref["T_o"])
+    state = physics.state_by_name(twin._p, twin._x)
+    walls = np.concatenate([state["s_A"], state["s_B"]])
+    # the wall pressure under a 2 Nm chirp is of order beta / C times the node's volume rate:
+    # far above 1 Pa; the Kelvin-Voigt pass never writes the states
+    assert (np.max(np.abs(walls)) > 1.0) if walled else np.all(walls == 0.0)
