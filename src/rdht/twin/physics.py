@@ -497,9 +497,9 @@ def _wall_line(q, v, n, w_in, w_out, c, p0, h_i, damp, ends, mid):
     x, p = _node(v[0], w_in - f, c, be_p, ic_p, p0)
     v[0] = x
     p_first = p
-    for i in range((n - 1) // 2):
+    j = 1
+    while j + 1 < n:
         # the interior pair (j, j + 1) with its wall state at m + j
-        j = 2 * i + 1
         w = m + j
         g, k = q[j], q[j + 1]
         s = e_w * v[w] + g_half * (f - k)
@@ -510,9 +510,9 @@ def _wall_line(q, v, n, w_in, w_out, c, p0, h_i, damp, ends, mid):
         q[j - 1] = (f + h_i * (p - y)) * damp
         q[j] = (g + h_i * (y - z)) * damp
         p, f = z, k
-    if n % 2 == 0:
+        j += 2
+    if j < n:
         # an unpaired last interior node
-        j = n - 1
         w = m + j
         g = q[j]
         s = e_w * v[w] + g_w * (f - g)
