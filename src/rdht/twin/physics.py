@@ -621,8 +621,13 @@ def _advance(p, x, ring, th_ref0, th_ref1, wall):
 
 
 def _wall(p):
-    """None for a Kelvin-Voigt hose wall, else (e, g) of its standard linear solid."""
-    return (float(p[P.wall_e]), float(p[P.wall_g])) if p[P.wall_e] > 0.0 else None
+    """The kind of hose wall ``p`` describes, as the type numba compiles the kernel for: None
+    for a Kelvin-Voigt wall, True for a standard linear solid (relaxation over a substep
+    e = exp(-h / tau) > 0)."""
+    return True if p.item(_WALL_E) > 0.0 else None
+
+
+_WALL_E = P.wall_e
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, forceinline=True)
@@ -635,9 +640,9 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall):
     at its end, so that a run and its ticks one by one compute the same bits). Inlined
     into its callers by the compiler (``forceinline``: its floating-point freedoms stay its own),
     so that a tick passes no array structures through a call. ``wall`` (:func:`_wall`) is None
-    for a Kelvin-Voigt hose wall, else the standard linear solid's (e, g): numba compiles each
-    kind as its own specialisation with the other's line pass pruned, so neither wall's code
-    shares registers or layout with the other's."""
+    for a Kelvin-Voigt hose wall, else True (a standard linear solid): numba compiles each kind
+    as its own specialisation with the other's line pass pruned, so neither wall's code shares
+    registers or layout with the other's."""
     nsub = int(p[P.n_sub])
     h = p[P.h]
     hh = 0.5 * h
