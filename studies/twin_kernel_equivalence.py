@@ -76,16 +76,16 @@ for hose, (plant_of, wt) in designs.items():
             cond = make(bench)
             for amp, bias in ((0.5, 0.0), (4.0, 1.0), (15.0, 0.0)):
                 u = chirp(0.0, 100.0, seconds, amp, bias=bias).value * (1.0 + eps)
-                runs = {"open": bench.run(cond, commands=u, settle_s=0.2),
-                        "closed": bench.run(cond, controller=ctl, setpoint=u * (0.5 if amp < 10 else 1.0), settle_s=0.2)}
+                sp = u * (0.5 if amp < 10 else 1.0)
+                runs = {"open": bench.run(cond, commands=u, settle_s=0.2).channels,
+                        "closed": bench.run(cond, controller=ctl, setpoint=sp, settle_s=0.2).channels}
                 if amp == 4.0:  # the per-tick paths on one amplitude (they run in Python per tick)
-                    sp = u * 0.5
-                    runs["outside"] = bench.run(cond, controller=Outside(ctl), setpoint=sp, settle_s=0.2)
+                    runs["outside"] = bench.run(cond, controller=Outside(ctl), setpoint=sp, settle_s=0.2).channels
                     live = LiveTwin(bench.params, cond, seed=3, noise=noise, settle_s=0.2)
                     ticks = [(live.tick(float(c)), live.channels)[1] for c in u]
-                    runs["live"] = type("Log", (), {"channels": {c: np.array([t[c] for t in ticks]) for c in ticks[0]}})
-                for loop, log in runs.items():
-                    for ch, v in log.channels.items():
+                    runs["live"] = {c: np.array([t[c] for t in ticks]) for c in ticks[0]}
+                for loop, channels in runs.items():
+                    for ch, v in channels.items():
                         out[f"{loop} {hose} m, noise {noise}, {name}, {amp} Nm/{ch}"] = v
 np.savez(out_path, **out)
 """
