@@ -1,5 +1,6 @@
 """rdht reproduce: outputs, schema, the comparison table, noise streams, and the report."""
 
+import dataclasses
 import fcntl
 import itertools
 import json
@@ -127,8 +128,25 @@ def test_report_renders_every_verdict(outdir, metrics):
         assert (q in summary) == (not c["pass"]), c["quantity"]
 
 
-def test_quick_and_full_give_the_same_verdicts(metrics):
-    full = CP.evaluate(R.run_experiments(X.Config(quick=False, seed=SEED)))
+class _Unread:
+    """Stands in for a result no comparison may read: any use of it fails the test."""
+
+    def _read(self, *args):
+        raise AssertionError("a comparison reads the records' own fits (fits_each)")
+
+    __iter__ = __len__ = __getitem__ = __bool__ = __getattr__ = _read
+
+
+def test_quick_and_full_give_the_same_verdicts(metrics, monkeypatch):
+    # the full run's families are fitted jointly only: a record's own fit (fits_each) goes to
+    # metrics.json and no comparison reads it (the stand-in below fails on any use), and those 27
+    # fits are half of the full run's cost; the joint fits are the same calls either way
+    fit_family = X.fit_family
+    monkeypatch.setattr(X, "fit_family", lambda frfs, band_hz, **kw: fit_family(frfs, band_hz, **{**kw, "each": False}))
+    res = R.run_experiments(X.Config(quick=False, seed=SEED))
+    assert all(len(f.family) == 9 and f.fits_each == () for f in res.table1.values())  # the full family
+    table1 = {cm: dataclasses.replace(f, fits_each=_Unread()) for cm, f in res.table1.items()}
+    full = CP.evaluate(dataclasses.replace(res, table1=table1))
     quick = {c["quantity"]: c["pass"] for c in metrics["comparisons"]}
     flips = [v.comparison.quantity for v in full if quick[v.as_dict()["quantity"]] != v.passed]
     assert not flips
