@@ -52,8 +52,10 @@ def test_readme_pipeline_runs_as_pasted(tmp_path, monkeypatch, capsys):
     export c/st -> run on the twin -> identify the run's log) runs line by line as a user pastes
     it, and each step leaves the file the next one reads.
 
-    The first line runs through bash and the installed console script, as pasted; the others
-    are the same words given to :func:`rdht.cli.main` in this process (what the console script
+    One line runs through bash and the installed console script, as pasted: the first export,
+    whose process costs little more than the console script's start-up (the twin's and the
+    fit's imports are paid once, in this process, by the lines that need them); the others are
+    the same words given to :func:`rdht.cli.main` in this process (what the console script
     calls), because a fresh interpreter per line costs its imports and proves nothing more once
     one line has gone through the shell. A line is only run in process when the shell could not
     read it differently: no character bash treats specially beyond word splitting and quotes.
@@ -74,13 +76,16 @@ def test_readme_pipeline_runs_as_pasted(tmp_path, monkeypatch, capsys):
     assert block and all(line.startswith("rdht ") for line in block)
     rdht = shutil.which("rdht")
     assert rdht, "the rdht console script is not installed"
-    first, *rest = block
-    proc = subprocess.run(["bash", "-c", first], cwd=tmp_path, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, f"{first!r} failed: {proc.stderr[-2000:]}"
+    shell = next((line for line in block if line.startswith("rdht export ")), block[0])
+    rest = [line for line in block if line != shell]
     monkeypatch.chdir(tmp_path)
     clock = _VirtualTime()
     monkeypatch.setattr(runner, "time", clock)
-    for line in rest:
+    for line in block:
+        if line == shell:
+            proc = subprocess.run(["bash", "-c", line], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+            assert proc.returncode == 0, f"{line!r} failed: {proc.stderr[-2000:]}"
+            continue
         assert not set(line) & set("$`\\*?[]{}~!|&;<>()#"), f"{line!r} needs the shell to be read"
         words = shlex.split(line)
         capsys.readouterr()
