@@ -21,7 +21,9 @@ MODEL = PlantModel(freq_hz=32.7, zeta=0.089, delay_s=3.1e-3)
 
 def _covered(fig) -> list[tuple[str, str]]:
     """(legend, line) pairs where a point of the line is drawn inside the legend's box."""
-    fig.canvas.draw()
+    # every artist placed as the file's drawing places it (a legend's "best" spot included), no
+    # pixel rendered: positions are all the check reads
+    fig.draw_without_rendering()
     legends = [ax.get_legend() for ax in fig.axes if ax.get_legend()] + list(fig.legends)
     out = []
     for leg in legends:
