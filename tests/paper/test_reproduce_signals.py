@@ -9,6 +9,7 @@ check, running ``rdht.cli.main`` as ``python -m rdht`` does and signalled by its
 module of its own so that xdist's ``--dist loadscope`` can run it beside the reproduce run of
 ``test_reproduce.py`` instead of after it."""
 
+import contextlib
 import json
 import os
 import signal
@@ -83,6 +84,7 @@ def fresh(tmp_path_factory):
         text=True,
         env={**os.environ, "MPLBACKEND": ""},
     )
+    pids, codes = {}, None
     try:
         backend = _line(proc)
         pids = dict(zip(SIGNALS, _line(proc), strict=True))
@@ -101,6 +103,12 @@ def fresh(tmp_path_factory):
         codes = dict(zip(SIGNALS, _line(proc), strict=True))
         assert proc.wait(timeout=60) == 0, proc.stderr.read()
     finally:
+        # failed before the runs ended: none of them outlives the test (killed before the
+        # interpreter that would reap them, so each id is still its run's)
+        if codes is None:
+            for pid in pids.values():
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)
         if proc.poll() is None:
             proc.kill()
             proc.wait()
