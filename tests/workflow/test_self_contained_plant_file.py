@@ -4,15 +4,19 @@ matches (else one line saying why)."""
 
 from __future__ import annotations
 
+import functools
 import json
 import os
+import pathlib
 import shutil
+import tempfile
 
 import numpy as np
 import pytest
 
 from rdht import workflow
 from rdht.cli import main
+from rdht.ident.excitation import units_path
 from rdht.ident.identify import file_sha256
 from rdht.model.plantfile import MeasuredFRF, PlantFile, load_plant
 from rdht.twin import Bench, paper_bench
@@ -20,9 +24,22 @@ from rdht.twin import Bench, paper_bench
 TARGET = ["--target-freq-hz", "25", "--target-zeta", "0.7071"]
 
 
+@functools.cache
+def _chirp_files(hose_m, seed):
+    """The text of a twin chirp log and of its units sidecar (the ``file`` they name left out),
+    simulated and written once per bench and seed: the module's tests write the same few."""
+    with tempfile.TemporaryDirectory() as d:
+        path = pathlib.Path(d) / "log.csv"
+        Bench(paper_bench(hose_m), seed=seed).chirp(0.0, 100.0, 8.0, 0.5).to_csv(path)
+        units = json.loads(pathlib.Path(units_path(path)).read_text())
+        return path.read_bytes(), units
+
+
 def _chirp(path, hose_m=1.5, seed=2, rename=None, lose=()):
     """A twin chirp log; ``rename`` maps column names, ``lose`` row indices whose T_p is lost."""
-    Bench(paper_bench(hose_m), seed=seed).chirp(0.0, 100.0, 8.0, 0.5).to_csv(path)
+    text, units = _chirp_files(hose_m, seed)
+    pathlib.Path(units_path(path)).write_text(json.dumps({**units, "file": path.name}, indent=2) + "\n")
+    path.write_bytes(text)
     if rename or lose:
         lines = path.read_text().splitlines()
         header = lines[0].split(",")
