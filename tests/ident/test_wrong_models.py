@@ -35,12 +35,19 @@ def _model_log(path, plant: PlantModel, seed=0, noise_nm=0.01, duration_s=8.0):
     return _write(path, np.arange(u.size) * DT, u, y)
 
 
+@functools.cache
+def _twin_chirp(hose_m, seed):
+    return Bench(paper_bench(hose_m), seed=seed).chirp(0.0, 100.0, 8.0, 0.5)
+
+
 def _twin_log(path, hose_m=1.5, seed=2, gain=1.0):
-    log = Bench(paper_bench(hose_m), seed=seed).chirp(0.0, 100.0, 8.0, 0.5)
-    log.to_csv(path)
-    if gain != 1.0:
-        d = np.genfromtxt(path, delimiter=",", names=True)
-        _write(path, d["t"], d["T_d"], gain * d["T_p"])
+    """The twin's chirp log; with ``gain``, its t, T_d and ``gain`` x T_p alone (the numbers the
+    log file holds: a float written by repr reads back to itself)."""
+    log = _twin_chirp(hose_m, seed)
+    if gain == 1.0:
+        log.to_csv(path)
+    else:
+        _write(path, log.t_s, log["T_d"], gain * log["T_p"])
     return path
 
 
@@ -76,8 +83,7 @@ def test_a_rate_that_contradicts_the_time_column_is_an_error_naming_both(twin_lo
 
 
 def test_a_rate_is_still_taken_for_a_log_without_a_time_column(twin_log, tmp_path):
-    log = twin_log()
-    d = np.genfromtxt(log, delimiter=",", names=True)
+    d = _twin_chirp(1.5, 2)  # twin_log()'s numbers
     path = tmp_path / "no_time.csv"
     with open(path, "w") as fh:
         fh.write("T_d,T_p\n")
