@@ -25,12 +25,17 @@ TARGET = ["--target-freq-hz", "25", "--target-zeta", "0.7071"]
 
 
 @functools.cache
+def _bench_chirp(hose_m, seed):
+    return Bench(paper_bench(hose_m), seed=seed).chirp(0.0, 100.0, 8.0, 0.5)
+
+
+@functools.cache
 def _chirp_files(hose_m, seed):
     """The text of a twin chirp log and of its units sidecar (the ``file`` they name left out),
     simulated and written once per bench and seed: the module's tests write the same few."""
     with tempfile.TemporaryDirectory() as d:
         path = pathlib.Path(d) / "log.csv"
-        Bench(paper_bench(hose_m), seed=seed).chirp(0.0, 100.0, 8.0, 0.5).to_csv(path)
+        _bench_chirp(hose_m, seed).to_csv(path)
         units = json.loads(pathlib.Path(units_path(path)).read_text())
         return path.read_bytes(), units
 
@@ -293,7 +298,7 @@ def test_measured_frf_validates_its_shape():
 
 def test_rdht_robust_refuses_a_plant_file_marked_poor_unless_asked(tmp_path, capsys):
     log = _chirp(tmp_path / "log.csv")
-    d = np.genfromtxt(log, delimiter=",", names=True)
+    d = {"t": _bench_chirp(1.5, 2).t_s, **_bench_chirp(1.5, 2).channels}  # the numbers log.csv holds
     with open(log, "w") as fh:  # a static gain of 1.5: identify marks the fit poor
         fh.write("t,T_d,T_p\n")
         for row in zip(d["t"].tolist(), d["T_d"].tolist(), (1.5 * d["T_p"]).tolist(), strict=True):
