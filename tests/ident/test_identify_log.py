@@ -29,7 +29,8 @@ def _noisy(plant, u, sigma, seed):
 
 
 def test_values_near_1e300_give_one_message_and_no_runtime_warning(tmp_path, capsys):
-    ex = excitation.chirp(0, 100, 20, 0.5)
+    # 2 s: the limit on a record's values (1e150 / its length) is far below 1e300 at any length
+    ex = excitation.chirp(0, 100, 2, 0.5)
     p = tmp_path / "huge.csv"
     excitation.write_columns(p, {"t": ex.t_s, "T_d": ex.value * 1e300, "T_p": ex.value * 1e300})
     with warnings.catch_warnings():
