@@ -69,12 +69,8 @@ def test_sampled_response_of_the_fit_against_scipy_zoh():
 )
 def test_standard_errors_are_honest_across_noise_levels(plant, noise):
     """z-scores of unit RMS over 12 seeds (chi-square, 12 dof: 99 % of RMS values lie in
-    0.51-1.48), from 1 % to 20 % output noise, with the record's leakage term modelled.
-
-    A 5 s chirp: the calibration does not depend on the record's length (the standard errors
-    follow the record's points and its leakage term, whatever their number), and a quarter of
-    the points makes each of the 36 fits cheaper without fewer noise realisations."""
-    ex = excitation.chirp(0, 100, 5, 0.5)
+    0.51-1.48), from 1 % to 20 % output noise, with the record's leakage term modelled."""
+    ex = excitation.chirp(0, 100, 20, 0.5)
     y0 = plant.discretize(1e-3).simulate(ex.value)
     z = []
     for seed in range(12):

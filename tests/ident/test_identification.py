@@ -132,11 +132,8 @@ def _noisy_fit(seed, p, ex, y):
 
 
 def test_noisy_chirp_accuracy_and_honest_standard_errors():
-    # a 5 s chirp: the standard errors' calibration does not depend on the record's length
-    # (test_fit_quality), and at 5 s the accuracy bounds below are still 7-20 of its standard
-    # errors wide (0.3e-3 relative in frequency, 2.5e-3 in damping, 13 us in delay)
     p = PlantModel.from_table1(150)
-    ex = excitation.chirp(0, 100, 5, 0.5)
+    ex = excitation.chirp(0, 100, 20, 0.5)
     y = p.discretize(1e-3).simulate(ex.value)
     z = []
     for seed in range(8):  # more noise levels and plants: test_reliability_ident
