@@ -10,9 +10,11 @@ link on the load cell's spring. The linearised twin (``rdht.twin.linear``) answe
 milliseconds, without noise; the full run's numbers are in ``rdht reproduce``'s metrics.json.
 
 A lighter link moves the mode above the paper's 0-100 Hz chirp; a more damped link mode (the
-load cell's bolted joints) or a viscoelastic hose wall lowers the excess, the wall either
-Kelvin-Voigt (its explicit update needs many substeps) or a standard linear solid (an exact
-relaxation, resolved on pairs of line nodes, which keeps the twin's four substeps). The second part asks
+load cell's bolted joints) or a viscoelastic hose wall lowers the excess. The paper bench's
+wall is a standard linear solid (an exact relaxation, resolved on pairs of line nodes, which
+needs no substeps beyond the line's own); the study sets it against the wall without loss (the
+twin before it) and a Kelvin-Voigt wall (its explicit update needs many substeps), each with
+the friction factor refitted for Table I's damping. The second part asks
 what each does to the robust certificate (``rdht.control.robust``) on the twin: the model error |dM| of
 the SOPDT fit per band on the linearised twin (above 100 Hz the line's higher modes make it far
 larger than 1), the error the certificate assumes beyond its FRF (the largest bound over the
@@ -20,17 +22,21 @@ FRF's top 10 %, at least 1), and the largest target it certifies from the twin's
 ending at 100 Hz and at 200 Hz, against the twin's onset (the w_t sweep of
 ``rdht.paper.beyond``), and the substeps per sample the integration then needs (its run time).
 
-Not a test: ``python studies/second_resonance.py`` prints one row per case.
+Not a test: ``python studies/second_resonance.py`` prints one row per case, and writes the wall
+without loss as ``studies/elastic_wall_twin.json`` (for ``rdht reproduce --twin``).
 """
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from dataclasses import replace
 
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from rdht import _files
 from rdht.control import robust
 from rdht.ident.fit import fit_sopdt
 from rdht.ident.frf import FrequencyResponse
@@ -39,6 +45,7 @@ from rdht.paper import beyond
 from rdht.twin import Bench, paper_bench, physics
 from rdht.twin.calibrate import identify_twin, table1_errors
 from rdht.twin.linear import linear_model
+from rdht.twin.params import RANGES
 
 BAND_HZ = np.linspace(80.0, 100.0, 41)
 
@@ -113,9 +120,9 @@ def damping_for_ratio(params, zeta: float) -> float:
 
 
 WALL_LOSS_S = 7e-4  # the hose wall's Kelvin-Voigt loss the study tries (params.py: its range)
-# the standard linear solid the study tries: low-frequency loss time and relaxation time, so
-# the wall's stiffness at high frequencies is twice its static one (params.py: the range)
-SLS_LOSS_S, SLS_RELAXATION_S = 1.3e-3, 1.3e-3
+# the wall without loss (the twin's default before its standard-linear-solid wall): the file
+# `rdht reproduce --twin` reads, written by this study with its friction factor refitted
+ELASTIC_WALL_FILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "elastic_wall_twin.json")
 
 
 def friction_factor_for_wall_loss(loss_s: float = WALL_LOSS_S, relaxation_s: float = 0.0) -> float:
@@ -123,7 +130,7 @@ def friction_factor_for_wall_loss(loss_s: float = WALL_LOSS_S, relaxation_s: flo
     ``loss_s`` (and the relaxation time ``relaxation_s``: a standard linear solid): the
     least-squares fit of the three rows' zeta errors (the twin's clamped 10 s chirps
     identified by the paper's criterion, ``rdht.twin.calibrate``) over the friction factor
-    alone, the other calibrated parameters kept."""
+    alone, inside its physical range (``RANGES``), the other calibrated parameters kept."""
     base = paper_bench()
 
     def cost(ff):
@@ -133,23 +140,25 @@ def friction_factor_for_wall_loss(loss_s: float = WALL_LOSS_S, relaxation_s: flo
         errs = table1_errors(identify_twin(replace(base, transmission=t), duration_s=10.0))
         return sum(e["zeta_rel_err"] ** 2 for e in errs.values())
 
-    return float(minimize_scalar(cost, bounds=(1.0, base.transmission.hose_friction_factor), method="bounded").x)
+    lo, hi, _ = RANGES["transmission.hose_friction_factor"]
+    return float(minimize_scalar(cost, bounds=(lo, hi), method="bounded").x)
 
 
-def certificate_cases(wall_case: dict, sls_case: dict) -> list[tuple[str, dict]]:
-    """The parameter changes whose certificate the study checks: the lighter link, the load
-    cell's damping at 4 % and 5 % of critical, and a viscoelastic hose wall, Kelvin-Voigt
-    (``wall_case``) and a standard linear solid (``sls_case``)."""
+def certificate_cases(elastic_case: dict, wall_case: dict) -> list[tuple[str, dict]]:
+    """The parameter changes whose certificate the study checks: the paper bench (its
+    standard-linear-solid wall), the wall without loss (``elastic_case``) and a Kelvin-Voigt
+    one (``wall_case``), the lighter link and the load cell's damping at 4 % and 5 % of
+    critical."""
     base = paper_bench(1.5)
     return [
         ("paper bench", {}),
+        ("hose wall without loss", elastic_case),
+        ("Kelvin-Voigt hose wall", wall_case),
         ("lighter link", {"output.link_inertia_kg_m2": 0.012}),
         *(
             (f"load cell damping at zeta {z:g}", {"output.load_cell_damping_n_s_m": damping_for_ratio(base, z)})
             for z in (0.04, 0.05)
         ),
-        ("viscoelastic hose wall", wall_case),
-        ("standard-linear-solid hose wall", sls_case),
     ]
 
 
@@ -175,20 +184,31 @@ def certificate_rows(cases) -> list[str]:
 
 def main() -> None:
     """Print the excess and the modes for the paper bench and each one-parameter change, then
-    the certificate's view of each change."""
+    the certificate's view of each change; write the wall without loss as a twin file."""
     base = paper_bench()
-    ff = base.transmission.hose_friction_factor
-    wall_case = {"transmission.hose_wall_loss_s": WALL_LOSS_S}
+    t = base.transmission
+    ff_sls = friction_factor_for_wall_loss(t.hose_wall_loss_s, t.hose_wall_relaxation_s)
+    print(
+        f"the paper bench's wall (loss {t.hose_wall_loss_s:g} s, relaxation {t.hose_wall_relaxation_s:g} s): "
+        f"friction factor refitted {ff_sls:.6g} (params.py: {t.hose_friction_factor:g})"
+    )
+    ff = t.hose_friction_factor
+    elastic = {"hose_wall_loss_s": 0.0, "hose_wall_relaxation_s": 0.0}
+    elastic["hose_friction_factor"] = round(friction_factor_for_wall_loss(0.0, 0.0), 4)
+    elastic_case = {f"transmission.{k}": v for k, v in elastic.items()}
+    wall_case = {"transmission.hose_wall_loss_s": WALL_LOSS_S, "transmission.hose_wall_relaxation_s": 0.0}
     wall_case["transmission.hose_friction_factor"] = friction_factor_for_wall_loss(WALL_LOSS_S)
-    sls_case = {"transmission.hose_wall_loss_s": SLS_LOSS_S, "transmission.hose_wall_relaxation_s": SLS_RELAXATION_S}
-    sls_case["transmission.hose_friction_factor"] = friction_factor_for_wall_loss(SLS_LOSS_S, SLS_RELAXATION_S)
+    _files.write_text(
+        ELASTIC_WALL_FILE, json.dumps({"format": "rdht-twin", "version": 1, "transmission": elastic}) + "\n"
+    )
+    print(f"wrote {ELASTIC_WALL_FILE}: {elastic}")
     cases = [
         {},
         {"transmission.hose_friction_factor": ff * math.sqrt(95.0 / 32.0)},
         *({"output.load_cell_damping_n_s_m": damping_for_ratio(base, z)} for z in (0.04, 0.05, 0.07)),
         {"output.load_cell_damping_n_s_m": 10.0},
+        elastic_case,
         wall_case,
-        sls_case,
         {"output.link_inertia_kg_m2": 0.010},
         {"output.link_inertia_kg_m2": 0.012},
         {"output.link_inertia_kg_m2": 0.013},
@@ -197,7 +217,7 @@ def main() -> None:
     ]
     for c in cases:
         print(_row(c))
-    print("\n".join(certificate_rows(certificate_cases(wall_case, sls_case))))
+    print("\n".join(certificate_rows(certificate_cases(elastic_case, wall_case))))
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
-"""The hose wall as a standard linear solid (``hose_wall_relaxation_s`` > 0): the integration
-stays stable at the substeps ``physics.pack`` chooses, converges with more substeps, and the
-linearised model is the kernel's physics."""
+"""The hose wall as a standard linear solid (``hose_wall_relaxation_s`` > 0, the paper bench's):
+the integration stays stable at the substeps ``physics.pack`` chooses, converges with more
+substeps, and the linearised model is the kernel's physics."""
 
 import math
 from dataclasses import replace
@@ -13,14 +13,14 @@ from rdht.twin import Bench, paper_bench, physics
 from rdht.twin.calibrate import identify_twin
 from rdht.twin.linear import linear_model
 
-# the wall studies/second_resonance.py tries: loss time = relaxation time (the high-frequency
-# stiffness twice the static one), the friction factor refitted for Table I's damping
-WALL = {"hose_wall_loss_s": 1.3e-3, "hose_wall_relaxation_s": 1.3e-3, "hose_friction_factor": 11.28}
+# the paper bench's wall: loss time = relaxation time (the high-frequency stiffness twice the
+# static one); the same bench without the wall's loss, for what the wall changes
+ELASTIC = {"hose_wall_loss_s": 0.0, "hose_wall_relaxation_s": 0.0}
 
 
 def _walled(hose_m, **changes):
     base = paper_bench(hose_m)
-    return replace(base, transmission=replace(base.transmission, **{**WALL, **changes}))
+    return replace(base, transmission=replace(base.transmission, **changes))
 
 
 def _spectral_radius(params, monkeypatch=None, n_sub=None) -> float:
@@ -55,12 +55,15 @@ def _spectral_radius(params, monkeypatch=None, n_sub=None) -> float:
 
 
 @pytest.mark.parametrize("hose_m", [1.0, 1.5, 2.0])
-def test_wall_keeps_four_substeps_and_a_stable_map(hose_m):
-    """A wall twice as stiff at high frequencies as at rest keeps the paper bench's four
-    substeps (its state per pair of nodes does not see the line's top mode) and every
-    eigenvalue of the one-sample map inside the unit circle."""
+def test_wall_keeps_the_lines_substeps_and_a_stable_map(hose_m):
+    """A wall twice as stiff at high frequencies as at rest keeps the substeps the line needs
+    without it (four at 1.5 and 2 m, six for the 1 m line's shorter segments: its state per pair
+    of nodes does not see the line's top mode) and every eigenvalue of the one-sample map inside
+    the unit circle."""
     params = _walled(hose_m)
-    assert physics.pack(params, math.inf, 0.0, 0.0)[physics.P.n_sub] == 4
+    n_sub = physics.pack(params, math.inf, 0.0, 0.0)[physics.P.n_sub]
+    assert n_sub == physics.pack(_walled(hose_m, **ELASTIC), math.inf, 0.0, 0.0)[physics.P.n_sub]
+    assert n_sub == (6 if hose_m == 1.0 else 4)
     assert _spectral_radius(params) < 1.0
 
 
@@ -100,5 +103,5 @@ def test_linear_model_matches_the_kernel_with_the_wall():
     np.testing.assert_allclose(np.abs(frf.response[off]), np.abs(lin[off]), rtol=0.015)
     assert np.max(np.abs(np.degrees(np.angle(frf.response[off] / lin[off])))) < 1.0
     _, z_w = linear_model(params).modes()
-    _, z_0 = linear_model(paper_bench(1.5)).modes()
+    _, z_0 = linear_model(_walled(1.5, **ELASTIC)).modes()
     assert z_w[1] > z_0[1] + 0.005

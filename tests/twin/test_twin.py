@@ -108,22 +108,44 @@ def test_static_accuracy_and_quasi_static_stiffness():
     assert not static_checks(Bench(stiff, seed=4)).stiffness_ok
 
 
-@pytest.mark.parametrize("hose_m", [1.0, 1.5, 2.0])
+def _with_segments(params, n: int, n_min: int | None = None):
+    """``params`` with exactly ``n`` line segments (``n_min``: the minimum, default unchanged)."""
+    t = params.transmission
+    t = replace(t, line_segments_per_metre=n / t.hose_length_m, line_segments_min=n_min or t.line_segments_min)
+    assert t.line_segments == n
+    return replace(params, transmission=t)
+
+
+# the paper's three hoses and the other lengths the tests run the twin at
+@pytest.mark.parametrize("hose_m", [0.1, 0.42, 1.0, 1.23, 1.5, 2.0])
 def test_line_modes_converge_from_n_to_2n_segments(hose_m):
     """The distributed line: the clamped bench's four lowest modes (the fluid column's first
     mode, the load cell and link, the rotor on the input side, the line's own first mode) move
-    < 1 % when the segments per metre double."""
+    < 1 % when the line's segments double."""
     base = paper_bench(hose_m)
-    n = base.transmission.line_segments_per_metre
+    n = base.transmission.line_segments
     f1, _ = linear_model(base).modes()
-    f2, _ = linear_model(replace(base, transmission=replace(base.transmission, line_segments_per_metre=2 * n))).modes()
-    print(hose_m, f1[:4].round(2), f2[:4].round(2))
+    f2, _ = linear_model(_with_segments(base, 2 * n)).modes()
+    print(hose_m, n, f1[:4].round(2), f2[:4].round(2))
     np.testing.assert_allclose(f1[:4], f2[:4], rtol=0.01)
     # and the line is really distributed: too few segments miss the line's own mode by more
-    f_coarse, _ = linear_model(
-        replace(base, transmission=replace(base.transmission, line_segments_per_metre=1.0))
-    ).modes()
+    f_coarse, _ = linear_model(_with_segments(base, 2, n_min=2)).modes()
     assert abs(f_coarse[3] / f2[3] - 1.0) > 0.01
+
+
+def test_segment_rule_per_metre_with_a_minimum():
+    """Seven segments per metre, at least ten: the benchmark's 1.5 m line keeps its ten (and
+    four substeps), the 2 m line has fourteen, the 1 m line ten (its shorter segments need six
+    substeps); and a minimum below ten misses the 1 % of the convergence test at 1 m (so the
+    minimum is needed)."""
+    segments = {L: paper_bench(L).transmission.line_segments for L in (1.0, 1.5, 2.0)}
+    assert segments == {1.0: 10, 1.5: 10, 2.0: 14}
+    n_sub = {L: int(physics.pack(paper_bench(L), math.inf, 0.0, 0.0)[physics.P.n_sub]) for L in (1.0, 1.5, 2.0)}
+    assert n_sub == {1.0: 6, 1.5: 4, 2.0: 4}
+    base = paper_bench(1.0)
+    f1, _ = linear_model(_with_segments(base, 7, n_min=2)).modes()
+    f2, _ = linear_model(_with_segments(base, 14, n_min=2)).modes()
+    assert abs(f1[3] / f2[3] - 1.0) > 0.01
 
 
 def test_linear_model_matches_the_compiled_kernel(fits):
@@ -261,6 +283,9 @@ def test_any_hose_length_and_validation():
         OutputParams(handle_mass_kg=0.0)
     with pytest.raises(ValueError, match="line_segments_per_metre must be a finite number > 0"):
         TransmissionParams(line_segments_per_metre=0.0)
+    for bad in (1, 2.5, True):
+        with pytest.raises(ValueError, match="line_segments_min must be an integer >= 2"):
+            TransmissionParams(line_segments_min=bad)
     with pytest.raises(ValueError, match="output_friction_per_nm must be a finite number >= 0"):
         TransmissionParams(output_friction_per_nm=-0.1)
     # short hoses get the substeps their stiffer segments need (stability), long ones more segments

@@ -87,17 +87,28 @@ class TransmissionParams:
     hose_inner_diameter_m: float = HOSE_INNER_DIAMETER_M  # [paper] 6 mm
     fluid_density_kg_m3: float = 998.0  # [datasheet] water, 20 C
     fluid_viscosity_pa_s: float = 1.0e-3  # [datasheet] water, 20 C
-    # segments of the distributed line per metre of hose: enough that the four lowest modes
-    # converge to < 1 % (tests/twin/test_twin.py checks n against 2n), and few enough that a
-    # segment's own frequency lets the leapfrog run at four substeps per sample; per metre,
-    # so that frequency (and the integration step it needs) does not depend on the hose length
+    # segments of the distributed line: line_segments_per_metre times the length, at least
+    # line_segments_min. Per metre, so that a long line's segment frequency (and the
+    # integration step it needs) does not depend on its length: 7 per metre lets the leapfrog
+    # run at four substeps per sample. At least 10, because the hose wall's relaxation states,
+    # one per pair of interior nodes, resolve the line's own first mode by the segment count
+    # alone: its error halves from 8 to 12 segments whatever the length (1.2 %, 0.9 %, 0.7 %
+    # from n to 2n), and 10 is the least that keeps the four lowest modes within 1 % of the
+    # doubled line (tests/twin/test_twin.py checks n against 2n at every length the tests
+    # use). Shorter hoses than 10 / 7 m then have shorter, stiffer segments and more substeps
+    # (physics.pack): 6 at 1 m
     line_segments_per_metre: float = 7.0
+    line_segments_min: int = 10
     # effective bulk modulus of fluid + entrained air + Kevlar-braided hose wall; sets the
     # hose's compliance per metre and its wave speed sqrt(B / rho) [calibrated]
     effective_bulk_modulus_pa: float = 2.45567e8
     # oscillatory-flow friction factor on the Poiseuille resistance (Womersley number ~40 at
-    # the resonance, plus fittings) [calibrated]
-    hose_friction_factor: float = 18.1476
+    # the resonance, plus fittings) [calibrated]: refitted, with the hose wall below, for Table
+    # I's damping alone (the least-squares fit of the three rows' zeta errors over this factor,
+    # the other calibrated parameters kept: studies/second_resonance.py,
+    # friction_factor_for_wall_loss); the twin without the wall's loss had 18.15 (with every
+    # calibrated parameter fitted: rdht.twin.calibrate; the same one-parameter refit gives it 18.26)
+    hose_friction_factor: float = 11.2833
     # cylinder + belt + diaphragm at each end, per side [calibrated with the measured static
     # stiffness, 230 Nm/rad, as a target]. The two ends use the same parts (paper sec. II-A),
     # yet Table I's frequencies scale as 1/sqrt(L) (fixed compliance, fluid mass ~ L), not 1/L
@@ -109,24 +120,27 @@ class TransmissionParams:
     input_side_stiffness_n_m: float = 3.17336e5
     output_side_loss_s: float = 8.36416e-4  # [calibrated] Kelvin-Voigt loss time of the output side
     input_side_loss_s: float = 8.36416e-4  # [calibrated, tied to the output side: the same parts]
-    # viscoelastic loss of the hose wall [assumed 0: lumped into the friction factor]. A braided
-    # hose's wall is lossy, and its dynamic bulk modulus is "significantly and consistently
-    # higher" than its static one (Johnston, Way, Drew & Longmore, J. Vib. Acoust. 132(2)
-    # 021011, 2010; Yu & Kojima, J. Acoust. Soc. Am. 104(6), 1998), with the loss factors of
-    # elastomers (0.1-1). hose_wall_loss_s is beta, the loss time at low frequencies (a
+    # viscoelastic loss of the hose wall, a standard linear solid [assumed, inside a sourced
+    # range]. A braided hose's wall is lossy, and its dynamic bulk modulus is "significantly and
+    # consistently higher" than its static one (Johnston, Way, Drew & Longmore, J. Vib. Acoust.
+    # 132(2) 021011, 2010; Yu & Kojima, J. Acoust. Soc. Am. 104(6), 1998), with the loss factors
+    # of elastomers (0.1-1). hose_wall_loss_s is beta, the loss time at low frequencies (a
     # Kelvin-Voigt wall's loss factor w beta, on the line's compliance); hose_wall_relaxation_s
-    # is tau: 0 keeps the wall Kelvin-Voigt, > 0 makes it a standard linear solid whose stiffness
-    # rises from the static one at low frequencies to (1 + beta / tau) times it at high ones,
-    # with the largest loss factor (beta / tau) / (2 sqrt(1 + beta / tau)) at
-    # 1 / (2 pi tau sqrt(1 + beta / tau)). A Kelvin-Voigt wall's loss is updated explicitly, so
-    # it needs substeps in proportion to beta; a standard linear solid's relaxation is exact and
-    # keeps four substeps up to beta / tau = 1 (physics._wall_substeps). What a wall of 1.3 ms /
-    # 1.3 ms (a factor 2 between static and high-frequency stiffness, loss factor 0.23 at the
-    # first resonance and 0.35 at the link's mode, with the friction factor refitted for Table
-    # I) does to the comparisons, the certificate and the run time: studies/second_resonance.py
-    # and the README's "Results it reproduces". Not the default: see there.
-    hose_wall_loss_s: float = 0.0
-    hose_wall_relaxation_s: float = 0.0
+    # is tau: 0 makes the wall Kelvin-Voigt, > 0 a standard linear solid whose stiffness rises
+    # from the static one at low frequencies to (1 + beta / tau) times it at high ones, with the
+    # loss factor (beta / tau) w tau / (1 + (1 + beta / tau) (w tau)^2), largest,
+    # (beta / tau) / (2 sqrt(1 + beta / tau)), at 1 / (2 pi tau sqrt(1 + beta / tau)). 1.3 ms /
+    # 1.3 ms: the high-frequency stiffness twice the static one, the loss factor 0.23 at the
+    # first resonance (33 Hz at 150 cm), 0.35 at the link's mode (96 Hz, near the largest, at
+    # 87 Hz), inside elastomers' 0.1-1. The effective bulk modulus above stays the static one
+    # (Table I's frequencies and the 230 Nm/rad). A Kelvin-Voigt wall's loss is updated
+    # explicitly and needs substeps in proportion to beta; a standard linear solid's relaxation
+    # is exact and needs none beyond the line's own up to beta / tau = 1
+    # (physics._wall_substeps). What the wall does to the comparisons, the certificate and the
+    # run time, against the wall without loss (studies/elastic_wall_twin.json):
+    # studies/second_resonance.py and the README's "Results it reproduces"
+    hose_wall_loss_s: float = 1.3e-3
+    hose_wall_relaxation_s: float = 1.3e-3
     preload_pa: float = 6.0e5  # [assumed] static pressure of both lines
     # Coulomb friction of each side's diaphragms, cylinders and belt [calibrated to fig. 8], within the
     # range of rolling diaphragms: a diaphragm's rolling hysteresis is ~0.1-1 % of its force
@@ -197,12 +211,16 @@ class TransmissionParams:
             ],
         )
         _validate.positive("line_segments_per_metre", self.line_segments_per_metre)
+        n_min = self.line_segments_min
+        if isinstance(n_min, bool) or not isinstance(n_min, int) or n_min < 2:
+            raise InputError(f"line_segments_min must be an integer >= 2, got {self.line_segments_min!r}")
 
     # -- derived (geometry) --------------------------------------------------------------------
     @property
     def line_segments(self) -> int:
-        """Segments of the line model of one hose (at least 2)."""
-        return max(2, round(self.line_segments_per_metre * self.hose_length_m))
+        """Segments of the line model of one hose: ``line_segments_per_metre`` times its
+        length, at least ``line_segments_min``."""
+        return max(self.line_segments_min, round(self.line_segments_per_metre * self.hose_length_m))
 
     @property
     def hose_area_m2(self) -> float:
@@ -396,6 +414,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "transmission.fluid_density_kg_m3": (500.0, 2000.0, "water, oils, glycols"),
     "transmission.fluid_viscosity_pa_s": (1e-4, 1.0, "water (1e-3) to heavy oils"),
     "transmission.line_segments_per_metre": (2.0, 64.0, "line discretisation (convergence, run time)"),
+    "transmission.line_segments_min": (2, 64, "line discretisation (convergence, run time)"),
     # the upper bound is pure water (2.2 GPa); braided hose walls and entrained air only lower it
     "transmission.effective_bulk_modulus_pa": (1e7, 2.3e9, "water's 2.2 GPa; air and hose walls lower it"),
     "transmission.hose_friction_factor": (1.0, 100.0, "oscillatory flow over Poiseuille, Womersley 1-100"),

@@ -32,7 +32,13 @@ FORMAT = "rdht-twin"
 VERSION = 1
 GROUPS = ("motor", "transmission", "output", "sensors")
 TOP_FIELDS = ("sample_period_s", "substeps")
-INT_FIELDS = ("sensors.pressure_bits", "sensors.load_cell_bits", "sensors.encoder_bits", "substeps")
+INT_FIELDS = (
+    "transmission.line_segments_min",
+    "sensors.pressure_bits",
+    "sensors.load_cell_bits",
+    "sensors.encoder_bits",
+    "substeps",
+)
 MAX_CHARS = 1_000_000  # a twin file is a few kB; a calibration's notes add little
 
 
