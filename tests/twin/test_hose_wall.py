@@ -105,3 +105,22 @@ def test_linear_model_matches_the_kernel_with_the_wall():
     _, z_w = linear_model(params).modes()
     _, z_0 = linear_model(_walled(1.5, **ELASTIC)).modes()
     assert z_w[1] > z_0[1] + 0.005
+
+
+def test_wall_loss_factor_is_that_of_its_complex_stiffness():
+    """The loss factor the params report is Im/Re of the standard linear solid's stiffness
+    1 + r j w tau / (1 + j w tau) (to rounding), peaks at r / (2 sqrt(1 + r)) at
+    1 / (2 pi tau sqrt(1 + r)) (the closed forms params.py quotes), and a Kelvin-Voigt wall's
+    is w beta."""
+    t = paper_bench().transmission
+    beta, tau = t.hose_wall_loss_s, t.hose_wall_relaxation_s
+    f = np.geomspace(1.0, 1000.0, 200)
+    x = 2 * math.pi * f * tau
+    k = 1.0 + (beta / tau) * 1j * x / (1.0 + 1j * x)
+    np.testing.assert_allclose([t.hose_wall_loss_factor(fi) for fi in f], k.imag / k.real, rtol=1e-12)
+    r = beta / tau
+    f_peak = 1.0 / (2 * math.pi * tau * math.sqrt(1.0 + r))
+    assert t.hose_wall_loss_factor(f_peak) == pytest.approx(r / (2 * math.sqrt(1.0 + r)), rel=1e-12)
+    assert t.hose_wall_loss_factor(f_peak) > max(t.hose_wall_loss_factor(f_peak * s) for s in (0.9, 1.1))
+    kv = replace(t, hose_wall_relaxation_s=0.0)
+    assert kv.hose_wall_loss_factor(96.0) == pytest.approx(2 * math.pi * 96.0 * beta, rel=1e-12)

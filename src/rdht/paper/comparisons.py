@@ -26,6 +26,7 @@ import numpy as np
 from rdht.model import constants as C
 from rdht.paper import experiments as X
 from rdht.twin.checks import STIFFNESS_TOLERANCE
+from rdht.twin.params import TransmissionParams
 
 # ---------------------------------------------------------------------------------------------
 # reading precision of the paper
@@ -315,17 +316,19 @@ def _cause_second_peak_p(r) -> str:
     k_rot = o.load_cell_stiffness_n_m * o.lever_m**2
     j = o.link_inertia_kg_m2
     f_link = math.sqrt(k_rot / j) / (2 * math.pi)
+    bench = TransmissionParams()
     return (
         f"the mode above 80 Hz is the link's inertia ({j:.3g} kg m^2) on the load cell's spring ({k_rot:.0f} Nm/rad "
         f"at the lever; {f_link:.0f} Hz on its own, {100 * o.link_mode_damping_ratio:.1f} % of critical damping from its bolted joints, "
         "rdht/twin/params.py), which the pressure sensors see through the output pistons' motion; the longer the "
         "hose, the nearer the line's next fluid-column mode comes to it and the more it lifts |P_p| in 80-100 Hz. "
-        f"The twin damps that mode only by the hose's friction, which barely damps it; the hose wall's viscoelastic "
-        f"loss, which would, is {1e3 * t.hose_wall_loss_s:.2g} ms in this twin (0.7 ms keeps |P_p| below the tolerance "
-        "at all three lengths, but its explicit update needs 8x the substeps; a standard-linear-solid wall of 1.3 ms / "
-        "1.3 ms keeps 4 substeps and the tolerance, but costs the twin its run-time target and its 1 m line converges "
-        "only to 2 %, README). A lighter link (above the 0-100 Hz "
-        "chirp) or a more damped link mode would lower the excess too, but then the robust certificate from that "
+        "Besides the hose's friction, which barely damps it, the hose wall's viscoelastic loss damps it: in this "
+        f"twin its loss factor there is {t.hose_wall_loss_factor(f_link):.2f} (loss time "
+        f"{1e3 * t.hose_wall_loss_s:.2g} ms, relaxation {1e3 * t.hose_wall_relaxation_s:.2g} ms), against "
+        f"{bench.hose_wall_loss_factor(f_link):.2f} for the paper bench's standard-linear-solid wall "
+        f"({1e3 * bench.hose_wall_loss_s:.2g} ms / {1e3 * bench.hose_wall_relaxation_s:.2g} ms, rdht/twin/params.py), "
+        "which keeps |P_p| within the tolerance at all three lengths. A lighter link (above the 0-100 Hz "
+        "chirp) would lower the excess too, but then the robust certificate from that "
         "chirp would no longer bound the twin's onset (studies/second_resonance.py)"
     )
 
@@ -359,7 +362,7 @@ def _cause_vibration(r) -> str:
         "load cell): the bench has more phase lag near its second resonance than the twin models (the twin's drive is "
         "a first-order 0.2 ms current loop and its delay a constant; the drive's higher-order dynamics and delay "
         "jitter are not modelled; a sensor filter is not it: with Table I's delay held, a lag of 0.2-1 ms gives "
-        "less phase lag at 94 Hz, not more)"
+        f"less phase lag at {v.peak_hz:.0f} Hz, not more)"
     )
 
 

@@ -276,6 +276,17 @@ class TransmissionParams:
         c = self.input_side_compliance_m3_pa + self.hose_compliance_m3_pa + self.output_side_compliance_m3_pa
         return 2.0 * self.torque_per_pa_m3**2 / c
 
+    def hose_wall_loss_factor(self, freq_hz: float) -> float:
+        """The hose wall's loss factor (imaginary over real part of its stiffness) at
+        ``freq_hz`` (Hz): w beta for a Kelvin-Voigt wall (``hose_wall_relaxation_s`` = 0), and
+        r w tau / (1 + (1 + r) (w tau)^2) with r = beta / tau for a standard linear solid, whose
+        stiffness is the static one times 1 + r j w tau / (1 + j w tau)."""
+        w, beta, tau = 2.0 * math.pi * freq_hz, self.hose_wall_loss_s, self.hose_wall_relaxation_s
+        if tau == 0.0:
+            return w * beta
+        r, x = beta / tau, w * tau
+        return r * x / (1.0 + (1.0 + r) * x * x)
+
     @property
     def command_delay_s(self) -> float:
         """The explicit delay of the command path for this hose length, s."""
