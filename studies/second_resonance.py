@@ -34,6 +34,7 @@ import os
 from dataclasses import replace
 
 import numpy as np
+from backdrive_friction import input_friction_for_open_bound  # this folder's study
 from scipy.optimize import minimize_scalar
 
 from rdht import _files
@@ -121,17 +122,19 @@ def damping_for_ratio(params, zeta: float) -> float:
 
 WALL_LOSS_S = 7e-4  # the hose wall's Kelvin-Voigt loss the study tries (params.py: its range)
 # the wall without loss (the twin's default before its standard-linear-solid wall): the file
-# `rdht reproduce --twin` reads, written by this study with its friction factor refitted
+# `rdht reproduce --twin` reads, written by this study with its hose friction factor refitted
+# for Table I and its input friction for fig. 8
 ELASTIC_WALL_FILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "elastic_wall_twin.json")
 
 
-def friction_factor_for_wall_loss(loss_s: float = WALL_LOSS_S, relaxation_s: float = 0.0) -> float:
+def friction_factor_for_wall_loss(loss_s: float = WALL_LOSS_S, relaxation_s: float = 0.0, params=None) -> float:
     """The hose friction factor that keeps Table I's damping once the hose wall has the loss
     ``loss_s`` (and the relaxation time ``relaxation_s``: a standard linear solid): the
     least-squares fit of the three rows' zeta errors (the twin's clamped 10 s chirps
     identified by the paper's criterion, ``rdht.twin.calibrate``) over the friction factor
-    alone, inside its physical range (``RANGES``), the other calibrated parameters kept."""
-    base = paper_bench()
+    alone, inside its physical range (``RANGES``), the other parameters kept (``params``'s,
+    default the paper bench's)."""
+    base = params or paper_bench()
 
     def cost(ff):
         t = replace(
@@ -142,6 +145,30 @@ def friction_factor_for_wall_loss(loss_s: float = WALL_LOSS_S, relaxation_s: flo
 
     lo, hi, _ = RANGES["transmission.hose_friction_factor"]
     return float(minimize_scalar(cost, bounds=(lo, hi), method="bounded").x)
+
+
+def frictions_for_wall(loss_s: float, relaxation_s: float) -> dict:
+    """The hose friction factor (Table I's damping, :func:`friction_factor_for_wall_loss`) and
+    the input side's Coulomb friction (fig. 8's open-loop bound,
+    ``backdrive_friction.input_friction_for_open_bound``) for a hose wall of ``loss_s`` /
+    ``relaxation_s``, fitted in turn until neither moves (each changes what the other fits:
+    the Dahl friction damps the clamped chirp a little, the hose's flow resistance adds to the
+    open loop's drag). Returns the transmission fields (the wall's and the two fitted)."""
+    t = paper_bench().transmission
+    out = {"hose_wall_loss_s": loss_s, "hose_wall_relaxation_s": relaxation_s}
+    out |= {"hose_friction_factor": t.hose_friction_factor, "input_coulomb_friction_nm": t.input_coulomb_friction_nm}
+    for _ in range(6):
+        p = paper_bench()
+        p = replace(p, transmission=replace(p.transmission, **out))
+        ff = round(friction_factor_for_wall_loss(loss_s, relaxation_s, p), 4)
+        p = replace(p, transmission=replace(p.transmission, hose_friction_factor=ff))
+        fc = round(input_friction_for_open_bound(p)[0], 3)
+        done = abs(ff / out["hose_friction_factor"] - 1.0) < 1e-3 and abs(fc - out["input_coulomb_friction_nm"]) < 1e-3
+        out |= {"hose_friction_factor": ff, "input_coulomb_friction_nm": fc}
+        print(f"    friction factor {ff:.6g}, input friction {fc:.3f} Nm", flush=True)
+        if done:
+            return out
+    raise RuntimeError(f"the frictions for the wall {loss_s:g} s / {relaxation_s:g} s did not settle: {out}")
 
 
 def certificate_cases(elastic_case: dict, wall_case: dict) -> list[tuple[str, dict]]:
@@ -187,14 +214,14 @@ def main() -> None:
     the certificate's view of each change; write the wall without loss as a twin file."""
     base = paper_bench()
     t = base.transmission
-    ff_sls = friction_factor_for_wall_loss(t.hose_wall_loss_s, t.hose_wall_relaxation_s)
+    print(f"the paper bench's wall (loss {t.hose_wall_loss_s:g} s, relaxation {t.hose_wall_relaxation_s:g} s):")
+    frictions_for_wall(t.hose_wall_loss_s, t.hose_wall_relaxation_s)  # prints each step
     print(
-        f"the paper bench's wall (loss {t.hose_wall_loss_s:g} s, relaxation {t.hose_wall_relaxation_s:g} s): "
-        f"friction factor refitted {ff_sls:.6g} (params.py: {t.hose_friction_factor:g})"
+        f"    params.py: friction factor {t.hose_friction_factor:g}, input friction {t.input_coulomb_friction_nm:g} Nm"
     )
     ff = t.hose_friction_factor
-    elastic = {"hose_wall_loss_s": 0.0, "hose_wall_relaxation_s": 0.0}
-    elastic["hose_friction_factor"] = round(friction_factor_for_wall_loss(0.0, 0.0), 4)
+    print("the wall without loss:")
+    elastic = frictions_for_wall(0.0, 0.0)
     elastic_case = {f"transmission.{k}": v for k, v in elastic.items()}
     wall_case = {"transmission.hose_wall_loss_s": WALL_LOSS_S, "transmission.hose_wall_relaxation_s": 0.0}
     wall_case["transmission.hose_friction_factor"] = friction_factor_for_wall_loss(WALL_LOSS_S)

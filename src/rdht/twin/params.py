@@ -105,10 +105,10 @@ class TransmissionParams:
     # oscillatory-flow friction factor on the Poiseuille resistance (Womersley number ~40 at
     # the resonance, plus fittings) [calibrated]: refitted, with the hose wall below, for Table
     # I's damping alone (the least-squares fit of the three rows' zeta errors over this factor,
-    # the other calibrated parameters kept: studies/second_resonance.py,
-    # friction_factor_for_wall_loss); the twin without the wall's loss had 18.15 (with every
-    # calibrated parameter fitted: rdht.twin.calibrate; the same one-parameter refit gives it 18.26)
-    hose_friction_factor: float = 11.2833
+    # the other calibrated parameters kept), in turn with the input side's friction for fig. 8
+    # until neither moves (studies/second_resonance.py, frictions_for_wall). Without the wall's
+    # loss the same fit gives 18.33 (studies/elastic_wall_twin.json)
+    hose_friction_factor: float = 11.1653
     # cylinder + belt + diaphragm at each end, per side [calibrated with the measured static
     # stiffness, 230 Nm/rad, as a target]. The two ends use the same parts (paper sec. II-A),
     # yet Table I's frequencies scale as 1/sqrt(L) (fixed compliance, fluid mass ~ L), not 1/L
@@ -148,8 +148,13 @@ class TransmissionParams:
     # 0.015-0.15 Nm per side; diaphragm makers' data), the belts and pulley bearings add to it.
     # Fig. 8 sets the split: the open-loop bound (~0.6 Nm at 0.25 Hz) feels all friction, the
     # closed-loop bound (~0.2 Nm) only what acts after the pressure sensors (output side,
-    # bearings) plus the loop's own error; the input side also carries the longer input belt
-    input_coulomb_friction_nm: float = 0.15  # before the sensor (range 0.015-0.3 Nm, see above)
+    # bearings) plus the loop's own error; the input side also carries the longer input belt.
+    # The input side's, before the sensor (range 0.015-0.3 Nm, see above), is the value at which
+    # the open-loop bound at 0.25 Hz is the paper's 0.6 Nm (studies/backdrive_friction.py); the
+    # open loop also feels the hose's flow resistance, so it moves with the hose friction factor
+    # (0.129 for the wall without loss, whose friction factor is higher:
+    # studies/elastic_wall_twin.json)
+    input_coulomb_friction_nm: float = 0.184
     output_coulomb_friction_nm: float = 0.05  # after the sensor, no load (range 0.015-0.15 Nm, see above)
     # growth of the output side's Coulomb level per Nm transmitted [assumed, from sources]:
     # timing-belt drives are quoted 94-98 % efficient (belt makers' design manuals), i.e. 2-6 %
