@@ -307,14 +307,14 @@ class OutputParams:
     # single-point load cell at its end (0.03-0.05 kg at 0.39 m: 0.0046-0.0076); 0.0097-0.018
     # kg m^2. On the load cell's spring this inertia is the mode fig. 3 shows above 80 Hz in P_o;
     # at this value it sits at 96 Hz and shows in P_p too (the paper: "hardly"; the paper gives
-    # no mass for its link). The range's light part (0.012) would move it to 107 Hz, above the
-    # 0-100 Hz chirps (and the 1-100 Hz FRF rdht identify stores) that the robust certificate
-    # (rdht.control.robust) reads: above its FRF the certificate assumes the error at the FRF's
-    # top, 6 with the mode at 96 Hz but 1 with it at 107 Hz, while the line's modes at 121-330
-    # Hz make the twin's true error 12-45 there, so it would certify 125 Hz against the twin's
-    # 40 Hz onset; a chirp to 200 Hz certifies 35 Hz with either link (studies/
-    # second_resonance.py). Fig. 8's +/-0.2 Nm at 1 Hz (+/-20 deg: 13.8 rad/s^2) would need
-    # <= 0.005, below the geometric range.
+    # no mass for its link; the hose wall's loss keeps it within "hardly"). The range's light
+    # part (0.012) would move it to 108 Hz, above the 0-100 Hz chirps (and the 1-100 Hz FRF rdht
+    # identify stores) that the robust certificate (rdht.control.robust) reads: above its FRF
+    # the certificate assumes the error at the FRF's top, 3.8 with the mode at 96 Hz but 1 with
+    # it at 108 Hz, while the line's modes above 100 Hz make the twin's true error 5-12 there,
+    # so it would certify 125 Hz against the twin's 75 Hz onset; a chirp to 200 Hz certifies
+    # 44-46 Hz with either link (studies/second_resonance.py). Fig. 8's +/-0.2 Nm at 1 Hz
+    # (+/-20 deg: 13.8 rad/s^2) would need <= 0.005, below the geometric range.
     link_inertia_kg_m2: float = 0.015
     handle_mass_kg: float = 0.1  # [assumed] handle behind the load cell (not in the clamped test)
     lever_m: float = LOAD_CELL_LEVER_M  # [paper] b = 390 mm
@@ -327,11 +327,10 @@ class OutputParams:
     # spectra and design, EERI 1982), bolted steel bridges 0.5-0.8 % (EN 1991-1-4 annex F:
     # logarithmic decrements 0.03-0.05): 0.5-7 %, i.e. 0.54-7.6 N s/m at this link. 3.0 N s/m is
     # 2.8 %: the lower half, for a small assembly vibrating at micrometres (joint damping grows
-    # with the slip amplitude). 4 % (4.35 N s/m) would bring fig. 3's P_p at 150 cm to the
-    # edge of the paper's "hardly visible" (5 %: within), but it lowers the model error at the
-    # top of the 0-100 Hz FRF that the robust certificate (rdht.control.robust) assumes above
-    # it, while the line's modes above 100 Hz keep theirs: it would certify 40.1 Hz (5 %: 42.1)
-    # against the twin's onset of 37.5-40 Hz (3.0 N s/m: 37.3 Hz; studies/second_resonance.py)
+    # with the slip amplitude). More would lower fig. 3's P_p in 80-100 Hz further, which the
+    # hose wall's loss already keeps within the paper's "hardly visible"; at 4 % or 5 % the
+    # robust certificate from the 0-100 Hz chirp stays below the twin's onset
+    # (studies/second_resonance.py)
     load_cell_damping_n_s_m: float = 3.0
     bearing_coulomb_friction_nm: float = 0.03  # [assumed] output bearings (after the sensor)
 
