@@ -384,11 +384,11 @@ def test_tune_warns_above_the_robust_maximum(twin_chirp, capsys):
     cap = capsys.readouterr()
     out = json.loads(cap.out)
     assert out["robust"]["max_target_freq_hz"] > 20.0 and "robust maximum" not in cap.err
-    # 75 Hz: above what the chirp certifies for either structure (smith ~38 Hz, filtered_smith ~66 Hz,
+    # 100 Hz: above what the chirp certifies for either structure (smith ~47 Hz, filtered_smith ~86 Hz,
     # whose F falls off where the model is wrong)
-    assert main([*base, "--target-freq-hz", "75"]) == 0
+    assert main([*base, "--target-freq-hz", "100"]) == 0
     cap = capsys.readouterr()
-    assert json.loads(cap.out)["robust"]["max_target_freq_hz"] < 75.0
+    assert json.loads(cap.out)["robust"]["max_target_freq_hz"] < 100.0
     assert "exceeds the robust maximum" in cap.err and "filtered_smith" in cap.err
 
 
@@ -408,7 +408,7 @@ def test_tune_takes_the_frf_from_a_version_1_plant_files_source_when_its_sha256_
     del d["frf"]
     (tmp_path / "plant.json").write_text(json.dumps(d))
     argv = ["tune", "--plant", str(tmp_path / "plant.json"), "--target-zeta", "0.7071", "--structure", "filtered_smith"]
-    assert main([*argv, "--target-freq-hz", "75"]) == 0
+    assert main([*argv, "--target-freq-hz", "100"]) == 0
     cap = capsys.readouterr()
     assert "exceeds the robust maximum" in cap.err and str(log) in cap.err
     assert "robust maximum target for filtered_smith" in cap.out

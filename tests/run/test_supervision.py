@@ -50,11 +50,12 @@ def saturation_trips(command, limit, max_samples):
 # -- an unstable design --------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def unstable_run(tmp_path_factory):
-    """A 60 Hz target on the 32 Hz plant (the design cancels the plant poles and asks the motor
-    to drive faster than the resonance): unstable on the twin."""
+    """An 80 Hz target on the 32 Hz plant (the design cancels the plant poles and asks the motor
+    to drive faster than the resonance): unstable on the twin, whose onset for the paper's
+    structure is 55 Hz."""
     tmp = tmp_path_factory.mktemp("sat")
-    ctl = tmp / "ctl60.json"
-    TorqueController.design(PlantModel.from_table1(150), 60.0, 0.7071).save(ctl)
+    ctl = tmp / "ctl80.json"
+    TorqueController.design(PlantModel.from_table1(150), 80.0, 0.7071).save(ctl)
     log, stats = tmp / "run.csv", tmp / "stats.json"
     argv = ["run", str(ctl), "--io", "twin", "--setpoint", "step:1@0.2", "--duration", "3"]
     argv += ["--log", str(log), "--stats-json", str(stats), "--rt-priority", "0"]

@@ -18,11 +18,13 @@ def test_table1_fit_is_converged_at_the_default_substeps(hose_m):
     (tests/test_twin.py: 3 % / 15 % / 0.3 ms): the integration, second order in the step,
     adds nothing the comparisons with the paper could see."""
     base = paper_bench(hose_m)
-    fine = replace(base, substeps=4 * base.substeps)
+    # four times the substeps pack chooses (more than the requested four for the 1 m line's
+    # shorter segments)
+    n_sub = int(physics.pack(base, math.inf, 0.0, 0.0)[physics.P.n_sub])
+    fine = replace(base, substeps=4 * n_sub)
     a = identify_twin(base, hose_lengths_m=(hose_m,), duration_s=10.0)[hose_m].plant
     b = identify_twin(fine, hose_lengths_m=(hose_m,), duration_s=10.0)[hose_m].plant
-    p_base = physics.pack(base, math.inf, 0.0, 0.0)
-    assert physics.pack(fine, math.inf, 0.0, 0.0)[physics.P.n_sub] == 4 * p_base[physics.P.n_sub]
+    assert physics.pack(fine, math.inf, 0.0, 0.0)[physics.P.n_sub] == 4 * n_sub
     assert a.freq_hz == pytest.approx(b.freq_hz, rel=0.003)
     assert a.zeta == pytest.approx(b.zeta, rel=0.015)
     assert a.delay_s == pytest.approx(b.delay_s, abs=0.03e-3)

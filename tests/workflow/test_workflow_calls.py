@@ -86,7 +86,7 @@ def test_the_tune_report_is_what_rdht_tune_prints(measured, capsys, structure, t
     assert err == "".join(f"rdht: warning: {w}\n" for w in rep.messages())
     text, _ = _cli(capsys, argv, measured)
     assert text == rep.to_text() + "\n"
-    # the refusal is the rule of save_refusal: a target past the certified set (45 Hz for
+    # the refusal is the rule of save_refusal: a target past the certified set (55 Hz for
     # smith here) is refused, one inside it is not
     if structure == "smith":
         assert rep.refusal is None
@@ -94,12 +94,12 @@ def test_the_tune_report_is_what_rdht_tune_prints(measured, capsys, structure, t
 
 
 def test_a_refused_design_is_saved_only_when_forced(measured, capsys):
-    rep = _report(measured, "smith", 45.0)
+    rep = _report(measured, "smith", 55.0)
     assert rep.refusal is not None and "outside the targets plant.json (its stored FRF) certifies" in rep.refusal
     here = os.getcwd()
     os.chdir(measured)
     try:
-        assert main(["tune", "--plant", "plant.json", "--target-freq-hz", "45", *TARGET[2:], "--save", "x.json"]) == 2
+        assert main(["tune", "--plant", "plant.json", "--target-freq-hz", "55", *TARGET[2:], "--save", "x.json"]) == 2
         assert not os.path.exists("x.json")
         assert f"rdht: error: not saved: {rep.refusal}; --force saves it anyway" in capsys.readouterr().err
     finally:
