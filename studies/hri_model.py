@@ -156,7 +156,7 @@ def structure_report(structure: str) -> None:
     t = base.transmission
     variants = {
         "as above (Coulomb)": base,
-        "2 line segments per metre": R(base, transmission=R(t, line_segments_per_metre=2.0)),
+        "2 line segments per metre": R(base, transmission=R(t, line_segments_per_metre=2.0, line_segments_min=2)),
         "no Kelvin-Voigt loss": R(base, transmission=R(t, input_side_loss_s=0.0, output_side_loss_s=0.0)),
         "current loop 1 us": R(base, motor=R(base.motor, current_loop_time_constant_s=1e-6)),
     }
