@@ -10,13 +10,14 @@ computed five ways:
   lines' fluid; the motor's viscous friction and the lines' flow resistance), the transmission's
   stiffness and loss from the plant's pole;
 - the twin linearised (``rdht.twin.linear``: the distributed line, the current loop, the
-  Kelvin-Voigt losses) with its Coulomb friction as a describing-function damper, and with its
+  cylinders' Kelvin-Voigt losses, the hose wall's loss) with its Coulomb friction as a describing-function damper, and with its
   Dahl friction's full describing function (spring and damper);
 - the twin itself, kicked runs (``rdht.twin.hri.kicked_run``), bisected.
 
 The friction's amplitudes are the kicked run's at the twin's onset. Also printed: the
 frequency of the mode that turns unstable, and what the linearised twin's onset does when its
-line is discretised coarser, its Kelvin-Voigt losses or its current loop removed. About a minute.
+line is discretised coarser, its cylinders' Kelvin-Voigt losses, its hose wall's loss or its
+current loop removed. About a minute.
 
     python studies/hri_model.py
 """
@@ -158,6 +159,7 @@ def structure_report(structure: str) -> None:
         "as above (Coulomb)": base,
         "2 line segments per metre": R(base, transmission=R(t, line_segments_per_metre=2.0, line_segments_min=2)),
         "no Kelvin-Voigt loss": R(base, transmission=R(t, input_side_loss_s=0.0, output_side_loss_s=0.0)),
+        "no hose-wall loss": R(base, transmission=R(t, hose_wall_loss_s=0.0)),
         "current loop 1 us": R(base, motor=R(base.motor, current_loop_time_constant_s=1e-6)),
     }
     for name, p in variants.items():
