@@ -24,6 +24,7 @@ from rdht.control import structures
 from rdht.control.controller import TorqueController
 from rdht.control.tuning import tune_discrete
 from rdht.paper import beyond
+from rdht.paper.beyond.experiments import _settle_after
 from rdht.twin import Bench, paper_bench
 
 W_T_HZ, ZETA_T, DT = 25.0, math.sqrt(0.5), 1e-3
@@ -40,7 +41,7 @@ def measure(model, pid, filt, quiet: Bench) -> dict:
     lt = structures.loop_transfer(pid, filt, model.discretize(DT), *structures.plant_q(model, DT))
     ctl = TorqueController(pid, model=model, structure="filtered_smith", error_filter=filt)
     run = beyond.disturbance_run(quiet, ctl, 800, 0.1, motor_nm=1.0)
-    _, twin_s = beyond._settle_after(run["t_s"], run["T_p"], 0.1)
+    _, twin_s = _settle_after(run["t_s"], run["T_p"], 0.1)
     return {
         "delay_max_ms": rob.delay_max_s * 1e3,
         "freq_10": rob.stable_freq_minus_10 and rob.stable_freq_plus_10,
