@@ -8,7 +8,7 @@ hour; a ratio in one round does not. The revision's ``physics.py`` is loaded bes
 (the rest of the package is this tree's, so it must still fit this tree's parameters), and every
 log is also compared with the revision's bit for bit.
 
-    python benchmarks/bench_twin_kernel.py [--base main] [--twin studies/sls_twin.json ...]
+    python benchmarks/bench_twin_kernel.py [--base main] [--twin studies/elastic_wall_twin.json ...]
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import numpy as np
 from _load import Row, cpu_load, print_rows
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SLS_TWIN = os.path.join(ROOT, "studies", "sls_twin.json")
+ELASTIC_TWIN = os.path.join(ROOT, "studies", "elastic_wall_twin.json")
 
 
 def _base_physics(rev: str, folder: str):
@@ -89,7 +89,7 @@ def _rounds(cases: dict, inputs: dict, rounds: int) -> tuple[dict, dict]:
     return {k: np.array(v) / base for k, v in times.items()}, logs
 
 
-def main(n_load: int = 2, base: str = "main", twins: tuple[str, ...] = (SLS_TWIN,), rounds: int = 21) -> list[Row]:
+def main(n_load: int = 2, base: str = "main", twins: tuple[str, ...] = (ELASTIC_TWIN,), rounds: int = 21) -> list[Row]:
     """The kernel's CPU-time ratios to the revision ``base``'s default twin, idle and loaded,
     for the default twin and each twin file in ``twins``."""
     with tempfile.TemporaryDirectory() as folder:
@@ -110,7 +110,7 @@ def main(n_load: int = 2, base: str = "main", twins: tuple[str, ...] = (SLS_TWIN
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--base", default="main", help="git revision whose kernel is the baseline (default main)")
-    ap.add_argument("--twin", action="append", help="a twin file (repeatable; default studies/sls_twin.json)")
+    ap.add_argument("--twin", action="append", help="a twin file (repeatable; default studies/elastic_wall_twin.json)")
     args = ap.parse_args()
-    files = tuple(os.path.abspath(t) for t in args.twin) if args.twin else (SLS_TWIN,)
+    files = tuple(os.path.abspath(t) for t in args.twin) if args.twin else (ELASTIC_TWIN,)
     print_rows("digital twin's compiled kernel (20 s closed-loop chirp, 1.5 m)", main(base=args.base, twins=files))

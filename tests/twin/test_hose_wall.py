@@ -1,6 +1,6 @@
-"""The hose wall as a standard linear solid (``hose_wall_relaxation_s`` > 0): the integration
-stays stable at the substeps ``physics.pack`` chooses, converges with more substeps, and the
-linearised model is the kernel's physics."""
+"""The hose wall as a standard linear solid (``hose_wall_relaxation_s`` > 0, the paper bench's):
+the integration stays stable at the substeps ``physics.pack`` chooses, converges with more
+substeps, and the linearised model is the kernel's physics."""
 
 import math
 from dataclasses import replace
@@ -15,14 +15,14 @@ from rdht.twin.calibrate import identify_twin
 from rdht.twin.linear import linear_model
 from rdht.twin.live import LiveTwin
 
-# the wall studies/second_resonance.py tries: loss time = relaxation time (the high-frequency
-# stiffness twice the static one), the friction factor refitted for Table I's damping
-WALL = {"hose_wall_loss_s": 1.3e-3, "hose_wall_relaxation_s": 1.3e-3, "hose_friction_factor": 11.28}
+# the paper bench's wall: loss time = relaxation time (the high-frequency stiffness twice the
+# static one); the same bench without the wall's loss, for what the wall changes
+ELASTIC = {"hose_wall_loss_s": 0.0, "hose_wall_relaxation_s": 0.0}
 
 
 def _walled(hose_m, **changes):
     base = paper_bench(hose_m)
-    return replace(base, transmission=replace(base.transmission, **{**WALL, **changes}))
+    return replace(base, transmission=replace(base.transmission, **changes))
 
 
 def _spectral_radius(params, monkeypatch=None, n_sub=None) -> float:
@@ -57,12 +57,15 @@ def _spectral_radius(params, monkeypatch=None, n_sub=None) -> float:
 
 
 @pytest.mark.parametrize("hose_m", [1.0, 1.5, 2.0])
-def test_wall_keeps_four_substeps_and_a_stable_map(hose_m):
-    """A wall twice as stiff at high frequencies as at rest keeps the paper bench's four
-    substeps (its state per pair of nodes does not see the line's top mode) and every
-    eigenvalue of the one-sample map inside the unit circle."""
+def test_wall_keeps_the_lines_substeps_and_a_stable_map(hose_m):
+    """A wall twice as stiff at high frequencies as at rest keeps the substeps the line needs
+    without it (four at 1.5 and 2 m, six for the 1 m line's shorter segments: its state per pair
+    of nodes does not see the line's top mode) and every eigenvalue of the one-sample map inside
+    the unit circle."""
     params = _walled(hose_m)
-    assert physics.pack(params, math.inf, 0.0, 0.0)[physics.P.n_sub] == 4
+    n_sub = physics.pack(params, math.inf, 0.0, 0.0)[physics.P.n_sub]
+    assert n_sub == physics.pack(_walled(hose_m, **ELASTIC), math.inf, 0.0, 0.0)[physics.P.n_sub]
+    assert n_sub == (6 if hose_m == 1.0 else 4)
     assert _spectral_radius(params) < 1.0
 
 
@@ -102,8 +105,27 @@ def test_linear_model_matches_the_kernel_with_the_wall():
     np.testing.assert_allclose(np.abs(frf.response[off]), np.abs(lin[off]), rtol=0.015)
     assert np.max(np.abs(np.degrees(np.angle(frf.response[off] / lin[off])))) < 1.0
     _, z_w = linear_model(params).modes()
-    _, z_0 = linear_model(paper_bench(1.5)).modes()
+    _, z_0 = linear_model(_walled(1.5, **ELASTIC)).modes()
     assert z_w[1] > z_0[1] + 0.005
+
+
+def test_wall_loss_factor_is_that_of_its_complex_stiffness():
+    """The loss factor the params report is Im/Re of the standard linear solid's stiffness
+    1 + r j w tau / (1 + j w tau) (to rounding), peaks at r / (2 sqrt(1 + r)) at
+    1 / (2 pi tau sqrt(1 + r)) (the closed forms params.py quotes), and a Kelvin-Voigt wall's
+    is w beta."""
+    t = paper_bench().transmission
+    beta, tau = t.hose_wall_loss_s, t.hose_wall_relaxation_s
+    f = np.geomspace(1.0, 1000.0, 200)
+    x = 2 * math.pi * f * tau
+    k = 1.0 + (beta / tau) * 1j * x / (1.0 + 1j * x)
+    np.testing.assert_allclose([t.hose_wall_loss_factor(fi) for fi in f], k.imag / k.real, rtol=1e-12)
+    r = beta / tau
+    f_peak = 1.0 / (2 * math.pi * tau * math.sqrt(1.0 + r))
+    assert t.hose_wall_loss_factor(f_peak) == pytest.approx(r / (2 * math.sqrt(1.0 + r)), rel=1e-12)
+    assert t.hose_wall_loss_factor(f_peak) > max(t.hose_wall_loss_factor(f_peak * s) for s in (0.9, 1.1))
+    kv = replace(t, hose_wall_relaxation_s=0.0)
+    assert kv.hose_wall_loss_factor(96.0) == pytest.approx(2 * math.pi * 96.0 * beta, rel=1e-12)
 
 
 @pytest.mark.parametrize("walled", [True, False])
@@ -111,9 +133,9 @@ def test_each_wall_runs_its_own_compiled_pass_and_ticks_equal_the_run(walled):
     """The compiled loop and the per-tick step (LiveTwin, through ``physics.advance``) take the
     line pass of the wall ``physics.pack`` describes, each compiled on its own: tick by tick
     equals the bench's run to the last bit (same physics, same seeded sensor errors and noise
-    stream), and the wall states move under a standard linear solid and stay exactly 0 under
-    the Kelvin-Voigt wall, which has none."""
-    params = _walled(1.5) if walled else paper_bench(1.5)
+    stream), and the wall states move under the standard linear solid (the paper bench's) and stay
+    exactly 0 under a Kelvin-Voigt wall (here the one without loss), which has none."""
+    params = _walled(1.5) if walled else _walled(1.5, **ELASTIC)
     u = chirp(0.0, 100.0, 0.6, 2.0).value  # from 0 Nm, where both settle
     ref = Bench(params, seed=4).run(clamped(params), commands=u)
     twin = LiveTwin(params, seed=4)
