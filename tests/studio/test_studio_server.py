@@ -208,7 +208,10 @@ def test_a_log_saves_what_identify_then_tune_write(measured_dir):
 def test_without_chromium_ci_fails_rather_than_skips(monkeypatch):
     import studio_fixtures
 
+    # only the browser missing (the driver's presence pinned, so the message does not depend on
+    # what this machine has installed)
     monkeypatch.setattr(studio_fixtures, "CHROMIUM", None)
+    monkeypatch.setattr(studio_fixtures, "CHROMEDRIVER", "/usr/bin/chromedriver")
     monkeypatch.setenv("CI", "true")
     with pytest.raises(pytest.fail.Exception, match="CI=true but chromium not installed"):
         studio_fixtures._need_browser()
