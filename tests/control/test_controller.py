@@ -1,3 +1,4 @@
+import functools
 import math
 import warnings
 
@@ -344,26 +345,34 @@ def test_named_state_matches_layout(plant150):
 
 
 def _controllers():
+    """One factory per kind of controller the machine drives; each example builds only the one
+    it draws (a fresh controller: the rules change its state)."""
     plant = PlantModel.from_table1(150)
-    out = [TorqueController.design(plant, 25.0, ZETA_T, structure=s) for s in TorqueController.structures]
-    out.append(TorqueController.design(plant, 25.0, ZETA_T, smith=False))
-    out.append(TorqueController(DiscretePid(c0=0.1, r_i=0.5, r_f=0.0, a=0.0, dt_s=1e-3), model=plant))
+    out = [
+        functools.partial(TorqueController.design, plant, 25.0, ZETA_T, structure=s)
+        for s in TorqueController.structures
+    ]
+    out.append(functools.partial(TorqueController.design, plant, 25.0, ZETA_T, smith=False))
+    out.append(lambda: TorqueController(DiscretePid(c0=0.1, r_i=0.5, r_f=0.0, a=0.0, dt_s=1e-3), model=plant))
     out.append(
-        TorqueController(
+        lambda: TorqueController(
             DiscretePid(c0=-3.0, r_i=2.0, r_f=-1.0, a=0.9, dt_s=1e-3), smith=False, torque_limit=5.0, safe_output=-1.0
         )
     )
-    out.append(TorqueController(tune(plant, 25.0, ZETA_T).to_parallel(), model=plant))
-    return out
+    out.append(lambda: TorqueController(tune(plant, 25.0, ZETA_T).to_parallel(), model=plant))
+    return tuple(out)
+
+
+_CONTROLLERS = _controllers()
 
 
 class ControllerMachine(RuleBasedStateMachine):
     """Every public entry point in any order; the command is always finite and within the
     limit, and a non-finite input always raises its fault bit."""
 
-    @initialize(which=st.integers(0, len(_controllers()) - 1))
+    @initialize(which=st.integers(0, len(_CONTROLLERS) - 1))
     def make(self, which):
-        self.c = _controllers()[which]
+        self.c = _CONTROLLERS[which]()
         self.u = 0.0
 
     @rule(r=any_float, y=any_float)

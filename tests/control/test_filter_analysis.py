@@ -90,3 +90,30 @@ def test_horner_is_numpys_polyval_bit_for_bit():
         assert horner(q, c).tobytes() == P.polyval(q, c).tobytes()
         for one in (q[3], np.asarray(q[3]), complex(q[3])):
             assert complex(horner(one, c)) == complex(P.polyval(one, c))
+    for c in ([0.0], [-3.0], [1.0]):  # a constant on a real grid keeps polyval's dtype too
+        x = rng.uniform(-1.0, 1.0, 50)
+        assert horner(x, c).dtype == P.polyval(x, c).dtype and horner(x, c).tobytes() == P.polyval(x, c).tobytes()
+
+
+def test_skipping_the_identity_sections_of_F_changes_no_bit():
+    """The loop evaluates F on its grids without its leading identity sections (smith's two,
+    or one before a designed section): the same numbers, bit for bit, as the product over every
+    section; an identity after a designed section is still multiplied in."""
+    from rdht.control.filters import filter_sections_q, horner
+    from rdht.control.loop import _sections_on
+
+    rng = np.random.default_rng(3)
+    q = np.exp(-1j * rng.uniform(0.0, np.pi, 5000))
+    designed = structures.design_filter(PLANT, _pid()).sections[0]
+    for filt in (
+        eq.ErrorFilter(),
+        eq.ErrorFilter(eq.Biquad(), designed),
+        eq.ErrorFilter(designed, eq.Biquad()),
+        structures.design_filter(PLANT, _pid()),
+        GENERAL,
+    ):
+        sections = filter_sections_q(filt)
+        plain = np.ones_like(q)
+        for num, den in sections:
+            plain = plain * horner(q, num) / horner(q, den)
+        assert _sections_on(sections, q).tobytes() == plain.tobytes()

@@ -127,7 +127,9 @@ def horner(q: np.ndarray, c) -> np.ndarray:
     numbers), done in place on one array, which on the loop's grids of thousands to millions
     of points is several times faster than its temporaries."""
     c = np.asarray(c, dtype=float)
-    if np.ndim(q) == 0 or c.size == 1:  # one point (numpy's scalar arithmetic) or a constant: polyval itself
+    if c.size == 1 and isinstance(q, np.ndarray) and q.ndim:  # a constant: polyval's c0 + x * 0
+        return c[0] + q * 0
+    if np.ndim(q) == 0 or c.size == 1:  # one point (numpy's scalar arithmetic): polyval itself
         return P.polyval(q, c)
     q = np.asarray(q, dtype=complex)
     out = q * c[-1]

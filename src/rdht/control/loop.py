@@ -437,12 +437,29 @@ class _Against:
 
 def _parts(own: _OwnFactors, a: np.ndarray, dp_q: np.ndarray, same_den: bool, theta, q):
     """:meth:`_Against.parts` at ``theta``, with q = e^{-j theta} given."""
-    f = np.ones_like(q)
-    for num, den in own.sections:
-        f = f * horner(q, num) / horner(q, den)
+    f = _sections_on(own.sections, q)
     ratio = None if same_den else horner(q, a) / horner(q, dp_q)
     nd_q = np.exp(-1j * own.d_shift * theta) * horner(q, own.nd_core)
     return own.k * f / horner(q, own.tc), ratio, nd_q
+
+
+def _is_identity(section) -> bool:
+    """Whether a section (numerator, denominator in ascending q) is F's identity, 1 / 1."""
+    num, den = section
+    return num.size == 1 and den.size == 1 and num[0] == 1.0 and den[0] == 1.0
+
+
+def _sections_on(sections, q: np.ndarray) -> np.ndarray:
+    """F at the points ``q``: the product of the sections' num / den, starting from ones. The
+    leading identity sections (smith's F) are skipped: each would multiply and divide the
+    exact ones by 1 + 0j, which leaves them bit for bit as they are."""
+    f = np.ones_like(q)
+    start = 0
+    while start < len(sections) and _is_identity(sections[start]):
+        start += 1
+    for num, den in sections[start:]:
+        f = f * horner(q, num) / horner(q, den)
+    return f
 
 
 def _one_plus_l(theta, w, ratio, nd_q, sh: int, core: np.ndarray, q=None):
@@ -764,9 +781,7 @@ def disturbance_step(
     nd = np.trim_zeros(lp.nd, "b")
     shift = int(np.argmax(nd != 0.0))
     nd_q = q**shift * horner(q, nd[shift:])
-    f = np.ones_like(q)
-    for num, den in lp.f_sections:
-        f = f * horner(q, num) / horner(q, den)
+    f = _sections_on(lp.f_sections, q)
     h = nd_q / horner(q, lp.a) * (1.0 - f * k * nd_q / horner(q, tc))
     y = np.cumsum(np.fft.irfft(h, size)[: int(n)])
     return y, bool(exact)
