@@ -56,6 +56,35 @@ def test_a_loop_tested_again_gives_what_a_fresh_loop_gives():
     assert len(loop.__dict__["_against_memo"]) == loop_module._AGAINST_MEMO_SIZE
 
 
+def test_a_kept_true_plant_root_is_the_computed_one_and_another_denominator_is_solved_again():
+    """The true denominators' roots are kept by their bytes for every loop: a kept result is,
+    bit for bit, what roots_each computes for it, read-only, and any other denominator (another
+    frequency, damping or sample period; a constant) gets its own."""
+    import numpy as np
+
+    from rdht.control import loop as L
+
+    L._TRUE_ROOTS.clear()
+    dens = [
+        L._trim(np.asarray(L.plant_q(p, dt)[1], float))
+        for p, dt in (
+            (PlantModel(32.02, 0.0831, 3.25e-3), 1e-3),
+            (PlantModel(32.02 * 1.1, 0.0831, 3.25e-3), 1e-3),
+            (PlantModel(32.02, 0.09, 3.25e-3), 1e-3),
+            (PlantModel(32.02, 0.0831, 3.25e-3), 1e-4),
+        )
+    ] + [np.ones(1)]
+    first = [L._true_roots(d) for d in dens]
+    assert (L._TRUE_ROOTS.misses, L._TRUE_ROOTS.hits) == (len(dens), 0)
+    again = [L._true_roots(d.copy()) for d in dens]
+    assert L._TRUE_ROOTS.hits == len(dens)
+    for d, got, kept in zip(dens, first, again, strict=True):
+        ref = L.roots_each([d[::-1]])[0] if d.size > 1 else np.zeros(0)
+        assert kept is got and got.tobytes() == ref.tobytes() and got.dtype == ref.dtype
+        assert not got.flags.writeable
+    assert len({g.tobytes() for g in first}) == len(dens)
+
+
 def test_the_dense_grid_takes_the_base_grids_values_bit_for_bit():
     """stable_rows evaluates the loop's factors on the dense grid only where it adds points to
     the base grid, and takes the base grid's kept values elsewhere: the same numbers, bit for

@@ -363,6 +363,24 @@ def _stable_each(polys) -> np.ndarray:
 _AGAINST_MEMO_SIZE = 4
 
 
+def _true_roots(dp_q: np.ndarray) -> np.ndarray:
+    """Roots in q of a true plant's denominator Dp (ascending q, float64, trailing zeros
+    trimmed), as ``roots_each`` gives them (read-only; empty for a constant). Kept for the
+    last few denominators by their bytes: a frequency scan tests the same few true plants
+    against every design of the scan."""
+    dp_q = np.asarray(dp_q, dtype=float)
+    return _TRUE_ROOTS.get(dp_q.tobytes(), lambda: _kept_copy(_true_roots_computed(dp_q)))
+
+
+def _true_roots_computed(dp_q: np.ndarray) -> np.ndarray:
+    """:func:`_true_roots` computed."""
+    return roots_each([dp_q[::-1]])[0] if dp_q.size > 1 else np.zeros(0)
+
+
+#: :func:`_true_roots`' results by the denominator's bytes (float64, 1-D: the bytes are the polynomial)
+_TRUE_ROOTS = Memo(64)
+
+
 @dataclass(frozen=True)
 class _OwnFactors:
     """The loop's own factors for :meth:`LoopPolynomials.stable_rows`: K with Cn = K A, the
@@ -398,7 +416,7 @@ class _Against:
     def of(cls, loop: LoopPolynomials, own: _OwnFactors, dp_q: np.ndarray) -> _Against:
         """Everything of ``loop`` against ``dp_q`` that does not depend on the true numerator."""
         # roots of Dp inside the unit q disk: unstable true-plant poles (none for a real plant)
-        dp_roots = roots_each([dp_q[::-1]])[0] if dp_q.size > 1 else np.zeros(0)
+        dp_roots = _true_roots(dp_q)
         seeds = own.seeds
         if dp_roots.size:
             seeds = np.concatenate([seeds, 1.0 / dp_roots[np.abs(dp_roots) > 0]])
