@@ -200,9 +200,12 @@ def test_tune_refuses_to_save_a_target_above_the_models_robust_maximum(tmp_path,
 
 
 def test_tune_auto_prints_and_stores_its_choice(tmp_path, capsys):
+    # what is printed and stored does not depend on the plant: the paper's at 5 Hz keeps smith
+    # after 3 candidates (the 36.5 Hz plant, which tries 24, is chosen for in
+    # test_auto_keeps_the_papers_loop_where_no_F_is_as_robust)
     out = tmp_path / "ctl.json"
-    argv = ["tune", "--freq-hz", "36.5", "--zeta", "0.065", "--delay-ms", "3.3", "--target-freq-hz", "22"]
-    assert main([*argv, "--target-zeta", "0.8", "--structure", "auto", "--save", str(out)]) == 0
+    argv = ["tune", "--freq-hz", "32.02", "--zeta", "0.0831", "--delay-ms", "3.75", "--target-freq-hz", "5"]
+    assert main([*argv, "--target-zeta", "0.7071", "--structure", "auto", "--save", str(out)]) == 0
     text = capsys.readouterr().out
     assert "structure auto:" in text and "smith kept" in text
     d = json.loads(out.read_text())
