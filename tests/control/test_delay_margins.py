@@ -57,9 +57,10 @@ def test_a_loop_tested_again_gives_what_a_fresh_loop_gives():
 
 
 def test_a_kept_true_plant_root_is_the_computed_one_and_another_denominator_is_solved_again():
-    """The true denominators' roots are kept by their bytes for every loop: a kept result is,
-    bit for bit, what roots_each computes for it, read-only, and any other denominator (another
-    frequency, damping or sample period; a constant) gets its own."""
+    """The true denominators' roots (and their points of the stability test's base grid) are
+    kept by their bytes for every loop: a kept result is, bit for bit, what roots_each and a
+    fresh grid give for it, read-only, and any other denominator (another frequency, damping or
+    sample period; a constant) gets its own."""
     import numpy as np
 
     from rdht.control import loop as L
@@ -79,29 +80,37 @@ def test_a_kept_true_plant_root_is_the_computed_one_and_another_denominator_is_s
     again = [L._true_roots(d.copy()) for d in dens]
     assert L._TRUE_ROOTS.hits == len(dens)
     for d, got, kept in zip(dens, first, again, strict=True):
+        assert kept is got
+        roots, grid = got
         ref = L.roots_each([d[::-1]])[0] if d.size > 1 else np.zeros(0)
-        assert kept is got and got.tobytes() == ref.tobytes() and got.dtype == ref.dtype
-        assert not got.flags.writeable
-    assert len({g.tobytes() for g in first}) == len(dens)
+        assert roots.tobytes() == ref.tobytes() and roots.dtype == ref.dtype and not roots.flags.writeable
+        if d.size == 1:
+            assert grid is None
+            continue
+        points, lo = grid
+        ref_points, ref_lo = L._grid_around(1.0 / ref)
+        assert points.tobytes() == ref_points.tobytes() and lo == ref_lo and not points.flags.writeable
+    assert len({g[0].tobytes() for g in first}) == len(dens)
 
 
-def test_the_dense_grid_takes_the_base_grids_values_bit_for_bit():
-    """stable_rows evaluates the loop's factors on the dense grid only where it adds points to
-    the base grid, and takes the base grid's kept values elsewhere: the same numbers, bit for
-    bit, as evaluating the whole dense grid."""
+def test_the_base_grid_formed_in_parts_is_the_grid_of_all_roots_bit_for_bit():
+    """The stability test forms its base grid from the loop's roots' points (kept per loop) and
+    the true plant's (kept per denominator): the same array as the grid of all roots at once,
+    for real and complex roots, a root at 0, and none at all."""
     import numpy as np
 
-    from rdht.control import loop as loop_module
-    from rdht.control import margins, structures
-    from rdht.control.tuning import tune_discrete
+    from rdht.control import loop as L
 
-    for model in (PlantModel(32.02, 0.0831, 3.25e-3), PlantModel(20.0, 0.05, 8e-3)):
-        pid = tune_discrete(model, 20.0, 0.7071, 1e-3)
-        loop = margins.design_loop(pid, structures.design_filter(model, pid), model)
-        for e in (0.0, 0.1, -0.3):  # the model's own denominator (no ratio A / Dp) and others
-            _, den = loop_module.plant_q(PlantModel(model.freq_hz * (1 + e), model.zeta, model.delay_s), 1e-3)
-            ctx = loop._against(np.trim_zeros(den, "b"))
-            t = loop_module._dense_grid(ctx.base, np.ones(ctx.base.size - 1, dtype=bool), 30)
-            assert t.size > ctx.base.size
-            for got, ref in zip(ctx.parts_on(t), ctx.parts(t), strict=True):
-                assert (got is None and ref is None) or got.tobytes() == ref.tobytes()
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        n_own, n_true = int(rng.integers(0, 6)), int(rng.integers(0, 4))
+        radius = 1.0 - 10.0 ** rng.uniform(-6, -0.1, n_own + n_true)
+        roots = radius * np.exp(1j * rng.uniform(-np.pi, np.pi, radius.size))
+        real = rng.uniform(size=roots.size) < 0.3  # real roots, either sign
+        roots[real] = radius[real] * rng.choice([-1.0, 1.0], size=int(real.sum()))
+        if roots.size and rng.uniform() < 0.2:
+            roots[0] = 0.0
+        own, true = roots[:n_own], roots[n_own:]
+        whole = L._base_grid(np.concatenate([own, true]))
+        assert L._grid_of(L._grid_around(own), L._grid_around(true)).tobytes() == whole.tobytes()
+        assert L._grid_of(L._grid_around(own.real)).tobytes() == L._base_grid(own.real).tobytes()

@@ -251,7 +251,14 @@ class LoopPolynomials:
         d_shift = int(np.argmax(nd != 0.0))
         seeds = np.concatenate(roots_each([c for c in known if np.size(c) > 1])) if stable else None
         return _OwnFactors(
-            k=k, tc=tc, sections=sections, stable=stable, d_shift=d_shift, nd_core=nd[d_shift:], seeds=seeds
+            k=k,
+            tc=tc,
+            sections=sections,
+            stable=stable,
+            d_shift=d_shift,
+            nd_core=nd[d_shift:],
+            seeds=seeds,
+            seed_grid=None if seeds is None else _grid_around(seeds),
         )
 
     def _against(self, dp_q: np.ndarray) -> _Against:
@@ -363,18 +370,23 @@ def _stable_each(polys) -> np.ndarray:
 _AGAINST_MEMO_SIZE = 4
 
 
-def _true_roots(dp_q: np.ndarray) -> np.ndarray:
-    """Roots in q of a true plant's denominator Dp (ascending q, float64, trailing zeros
-    trimmed), as ``roots_each`` gives them (read-only; empty for a constant). Kept for the
+def _true_roots(dp_q: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, float] | None]:
+    """(roots, grid) of a true plant's denominator Dp (ascending q, float64, trailing zeros
+    trimmed): its roots in q as ``roots_each`` gives them (empty for a constant) and
+    :func:`_grid_around` their z-plane roots 1 / q (None without any), read-only. Kept for the
     last few denominators by their bytes: a frequency scan tests the same few true plants
     against every design of the scan."""
     dp_q = np.asarray(dp_q, dtype=float)
-    return _TRUE_ROOTS.get(dp_q.tobytes(), lambda: _kept_copy(_true_roots_computed(dp_q)))
+    return _TRUE_ROOTS.get(dp_q.tobytes(), lambda: _true_roots_computed(dp_q))
 
 
-def _true_roots_computed(dp_q: np.ndarray) -> np.ndarray:
+def _true_roots_computed(dp_q: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, float] | None]:
     """:func:`_true_roots` computed."""
-    return roots_each([dp_q[::-1]])[0] if dp_q.size > 1 else np.zeros(0)
+    roots = _kept_copy(roots_each([dp_q[::-1]])[0] if dp_q.size > 1 else np.zeros(0))
+    if not roots.size:
+        return roots, None
+    points, lo = _grid_around(1.0 / roots[np.abs(roots) > 0])
+    return roots, (_kept_copy(points), lo)
 
 
 #: :func:`_true_roots`' results by the denominator's bytes (float64, 1-D: the bytes are the polynomial)
@@ -385,7 +397,8 @@ _TRUE_ROOTS = Memo(64)
 class _OwnFactors:
     """The loop's own factors for :meth:`LoopPolynomials.stable_rows`: K with Cn = K A, the
     target's Tc, F's sections, whether all of A, Tc and F's denominators are stable, the shift
-    and core of Nd, and the roots of those factors (None when one is unstable)."""
+    and core of Nd, the roots of those factors (None when one is unstable) and their points of
+    the base grid (:func:`_grid_around`)."""
 
     k: float
     tc: np.ndarray
@@ -394,6 +407,7 @@ class _OwnFactors:
     d_shift: int
     nd_core: np.ndarray
     seeds: np.ndarray | None
+    seed_grid: tuple[np.ndarray, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -416,11 +430,8 @@ class _Against:
     def of(cls, loop: LoopPolynomials, own: _OwnFactors, dp_q: np.ndarray) -> _Against:
         """Everything of ``loop`` against ``dp_q`` that does not depend on the true numerator."""
         # roots of Dp inside the unit q disk: unstable true-plant poles (none for a real plant)
-        dp_roots = _true_roots(dp_q)
-        seeds = own.seeds
-        if dp_roots.size:
-            seeds = np.concatenate([seeds, 1.0 / dp_roots[np.abs(dp_roots) > 0]])
-        base = _base_grid(seeds)
+        dp_roots, dp_grid = _true_roots(dp_q)
+        base = _grid_of(own.seed_grid, *(() if dp_grid is None else (dp_grid,)))
         q0 = np.exp(-1j * base)
         same_den = _same(dp_q, loop.a)
         w0, r0, nd0 = _parts(own, loop.a, dp_q, same_den, base, q0)
@@ -543,14 +554,31 @@ def _base_grid(seed_roots) -> np.ndarray:
     theta = 0, and points around the angle of every known root ``seed_roots`` (z-plane poles
     and zeros of the loop's factors) at offsets of 1/8 to 1024 times its distance to the circle,
     where a lightly damped factor turns the argument by up to pi over that distance."""
-    theta = [_UNIFORM]
+    return _grid_of(_grid_around(seed_roots))
+
+
+def _grid_around(seed_roots) -> tuple[np.ndarray, float]:
+    """(points, lo) of :func:`_base_grid` for the roots ``seed_roots``: the points around each
+    non-zero root's angle (not yet clipped), and the smallest |log r| of them (at least 1e-12;
+    inf without any), where the grid's log-spaced points start. Each root's points are its own
+    elementwise numbers, so the grids of two sets of roots can be formed apart and merged."""
     r = np.asarray(seed_roots, complex)
     r = r[np.abs(r) > 0]
-    if r.size:
-        ang = np.abs(np.angle(r))
-        scale = np.maximum(np.abs(np.log(np.abs(r))), 1e-12)
-        theta.append(np.ravel(ang[:, None] + scale[:, None] * _OFFSETS[None, :]))
-        lo = float(np.min(np.maximum(np.abs(np.log(r)), 1e-12)))
+    if not r.size:
+        return np.zeros(0), math.inf
+    ang = np.abs(np.angle(r))
+    scale = np.maximum(np.abs(np.log(np.abs(r))), 1e-12)
+    points = np.ravel(ang[:, None] + scale[:, None] * _OFFSETS[None, :])
+    return points, float(np.min(np.maximum(np.abs(np.log(r)), 1e-12)))
+
+
+def _grid_of(*parts: tuple[np.ndarray, float]) -> np.ndarray:
+    """:func:`_base_grid` of the union of the roots whose :func:`_grid_around` are ``parts``:
+    the uniform points, every part's points, and the log-spaced ones from the smallest lo, in
+    [0, pi], sorted and unique (the same array, whatever the roots' split into parts)."""
+    theta = [_UNIFORM, *(points for points, _ in parts)]
+    lo = min((lo for _, lo in parts), default=math.inf)
+    if math.isfinite(lo):
         theta.append(np.logspace(math.log10(lo) - 3, math.log10(math.pi), 200))
     return np.unique(np.clip(np.concatenate(theta), 0.0, math.pi))
 
