@@ -53,13 +53,14 @@ def pid_polynomials(pid: DiscretePid) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(num, float), np.asarray(den, float)
 
 
-def _target_q(pid: DiscretePid, dp: DiscretePlant):
+def _target_q(pid: DiscretePid, dp: DiscretePlant, polys=None):
     """(K, char) with C M0 = K N0 / char0 and T0 = K N0 / char, char = char0 + K N0: the pole
-    cancellation of the design done on polynomials so T0 and Q have no 0/0 at the plant poles."""
-    a, n0, _ = model_polynomials(dp)
+    cancellation of the design done on polynomials so T0 and Q have no 0/0 at the plant poles
+    (``polys``: the model's :func:`model_polynomials` when already formed)."""
+    a, n0, _ = model_polynomials(dp) if polys is None else polys
     cn, cd = pid_polynomials(pid)
     k = cn[0] / a[0]
-    if not np.allclose(cn, k * a, rtol=1e-9, atol=1e-12 * max(1.0, abs(k))):
+    if not _allclose(cn, k * a, 1e-9, 1e-12 * max(1.0, abs(k))):
         raise ValueError(
             "the PID's numerator does not cancel the model's poles: the filtered "
             "Smith predictor is designed for controllers from tune_discrete"
@@ -69,8 +70,9 @@ def _target_q(pid: DiscretePid, dp: DiscretePlant):
 
 def q_transfer(pid: DiscretePid, dp: DiscretePlant, z) -> np.ndarray:
     """Q(z) = T0 Md / M0 = K Nd / (char0 + K N0), exact at the cancelled plant poles."""
-    k, char = _target_q(pid, dp)
-    _, _, nd = model_polynomials(dp)
+    polys = model_polynomials(dp)
+    k, char = _target_q(pid, dp, polys)
+    nd = polys[2]
     q = 1.0 / np.asarray(z, dtype=complex)
     return k * horner(q, nd) / horner(q, char)
 
