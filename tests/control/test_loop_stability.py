@@ -204,6 +204,38 @@ def test_disturbance_step_agrees_with_the_kernel_simulation():
             np.testing.assert_allclose(y, ref, atol=1e-8)
 
 
+def test_disturbance_step_in_place_is_the_plain_formula_bit_for_bit():
+    """disturbance_step forms q and H = Nd / A (1 - F k Nd / Tc) in place (its grid reaches 2^22
+    points): bit for bit the response of the same operations written as one expression."""
+    from numpy.polynomial import polynomial as P
+
+    from rdht.control import loop as L
+    from rdht.control.filters import horner
+
+    for zeta, structure in ((0.08, "smith"), (0.08, "filtered_smith"), (0.02, "filtered_smith")):
+        plant = PlantModel(32.0, zeta, 3.25e-3)
+        ctl = TorqueController.design(plant, 25.0, 0.7, structure=structure, design_only=True)
+        dp, n = plant.discretize(ctl.dt), 700
+        y, _ = structures.disturbance_step(ctl.pid, ctl.config.error_filter, dp, n)
+        lp = L.loop_polynomials(ctl.pid, ctl.config.error_filter, dp)
+        k = lp.cancelling_gain()
+        tc = P.polyadd(lp.cd, k * lp.n0)
+        # the size disturbance_step picks: the smallest power of two >= 2 n whose alias is small
+        size = 1 << max((2 * n - 1).bit_length(), 4)
+        rho = max(float(np.max(np.abs(np.roots(c)))) for c in [lp.a, tc] + [d for _, d in lp.f_sections] if c.size > 1)
+        while size < 1 << 22 and 2.0 * math.log(size) + size * math.log(rho) > math.log(1e-12):
+            size *= 2
+        q = np.exp(-2j * math.pi * np.arange(size // 2 + 1) / size)
+        nd = np.trim_zeros(lp.nd, "b")
+        shift = int(np.argmax(nd != 0.0))
+        nd_q = q**shift * horner(q, nd[shift:])
+        f = np.ones_like(q)
+        for num, den in lp.f_sections:
+            f = f * horner(q, num) / horner(q, den)
+        h = nd_q / horner(q, lp.a) * (1.0 - f * k * nd_q / horner(q, tc))
+        assert y.tobytes() == np.cumsum(np.fft.irfft(h, size)[:n]).tobytes()
+
+
 @pytest.mark.parametrize(
     "extra",
     [

@@ -825,11 +825,21 @@ def disturbance_step(
     while log_rho < 0.0 and size < 1 << 22 and 2.0 * math.log(size) + size * log_rho > math.log(1e-12):
         size *= 2
     exact = log_rho < 0.0 and 2.0 * math.log(size) + size * log_rho <= math.log(1e-12)
-    q = np.exp(-2j * math.pi * np.arange(size // 2 + 1) / size)
+    # the same operations in the same order as q = exp(-2j pi m / N) and
+    # h = Nd / A * (1 - F k Nd / Tc), done in place: N reaches 2^22 points
+    q = -2j * math.pi * np.arange(size // 2 + 1)
+    q /= size
+    np.exp(q, out=q)
     nd = np.trim_zeros(lp.nd, "b")
     shift = int(np.argmax(nd != 0.0))
-    nd_q = q**shift * horner(q, nd[shift:])
-    f = _sections_on(lp.f_sections, q)
-    h = nd_q / horner(q, lp.a) * (1.0 - f * k * nd_q / horner(q, tc))
+    nd_q = q**shift
+    nd_q *= horner(q, nd[shift:])
+    f = _sections_on(lp.f_sections, q)  # a fresh array
+    h = np.divide(nd_q, horner(q, lp.a))
+    np.multiply(f, k, out=f)
+    np.multiply(f, nd_q, out=f)
+    np.divide(f, horner(q, tc), out=f)
+    np.subtract(1.0, f, out=f)
+    h *= f
     y = np.cumsum(np.fft.irfft(h, size)[: int(n)])
     return y, bool(exact)
