@@ -53,13 +53,14 @@ def pid_polynomials(pid: DiscretePid) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(num, float), np.asarray(den, float)
 
 
-def _target_q(pid: DiscretePid, dp: DiscretePlant):
+def _target_q(pid: DiscretePid, dp: DiscretePlant, polys=None):
     """(K, char) with C M0 = K N0 / char0 and T0 = K N0 / char, char = char0 + K N0: the pole
-    cancellation of the design done on polynomials so T0 and Q have no 0/0 at the plant poles."""
-    a, n0, _ = model_polynomials(dp)
+    cancellation of the design done on polynomials so T0 and Q have no 0/0 at the plant poles
+    (``polys``: the model's :func:`model_polynomials` when already formed)."""
+    a, n0, _ = model_polynomials(dp) if polys is None else polys
     cn, cd = pid_polynomials(pid)
     k = cn[0] / a[0]
-    if not np.allclose(cn, k * a, rtol=1e-9, atol=1e-12 * max(1.0, abs(k))):
+    if not _allclose(cn, k * a, 1e-9, 1e-12 * max(1.0, abs(k))):
         raise ValueError(
             "the PID's numerator does not cancel the model's poles: the filtered "
             "Smith predictor is designed for controllers from tune_discrete"
@@ -69,8 +70,9 @@ def _target_q(pid: DiscretePid, dp: DiscretePlant):
 
 def q_transfer(pid: DiscretePid, dp: DiscretePlant, z) -> np.ndarray:
     """Q(z) = T0 Md / M0 = K Nd / (char0 + K N0), exact at the cancelled plant poles."""
-    k, char = _target_q(pid, dp)
-    _, _, nd = model_polynomials(dp)
+    polys = model_polynomials(dp)
+    k, char = _target_q(pid, dp, polys)
+    nd = polys[2]
     q = 1.0 / np.asarray(z, dtype=complex)
     return k * horner(q, nd) / horner(q, char)
 
@@ -251,7 +253,14 @@ class LoopPolynomials:
         d_shift = int(np.argmax(nd != 0.0))
         seeds = np.concatenate(roots_each([c for c in known if np.size(c) > 1])) if stable else None
         return _OwnFactors(
-            k=k, tc=tc, sections=sections, stable=stable, d_shift=d_shift, nd_core=nd[d_shift:], seeds=seeds
+            k=k,
+            tc=tc,
+            sections=sections,
+            stable=stable,
+            d_shift=d_shift,
+            nd_core=nd[d_shift:],
+            seeds=seeds,
+            seed_grid=None if seeds is None else _grid_around(seeds),
         )
 
     def _against(self, dp_q: np.ndarray) -> _Against:
@@ -363,11 +372,35 @@ def _stable_each(polys) -> np.ndarray:
 _AGAINST_MEMO_SIZE = 4
 
 
+def _true_roots(dp_q: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, float] | None]:
+    """(roots, grid) of a true plant's denominator Dp (ascending q, float64, trailing zeros
+    trimmed): its roots in q as ``roots_each`` gives them (empty for a constant) and
+    :func:`_grid_around` their z-plane roots 1 / q (None without any), read-only. Kept for the
+    last few denominators by their bytes: a frequency scan tests the same few true plants
+    against every design of the scan."""
+    dp_q = np.asarray(dp_q, dtype=float)
+    return _TRUE_ROOTS.get(dp_q.tobytes(), lambda: _true_roots_computed(dp_q))
+
+
+def _true_roots_computed(dp_q: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, float] | None]:
+    """:func:`_true_roots` computed."""
+    roots = _kept_copy(roots_each([dp_q[::-1]])[0] if dp_q.size > 1 else np.zeros(0))
+    if not roots.size:
+        return roots, None
+    points, lo = _grid_around(1.0 / roots[np.abs(roots) > 0])
+    return roots, (_kept_copy(points), lo)
+
+
+#: :func:`_true_roots`' results by the denominator's bytes (float64, 1-D: the bytes are the polynomial)
+_TRUE_ROOTS = Memo(64)
+
+
 @dataclass(frozen=True)
 class _OwnFactors:
     """The loop's own factors for :meth:`LoopPolynomials.stable_rows`: K with Cn = K A, the
     target's Tc, F's sections, whether all of A, Tc and F's denominators are stable, the shift
-    and core of Nd, and the roots of those factors (None when one is unstable)."""
+    and core of Nd, the roots of those factors (None when one is unstable) and their points of
+    the base grid (:func:`_grid_around`)."""
 
     k: float
     tc: np.ndarray
@@ -376,6 +409,7 @@ class _OwnFactors:
     d_shift: int
     nd_core: np.ndarray
     seeds: np.ndarray | None
+    seed_grid: tuple[np.ndarray, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -398,11 +432,8 @@ class _Against:
     def of(cls, loop: LoopPolynomials, own: _OwnFactors, dp_q: np.ndarray) -> _Against:
         """Everything of ``loop`` against ``dp_q`` that does not depend on the true numerator."""
         # roots of Dp inside the unit q disk: unstable true-plant poles (none for a real plant)
-        dp_roots = roots_each([dp_q[::-1]])[0] if dp_q.size > 1 else np.zeros(0)
-        seeds = own.seeds
-        if dp_roots.size:
-            seeds = np.concatenate([seeds, 1.0 / dp_roots[np.abs(dp_roots) > 0]])
-        base = _base_grid(seeds)
+        dp_roots, dp_grid = _true_roots(dp_q)
+        base = _grid_of(own.seed_grid, *(() if dp_grid is None else (dp_grid,)))
         q0 = np.exp(-1j * base)
         same_den = _same(dp_q, loop.a)
         w0, r0, nd0 = _parts(own, loop.a, dp_q, same_den, base, q0)
@@ -437,12 +468,29 @@ class _Against:
 
 def _parts(own: _OwnFactors, a: np.ndarray, dp_q: np.ndarray, same_den: bool, theta, q):
     """:meth:`_Against.parts` at ``theta``, with q = e^{-j theta} given."""
-    f = np.ones_like(q)
-    for num, den in own.sections:
-        f = f * horner(q, num) / horner(q, den)
+    f = _sections_on(own.sections, q)
     ratio = None if same_den else horner(q, a) / horner(q, dp_q)
     nd_q = np.exp(-1j * own.d_shift * theta) * horner(q, own.nd_core)
     return own.k * f / horner(q, own.tc), ratio, nd_q
+
+
+def _is_identity(section) -> bool:
+    """Whether a section (numerator, denominator in ascending q) is F's identity, 1 / 1."""
+    num, den = section
+    return num.size == 1 and den.size == 1 and num[0] == 1.0 and den[0] == 1.0
+
+
+def _sections_on(sections, q: np.ndarray) -> np.ndarray:
+    """F at the points ``q``: the product of the sections' num / den, starting from ones. The
+    leading identity sections (smith's F) are skipped: each would multiply and divide the
+    exact ones by 1 + 0j, which leaves them bit for bit as they are."""
+    f = np.ones_like(q)
+    start = 0
+    while start < len(sections) and _is_identity(sections[start]):
+        start += 1
+    for num, den in sections[start:]:
+        f = f * horner(q, num) / horner(q, den)
+    return f
 
 
 def _one_plus_l(theta, w, ratio, nd_q, sh: int, core: np.ndarray, q=None):
@@ -508,14 +556,31 @@ def _base_grid(seed_roots) -> np.ndarray:
     theta = 0, and points around the angle of every known root ``seed_roots`` (z-plane poles
     and zeros of the loop's factors) at offsets of 1/8 to 1024 times its distance to the circle,
     where a lightly damped factor turns the argument by up to pi over that distance."""
-    theta = [_UNIFORM]
+    return _grid_of(_grid_around(seed_roots))
+
+
+def _grid_around(seed_roots) -> tuple[np.ndarray, float]:
+    """(points, lo) of :func:`_base_grid` for the roots ``seed_roots``: the points around each
+    non-zero root's angle (not yet clipped), and the smallest |log r| of them (at least 1e-12;
+    inf without any), where the grid's log-spaced points start. Each root's points are its own
+    elementwise numbers, so the grids of two sets of roots can be formed apart and merged."""
     r = np.asarray(seed_roots, complex)
     r = r[np.abs(r) > 0]
-    if r.size:
-        ang = np.abs(np.angle(r))
-        scale = np.maximum(np.abs(np.log(np.abs(r))), 1e-12)
-        theta.append(np.ravel(ang[:, None] + scale[:, None] * _OFFSETS[None, :]))
-        lo = float(np.min(np.maximum(np.abs(np.log(r)), 1e-12)))
+    if not r.size:
+        return np.zeros(0), math.inf
+    ang = np.abs(np.angle(r))
+    scale = np.maximum(np.abs(np.log(np.abs(r))), 1e-12)
+    points = np.ravel(ang[:, None] + scale[:, None] * _OFFSETS[None, :])
+    return points, float(np.min(np.maximum(np.abs(np.log(r)), 1e-12)))
+
+
+def _grid_of(*parts: tuple[np.ndarray, float]) -> np.ndarray:
+    """:func:`_base_grid` of the union of the roots whose :func:`_grid_around` are ``parts``:
+    the uniform points, every part's points, and the log-spaced ones from the smallest lo, in
+    [0, pi], sorted and unique (the same array, whatever the roots' split into parts)."""
+    theta = [_UNIFORM, *(points for points, _ in parts)]
+    lo = min((lo for _, lo in parts), default=math.inf)
+    if math.isfinite(lo):
         theta.append(np.logspace(math.log10(lo) - 3, math.log10(math.pi), 200))
     return np.unique(np.clip(np.concatenate(theta), 0.0, math.pi))
 
@@ -760,13 +825,21 @@ def disturbance_step(
     while log_rho < 0.0 and size < 1 << 22 and 2.0 * math.log(size) + size * log_rho > math.log(1e-12):
         size *= 2
     exact = log_rho < 0.0 and 2.0 * math.log(size) + size * log_rho <= math.log(1e-12)
-    q = np.exp(-2j * math.pi * np.arange(size // 2 + 1) / size)
+    # the same operations in the same order as q = exp(-2j pi m / N) and
+    # h = Nd / A * (1 - F k Nd / Tc), done in place: N reaches 2^22 points
+    q = -2j * math.pi * np.arange(size // 2 + 1)
+    q /= size
+    np.exp(q, out=q)
     nd = np.trim_zeros(lp.nd, "b")
     shift = int(np.argmax(nd != 0.0))
-    nd_q = q**shift * horner(q, nd[shift:])
-    f = np.ones_like(q)
-    for num, den in lp.f_sections:
-        f = f * horner(q, num) / horner(q, den)
-    h = nd_q / horner(q, lp.a) * (1.0 - f * k * nd_q / horner(q, tc))
+    nd_q = q**shift
+    nd_q *= horner(q, nd[shift:])
+    f = _sections_on(lp.f_sections, q)  # a fresh array
+    h = np.divide(nd_q, horner(q, lp.a))
+    np.multiply(f, k, out=f)
+    np.multiply(f, nd_q, out=f)
+    np.divide(f, horner(q, tc), out=f)
+    np.subtract(1.0, f, out=f)
+    h *= f
     y = np.cumsum(np.fft.irfft(h, size)[: int(n)])
     return y, bool(exact)
