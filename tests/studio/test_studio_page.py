@@ -53,7 +53,7 @@ def type_into(driver, field: str, value: str) -> None:
     settled(driver)
 
 
-def test_page_loads_with_the_plant_file(page, measured_dir):
+def _loads_with_the_plant_file(page, measured_dir):
     assert "plant.json" in page.find_element(By.ID, "source-label").text
     assert page.find_element(By.ID, "error").get_attribute("hidden") is not None
     pf = load_plant(measured_dir / "plant.json")
@@ -84,7 +84,7 @@ def test_page_loads_with_the_plant_file(page, measured_dir):
     assert page.find_elements(By.CSS_SELECTOR, ".warning") == []
 
 
-def test_moving_the_target_slider_updates_plots_and_numbers(page, measured_dir):
+def _moving_the_target_slider_updates_plots_and_numbers(page, measured_dir):
     # imported here: the pointer actions' modules are the one heavy part of selenium's
     # imports, and each test process collects this module whether it runs it or not
     from selenium.webdriver.common.action_chains import ActionChains
@@ -111,7 +111,7 @@ def test_moving_the_target_slider_updates_plots_and_numbers(page, measured_dir):
     assert len(page.execute_script("return window.studio.timings")) > n_timed
 
 
-def test_a_target_above_the_certified_set_warns(page, measured_dir):
+def _a_target_above_the_certified_set_warns(page, measured_dir):
     out = studio_fixtures.tune_json(
         measured_dir, "--target-freq-hz", "25", "--target-zeta", "0.7071", "--structure", "smith"
     )
@@ -137,7 +137,7 @@ def test_a_target_above_the_certified_set_warns(page, measured_dir):
     assert page.find_elements(By.CSS_SELECTOR, ".warning[data-kind='above_certified']") == []
 
 
-def test_a_target_at_the_plant_frequency_warns(page, measured_dir):
+def _a_target_at_the_plant_frequency_warns(page, measured_dir):
     pf = load_plant(measured_dir / "plant.json")
     type_into(page, "target_freq_hz", f"{math.ceil(pf.plant.freq_hz)}")
     text = page.find_element(By.CSS_SELECTOR, ".warning[data-kind='at_plant_frequency']").text
@@ -153,7 +153,7 @@ REFUSED = [
 ]
 
 
-def test_a_typed_value_out_of_range_is_refused_in_place(page):
+def _a_typed_value_out_of_range_is_refused_in_place(page):
     """Each field in turn, on one page: the refusal of each is undone by its good value (checked)
     before the next, so each starts from a page with no refused field, as on a fresh one."""
     import re
@@ -171,7 +171,7 @@ def test_a_typed_value_out_of_range_is_refused_in_place(page):
         assert page.find_element(By.ID, f"{field}-reason").text == "", field
 
 
-def test_save_writes_the_ctl_json_rdht_tune_writes(page, measured_dir):
+def _save_writes_the_ctl_json_rdht_tune_writes(page, measured_dir):
     type_into(page, "target_freq_hz", "30")
     type_into(page, "target_zeta", "0.8")
     page.find_element(By.CSS_SELECTOR, "#structure option[value='filtered_smith']").click()
@@ -180,7 +180,8 @@ def test_save_writes_the_ctl_json_rdht_tune_writes(page, measured_dir):
     field.clear()
     field.send_keys("from_studio.json")
     page.find_element(By.ID, "save-btn").click()
-    wait_for(page, "document.getElementById('file-status').textContent.startsWith('wrote')")
+    # the status names the file: an earlier write on this page may have left a "wrote" line
+    wait_for(page, "/^wrote .*from_studio\\.json$/.test(document.getElementById('file-status').textContent)")
     r = rdht(
         [
             "tune",
@@ -202,7 +203,7 @@ def test_save_writes_the_ctl_json_rdht_tune_writes(page, measured_dir):
     assert (measured_dir / "from_studio.json").read_bytes() == (measured_dir / "from_tune.json").read_bytes()
 
 
-def test_save_refuses_a_path_outside_the_folder(page, measured_dir, tmp_path):
+def _save_refuses_a_path_outside_the_folder(page, measured_dir, tmp_path):
     for name in ("../escape.json", str(tmp_path / "abs.json")):
         field = page.find_element(By.ID, "save-path")
         field.clear()
@@ -214,7 +215,7 @@ def test_save_refuses_a_path_outside_the_folder(page, measured_dir, tmp_path):
     assert not (measured_dir.parent / "escape.json").exists() and not (tmp_path / "abs.json").exists()
 
 
-def test_export_zips_the_code_rdht_export_generates(page, measured_dir):
+def _export_zips_the_code_rdht_export_generates(page, measured_dir):
     """C, Structured Text and the FMU, byte for byte what ``rdht export`` writes for the saved
     ctl.json (the FMU is named after it: ctl.json gives ctl.fmu)."""
     type_into(page, "target_freq_hz", "25")
@@ -223,7 +224,7 @@ def test_export_zips_the_code_rdht_export_generates(page, measured_dir):
     field.clear()
     field.send_keys("exported/ctl.json")
     page.find_element(By.ID, "save-btn").click()
-    wait_for(page, "document.getElementById('file-status').textContent.startsWith('wrote')")
+    wait_for(page, "/^wrote .*exported\\/ctl\\.json$/.test(document.getElementById('file-status').textContent)")
     page.find_element(By.ID, "export-btn").click()
     wait_for(page, "document.getElementById('file-status').textContent.includes('rdht_export.zip')", timeout=120)
     with zipfile.ZipFile(measured_dir / "rdht_export.zip") as zf:
@@ -238,7 +239,7 @@ def test_export_zips_the_code_rdht_export_generates(page, measured_dir):
                 assert zf.read(f"{target}/{p.name}") == p.read_bytes(), p.name
 
 
-def test_pin_baseline_keeps_the_old_design_beside_the_new(page):
+def _pin_baseline_keeps_the_old_design_beside_the_new(page):
     type_into(page, "target_freq_hz", "25")
     kp25 = cell(page, "kp")
     page.find_element(By.ID, "pin-btn").click()
@@ -249,7 +250,7 @@ def test_pin_baseline_keeps_the_old_design_beside_the_new(page):
     assert cell(page, "kp", 2) == ""
 
 
-def test_the_twin_runs_on_demand(page):
+def _the_twin_runs_on_demand(page):
     type_into(page, "target_freq_hz", "25")
     page.find_element(By.ID, "twin-btn").click()
     wait_for(page, "window.studio.twin !== null", timeout=120)
@@ -258,3 +259,39 @@ def test_the_twin_runs_on_demand(page):
     # the twin follows the 1 Nm step (its integral action: no steady-state error beyond noise)
     tail = y[-100:]
     assert abs(sum(tail) / len(tail) - 1.0) < 0.05, sum(tail) / len(tail)
+
+
+# Each test below loads one page (the ``page`` fixture) and runs several of the checks above on
+# it in turn. A load is most of a browser test's cost (a new document: its scripts, the source's
+# state, the first design and the certified set, drawn), and none of these checks needs a page no
+# other check has touched: each sets every field it depends on itself (or reads the value it
+# starts from off the page), and the checks that read what a fresh page shows come first.
+
+
+def test_page_loads_with_the_plant_file_and_the_target_slider_redraws(page, measured_dir):
+    """The page as it loads (the defaults' design, every plot drawn); then the target slider,
+    dragged from the loaded 25 Hz, redraws the plots and numbers with the library's design."""
+    _loads_with_the_plant_file(page, measured_dir)
+    _moving_the_target_slider_updates_plots_and_numbers(page, measured_dir)
+
+
+def test_targets_that_warn_and_values_that_are_refused(page, measured_dir):
+    """A target above the certified set warns (the set as the loaded page shades it), and one
+    at the plant frequency; typed values out of range are refused in place, each undone."""
+    _a_target_above_the_certified_set_warns(page, measured_dir)
+    _a_target_at_the_plant_frequency_warns(page, measured_dir)
+    _a_typed_value_out_of_range_is_refused_in_place(page)
+
+
+def test_save_and_export_write_what_the_cli_writes(page, measured_dir, tmp_path):
+    """Save refuses paths outside the folder; Export (at the defaults) zips what ``rdht export``
+    writes; Save writes the ctl.json ``rdht tune --save`` writes (other settings)."""
+    _save_refuses_a_path_outside_the_folder(page, measured_dir, tmp_path)
+    _export_zips_the_code_rdht_export_generates(page, measured_dir)
+    _save_writes_the_ctl_json_rdht_tune_writes(page, measured_dir)
+
+
+def test_pin_baseline_and_the_twin_on_demand(page):
+    """A pinned baseline stays beside the new design until unpinned; the twin runs on demand."""
+    _pin_baseline_keeps_the_old_design_beside_the_new(page)
+    _the_twin_runs_on_demand(page)
