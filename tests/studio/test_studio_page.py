@@ -47,9 +47,12 @@ def path_d(driver, plot: str, color: str) -> str:
 
 
 def type_into(driver, field: str, value: str) -> None:
+    """Type ``value`` over the field's text and press Enter, as a user does: the text selected
+    (Ctrl+A) and typed over, Enter firing the one "change" of the new value. WebDriver's clear()
+    empties the field and blurs it, a "change" of its own that no user makes: a design request
+    for an empty field, refused and shown, before the value's."""
     el = driver.find_element(By.ID, field)
-    el.clear()
-    el.send_keys(value, Keys.ENTER)  # Enter fires "change", as a user's typing does
+    el.send_keys(Keys.CONTROL, "a", Keys.NULL, value, Keys.ENTER)  # NULL: Ctrl released
     settled(driver)
 
 

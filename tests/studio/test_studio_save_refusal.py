@@ -8,6 +8,7 @@ import functools
 import json
 
 import pytest
+from selenium.webdriver.common.keys import Keys
 from studio_fixtures import (  # noqa: F401 (pytest fixtures)
     StudioThread,
     browser_fixture,
@@ -125,8 +126,9 @@ def test_the_page_shows_the_refusal_and_saves_anyway_when_ticked(hand_dir, hand_
     refusal = _refusal()
     open_page(browser, hand_studio.url)
     field = browser.find_element("id", "target_freq_hz")
-    field.clear()
-    field.send_keys("60")
+    # typed over its text (Ctrl+A), as a user does; WebDriver's clear() would fire a "change"
+    # of its own first (a design request for an empty field, refused)
+    field.send_keys(Keys.CONTROL, "a", Keys.NULL, "60")
     browser.execute_script("document.getElementById('target_freq_hz').dispatchEvent(new Event('change'))")
     wait_for(browser, "window.studio.design && window.studio.design.settings.target_freq_hz === 60")
     settled(browser)
