@@ -285,6 +285,15 @@ def wait_for(driver, script: str, timeout: float = PAGE_TIMEOUT_S):
             raise AssertionError(f"timed out waiting for {script}")
 
 
+def type_over(element, *keys) -> None:
+    """Type ``keys`` over an input's text, as a user does: the text selected (Ctrl+A) and typed
+    over. WebDriver's clear() empties the field and blurs it: a "change" no user fires (on a
+    number field of the page, a design request for the empty field, refused and shown)."""
+    from selenium.webdriver.common.keys import Keys
+
+    element.send_keys(Keys.CONTROL, "a", Keys.NULL, *keys)  # NULL: Ctrl released
+
+
 def settled(driver) -> None:
     """Wait until the page has no design request in flight or pending."""
     wait_for(driver, "window.studio && window.studio.idle() && !window.studio.pendingCert")

@@ -12,7 +12,16 @@ import pytest
 import studio_fixtures
 from selenium.webdriver.common.by import By
 from selenium.webdriver.common.keys import Keys
-from studio_fixtures import browser_fixture, measured_dir_fixture, open_page, rdht, settled, studio_fixture, wait_for  # noqa: F401 (pytest fixtures)
+from studio_fixtures import (  # noqa: F401 (pytest fixtures)
+    browser_fixture,
+    measured_dir_fixture,
+    open_page,
+    rdht,
+    settled,
+    studio_fixture,
+    type_over,
+    wait_for,
+)
 
 from rdht.control import robust
 from rdht.control.tuning import tune
@@ -47,12 +56,9 @@ def path_d(driver, plot: str, color: str) -> str:
 
 
 def type_into(driver, field: str, value: str) -> None:
-    """Type ``value`` over the field's text and press Enter, as a user does: the text selected
-    (Ctrl+A) and typed over, Enter firing the one "change" of the new value. WebDriver's clear()
-    empties the field and blurs it, a "change" of its own that no user makes: a design request
-    for an empty field, refused and shown, before the value's."""
-    el = driver.find_element(By.ID, field)
-    el.send_keys(Keys.CONTROL, "a", Keys.NULL, value, Keys.ENTER)  # NULL: Ctrl released
+    """Type ``value`` over the field's text (:func:`studio_fixtures.type_over`) and press Enter,
+    which fires the one "change" of the new value, as a user's typing does."""
+    type_over(driver.find_element(By.ID, field), value, Keys.ENTER)
     settled(driver)
 
 
@@ -180,8 +186,7 @@ def _save_writes_the_ctl_json_rdht_tune_writes(page, measured_dir):
     page.find_element(By.CSS_SELECTOR, "#structure option[value='filtered_smith']").click()
     settled(page)
     field = page.find_element(By.ID, "save-path")
-    field.clear()
-    field.send_keys("from_studio.json")
+    type_over(field, "from_studio.json")
     page.find_element(By.ID, "save-btn").click()
     # the status names the file: an earlier write on this page may have left a "wrote" line
     wait_for(page, "/^wrote .*from_studio\\.json$/.test(document.getElementById('file-status').textContent)")
@@ -209,8 +214,7 @@ def _save_writes_the_ctl_json_rdht_tune_writes(page, measured_dir):
 def _save_refuses_a_path_outside_the_folder(page, measured_dir, tmp_path):
     for name in ("../escape.json", str(tmp_path / "abs.json")):
         field = page.find_element(By.ID, "save-path")
-        field.clear()
-        field.send_keys(name)
+        type_over(field, name)
         page.find_element(By.ID, "save-btn").click()
         wait_for(page, "document.getElementById('file-status').classList.contains('bad')")
         assert "outside" in page.find_element(By.ID, "file-status").text
@@ -224,8 +228,7 @@ def _export_zips_the_code_rdht_export_generates(page, measured_dir):
     type_into(page, "target_freq_hz", "25")
     (measured_dir / "exported").mkdir(exist_ok=True)
     field = page.find_element(By.ID, "save-path")
-    field.clear()
-    field.send_keys("exported/ctl.json")
+    type_over(field, "exported/ctl.json")
     page.find_element(By.ID, "save-btn").click()
     wait_for(page, "/^wrote .*exported\\/ctl\\.json$/.test(document.getElementById('file-status').textContent)")
     page.find_element(By.ID, "export-btn").click()

@@ -8,13 +8,13 @@ import functools
 import json
 
 import pytest
-from selenium.webdriver.common.keys import Keys
 from studio_fixtures import (  # noqa: F401 (pytest fixtures)
     StudioThread,
     browser_fixture,
     open_page,
     rdht,
     settled,
+    type_over,
     wait_for,
 )
 
@@ -125,16 +125,12 @@ def test_a_verdict_is_kept_per_settings(hand_dir, hand_studio, monkeypatch):
 def test_the_page_shows_the_refusal_and_saves_anyway_when_ticked(hand_dir, hand_studio, browser):
     refusal = _refusal()
     open_page(browser, hand_studio.url)
-    field = browser.find_element("id", "target_freq_hz")
-    # typed over its text (Ctrl+A), as a user does; WebDriver's clear() would fire a "change"
-    # of its own first (a design request for an empty field, refused)
-    field.send_keys(Keys.CONTROL, "a", Keys.NULL, "60")
+    type_over(browser.find_element("id", "target_freq_hz"), "60")
     browser.execute_script("document.getElementById('target_freq_hz').dispatchEvent(new Event('change'))")
     wait_for(browser, "window.studio.design && window.studio.design.settings.target_freq_hz === 60")
     settled(browser)
     path = browser.find_element("id", "save-path")
-    path.clear()
-    path.send_keys("page.json")
+    type_over(path, "page.json")
     browser.find_element("id", "save-btn").click()
     wait_for(browser, "document.getElementById('file-status').textContent.startsWith('rdht:')")
     text = browser.find_element("id", "file-status").text
