@@ -56,6 +56,28 @@ def test_a_loop_tested_again_gives_what_a_fresh_loop_gives():
     assert len(loop.__dict__["_against_memo"]) == loop_module._AGAINST_MEMO_SIZE
 
 
+def test_the_dense_grid_takes_the_base_grids_values_bit_for_bit():
+    """stable_rows evaluates the loop's factors on the dense grid only where it adds points to
+    the base grid, and takes the base grid's kept values elsewhere: the same numbers, bit for
+    bit, as evaluating the whole dense grid."""
+    import numpy as np
+
+    from rdht.control import loop as loop_module
+    from rdht.control import margins, structures
+    from rdht.control.tuning import tune_discrete
+
+    for model in (PlantModel(32.02, 0.0831, 3.25e-3), PlantModel(20.0, 0.05, 8e-3)):
+        pid = tune_discrete(model, 20.0, 0.7071, 1e-3)
+        loop = margins.design_loop(pid, structures.design_filter(model, pid), model)
+        for e in (0.0, 0.1, -0.3):  # the model's own denominator (no ratio A / Dp) and others
+            _, den = loop_module.plant_q(PlantModel(model.freq_hz * (1 + e), model.zeta, model.delay_s), 1e-3)
+            ctx = loop._against(np.trim_zeros(den, "b"))
+            t = loop_module._dense_grid(ctx.base, np.ones(ctx.base.size - 1, dtype=bool), 30)
+            assert t.size > ctx.base.size
+            for got, ref in zip(ctx.parts_on(t), ctx.parts(t), strict=True):
+                assert (got is None and ref is None) or got.tobytes() == ref.tobytes()
+
+
 def test_a_kept_true_plant_root_is_the_computed_one_and_another_denominator_is_solved_again():
     """The true denominators' roots (and their points of the stability test's base grid) are
     kept by their bytes for every loop: a kept result is, bit for bit, what roots_each and a
