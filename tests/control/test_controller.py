@@ -476,3 +476,43 @@ def test_design_only_is_the_same_controller_without_step(plant150, structure):
     assert [live.step(x, 0.3 * x) for x in r] == [run.step(x, 0.3 * x) for x in r]
     with pytest.raises(TypeError, match="design_only must be True or False"):
         TorqueController.design(plant150, 25.0, ZETA_T, design_only="yes")
+
+
+def _loop_through(step):
+    """A compiled loop over samples calling the compiled ``step`` as the twin's loop does."""
+    from numba import njit
+
+    @njit
+    def loop(s, setpoint, measurement, out):
+        for k in range(setpoint.size):
+            out[k] = step(s, setpoint[k], measurement[k])
+
+    return loop
+
+
+_LOOP_CALLED = functools.cache(lambda: _loop_through(kernel.step))
+_LOOP_INLINED = functools.cache(lambda: _loop_through(kernel.step_inline))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.floats(-30.0, 30.0) | st.floats(allow_nan=True, allow_infinity=True),
+            st.floats(-30.0, 30.0) | st.floats(allow_nan=True, allow_infinity=True),
+        ),
+        min_size=1,
+        max_size=120,
+    )
+)
+def test_inlined_step_in_a_compiled_loop_computes_the_called_steps_bits(seq):
+    """``kernel.step_inline`` (inlined into the twin's loop) is ``kernel.step`` bit for bit,
+    commands and every state and delay-line entry, faults and saturation included."""
+    c = TorqueController.design(PlantModel.from_table1(150), 25.0, ZETA_T, torque_limit=19.6)
+    sp, y = (np.array(v, dtype=float) for v in zip(*seq, strict=True))
+    s_called, s_inlined = c.state.copy(), c.state.copy()
+    u_called, u_inlined = np.zeros(sp.size), np.zeros(sp.size)
+    _LOOP_CALLED()(s_called, sp, y, u_called)
+    _LOOP_INLINED()(s_inlined, sp, y, u_inlined)
+    assert u_called.tobytes() == u_inlined.tobytes()
+    assert s_called.tobytes() == s_inlined.tobytes()
