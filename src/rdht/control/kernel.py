@@ -11,10 +11,7 @@ equations themselves, and what ``c0``, ``r_i``, ``r_f``, ``a`` are, are document
 The compiled functions (``step`` and the compiled reset / prime) are built on first use, when
 the attribute is first read (``kernel.step``, also from inside a numba loop being compiled):
 a design-only controller (``rdht tune``'s) never imports numba. They are numba-compiled with
-``cache=True``. ``step_inline`` is ``step`` again (the same generated function), for compiled
-loops: numba inlines it into its caller instead of calling it, which saves the call and the
-passing of the array per sample; its arithmetic is unchanged as long as the caller is compiled
-without ``fastmath`` (an inlined body takes its caller's floating-point flags).
+``cache=True``.
 """
 
 from __future__ import annotations
@@ -39,7 +36,6 @@ __all__ = [
     "read_state",
     "reset",
     "step",  # noqa: F405  (compiled on first use: module __getattr__)
-    "step_inline",  # noqa: F405  (compiled on first use: module __getattr__)
     "warm",
     "write_gains",
 ]
@@ -84,20 +80,18 @@ def write_gains(s: np.ndarray, c0, r_i, r_f, a) -> None:
 
 
 #: the functions compiled on first use, by the name they are read as: their plain Python
-_PLAIN = {"step": _gen.step, "step_inline": _gen.step, "_reset": _gen.reset, "_prime": _gen.prime}
-#: those of them that numba inlines into their compiled callers
-_INLINED = frozenset({"step_inline"})
+_PLAIN = {"step": _gen.step, "_reset": _gen.reset, "_prime": _gen.prime}
 
 
 def _jit(name: str):
-    """The numba-compiled ``name`` (one of ``step``, ``step_inline``, ``_reset``, ``_prime``),
+    """The numba-compiled ``name`` (one of ``step``, ``_reset``, ``_prime``),
     built (and bound as the module attribute) on first use; what ``kernel.<name>`` returns.
     Under NUMBA_DISABLE_JIT=1 it is the plain function itself."""
     fn = globals().get(name)
     if fn is None:
         from numba import njit
 
-        fn = njit(cache=True, nogil=True, inline="always" if name in _INLINED else "never")(_PLAIN[name])
+        fn = njit(cache=True, nogil=True)(_PLAIN[name])
         globals()[name] = fn  # later reads of kernel.<name> do not come back here
     return fn
 

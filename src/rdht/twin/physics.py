@@ -770,9 +770,8 @@ def _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, rng, noise_std, c
     :func:`run_drawing` (the noise drawn from ``rng`` and scaled by ``noise_std``);
     numba compiles each as its own specialization, the other branch pruned, and so for the
     hose wall ``wall`` (:func:`_wall`, see :func:`_step`). Per tick: measure,
-    log, the command (``commands[k]`` open loop, else the controller kernel's, inlined here:
-    ``step_inline``, the same arithmetic, this loop having no fastmath), store it in the ring,
-    step the plant. The tick is written out here rather than called: an inlined function's array
+    log, the command (``commands[k]`` open loop, else the kernel's), store it in the ring, step
+    the plant. The tick is written out here rather than called: an inlined function's array
     arguments would be reference-counted (atomically) on every tick."""
     q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
     head = k0 % ring.size  # where the ring stores this tick's command
@@ -804,7 +803,7 @@ def _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, rng, noise_std, c
         m = _measure(p, x, pa, pb, th0, (th1 - th0) / dt, n_a, n_b, n_f)
         log[k, C_TP], log[k, C_TO], log[k, C_PA], log[k, C_PB], log[k, C_THM] = m[0], m[1], m[2], m[3], m[4]
         log[k, C_TP_TRUE], log[k, C_THO], log[k, C_TO_TRUE], log[k, C_TM] = m[5], m[6], m[7], m[8]
-        u = ctl_kernel.step_inline(ctl, setpoint[k], m[0]) if closed_loop else commands[k]
+        u = ctl_kernel.step(ctl, setpoint[k], m[0]) if closed_loop else commands[k]
         log[k, C_TD] = u
         ring[head] = u
         head = head + 1 if head + 1 < n_ring else 0
