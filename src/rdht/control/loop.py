@@ -252,6 +252,7 @@ class LoopPolynomials:
         nd = _trim(np.asarray(self.nd, float))
         d_shift = int(np.argmax(nd != 0.0))
         seeds = np.concatenate(roots_each([c for c in known if np.size(c) > 1])) if stable else None
+        grid = None if seeds is None else _grid_around(seeds)
         return _OwnFactors(
             k=k,
             tc=tc,
@@ -260,7 +261,7 @@ class LoopPolynomials:
             d_shift=d_shift,
             nd_core=nd[d_shift:],
             seeds=seeds,
-            seed_grid=None if seeds is None else _grid_around(seeds),
+            seed_grid=None if grid is None else (_kept_copy(grid[0]), grid[1]),  # shared by every _Against
         )
 
     def _against(self, dp_q: np.ndarray) -> _Against:
@@ -379,6 +380,8 @@ def _true_roots(dp_q: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, float] 
     last few denominators by their bytes: a frequency scan tests the same few true plants
     against every design of the scan."""
     dp_q = np.asarray(dp_q, dtype=float)
+    if dp_q.ndim != 1:  # the bytes are the polynomial only for a 1-D array
+        raise ValueError(f"a true plant's denominator must be 1-D, got shape {dp_q.shape}")
     return _TRUE_ROOTS.get(dp_q.tobytes(), lambda: _true_roots_computed(dp_q))
 
 
@@ -409,7 +412,7 @@ class _OwnFactors:
     d_shift: int
     nd_core: np.ndarray
     seeds: np.ndarray | None
-    seed_grid: tuple[np.ndarray, float] | None = None
+    seed_grid: tuple[np.ndarray, float] | None
 
 
 @dataclass(frozen=True)
