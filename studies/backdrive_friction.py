@@ -44,6 +44,13 @@ def input_friction_for_open_bound(params) -> tuple[float, list[str]]:
         o, c = bounds_at_quarter_hz(p, plant)
         opens.append(o)
         rows.append(f"input_coulomb_friction_nm = {fc:.2f}: open {o:.3f} Nm, closed {c:.3f} Nm, ratio {o / c:.2f}")
+    if not np.all(np.diff(opens) > 0.0) or not opens[0] <= target <= opens[-1]:
+        # np.interp would return the grid's edge: a value the data does not give
+        raise SystemExit(
+            f"the open-loop bound is not increasing across input_coulomb_friction_nm = "
+            f"{VALUES_NM[0]:g}-{VALUES_NM[-1]:g} Nm or does not reach {target:g} Nm there "
+            f"({opens[0]:.3f}-{opens[-1]:.3f} Nm): widen VALUES_NM"
+        )
     value = float(np.interp(target, opens, VALUES_NM))
     rows.append(f"open-loop bound {target:g} Nm at input_coulomb_friction_nm = {value:.3f}")
     return value, rows

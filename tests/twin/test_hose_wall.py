@@ -91,12 +91,23 @@ def test_wall_is_converged_at_the_substeps_pack_chooses():
     assert a.delay_s == pytest.approx(b.delay_s, abs=0.03e-3)
 
 
-def test_linear_model_matches_the_kernel_with_the_wall():
+@pytest.mark.parametrize(
+    "wall",
+    [
+        # the default wall is tests/twin/test_twin.py's case; here the two other kinds of loss:
+        # a stiffer standard linear solid (more substeps) and a Kelvin-Voigt wall with loss,
+        # whose explicit update needs 31 substeps (README), each with its Table I friction factor
+        {"hose_wall_loss_s": 2e-3, "hose_wall_relaxation_s": 1e-3},
+        {"hose_wall_loss_s": 0.7e-3, "hose_wall_relaxation_s": 0.0, "hose_friction_factor": 13.87},
+    ],
+    ids=["stiffer-sls", "kelvin-voigt"],
+)
+def test_linear_model_matches_the_kernel_with_the_wall(wall):
     """A noise-free clamped chirp's FRF of T_p against the linearised model within 1.5 % and 1
     degree off the resonance (the default twin's bounds, tests/twin/test_twin.py); and the
     wall damps the link's mode
     near 96 Hz (the second resonance) more than without it, as its loss factor says."""
-    params = _walled(1.5)
+    params = _walled(1.5, **wall)
     log = Bench(params, noise=False).chirp(0.0, 100.0, 10.0, 0.5)
     grid = log_grid(2.0, 60.0, 20)
     frf = estimate_frf(log["T_d"], log["T_p_true"], 1000.0, freq_hz=grid, warn=False)

@@ -58,6 +58,14 @@ def test_a_partial_file_keeps_the_paper_bench_elsewhere(tmp_path):
         ({"format": "rdht-twin", "version": 1, "motor": {"coulomb_friction_nm": -0.1}}, "outside its physical range"),
         ({"format": "rdht-twin", "version": 1, "sensors": {"encoder_bits": 20.5}}, "must be an integer"),
         ({"format": "rdht-twin", "version": 1, "substeps": 0}, "outside its physical range"),
+        ({"format": "rdht-twin", "version": 1, "transmission": {"line_segments_min": 10.0}}, "must be an integer"),
+        ({"format": "rdht-twin", "version": 1, "transmission": {"line_segments_min": "10"}}, "must be an integer"),
+        ({"format": "rdht-twin", "version": 1, "transmission": {"line_segments_min": True}}, "must be an integer"),
+        ({"format": "rdht-twin", "version": 1, "transmission": {"line_segments_min": 1}}, "outside its physical range"),
+        (
+            {"format": "rdht-twin", "version": 1, "transmission": {"line_segments_min": 65}},
+            "outside its physical range",
+        ),
         ([1, 2], "must hold a JSON object"),
     ],
 )

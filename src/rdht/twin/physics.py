@@ -5,10 +5,13 @@ Per side (A, B) of the antagonistic pair, the hose is a distributed line of ``n_
 segments: each segment a fluid inertance with (oscillatory-flow) friction, each node the
 hose's compliance of its length. The end nodes also hold the cylinders: the proximal node
 the input cylinder, belt and diaphragm; the distal node the output ones, whose pressure the
-distal sensor reads. Node pressure p = max(0, p0 + (V + beta dV/dt) / C): a Kelvin-Voigt
-compliance around the preload that never goes below zero (the diaphragm unloads, the belt goes
-slack). The line carries the fluid's inertia and the hose's compliance where they are, so its
-own modes (first at ~180 Hz for 1.5 m) and its wave transit are in the model; the calibration
+distal sensor reads. Node pressure p = max(0, p0 + (V + w) / C), a compliance around the
+preload that never goes below zero (the diaphragm unloads, the belt goes slack), whose wall
+term w is beta dV/dt (Kelvin-Voigt: the cylinders' ends, and a hose wall without relaxation) or
+a relaxation state per pair of interior nodes (the hose wall as a standard linear solid, the
+paper bench's). The line carries the fluid's inertia and the hose's compliance where they are,
+so its own modes (the first above 170 Hz at 1.5 m; ``twin.linear`` gives them) and its wave
+transit are in the model; the calibration
 (Table I and the measured 230 Nm/rad) puts most compliance in the cylinders and belts, and
 more of it at the input end, so the first mode is the fluid column on the output end while
 the static stiffness has every compliance in series.
@@ -401,8 +404,9 @@ def load_cell_force(p, x, th_ref, w_ref):
 
 
 # --- the lines, stepped in place -------------------------------------------------------------
-# Each substep passes once over both lines' nodes, proximal to distal, sides A and B side by side
-# (two independent chains for the processor to overlap): a node's volume drifts with the flows
+# Each substep passes once over both lines' nodes, proximal to distal (the Kelvin-Voigt pass takes
+# sides A and B side by side, two independent chains for the processor to overlap; the
+# standard-linear-solid pass one line at a time, see _wall_line): a node's volume drifts with the flows
 # around it, its pressure follows, and the flow between it and the node before is updated from
 # the two pressures. The flows read by a node are the old ones (each flow is rewritten one node
 # later), so the pass is the two-stage update (all volumes, then all flows) in one sweep, reading
