@@ -12,10 +12,12 @@ the gap between the CPU seconds sampled here and the cores times the wall time, 
     python benchmarks/suite_profile.py --cold        # an empty numba cache, as on a fresh clone
     python benchmarks/suite_profile.py -- tests/twin # any pytest arguments after --
 
-A sample is "compiling (numba)" when numba's compiler or LLVM is on its stack, "importing" when
-an import is, "matplotlib" when matplotlib is, else "running" (the tests' own work, including
-the compiled code numba runs: py-spy sees it as the Python frame that called it). Samples are
-taken at ``--rate`` per second of each process's CPU; the seconds are samples / rate.
+A sample is "numba (compiling, loading)" when numba's dispatcher, compiler or LLVM is on its
+stack (on an empty cache mostly compiling; in a process that finds the cache filled, loading it
+and numba's first-use set-up), "importing" when an import is, "matplotlib" when matplotlib is,
+else "running" (the tests' own work, including the compiled code numba runs: py-spy sees it as
+the Python frame that called it). py-spy samples each thread ``--rate`` times a second and keeps
+the samples of threads that were running, so samples / rate is CPU seconds.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 #: (category, whether a frame puts a sample in it), first match wins
 CATEGORIES = (
-    ("compiling (numba)", lambda f: "numba/core/" in f or "llvmlite/" in f),
+    ("numba (compiling, loading)", lambda f: "numba/core/" in f or "llvmlite/" in f),
     ("importing", lambda f: "_find_and_load " in f),
     ("matplotlib", lambda f: "matplotlib/" in f),
 )

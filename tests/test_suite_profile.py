@@ -42,7 +42,7 @@ def test_samples_are_summed_by_category_process_and_test_module():
     s = SP.summarise(SP.records(RAW), rate_hz=2.0)  # 2 samples per second: seconds = samples / 2
     assert s["total_s"] == pytest.approx(55 / 2)
     assert s["category_s"] == pytest.approx(
-        {"compiling (numba)": 14.0, "running": 10.5, "importing": 1.0, "matplotlib": 2.0}
+        {"numba (compiling, loading)": 14.0, "running": 10.5, "importing": 1.0, "matplotlib": 2.0}
     )
     procs = s["process_s"]
     assert procs["xdist worker"] == (pytest.approx(25 / 2), 1)  # its server thread included
@@ -51,7 +51,7 @@ def test_samples_are_summed_by_category_process_and_test_module():
     assert procs["pytest (controller)"] == (pytest.approx(1.5), 1)
     assert s["test_s"]["test_twin.py"] == (
         pytest.approx(5.0),
-        pytest.approx({"compiling (numba)": 4.0, "importing": 1.0}),
+        pytest.approx({"numba (compiling, loading)": 4.0, "importing": 1.0}),
     )
     assert s["test_s"]["test_plots_save.py"][0] == pytest.approx(5.0)
     assert set(s["test_s"]) == {"test_twin.py", "test_plots_save.py"}  # the warm-up and the script: no module
