@@ -124,3 +124,25 @@ def test_bad_logs_are_refused_in_one_sentence(tmp_path, hidden_logs, capsys):
     assert F.parse_log_argument("static:a.csv") == ("static", "a.csv")
     assert F.parse_log_argument("a.csv") == ("chirp", "a.csv")
     assert F.parse_log_argument("C:/x.csv") == ("chirp", "C:/x.csv")
+
+
+def _fit_at(x, cost):
+    """A stand-in for scipy's OptimizeResult: the scaled parameters and the cost (half the sum of squares)."""
+    return type("Fit", (), {"x": np.array(x, dtype=float), "cost": cost})()
+
+
+def test_two_fits_of_the_same_misfit_far_apart_name_the_parameters_the_logs_do_not_single_out():
+    """The second start's fit (from the chirps' own fit) against the one from the prior: at the
+    same misfit (within 9 residual variances of the sum of squares), a parameter more than 3
+    standard errors apart is reported, with the other fit's value; a parameter the two agree on,
+    or a worse fit (a false minimum, however far), flags nothing."""
+    x0, se, s2 = np.array([2.0, 10.0]), np.array([0.1, 0.1]), 1.0
+    best = _fit_at([1.0, 1.0], cost=100.0)
+    # 4 SE apart on the first parameter (0.4 of a value 2.0), 0.5 SE on the second
+    same = _fit_at([1.2, 1.005], cost=100.0 + 4.4)  # sums of squares 8.8 apart: the same misfit
+    assert F._split_by_fits([best, same], best, s2, x0, se) == {0: pytest.approx(2.4)}
+    worse = _fit_at([1.2, 1.5], cost=100.0 + 4.6)  # 9.2 apart: the other fit is a false minimum
+    assert F._split_by_fits([best, worse], best, s2, x0, se) == {}
+    assert F._split_by_fits([best], best, s2, x0, se) == {}  # one start only (chirps alone)
+    close = _fit_at([1.1, 1.0], cost=100.0)  # 2 SE apart: within the 3 SE
+    assert F._split_by_fits([best, close], best, s2, x0, se) == {}

@@ -18,9 +18,17 @@ The twin replays each log's own command (and, for a backdrive test, its measured
 noise-free, and :func:`scipy.optimize.least_squares` fits the parameters of :data:`FITTED`
 within their physical ranges (:data:`rdht.twin.params.RANGES`). Standard errors come from the
 Jacobian of the scaled residuals at the optimum (covariance s^2 (J^T J)^-1, s^2 the residual
-variance). A parameter that the logs do not determine (its standard error exceeds
-:data:`UNDETERMINED_RELATIVE_SE` of its value, or its column of J is zero) is put back to its
-prior and the fit repeated without it; it is named with a note, never given a made-up value.
+variance). The fit starts twice: from the prior, and from a fit of the chirps alone (when there
+are chirps and other logs), and keeps the better optimum: along the trade-off of the current
+loop's lag against the command delay the misfit has more than one minimum, and a fit from the
+prior can stop in a false one (noise-free chirps and static test of the bench of
+studies/twin_calibration.py: a lag of 0.028 ms for the true 0.2 ms, at 14 times the misfit of
+the true parameters). A
+parameter that the logs do not determine (its standard error exceeds
+:data:`UNDETERMINED_RELATIVE_SE` of its value, its column of J is zero, or the two fits reach the
+same misfit :data:`SPLIT_SE` standard errors apart: the Jacobian at one minimum does not see the
+other) is put back to its prior and the fit repeated without it; it is named with a note, never
+given a made-up value.
 """
 
 from __future__ import annotations
@@ -77,6 +85,12 @@ NOT_SEPARABLE = {
     "moves its constant part",
 }
 UNDETERMINED_RELATIVE_SE = 0.5  # a standard error above half the value: the data do not tell it
+# two fits (one from the prior, one from a fit of the chirps alone) whose sums of squares differ by
+# at most this many residual variances fit the logs equally well (a 3-sigma difference for one
+# degree of freedom); a parameter they place more than SPLIT_SE standard errors apart is not
+# singled out by the logs
+SPLIT_CHI2 = 9.0
+SPLIT_SE = 3.0
 # residual units: an FRF point's relative error, and a torque in time (Nm), that count as one
 FRF_UNIT = 0.02  # 2 %: the spread of repeated chirps on a bench
 TORQUE_UNIT_NM = 0.01  # 10 mNm: ~ the load cell's and the pressure torque's noise per sample
@@ -374,11 +388,14 @@ def _bounds(name: str, prior: float) -> tuple[float, float]:
     return lo / prior, hi / prior
 
 
-def _fit(logs, meas, prior: TwinParams, names: list[str], max_steps: int):
-    """Trust-region least squares on z = value / prior, inside the physical ranges."""
+def _fit(logs, meas, prior: TwinParams, names: list[str], max_steps: int, start: TwinParams | None = None):
+    """Trust-region least squares on z = value / prior, inside the physical ranges, from the
+    values of ``start`` (default: the prior)."""
     x0 = np.array([get(prior, n) for n in names])
     lo = np.array([_bounds(n, v)[0] for n, v in zip(names, x0, strict=True)])
     hi = np.array([_bounds(n, v)[1] for n, v in zip(names, x0, strict=True)])
+    z_start = np.ones_like(x0) if start is None else np.array([get(start, n) for n in names]) / x0
+    z_start = np.clip(z_start, lo, hi)
     k0 = prior.transmission.static_stiffness_nm_per_rad
     count = [0]
 
@@ -393,7 +410,7 @@ def _fit(logs, meas, prior: TwinParams, names: list[str], max_steps: int):
     with ThreadPoolExecutor(max_workers=min(len(logs), os.cpu_count() or 1)) as pool:
         sol = least_squares(
             residual,
-            np.ones_like(x0),
+            z_start,
             bounds=(lo, hi),
             x_scale="jac",
             diff_step=1e-3,
@@ -402,6 +419,38 @@ def _fit(logs, meas, prior: TwinParams, names: list[str], max_steps: int):
             ftol=FTOL,
         )
     return sol, x0, count[0]
+
+
+def _chirps_fit(logs, meas, prior: TwinParams, names: list[str], max_steps: int):
+    """The parameters the chirps inform, fitted to the chirps alone (the twin of the result, and
+    the replays it took), as the second start of the whole fit; None without both chirps and
+    other logs (the whole fit is then the chirps' fit)."""
+    chirps = [i for i, lg in enumerate(logs) if lg.kind == "chirp"]
+    if not chirps or len(chirps) == len(logs):
+        return None
+    sub = [n for n in names if "chirp" in FITTED[n]]
+    if not sub:
+        return None
+    sol, x0, used = _fit([logs[i] for i in chirps], [meas[i] for i in chirps], prior, sub, max_steps)
+    if not (sol.status > 0 and np.all(np.isfinite(sol.fun))):
+        return prior, used  # the whole fit's own convergence decides; this start is the prior's
+    return with_values(prior, dict(zip(sub, sol.x * x0, strict=True))), used
+
+
+def _split_by_fits(fits, best, s2: float, x0: np.ndarray, se: np.ndarray) -> dict:
+    """{index: the other fit's value} of the parameters that two fits of the same misfit place
+    further apart than :data:`SPLIT_SE` standard errors: the logs do not single them out (the
+    Jacobian's standard error, taken at one minimum, does not see the other). Fits whose misfits
+    differ by more than :data:`SPLIT_CHI2` residual variances are not the same misfit: the worse
+    one stopped in a minimum the better one shows to be false."""
+    out = {}
+    for other in fits:
+        if other is best or 2.0 * (other.cost - best.cost) > SPLIT_CHI2 * s2:
+            continue
+        for i, (a, b) in enumerate(zip(best.x * x0, other.x * x0, strict=True)):
+            if abs(a - b) > SPLIT_SE * se[i]:
+                out[i] = float(b)
+    return out
 
 
 def calibrate(logs, prior: TwinParams | None = None, max_steps: int = 100) -> Calibration:
@@ -445,12 +494,23 @@ def calibrate(logs, prior: TwinParams | None = None, max_steps: int = 100) -> Ca
     meas = [_Measured(lg) for lg in logs]
     nfev = 0
     while True:
-        sol, x0, used = _fit(logs, meas, prior, names, max_steps)
-        nfev += used
-        if not (sol.status > 0 and np.all(np.isfinite(sol.fun))):
-            raise CalibrationError(
-                f"the calibration did not converge in {max_steps} steps ({sol.message}); nothing was written"
-            )
+        fits = []
+        for start_from in ("prior", "chirps"):
+            start = prior if start_from == "prior" else _chirps_fit(logs, meas, prior, names, max_steps)
+            if start is None:
+                continue
+            if start_from == "chirps":
+                start, used = start
+                nfev += used
+            sol, x0, used = _fit(logs, meas, prior, names, max_steps, start)
+            nfev += used
+            if not (sol.status > 0 and np.all(np.isfinite(sol.fun))):
+                raise CalibrationError(
+                    f"the calibration did not converge in {max_steps} steps ({sol.message}); nothing was written"
+                )
+            fits.append(sol)
+        # the better of the fits; the other tells whether the logs single out its values
+        sol = min(fits, key=lambda f: f.cost)
         dof = max(1, sol.fun.size - len(names))
         s2 = float(sol.fun @ sol.fun) / dof
         values = sol.x * x0
@@ -467,7 +527,8 @@ def calibrate(logs, prior: TwinParams | None = None, max_steps: int = 100) -> Ca
             for i in range(len(names))
             if zero_col[i] or not np.isfinite(se[i]) or se[i] > UNDETERMINED_RELATIVE_SE * abs(values[i])
         ]
-        if not bad:
+        split = {} if bad else _split_by_fits(fits, sol, s2, x0, se)
+        if not bad and not split:
             break
         for i in bad:
             undetermined[names[i]] = (
@@ -475,6 +536,12 @@ def calibrate(logs, prior: TwinParams | None = None, max_steps: int = 100) -> Ca
                 if zero_col[i]
                 else f"the logs leave it uncertain (standard error {se[i]:.3g} for a value of {values[i]:.3g})"
             )
+        for i, other in split.items():
+            undetermined[names[i]] = (
+                f"two fits of the same misfit put it at {values[i]:.4g} and {other:.4g}, "
+                f"{abs(values[i] - other) / se[i]:.0f} standard errors apart: the logs do not single it out"
+            )
+        bad = sorted({*bad, *split})
         names = [n for i, n in enumerate(names) if i not in bad]
         if not names:
             sol = None
