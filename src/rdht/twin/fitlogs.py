@@ -23,8 +23,7 @@ are chirps and other logs), and keeps the better optimum: along the trade-off of
 loop's lag against the command delay the misfit has more than one minimum, and a fit from the
 prior can stop in a false one (noise-free chirps and static test of the bench of
 studies/twin_calibration.py: a lag of 0.028 ms for the true 0.2 ms, at 14 times the misfit of
-the true parameters). A
-parameter that the logs do not determine (its standard error exceeds
+the true parameters). A parameter that the logs do not determine (its standard error exceeds
 :data:`UNDETERMINED_RELATIVE_SE` of its value, its column of J is zero, or the two fits reach the
 same misfit :data:`SPLIT_SE` standard errors apart: the Jacobian at one minimum does not see the
 other) is put back to its prior and the fit repeated without it; it is named with a note, never
@@ -422,9 +421,9 @@ def _fit(logs, meas, prior: TwinParams, names: list[str], max_steps: int, start:
 
 
 def _chirps_fit(logs, meas, prior: TwinParams, names: list[str], max_steps: int):
-    """The parameters the chirps inform, fitted to the chirps alone (the twin of the result, and
-    the replays it took), as the second start of the whole fit; None without both chirps and
-    other logs (the whole fit is then the chirps' fit)."""
+    """The second start of the whole fit: the parameters the chirps inform, fitted to the chirps
+    alone. Returns (the prior with those values, the replays the fit took), or None without both
+    chirps and other logs (the whole fit is then the chirps' own)."""
     chirps = [i for i, lg in enumerate(logs) if lg.kind == "chirp"]
     if not chirps or len(chirps) == len(logs):
         return None
