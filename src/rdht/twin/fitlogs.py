@@ -422,17 +422,15 @@ def _fit(logs, meas, prior: TwinParams, names: list[str], max_steps: int, start:
 
 def _chirps_fit(logs, meas, prior: TwinParams, names: list[str], max_steps: int):
     """The second start of the whole fit: the parameters the chirps inform, fitted to the chirps
-    alone. Returns (the prior with those values, the replays the fit took), or None without both
-    chirps and other logs (the whole fit is then the chirps' own)."""
+    alone. Returns (the prior with those values, or None when there is no second start: no chirps,
+    only chirps, or a chirps' fit that did not converge; the replays the fit took)."""
     chirps = [i for i, lg in enumerate(logs) if lg.kind == "chirp"]
-    if not chirps or len(chirps) == len(logs):
-        return None
     sub = [n for n in names if "chirp" in FITTED[n]]
-    if not sub:
-        return None
+    if not chirps or len(chirps) == len(logs) or not sub:
+        return None, 0
     sol, x0, used = _fit([logs[i] for i in chirps], [meas[i] for i in chirps], prior, sub, max_steps)
     if not (sol.status > 0 and np.all(np.isfinite(sol.fun))):
-        return prior, used  # the whole fit's own convergence decides; this start is the prior's
+        return None, used  # a start from the prior again would repeat the first fit
     return with_values(prior, dict(zip(sub, sol.x * x0, strict=True))), used
 
 
@@ -493,14 +491,10 @@ def calibrate(logs, prior: TwinParams | None = None, max_steps: int = 100) -> Ca
     meas = [_Measured(lg) for lg in logs]
     nfev = 0
     while True:
+        second, used = _chirps_fit(logs, meas, prior, names, max_steps)
+        nfev += used
         fits = []
-        for start_from in ("prior", "chirps"):
-            start = prior if start_from == "prior" else _chirps_fit(logs, meas, prior, names, max_steps)
-            if start is None:
-                continue
-            if start_from == "chirps":
-                start, used = start
-                nfev += used
+        for start in [None] if second is None else [None, second]:  # None: from the prior
             sol, x0, used = _fit(logs, meas, prior, names, max_steps, start)
             nfev += used
             if not (sol.status > 0 and np.all(np.isfinite(sol.fun))):
