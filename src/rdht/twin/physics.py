@@ -404,76 +404,87 @@ def load_cell_force(p, x, th_ref, w_ref):
 
 
 # --- the lines, stepped in place -------------------------------------------------------------
-# Each substep passes once over both lines' nodes, proximal to distal (the Kelvin-Voigt pass takes
-# sides A and B side by side, two independent chains for the processor to overlap; the
-# standard-linear-solid pass one line at a time, see _wall_line): a node's volume drifts with the flows
-# around it, its pressure follows, and the flow between it and the node before is updated from
-# the two pressures. The flows read by a node are the old ones (each flow is rewritten one node
-# later), so the pass is the two-stage update (all volumes, then all flows) in one sweep, reading
-# and writing the state ``x`` through views, with no work arrays and no passes over the segments
-# beyond the one. The interior nodes share one compliance and loss time (scalars, not arrays);
-# the end nodes, with the cylinders' and the pistons' flows, are taken apart from the loop.
+# Each substep passes once over a line's nodes, proximal to distal: a node's volume drifts with
+# the flows around it, its pressure follows, and the flow between it and the node before is
+# updated from the two pressures. The flows read by a node are the old ones (each flow is
+# rewritten one node later), so the pass is the two-stage update (all volumes, then all flows)
+# in one sweep, reading and writing the state ``x`` through views, with no work arrays and no
+# passes over the segments beyond the one. The interior nodes share one compliance and loss
+# time (scalars, not arrays); the end nodes, with the cylinders' and the pistons' flows, are
+# taken apart from the loop.
+#
+# Pressures in the pass are gauge, the preload taken off (g = p - p0, floored at -p0 where the
+# absolute pressure is floored at 0): the same arithmetic on the differences the flows and the
+# torques use, without the preload's rounding, and every operation odd in (state, pistons) as
+# long as no node reaches the floor. Side B is driven by the pistons' opposite flows, so from a
+# state where B is A negated (at rest, after any history that kept every node's |g| below p0)
+# B stays A negated to the bit, and its pass can be replaced by the negation of A's
+# (:func:`_step` with ``mirror``; :func:`_run` checks and falls back, see there). Each pass
+# returns the largest |g| it floored at, for that check.
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _node(vol, d, c, beta, inv_c, p0):
-    """A node's volume after a drift of ``c`` with the net inflow ``d`` (m^3/s), and its pressure
-    p = max(0, p0 + (V + beta dV/dt) / C) (``inv_c`` = 1 / C)."""
+def _floor(g, floor, worst):
+    """The gauge pressure ``g`` floored at ``floor`` (= -p0, Pa), and ``worst`` updated with the
+    result's magnitude (a result of magnitude p0 or more is where mirrored sides part)."""
+    y = g if g > floor else floor
+    return y, max(worst, abs(y))
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _node(vol, d, c, beta, inv_c):
+    """A node's volume after a drift of ``c`` with the net inflow ``d`` (m^3/s), and its gauge
+    pressure before the floor, (V + beta dV/dt) / C (``inv_c`` = 1 / C)."""
     v = vol + c * d
-    y = p0 + (v + beta * d) * inv_c
-    return v, (y if y > 0.0 else 0.0)
+    return v, (v + beta * d) * inv_c
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _wall_node(vol, d, c, base, inv_c):
-    """An interior node's volume after a drift of ``c`` with the net inflow ``d`` (m^3/s), and its
-    pressure p = max(0, base + V / C) (``base`` = p0 + its hose wall's relaxation pressure, Pa)."""
+def _wall_node(vol, d, c, s, inv_c):
+    """An interior node's volume after a drift of ``c`` with the net inflow ``d`` (m^3/s), and
+    its gauge pressure before the floor, s + V / C (``s`` its hose wall's relaxation pressure, Pa)."""
     v = vol + c * d
-    y = base + v * inv_c
-    return v, (y if y > 0.0 else 0.0)
+    return v, s + v * inv_c
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, p0, h_i, damp, ends, mid):
-    """One substep of both lines in place (flows ``q_*``, node volumes ``v_*``): each node's
-    volume drifts by ``c`` (half a step, or a whole one where the second half of a substep and
-    the first of the next see the same flows), its pressure follows, then each flow is updated
-    from the pressure difference across it, friction implicit (``damp`` = 1 / (1 + h R / I),
-    ``h_i`` = h / I). The pistons move ``w_in``, ``w_out`` (m^3/s) into side A's ends and out
-    of side B's. ``ends`` = (1/C, beta) of the proximal and distal nodes, ``mid`` = (1/C, beta,
-    e, g) of the interior ones, whose hose wall here is Kelvin-Voigt (no relaxation time, e = 0;
-    :func:`_wall_lines_substep` is the standard linear solid's). Returns the pressures (Pa) at
-    the proximal and distal nodes of A and B."""
+def _kv_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid):
+    """One substep of one line in place (flows ``q``, node volumes ``v``) with a Kelvin-Voigt
+    hose wall (no relaxation time): each node's volume drifts by ``c`` (half a step, or a whole
+    one where the second half of a substep and the first of the next see the same flows), its
+    gauge pressure follows, floored at ``floor`` (= -p0), then each flow is updated from the
+    pressure difference across it, friction implicit (``damp`` = 1 / (1 + h R / I),
+    ``h_i`` = h / I). The pistons move ``w_in`` (m^3/s) into the proximal end and ``w_out`` out
+    of the distal one. ``ends`` = (1/C, beta) of the proximal and distal nodes, ``mid`` = (1/C,
+    beta, e, g) of the interior ones. Returns the end nodes' gauge pressures (Pa) and the
+    largest magnitude of any node's (:func:`_floor`)."""
     ic_p, be_p, ic_d, be_d = ends
     ic_i, be_i = mid[0], mid[1]
-    fa, fb = q_a[0], q_b[0]
-    xa, pa = _node(v_a[0], w_in - fa, c, be_p, ic_p, p0)
-    xb, pb = _node(v_b[0], -w_in - fb, c, be_p, ic_p, p0)
-    v_a[0], v_b[0] = xa, xb
-    pa0, pb0 = pa, pb
-    # p = max(0, p0 + (V + beta dV/dt) / C)
+    f = q[0]
+    x, g = _node(v[0], w_in - f, c, be_p, ic_p)
+    v[0] = x
+    p, worst = _floor(g, floor, 0.0)
+    p_first = p
     for j in range(1, n):
-        ga, gb = q_a[j], q_b[j]
-        xa, ya = _node(v_a[j], fa - ga, c, be_i, ic_i, p0)
-        xb, yb = _node(v_b[j], fb - gb, c, be_i, ic_i, p0)
-        v_a[j], v_b[j] = xa, xb
-        q_a[j - 1] = (fa + h_i * (pa - ya)) * damp
-        q_b[j - 1] = (fb + h_i * (pb - yb)) * damp
-        pa, pb, fa, fb = ya, yb, ga, gb
-    xa, ya = _node(v_a[n], fa - w_out, c, be_d, ic_d, p0)
-    xb, yb = _node(v_b[n], fb + w_out, c, be_d, ic_d, p0)
-    v_a[n], v_b[n] = xa, xb
-    q_a[n - 1] = (fa + h_i * (pa - ya)) * damp
-    q_b[n - 1] = (fb + h_i * (pb - yb)) * damp
-    return pa0, pb0, ya, yb
+        k = q[j]
+        x, g = _node(v[j], f - k, c, be_i, ic_i)
+        v[j] = x
+        y, worst = _floor(g, floor, worst)
+        q[j - 1] = (f + h_i * (p - y)) * damp
+        p, f = y, k
+    x, g = _node(v[n], f - w_out, c, be_d, ic_d)
+    v[n] = x
+    y, worst = _floor(g, floor, worst)
+    q[n - 1] = (f + h_i * (p - y)) * damp
+    return p_first, y, worst
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _wall_lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, p0, h_i, damp, ends, mid):
-    """:func:`_lines_substep` with a standard-linear-solid hose wall on the interior nodes
+def _wall_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid):
+    """:func:`_kv_line` with a standard-linear-solid hose wall on the interior nodes
     (``mid`` = (1/C, beta, e, g), e > 0).
 
-    A relaxation pressure s (Pa, stored after the n + 1 volumes in ``v_*``) adds to the node's
+    A relaxation pressure s (Pa, stored after the n + 1 volumes in ``v``) adds to the node's
     pressure and relaxes towards beta (dV/dt) / C with the time constant tau,
     ds/dt = (beta (dV/dt) / C - s) / tau, taken exactly over the substep for the inflow held
     (e = exp(-h / tau), g = beta (1 - e) / C). The state is resolved on pairs of interior nodes
@@ -481,16 +492,7 @@ def _wall_lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, p0, h_i, damp, en
     has its own): the line's low modes, which the wall damps, are smooth over two segments,
     while the segment-to-segment mode at the top of the discrete line, which sets the
     integration's stability limit, has no mean inflow over a pair, so the wall's stiffness at
-    high frequencies does not lower that limit (:func:`_wall_substeps`)."""
-    pa0, pan = _wall_line(q_a, v_a, n, w_in, w_out, c, p0, h_i, damp, ends, mid)
-    pb0, pbn = _wall_line(q_b, v_b, n, -w_in, -w_out, c, p0, h_i, damp, ends, mid)
-    return pa0, pb0, pan, pbn
-
-
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _wall_line(q, v, n, w_in, w_out, c, p0, h_i, damp, ends, mid):
-    """One line of :func:`_wall_lines_substep` (pistons ``w_in`` into the proximal end, ``w_out``
-    out of the distal one, m^3/s); returns the end nodes' pressures, Pa. One line at a time:
+    high frequencies does not lower that limit (:func:`_wall_substeps`). One line at a time:
     the nodes of a line are independent of each other within the pass already, and one line's
     values fit the processor's registers where two lines' spill."""
     ic_p, be_p, ic_d, be_d = ends
@@ -498,8 +500,9 @@ def _wall_line(q, v, n, w_in, w_out, c, p0, h_i, damp, ends, mid):
     m = n + 1
     g_half = 0.5 * g_w
     f = q[0]
-    x, p = _node(v[0], w_in - f, c, be_p, ic_p, p0)
+    x, g = _node(v[0], w_in - f, c, be_p, ic_p)
     v[0] = x
+    p, worst = _floor(g, floor, 0.0)
     p_first = p
     j = 1
     while j + 1 < n:
@@ -508,9 +511,11 @@ def _wall_line(q, v, n, w_in, w_out, c, p0, h_i, damp, ends, mid):
         g, k = q[j], q[j + 1]
         s = e_w * v[w] + g_half * (f - k)
         v[w] = s
-        x, y = _wall_node(v[j], f - g, c, s + p0, ic_i)
-        u, z = _wall_node(v[j + 1], g - k, c, s + p0, ic_i)
+        x, a = _wall_node(v[j], f - g, c, s, ic_i)
+        u, b = _wall_node(v[j + 1], g - k, c, s, ic_i)
         v[j], v[j + 1] = x, u
+        y, worst = _floor(a, floor, worst)
+        z, worst = _floor(b, floor, worst)
         q[j - 1] = (f + h_i * (p - y)) * damp
         q[j] = (g + h_i * (y - z)) * damp
         p, f = z, k
@@ -521,14 +526,36 @@ def _wall_line(q, v, n, w_in, w_out, c, p0, h_i, damp, ends, mid):
         g = q[j]
         s = e_w * v[w] + g_w * (f - g)
         v[w] = s
-        x, y = _wall_node(v[j], f - g, c, s + p0, ic_i)
+        x, a = _wall_node(v[j], f - g, c, s, ic_i)
         v[j] = x
+        y, worst = _floor(a, floor, worst)
         q[j - 1] = (f + h_i * (p - y)) * damp
         p, f = y, g
-    x, y = _node(v[n], f - w_out, c, be_d, ic_d, p0)
+    x, g = _node(v[n], f - w_out, c, be_d, ic_d)
     v[n] = x
+    y, worst = _floor(g, floor, worst)
     q[n - 1] = (f + h_i * (p - y)) * damp
-    return p_first, y
+    return p_first, y, worst
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, floor, h_i, damp, ends, mid, wall, mirror):
+    """One substep of both lines (:func:`_kv_line` for a Kelvin-Voigt hose wall, ``wall`` None,
+    else :func:`_wall_line`): side A with the pistons' flows ``w_in``, ``w_out``, side B with
+    their opposites; with ``mirror`` (not None) side B is not stepped and its pressures are A's
+    negated. Returns the gauge pressures (Pa) at the proximal and distal nodes of A and B, and
+    the largest magnitude of side A's (for :func:`_run`'s check that B still mirrors A)."""
+    if wall is None:
+        pa0, pan, worst = _kv_line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid)
+    else:
+        pa0, pan, worst = _wall_line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid)
+    if mirror is not None:
+        return pa0, -pa0, pan, -pan, worst
+    if wall is None:
+        pb0, pbn, _ = _kv_line(q_b, v_b, n, -w_in, -w_out, c, floor, h_i, damp, ends, mid)
+    else:
+        pb0, pbn, _ = _wall_line(q_b, v_b, n, -w_in, -w_out, c, floor, h_i, damp, ends, mid)
+    return pa0, pb0, pan, pbn, worst
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -538,6 +565,29 @@ def _drift(q, vol, n, w_in, w_out, hh):
     for j in range(1, n):
         vol[j] += hh * (q[j - 1] - q[j])
     vol[n] += hh * (q[n - 1] - w_out)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _mirrored(q_a, v_a, q_b, v_b):
+    """Whether side B's flows, volumes and wall states are side A's negated (values, so a zero
+    of either sign matches)."""
+    for j in range(q_a.size):
+        if q_b[j] != -q_a[j]:
+            return False
+    for j in range(v_a.size):
+        if v_b[j] != -v_a[j]:
+            return False
+    return True
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _mirror(q_a, v_a, q_b, v_b):
+    """Write side A's flows, volumes and wall states, negated, as side B's."""
+    for j in range(q_a.size):
+        q_b[j] = -q_a[j]
+    for j in range(v_a.size):
+        v_b[j] = -v_a[j]
+
 
 
 @njit(cache=True, nogil=True)
@@ -555,18 +605,23 @@ def _line_views(x, n):
 def distal_pressures(p, x):
     """Pressures at the two distal nodes (the sensors' place), Pa."""
     q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
-    return _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o])
+    return _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o], False)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _distal(p, q_a, v_a, q_b, v_b, omega_o):
-    """:func:`distal_pressures` from the lines' views."""
+def _distal(p, q_a, v_a, q_b, v_b, omega_o, mirror):
+    """:func:`distal_pressures` from the lines' views; with ``mirror`` side B's state is taken
+    as side A's negated (:func:`_run`: B's own is not kept up to date then)."""
     n = q_a.size
     w_out = p[P.aer] * omega_o
     beta, inv_c, p0 = p[P.beta_dist], p[P.inv_c_dist], p[P.p0]
-    d_a, d_b = q_a[n - 1] - w_out, q_b[n - 1] + w_out
+    d_a = q_a[n - 1] - w_out
+    if mirror:
+        v_bn, d_b = -v_a[n], -d_a
+    else:
+        v_bn, d_b = v_b[n], q_b[n - 1] + w_out
     pa = p0 + (v_a[n] + beta * d_a) * inv_c
-    pb = p0 + (v_b[n] + beta * d_b) * inv_c
+    pb = p0 + (v_bn + beta * d_b) * inv_c
     return max(pa, 0.0), max(pb, 0.0)
 
 
@@ -618,10 +673,43 @@ def advance(p, x, ring, th_ref0, th_ref1):
 
 @njit(cache=True, nogil=True)
 def _advance(p, x, ring, th_ref0, th_ref1, wall):
-    """:func:`advance` for the hose wall ``wall`` (:func:`_wall`)."""
+    """:func:`advance` for the hose wall ``wall`` (:func:`_wall`): the tick :func:`_run` takes
+    (side A alone while B mirrors it)."""
+    n = int(p[P.n_seg])
+    q_a, v_a, q_b, v_b = _line_views(x, n)
+    if _mirrored(q_a, v_a, q_b, v_b):
+        s_cog, c_cog = _cogging_phase(p, x)
+        saved = np.empty(N_SCALAR_STATE + 3 * n + 2)
+        if _mirrored_step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, saved):
+            _mirror(q_a, v_a, q_b, v_b)
+            return
+    _step_both(p, x, ring, th_ref0, th_ref1, wall)
+
+
+@njit(cache=True, nogil=True)
+def _step_both(p, x, ring, th_ref0, th_ref1, wall):
+    """One tick with both sides stepped (:func:`_step`, ``mirror`` None)."""
     q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
     s_cog, c_cog = _cogging_phase(p, x)
-    _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall)
+    _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, None)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _mirrored_step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, saved):
+    """One tick of side A alone (:func:`_step` with ``mirror``), side B's state being A's
+    negated. Returns whether B still mirrors A after it (B's own state not written); if a node
+    of A reached a magnitude of the preload (one side's floor: the sides part), the state is put
+    back as it was before the tick (the scalar state and side A's line, which lie first in
+    ``x``, saved in ``saved``), B written as A negated, for the tick to be taken with both sides
+    (:func:`_step_both`), and returns False."""
+    for i in range(saved.size):
+        saved[i] = x[i]
+    if _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, True) < p[P.p0]:
+        return True
+    for i in range(saved.size):
+        x[i] = saved[i]
+    _mirror(q_a, v_a, q_b, v_b)
+    return False
 
 
 def _wall(p):
@@ -635,7 +723,7 @@ _WALL_E = P.wall_e
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, forceinline=True)
-def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall):
+def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, mirror):
     """One sample period (:func:`advance`) with the lines' views of ``x`` given (made once per
     run, not per tick): drift-kick-drift per substep (half a step of positions and volumes with
     the current velocities and flows, a full step of velocities and flows with the forces there,
@@ -646,7 +734,10 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall):
     so that a tick passes no array structures through a call. ``wall`` (:func:`_wall`) is None
     for a Kelvin-Voigt hose wall, else True (a standard linear solid): numba compiles each kind
     as its own specialisation with the other's line pass pruned, so neither wall's code shares
-    registers or layout with the other's."""
+    registers or layout with the other's; and so for ``mirror``: None steps both sides, True
+    side A alone, B taken as A negated (:func:`_lines_substep`; B's state is left as it was).
+    Returns the largest magnitude of side A's gauge node pressures over the sample's substeps
+    (Pa; where it reaches the preload, B no longer mirrors A)."""
     nsub = int(p[P.n_sub])
     h = p[P.h]
     hh = 0.5 * h
@@ -657,7 +748,7 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall):
     pinned = p[P.pinned] > 0.0
     k_lc, c_lc, k_env, c_env = p[P.k_lc], p[P.c_lc], p[P.k_env], p[P.c_env]
     w_ref = (th_ref1 - th_ref0) * p[P.inv_dt]
-    p0, h_i, damp = p[P.p0], p[P.h_i], p[P.damp]
+    floor, h_i, damp = -p[P.p0], p[P.h_i], p[P.damp]
     ends = (p[P.inv_c_prox], p[P.beta_prox], p[P.inv_c_dist], p[P.beta_dist])
     mid = (p[P.inv_c_int], p[P.beta_int], p[P.wall_e], p[P.wall_g])
     cog_a, cog_n, cog_g = p[P.cog_a], p[P.cog_n], p[P.cog_g]
@@ -678,6 +769,7 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall):
     c_cmp = cog_g * cog_a * (c_cog * p[P.cog_cp] - s_cog * p[P.cog_sp])
     a0, u0, u1, edge = _delayed_commands(ring, tick, p[P.d_sub], nsub)
     c = hh  # the volumes' first drift of the sample is a half step, later ones a whole
+    worst = 0.0
     for i in range(nsub):
         u = _substep_command(a0 + i, u0, u1, edge)
         th_ref = th_ref0 + (th_ref1 - th_ref0) * ((i + 0.5) * inv_nsub)
@@ -686,12 +778,10 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall):
         th_o += hh * wo
         if not pinned:
             tip_p += hh * tip_v
-        if wall is None:
-            pa0, pb0, pan, pbn = _lines_substep(q_a, v_a, q_b, v_b, n, aer * wm, aer * wo, c, p0, h_i, damp, ends, mid)
-        else:
-            pa0, pb0, pan, pbn = _wall_lines_substep(
-                q_a, v_a, q_b, v_b, n, aer * wm, aer * wo, c, p0, h_i, damp, ends, mid
-            )
+        pa0, pb0, pan, pbn, w = _lines_substep(
+            q_a, v_a, q_b, v_b, n, aer * wm, aer * wo, c, floor, h_i, damp, ends, mid, wall, mirror
+        )
+        worst = max(worst, w)
         c = h
         # motor: drive current loop on command + cogging compensation, saturated; the current
         # loop's exact response over the substep, its average drives the rotor
@@ -721,10 +811,12 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall):
         tick += 1.0
     # the volumes' last half step, with the last velocities
     _drift(q_a, v_a, n, aer * w_m, aer * w_o, hh)
-    _drift(q_b, v_b, n, -aer * w_m, -aer * w_o, hh)
+    if mirror is None:
+        _drift(q_b, v_b, n, -aer * w_m, -aer * w_o, hh)
     x[X.theta_m], x[X.omega_m], x[X.torque_m], x[X.fric_m] = th_m, w_m, tq_m, fr_m
     x[X.theta_o], x[X.omega_o], x[X.accel_o], x[X.fric_o] = th_o, w_o, ac_o, fr_o
     x[X.tip_pos], x[X.tip_vel], x[X.tick] = tip_p, tip_v, tick
+    return worst
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -769,25 +861,34 @@ _NOISE_BLOCK = 256  # ticks of noise drawn at a time by run_drawing
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, rng, noise_std, closed_loop, ctl, log, wall):
+def _run(p, x, ring, k0, k_first, commands, setpoint, theta_ref, noise, rng, noise_std, closed_loop, ctl, log, block, i_block, wall, mirror):
     """The loop of :func:`run` (``rng`` None: the noise from ``noise[k]``) and of
-    :func:`run_drawing` (the noise drawn from ``rng`` and scaled by ``noise_std``);
-    numba compiles each as its own specialization, the other branch pruned, and so for the
-    hose wall ``wall`` (:func:`_wall`, see :func:`_step`). Per tick: measure,
-    log, the command (``commands[k]`` open loop, else the kernel's), store it in the ring, step
-    the plant. The tick is written out here rather than called: an inlined function's array
-    arguments would be reference-counted (atomically) on every tick."""
-    q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
-    head = k0 % ring.size  # where the ring stores this tick's command
+    :func:`run_drawing` (the noise drawn from ``rng`` into ``block``, ``i_block`` of them used,
+    and scaled by ``noise_std``) from tick ``k_first`` on; numba compiles each as its own
+    specialization, the other branch pruned, and so for the hose wall ``wall`` (:func:`_wall`,
+    see :func:`_step`) and for ``mirror``. Per tick: measure, log, the command (``commands[k]``
+    open loop, else the kernel's), store it in the ring, step the plant. The tick is written
+    out here rather than called: an inlined function's array arguments would be
+    reference-counted (atomically) on every tick.
+
+    ``mirror`` None steps both sides. Otherwise side B's state is taken as A's negated and A is
+    stepped alone (:func:`_mirrored_step`), the same bits at half the lines' work: at once
+    returns if B's state is not A's negated, else runs until the sides part, takes that tick
+    with both sides and returns; or to the end, where B's state is written out. Returns the
+    next tick and ``i_block``, for the loop with both sides to go on from."""
+    n = int(p[P.n_seg])
+    q_a, v_a, q_b, v_b = _line_views(x, n)
+    n_ticks = commands.size
+    if mirror is not None and not _mirrored(q_a, v_a, q_b, v_b):
+        return k_first, i_block
+    saved = np.empty(N_SCALAR_STATE + 3 * n + 2 if mirror is not None else 0)
+    head = (k0 + k_first) % ring.size  # where the ring stores this tick's command
     n_ring = ring.size
     s_a, s_b, s_f = noise_std[0], noise_std[1], noise_std[2]
     dt = p[P.dt]
-    n_ticks = commands.size
     # the draws of a block of ticks at a time, in the order of rng.standard_normal((n, 3)):
     # a tight loop of calls, apart from the tick's, which keeps its values in registers
-    block = np.empty((_NOISE_BLOCK if rng is not None else 0, 3))
-    i_block = _NOISE_BLOCK
-    for k in range(n_ticks):
+    for k in range(k_first, n_ticks):
         if rng is None:
             n_a, n_b, n_f = noise[k, 0], noise[k, 1], noise[k, 2]
         else:
@@ -803,7 +904,7 @@ def _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, rng, noise_std, c
             i_block += 1
         s_cog, c_cog = _cogging_phase(p, x)
         th0, th1 = theta_ref[k], theta_ref[k + 1]
-        pa, pb = _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o])
+        pa, pb = _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o], mirror is not None)
         m = _measure(p, x, pa, pb, th0, (th1 - th0) / dt, n_a, n_b, n_f)
         log[k, C_TP], log[k, C_TO], log[k, C_PA], log[k, C_PB], log[k, C_THM] = m[0], m[1], m[2], m[3], m[4]
         log[k, C_TP_TRUE], log[k, C_THO], log[k, C_TO_TRUE], log[k, C_TM] = m[5], m[6], m[7], m[8]
@@ -811,7 +912,25 @@ def _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, rng, noise_std, c
         log[k, C_TD] = u
         ring[head] = u
         head = head + 1 if head + 1 < n_ring else 0
-        _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall)
+        if mirror is None:
+            _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, None)
+        elif not _mirrored_step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, saved):
+            _step_both(p, x, ring, th0, th1, wall)
+            return k + 1, i_block
+    if mirror is not None:
+        _mirror(q_a, v_a, q_b, v_b)
+    return n_ticks, i_block
+
+
+def _loop(p, x, ring, k0, commands, setpoint, theta_ref, noise, rng, noise_std, closed_loop, ctl, log):
+    """:func:`_run` while side B mirrors A, then with both sides from where they part (if they
+    do, or never did), the noise block carried over."""
+    wall = _wall(p)
+    block = np.empty((_NOISE_BLOCK if rng is not None else 0, 3))
+    args = (commands, setpoint, theta_ref, noise, rng, noise_std, closed_loop, ctl, log, block)
+    k, i_block = _run(p, x, ring, k0, 0, *args, _NOISE_BLOCK, wall, True)
+    if k < commands.size:
+        _run(p, x, ring, k0, k, *args, i_block, wall, None)
 
 
 def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, log):
@@ -822,7 +941,7 @@ def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, 
 
     A Python function over the compiled loop :func:`_run`: a compiled wrapper would be compiled
     again, with the whole loop inlined into it, for every layout of the arrays it is given."""
-    _run(p, x, ring, k0, commands, setpoint, theta_ref, noise, None, np.ones(3), closed_loop, ctl, log, _wall(p))
+    _loop(p, x, ring, k0, commands, setpoint, theta_ref, noise, None, np.ones(3), closed_loop, ctl, log)
 
 
 def run_drawing(p, x, ring, k0, commands, setpoint, theta_ref, rng, noise_std, closed_loop, ctl, log):
@@ -832,9 +951,7 @@ def run_drawing(p, x, ring, k0, commands, setpoint, theta_ref, rng, noise_std, c
     ``noise_std`` (Pa, Pa, N). The same numbers as ``rng.standard_normal((n, 3)) * noise_std``
     handed to :func:`run`, without the (n, 3) array, and ``rng`` left where that bulk draw
     leaves it."""
-    _run(
-        p, x, ring, k0, commands, setpoint, theta_ref, np.zeros((0, 3)), rng, noise_std, closed_loop, ctl, log, _wall(p)
-    )
+    _loop(p, x, ring, k0, commands, setpoint, theta_ref, np.zeros((0, 3)), rng, noise_std, closed_loop, ctl, log)
 
 
 def settle(p: np.ndarray, x: np.ndarray, ring: np.ndarray, command: float, n_samples: int) -> int:
