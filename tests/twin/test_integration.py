@@ -112,3 +112,126 @@ def test_noise_drawn_in_blocks_is_numpys_stream_at_every_block_boundary(n):
     )
     np.testing.assert_array_equal(got, want)
     assert drawn.integers(0, 2**62, 5).tolist() == bulk.integers(0, 2**62, 5).tolist()
+
+
+def _into_the_floor(n):
+    """An open-loop command that drives one side to the pressure floor after 0.5 s: 0.5 Nm at
+    5 Hz, then 18 Nm (the floor is 2 A_e r p0 = 14.6 Nm on the default bench)."""
+    t = np.arange(n) * 1e-3
+    return np.where(t > 0.5, 18.0, 0.5) * np.sin(2 * np.pi * 5.0 * t)
+
+
+_WALLS = {"standard linear solid": 1.3e-3, "Kelvin-Voigt": 0.0}
+
+
+def _bench_with_wall(wall):
+    base = paper_bench(1.5)
+    return replace(base, transmission=replace(base.transmission, hose_wall_relaxation_s=_WALLS[wall]))
+
+
+@pytest.mark.parametrize("wall", _WALLS)
+@pytest.mark.parametrize("floor", [False, True])
+def test_a_run_its_ticks_as_runs_and_advance_compute_the_same_bits(wall, floor):
+    """Every way of stepping the twin takes the same tick (side A alone while side B mirrors it,
+    both sides from where they part): one run, one run per tick (Bench's loop with a controller
+    outside numba) and advance() give the same state and log bit for bit, for either hose wall,
+    on a command that stays clear of the pressure floor and on one that drives a side into it
+    (where the sides part and a difference of one rounding would grow to newton-metres)."""
+    p = physics.pack(_bench_with_wall(wall), math.inf, 0.0, 0.0)
+    assert (p[physics.P.wall_e] > 0.0) == (_WALLS[wall] > 0.0)
+    n = 800
+    cmd = _into_the_floor(n) if floor else 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)
+    z3, ref, no_ctl = np.zeros((n, 3)), np.zeros(n + 1), np.zeros(1)
+    x1, ring1 = physics.initial_state(p)
+    log1 = np.zeros((n, physics.N_CHANNELS))
+    physics.run(p, x1, ring1, 0, cmd, cmd, ref, z3, False, no_ctl, log1)
+    x2, ring2 = physics.initial_state(p)
+    log2 = np.zeros((n, physics.N_CHANNELS))
+    for k in range(n):
+        physics.run(
+            p,
+            x2,
+            ring2,
+            k,
+            cmd[k : k + 1],
+            cmd[k : k + 1],
+            ref[k : k + 2],
+            z3[k : k + 1],
+            False,
+            no_ctl,
+            log2[k : k + 1],
+        )
+    x3, ring3 = physics.initial_state(p)
+    out, t_p = np.zeros(physics.N_CHANNELS), np.zeros(n)
+    for k in range(n):
+        physics.sense(p, x3, 0.0, 0.0, np.zeros(3), out)
+        t_p[k] = out[physics.C_TP_TRUE]
+        ring3[k % ring3.size] = cmd[k]
+        physics.advance(p, x3, ring3, 0.0, 0.0)
+    np.testing.assert_array_equal(log2, log1)
+    np.testing.assert_array_equal(x2, x1)
+    np.testing.assert_array_equal(t_p, log1[:, physics.C_TP_TRUE])
+    np.testing.assert_array_equal(x3, x1)
+    assert (log1[:, physics.C_PB].min() == 0.0) == floor  # the floor reached, or not
+
+
+@pytest.mark.parametrize("wall", _WALLS)
+def test_side_a_alone_is_both_sides_to_rounding_and_parts_from_b_at_the_floor(wall):
+    """The mirrored step against stepping both sides every tick (physics._step_both): clear of
+    the floor the two agree to rounding (the compiler contracts side A's pass differently with
+    B's beside it: a few 1e-15 Nm are seen; 1e-12 Nm is far below anything physical) and the
+    run ends with B's state written as A's negated; into the floor they agree to rounding up to
+    and through the tick the sides part in and 20 ticks after (the twin at the floor then
+    amplifies a rounding difference, as it does any perturbation), both sides' pressures stay
+    at or above zero, and B's state is its own."""
+    p = physics.pack(_bench_with_wall(wall), math.inf, 0.0, 0.0)
+    step = physics._wall(p)
+    n_seg = int(p[physics.P.n_seg])
+    qa, _, qb, _ = physics.line_offsets(n_seg)
+    n = 800
+    for cmd in (0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3), _into_the_floor(n)):
+        x1, ring1 = physics.initial_state(p)
+        log = np.zeros((n, physics.N_CHANNELS))
+        physics.run(p, x1, ring1, 0, cmd, cmd, np.zeros(n + 1), np.zeros((n, 3)), False, np.zeros(1), log)
+        x2, ring2 = physics.initial_state(p)
+        out = np.zeros(physics.N_CHANNELS)
+        want, p_a, p_b = np.zeros(n), np.zeros(n), np.zeros(n)
+        for k in range(n):
+            physics.sense(p, x2, 0.0, 0.0, np.zeros(3), out)
+            want[k], p_a[k], p_b[k] = out[physics.C_TP_TRUE], out[physics.C_PA], out[physics.C_PB]
+            ring2[k % ring2.size] = cmd[k]
+            physics._step_both(p, x2, ring2, 0.0, 0.0, step)
+        got = log[:, physics.C_TP_TRUE]
+        m = 3 * n_seg + 2  # a side's flows, node volumes and wall states
+        b_mirrors_a = np.array_equal(x1[qb : qb + m], -x1[qa : qa + m])
+        floor = np.flatnonzero((p_a == 0.0) | (p_b == 0.0))
+        if floor.size == 0:
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(x1, x2, rtol=1e-12, atol=1e-18)
+            assert b_mirrors_a
+        else:
+            k = floor[0] + 20
+            np.testing.assert_allclose(got[:k], want[:k], rtol=0, atol=1e-12)
+            assert not b_mirrors_a
+            assert np.min(log[:, physics.C_PA]) >= 0.0 and np.min(log[:, physics.C_PB]) >= 0.0
+        assert np.max(np.abs(want)) > 0.3  # the run did move the bench
+
+
+def test_noise_blocks_carry_over_where_the_sides_part():
+    """A run that drives a side into the floor in its third noise block (the loop with both
+    sides goes on from the tick where the sides part) draws the same noise as numpy's bulk
+    draw, bit for bit."""
+    n = 700
+    p = physics.pack(paper_bench(1.5), math.inf, 0.0, 0.0, (1.01, 0.99), (300.0, -200.0))
+    cmd = _into_the_floor(n)
+    std, ref, no_ctl = np.array([2000.0, 2000.0, 0.05]), np.zeros(n + 1), np.zeros(1)
+    bulk, drawn = np.random.default_rng(7), np.random.default_rng(7)
+    z = bulk.standard_normal((n, 3)) * std
+    want = _open_loop_log(p, n, lambda x, ring, log: physics.run(p, x, ring, 0, cmd, cmd, ref, z, False, no_ctl, log))
+    got = _open_loop_log(
+        p, n, lambda x, ring, log: physics.run_drawing(p, x, ring, 0, cmd, cmd, ref, drawn, std, False, no_ctl, log)
+    )
+    np.testing.assert_array_equal(got, want)
+    parted = np.flatnonzero(want[:, physics.C_PB] == 0.0)
+    assert 2 * physics._NOISE_BLOCK < parted[0] < n  # the floor is reached inside the third block
+    assert drawn.integers(0, 2**62, 5).tolist() == bulk.integers(0, 2**62, 5).tolist()

@@ -28,6 +28,9 @@ displacement. The output side's Coulomb level grows with the transmitted torque 
 diaphragm losses under load). Integration: drift-kick-drift (leapfrog) at ``n_sub`` substeps
 per sample, second order, so the integration adds no lag of order h to the response; the
 current loop by its exact exponential. The command path has an explicit (software) delay.
+The two sides' lines are driven by opposite piston flows, so until one side reaches the
+pressure floor side B is side A negated: the loop then steps side A alone (see the lines'
+section below), the first tick a node reaches the floor again with both sides.
 
 The flat float arrays ``p`` (parameters) and ``x`` (state) are laid out by the declared field
 lists below; :data:`P` and :data:`X` hold the indices, :func:`state_by_name` reads a state back.
@@ -103,7 +106,7 @@ PARAM_FIELDS = (
     # derived once here for the substep loop: current-loop decay per substep and its average
     # over the substep, h / I_seg,
     # 1 / (1 + h R_seg / I_seg), the hose wall's relaxation over a substep (exp(-h / tau) and
-    # beta (1 - exp(-h / tau)) / C_seg, see _wall_lines_substep), cos and sin of the cogging compensation's phase error
+    # beta (1 - exp(-h / tau)) / C_seg, see _wall_line), cos and sin of the cogging compensation's phase error
     "decay",
     "decay_avg",
     "h_i",
@@ -304,7 +307,7 @@ def _wall_substeps(n_sub: int, dt: float, w2: float, beta: float, tau: float) ->
     A Kelvin-Voigt wall (``tau`` = 0) is an explicit damping, h beta w^2 <= 1. A standard linear
     solid's relaxation is exact; what it changes is the stiffness a substep sees, by the factor
     1 + r at most, r = beta (1 - exp(-h / tau)) / h, and only on modes with a mean inflow over
-    the wall's pairs of nodes (:func:`_wall_lines_substep`): a mode of the discrete line at the
+    the wall's pairs of nodes (:func:`_wall_line`): a mode of the discrete line at the
     fraction x = sin^2(k pi / 2n) of its top frequency keeps about the fraction 1 - x of its
     mean, so its stiffness grows to x (1 + r (1 - x)) of the top mode's, which for r <= 1 is
     largest at the top mode itself (x = 1), unchanged. Above r = 1 the substep is sized for the
@@ -330,7 +333,7 @@ def initial_state(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _node_walls(s: np.ndarray, n: int) -> np.ndarray:
     """Each node's hose-wall relaxation pressure from the stored states ``s`` (Pa, one per pair
-    of interior nodes, at the pair's first node; see :func:`_wall_lines_substep`)."""
+    of interior nodes, at the pair's first node; see :func:`_wall_line`)."""
     out = np.zeros(n + 1)
     for j in range(1, n):
         out[j] = s[j - (j - 1) % 2]
@@ -419,8 +422,11 @@ def load_cell_force(p, x, th_ref, w_ref):
 # long as no node reaches the floor. Side B is driven by the pistons' opposite flows, so from a
 # state where B is A negated (at rest, after any history that kept every node's |g| below p0)
 # B stays A negated to the bit, and its pass can be replaced by the negation of A's
-# (:func:`_step` with ``mirror``; :func:`_run` checks and falls back, see there). Each pass
-# returns the largest |g| it floored at, for that check.
+# (:func:`_step` with ``mirror``; :func:`_run` checks and falls back, see there): the same
+# arithmetic at half the lines' work, the same values to rounding (the compiler contracts A's
+# pass into fused multiply-adds a little differently without B's beside it; every way of
+# stepping the twin takes the same tick, so runs still agree bit for bit). Each pass returns
+# the largest |g| it floored at, for that check.
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -571,13 +577,12 @@ def _drift(q, vol, n, w_in, w_out, hh):
 def _mirrored(q_a, v_a, q_b, v_b):
     """Whether side B's flows, volumes and wall states are side A's negated (values, so a zero
     of either sign matches)."""
+    same = True
     for j in range(q_a.size):
-        if q_b[j] != -q_a[j]:
-            return False
+        same &= q_b[j] == -q_a[j]
     for j in range(v_a.size):
-        if v_b[j] != -v_a[j]:
-            return False
-    return True
+        same &= v_b[j] == -v_a[j]
+    return same
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -587,7 +592,6 @@ def _mirror(q_a, v_a, q_b, v_b):
         q_b[j] = -q_a[j]
     for j in range(v_a.size):
         v_b[j] = -v_a[j]
-
 
 
 @njit(cache=True, nogil=True)
@@ -861,7 +865,26 @@ _NOISE_BLOCK = 256  # ticks of noise drawn at a time by run_drawing
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _run(p, x, ring, k0, k_first, commands, setpoint, theta_ref, noise, rng, noise_std, closed_loop, ctl, log, block, i_block, wall, mirror):
+def _run(
+    p,
+    x,
+    ring,
+    k0,
+    k_first,
+    commands,
+    setpoint,
+    theta_ref,
+    noise,
+    rng,
+    noise_std,
+    closed_loop,
+    ctl,
+    log,
+    block,
+    i_block,
+    wall,
+    mirror,
+):
     """The loop of :func:`run` (``rng`` None: the noise from ``noise[k]``) and of
     :func:`run_drawing` (the noise drawn from ``rng`` into ``block``, ``i_block`` of them used,
     and scaled by ``noise_std``) from tick ``k_first`` on; numba compiles each as its own
@@ -872,7 +895,7 @@ def _run(p, x, ring, k0, k_first, commands, setpoint, theta_ref, noise, rng, noi
     reference-counted (atomically) on every tick.
 
     ``mirror`` None steps both sides. Otherwise side B's state is taken as A's negated and A is
-    stepped alone (:func:`_mirrored_step`), the same bits at half the lines' work: at once
+    stepped alone (:func:`_mirrored_step`), at half the lines' work: at once
     returns if B's state is not A's negated, else runs until the sides part, takes that tick
     with both sides and returns; or to the end, where B's state is written out. Returns the
     next tick and ``i_block``, for the loop with both sides to go on from."""
