@@ -422,7 +422,7 @@ def load_cell_force(p, x, th_ref, w_ref):
 # long as no node reaches the floor. Side B is driven by the pistons' opposite flows, so from a
 # state where B is A negated (at rest, after any history that kept every node's |g| below p0)
 # B stays A negated to the bit, and its pass can be replaced by the negation of A's
-# (:func:`_step` with ``mirror``; :func:`_run` checks and falls back, see there): the same
+# (:func:`_step` with ``b_own`` None; :func:`_run` checks and falls back, see there): the same
 # arithmetic at half the lines' work, the same values to rounding (the compiler contracts A's
 # pass into fused multiply-adds a little differently without B's beside it; every way of
 # stepping the twin takes the same tick, so runs still agree bit for bit). Each pass returns
@@ -545,22 +545,22 @@ def _wall_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, floor, h_i, damp, ends, mid, wall, mirror):
-    """One substep of both lines (:func:`_kv_line` for a Kelvin-Voigt hose wall, ``wall`` None,
-    else :func:`_wall_line`): side A with the pistons' flows ``w_in``, ``w_out``, side B with
-    their opposites; with ``mirror`` (not None) side B is not stepped and its pressures are A's
-    negated. Returns the gauge pressures (Pa) at the proximal and distal nodes of A and B, and
-    the largest magnitude of side A's (for :func:`_run`'s check that B still mirrors A)."""
+def _lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, floor, h_i, damp, ends, mid, wall, b_own):
+    """One substep of both lines (:func:`_wall_line` for a standard-linear-solid hose wall,
+    ``wall`` None, else :func:`_kv_line`): side A with the pistons' flows ``w_in``, ``w_out``,
+    side B with their opposites; with ``b_own`` None side B is not stepped and its pressures
+    are A's negated. Returns the gauge pressures (Pa) at the proximal and distal nodes of A and
+    B, and the largest magnitude of side A's (for :func:`_run`'s check that B still mirrors A)."""
     if wall is None:
-        pa0, pan, worst = _kv_line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid)
-    else:
         pa0, pan, worst = _wall_line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid)
-    if mirror is not None:
+    else:
+        pa0, pan, worst = _kv_line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid)
+    if b_own is None:
         return pa0, -pa0, pan, -pan, worst
     if wall is None:
-        pb0, pbn, _ = _kv_line(q_b, v_b, n, -w_in, -w_out, c, floor, h_i, damp, ends, mid)
-    else:
         pb0, pbn, _ = _wall_line(q_b, v_b, n, -w_in, -w_out, c, floor, h_i, damp, ends, mid)
+    else:
+        pb0, pbn, _ = _kv_line(q_b, v_b, n, -w_in, -w_out, c, floor, h_i, damp, ends, mid)
     return pa0, pb0, pan, pbn, worst
 
 
@@ -692,15 +692,15 @@ def _advance(p, x, ring, th_ref0, th_ref1, wall):
 
 @njit(cache=True, nogil=True)
 def _step_both(p, x, ring, th_ref0, th_ref1, wall):
-    """One tick with both sides stepped (:func:`_step`, ``mirror`` None)."""
+    """One tick with both sides stepped (:func:`_step` with ``b_own``)."""
     q_a, v_a, q_b, v_b = _line_views(x, int(p[P.n_seg]))
     s_cog, c_cog = _cogging_phase(p, x)
-    _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, None)
+    _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, True)
 
 
 @njit(cache=True, nogil=True, inline="always")
 def _mirrored_step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, saved):
-    """One tick of side A alone (:func:`_step` with ``mirror``), side B's state being A's
+    """One tick of side A alone (:func:`_step` with ``b_own`` None), side B's state being A's
     negated. Returns whether B still mirrors A after it (B's own state not written); if a node
     of A reached a magnitude of the preload (one side's floor: the sides part), the state is put
     back as it was before the tick (the scalar state and side A's line, which lie first in
@@ -708,7 +708,7 @@ def _mirrored_step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall,
     (:func:`_step_both`), and returns False."""
     for i in range(saved.size):
         saved[i] = x[i]
-    if _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, True) < p[P.p0]:
+    if _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, None) < p[P.p0]:
         return True
     for i in range(saved.size):
         x[i] = saved[i]
@@ -718,16 +718,17 @@ def _mirrored_step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall,
 
 def _wall(p):
     """The kind of hose wall ``p`` describes, as the type numba compiles the kernel for: None
-    for a Kelvin-Voigt wall, True for a standard linear solid (relaxation over a substep
-    e = exp(-h / tau) > 0)."""
-    return True if p.item(_WALL_E) > 0.0 else None
+    for a standard linear solid (relaxation over a substep e = exp(-h / tau) > 0; the paper
+    bench's, the one whose specialisation carries no other wall's code), True for a
+    Kelvin-Voigt wall."""
+    return None if p.item(_WALL_E) > 0.0 else True
 
 
 _WALL_E = P.wall_e
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, forceinline=True)
-def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, mirror):
+def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, b_own):
     """One sample period (:func:`advance`) with the lines' views of ``x`` given (made once per
     run, not per tick): drift-kick-drift per substep (half a step of positions and volumes with
     the current velocities and flows, a full step of velocities and flows with the forces there,
@@ -736,10 +737,11 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, 
     at its end, so that a run and its ticks one by one compute the same bits). Inlined
     into its callers by the compiler (``forceinline``: its floating-point freedoms stay its own),
     so that a tick passes no array structures through a call. ``wall`` (:func:`_wall`) is None
-    for a Kelvin-Voigt hose wall, else True (a standard linear solid): numba compiles each kind
-    as its own specialisation with the other's line pass pruned, so neither wall's code shares
-    registers or layout with the other's; and so for ``mirror``: None steps both sides, True
-    side A alone, B taken as A negated (:func:`_lines_substep`; B's state is left as it was).
+    for a standard-linear-solid hose wall (the paper bench's), else True (Kelvin-Voigt): numba
+    compiles each kind as its own specialisation, and where the argument is None (numba prunes
+    a branch on ``is None`` only for an argument that is None) the other's line pass is not
+    compiled at all; and so for ``b_own``: None steps side A alone, B taken as A negated
+    (:func:`_lines_substep`; B's state is left as it was), True both sides.
     Returns the largest magnitude of side A's gauge node pressures over the sample's substeps
     (Pa; where it reaches the preload, B no longer mirrors A)."""
     nsub = int(p[P.n_sub])
@@ -783,7 +785,7 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, 
         if not pinned:
             tip_p += hh * tip_v
         pa0, pb0, pan, pbn, w = _lines_substep(
-            q_a, v_a, q_b, v_b, n, aer * wm, aer * wo, c, floor, h_i, damp, ends, mid, wall, mirror
+            q_a, v_a, q_b, v_b, n, aer * wm, aer * wo, c, floor, h_i, damp, ends, mid, wall, b_own
         )
         worst = max(worst, w)
         c = h
@@ -815,7 +817,7 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, 
         tick += 1.0
     # the volumes' last half step, with the last velocities
     _drift(q_a, v_a, n, aer * w_m, aer * w_o, hh)
-    if mirror is None:
+    if b_own is not None:
         _drift(q_b, v_b, n, -aer * w_m, -aer * w_o, hh)
     x[X.theta_m], x[X.omega_m], x[X.torque_m], x[X.fric_m] = th_m, w_m, tq_m, fr_m
     x[X.theta_o], x[X.omega_o], x[X.accel_o], x[X.fric_o] = th_o, w_o, ac_o, fr_o
@@ -871,6 +873,7 @@ def _run(
     ring,
     k0,
     k_first,
+    k_taken,
     commands,
     setpoint,
     theta_ref,
@@ -883,77 +886,80 @@ def _run(
     block,
     i_block,
     wall,
-    mirror,
+    b_own,
 ):
     """The loop of :func:`run` (``rng`` None: the noise from ``noise[k]``) and of
     :func:`run_drawing` (the noise drawn from ``rng`` into ``block``, ``i_block`` of them used,
-    and scaled by ``noise_std``) from tick ``k_first`` on; numba compiles each as its own
-    specialization, the other branch pruned, and so for the hose wall ``wall`` (:func:`_wall`,
-    see :func:`_step`) and for ``mirror``. Per tick: measure, log, the command (``commands[k]``
-    open loop, else the kernel's), store it in the ring, step the plant. The tick is written
-    out here rather than called: an inlined function's array arguments would be
-    reference-counted (atomically) on every tick.
+    and scaled by ``noise_std``) from tick ``k_first`` on, the ticks up to ``k_taken`` measured
+    and commanded already; numba compiles each as its own specialization, the other branch
+    pruned where the argument is None, and so for the hose wall ``wall`` (:func:`_wall`, see
+    :func:`_step`) and for ``b_own``. Per tick: measure, log, the command (``commands[k]`` open loop, else the
+    kernel's), store it in the ring, step the plant. The tick is written out here rather than
+    called: an inlined function's array arguments would be reference-counted (atomically) on
+    every tick.
 
-    ``mirror`` None steps both sides. Otherwise side B's state is taken as A's negated and A is
-    stepped alone (:func:`_mirrored_step`), at half the lines' work: at once
-    returns if B's state is not A's negated, else runs until the sides part, takes that tick
-    with both sides and returns; or to the end, where B's state is written out. Returns the
-    next tick and ``i_block``, for the loop with both sides to go on from."""
+    ``b_own`` True steps both sides. None takes side B's state as A's negated and steps A
+    alone (:func:`_mirrored_step`), at half the lines' work: at once returns if B's
+    state is not A's negated; else runs until the sides part and returns with that tick's step
+    undone (its measurement and command stand), or to the end, where B's state is written out.
+    Returns the next tick to step, the last one measured and ``i_block``: where the loop with
+    both sides goes on from."""
     n = int(p[P.n_seg])
     q_a, v_a, q_b, v_b = _line_views(x, n)
     n_ticks = commands.size
-    if mirror is not None and not _mirrored(q_a, v_a, q_b, v_b):
-        return k_first, i_block
-    saved = np.empty(N_SCALAR_STATE + 3 * n + 2 if mirror is not None else 0)
-    head = (k0 + k_first) % ring.size  # where the ring stores this tick's command
+    if b_own is None and not _mirrored(q_a, v_a, q_b, v_b):
+        return k_first, k_taken, i_block
+    saved = np.empty(N_SCALAR_STATE + 3 * n + 2 if b_own is None else 0)
     n_ring = ring.size
+    head = (k0 + k_taken + 1) % n_ring  # where the ring stores the next command
     s_a, s_b, s_f = noise_std[0], noise_std[1], noise_std[2]
     dt = p[P.dt]
-    # the draws of a block of ticks at a time, in the order of rng.standard_normal((n, 3)):
-    # a tight loop of calls, apart from the tick's, which keeps its values in registers
     for k in range(k_first, n_ticks):
-        if rng is None:
-            n_a, n_b, n_f = noise[k, 0], noise[k, 1], noise[k, 2]
-        else:
-            if i_block == _NOISE_BLOCK:
-                for i in range(min(_NOISE_BLOCK, n_ticks - k)):
-                    block[i, 0] = rng.standard_normal()
-                    block[i, 1] = rng.standard_normal()
-                    block[i, 2] = rng.standard_normal()
-                i_block = 0
-            n_a = block[i_block, 0] * s_a
-            n_b = block[i_block, 1] * s_b
-            n_f = block[i_block, 2] * s_f
-            i_block += 1
-        s_cog, c_cog = _cogging_phase(p, x)
         th0, th1 = theta_ref[k], theta_ref[k + 1]
-        pa, pb = _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o], mirror is not None)
-        m = _measure(p, x, pa, pb, th0, (th1 - th0) / dt, n_a, n_b, n_f)
-        log[k, C_TP], log[k, C_TO], log[k, C_PA], log[k, C_PB], log[k, C_THM] = m[0], m[1], m[2], m[3], m[4]
-        log[k, C_TP_TRUE], log[k, C_THO], log[k, C_TO_TRUE], log[k, C_TM] = m[5], m[6], m[7], m[8]
-        u = ctl_kernel.step(ctl, setpoint[k], m[0]) if closed_loop else commands[k]
-        log[k, C_TD] = u
-        ring[head] = u
-        head = head + 1 if head + 1 < n_ring else 0
-        if mirror is None:
-            _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, None)
-        elif not _mirrored_step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, saved):
-            _step_both(p, x, ring, th0, th1, wall)
-            return k + 1, i_block
-    if mirror is not None:
+        if k > k_taken:
+            # the draws of a block of ticks at a time, in the order of rng.standard_normal((n, 3)):
+            # a tight loop of calls, apart from the tick's, which keeps its values in registers
+            if rng is None:
+                n_a, n_b, n_f = noise[k, 0], noise[k, 1], noise[k, 2]
+            else:
+                if i_block == _NOISE_BLOCK:
+                    for i in range(min(_NOISE_BLOCK, n_ticks - k)):
+                        block[i, 0] = rng.standard_normal()
+                        block[i, 1] = rng.standard_normal()
+                        block[i, 2] = rng.standard_normal()
+                    i_block = 0
+                n_a = block[i_block, 0] * s_a
+                n_b = block[i_block, 1] * s_b
+                n_f = block[i_block, 2] * s_f
+                i_block += 1
+            pa, pb = _distal(p, q_a, v_a, q_b, v_b, x[X.omega_o], b_own is None)
+            m = _measure(p, x, pa, pb, th0, (th1 - th0) / dt, n_a, n_b, n_f)
+            log[k, C_TP], log[k, C_TO], log[k, C_PA], log[k, C_PB], log[k, C_THM] = m[0], m[1], m[2], m[3], m[4]
+            log[k, C_TP_TRUE], log[k, C_THO], log[k, C_TO_TRUE], log[k, C_TM] = m[5], m[6], m[7], m[8]
+            u = ctl_kernel.step(ctl, setpoint[k], m[0]) if closed_loop else commands[k]
+            log[k, C_TD] = u
+            ring[head] = u
+            head = head + 1 if head + 1 < n_ring else 0
+        s_cog, c_cog = _cogging_phase(p, x)
+        if b_own is None:
+            if not _mirrored_step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, saved):
+                return k, k, i_block
+        else:
+            _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, True)
+    if b_own is None:
         _mirror(q_a, v_a, q_b, v_b)
-    return n_ticks, i_block
+    return n_ticks, n_ticks - 1, i_block
 
 
 def _loop(p, x, ring, k0, commands, setpoint, theta_ref, noise, rng, noise_std, closed_loop, ctl, log):
-    """:func:`_run` while side B mirrors A, then with both sides from where they part (if they
-    do, or never did), the noise block carried over."""
+    """:func:`_run` while side B mirrors A, then with both sides from the tick where they part
+    (if they do, or never did), the noise block carried over."""
     wall = _wall(p)
     block = np.empty((_NOISE_BLOCK if rng is not None else 0, 3))
     args = (commands, setpoint, theta_ref, noise, rng, noise_std, closed_loop, ctl, log, block)
-    k, i_block = _run(p, x, ring, k0, 0, *args, _NOISE_BLOCK, wall, True)
+    k, k_taken, i_block = _run(p, x, ring, k0, 0, -1, *args, _NOISE_BLOCK, wall, None)
     if k < commands.size:
-        _run(p, x, ring, k0, k, *args, i_block, wall, None)
+        _run(p, x, ring, k0, k, k_taken, *args, i_block, wall, True)
 
 
 def run(p, x, ring, k0, commands, setpoint, theta_ref, noise, closed_loop, ctl, log):
