@@ -425,16 +425,20 @@ def load_cell_force(p, x, th_ref, w_ref):
 # (:func:`_step` with ``b_own`` None; :func:`_run` checks and falls back, see there): the same
 # arithmetic at half the lines' work, the same values to rounding (the compiler contracts A's
 # pass into fused multiply-adds a little differently without B's beside it; every way of
-# stepping the twin takes the same tick, so runs still agree bit for bit). Each pass returns
-# the largest |g| it floored at, for that check.
+# stepping the twin takes the same tick, so runs still agree bit for bit). A pass of side A
+# alone returns the largest |g| of its nodes, for that check, and floors none (a node past the
+# floor sends the tick back anyway).
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _floor(g, floor, worst):
-    """The gauge pressure ``g`` floored at ``floor`` (= -p0, Pa), and ``worst`` updated with the
-    result's magnitude (a result of magnitude p0 or more is where mirrored sides part)."""
-    y = g if g > floor else floor
-    return y, max(worst, abs(y))
+def _floor(g, floor, worst, b_own):
+    """The gauge pressure ``g`` floored at ``floor`` (= -p0, Pa), and ``worst`` as it is; for side
+    A alone (``b_own`` None) ``g`` as it is and ``worst`` updated with its magnitude: a node at
+    p0 or more from the preload reaches one side's floor, where the sides part and the tick is
+    taken again with both (:func:`_run`), so a floor here would never count."""
+    if b_own is None:
+        return g, max(worst, abs(g))
+    return (g if g > floor else floor), worst
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -454,39 +458,40 @@ def _wall_node(vol, d, c, s, inv_c):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _kv_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid):
+def _kv_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own):
     """One substep of one line in place (flows ``q``, node volumes ``v``) with a Kelvin-Voigt
     hose wall (no relaxation time): each node's volume drifts by ``c`` (half a step, or a whole
     one where the second half of a substep and the first of the next see the same flows), its
-    gauge pressure follows, floored at ``floor`` (= -p0), then each flow is updated from the
+    gauge pressure follows, floored at ``floor`` (= -p0; side A alone, ``b_own`` None: not,
+    :func:`_floor`), then each flow is updated from the
     pressure difference across it, friction implicit (``damp`` = 1 / (1 + h R / I),
     ``h_i`` = h / I). The pistons move ``w_in`` (m^3/s) into the proximal end and ``w_out`` out
     of the distal one. ``ends`` = (1/C, beta) of the proximal and distal nodes, ``mid`` = (1/C,
-    beta, e, g) of the interior ones. Returns the end nodes' gauge pressures (Pa) and the
-    largest magnitude of any node's (:func:`_floor`)."""
+    beta, e, g) of the interior ones. Returns the end nodes' gauge pressures (Pa) and, for side
+    A alone, the largest magnitude of any node's (:func:`_floor`)."""
     ic_p, be_p, ic_d, be_d = ends
     ic_i, be_i = mid[0], mid[1]
     f = q[0]
     x, g = _node(v[0], w_in - f, c, be_p, ic_p)
     v[0] = x
-    p, worst = _floor(g, floor, 0.0)
+    p, worst = _floor(g, floor, 0.0, b_own)
     p_first = p
     for j in range(1, n):
         k = q[j]
         x, g = _node(v[j], f - k, c, be_i, ic_i)
         v[j] = x
-        y, worst = _floor(g, floor, worst)
+        y, worst = _floor(g, floor, worst, b_own)
         q[j - 1] = (f + h_i * (p - y)) * damp
         p, f = y, k
     x, g = _node(v[n], f - w_out, c, be_d, ic_d)
     v[n] = x
-    y, worst = _floor(g, floor, worst)
+    y, worst = _floor(g, floor, worst, b_own)
     q[n - 1] = (f + h_i * (p - y)) * damp
     return p_first, y, worst
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _wall_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid):
+def _wall_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own):
     """:func:`_kv_line` with a standard-linear-solid hose wall on the interior nodes
     (``mid`` = (1/C, beta, e, g), e > 0).
 
@@ -508,7 +513,7 @@ def _wall_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid):
     f = q[0]
     x, g = _node(v[0], w_in - f, c, be_p, ic_p)
     v[0] = x
-    p, worst = _floor(g, floor, 0.0)
+    p, worst = _floor(g, floor, 0.0, b_own)
     p_first = p
     j = 1
     while j + 1 < n:
@@ -520,8 +525,8 @@ def _wall_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid):
         x, a = _wall_node(v[j], f - g, c, s, ic_i)
         u, b = _wall_node(v[j + 1], g - k, c, s, ic_i)
         v[j], v[j + 1] = x, u
-        y, worst = _floor(a, floor, worst)
-        z, worst = _floor(b, floor, worst)
+        y, worst = _floor(a, floor, worst, b_own)
+        z, worst = _floor(b, floor, worst, b_own)
         q[j - 1] = (f + h_i * (p - y)) * damp
         q[j] = (g + h_i * (y - z)) * damp
         p, f = z, k
@@ -534,12 +539,12 @@ def _wall_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid):
         v[w] = s
         x, a = _wall_node(v[j], f - g, c, s, ic_i)
         v[j] = x
-        y, worst = _floor(a, floor, worst)
+        y, worst = _floor(a, floor, worst, b_own)
         q[j - 1] = (f + h_i * (p - y)) * damp
         p, f = y, g
     x, g = _node(v[n], f - w_out, c, be_d, ic_d)
     v[n] = x
-    y, worst = _floor(g, floor, worst)
+    y, worst = _floor(g, floor, worst, b_own)
     q[n - 1] = (f + h_i * (p - y)) * damp
     return p_first, y, worst
 
@@ -552,15 +557,15 @@ def _lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, floor, h_i, damp, ends
     are A's negated. Returns the gauge pressures (Pa) at the proximal and distal nodes of A and
     B, and the largest magnitude of side A's (for :func:`_run`'s check that B still mirrors A)."""
     if wall is None:
-        pa0, pan, worst = _wall_line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid)
+        pa0, pan, worst = _wall_line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own)
     else:
-        pa0, pan, worst = _kv_line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid)
+        pa0, pan, worst = _kv_line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own)
     if b_own is None:
         return pa0, -pa0, pan, -pan, worst
     if wall is None:
-        pb0, pbn, _ = _wall_line(q_b, v_b, n, -w_in, -w_out, c, floor, h_i, damp, ends, mid)
+        pb0, pbn, _ = _wall_line(q_b, v_b, n, -w_in, -w_out, c, floor, h_i, damp, ends, mid, b_own)
     else:
-        pb0, pbn, _ = _kv_line(q_b, v_b, n, -w_in, -w_out, c, floor, h_i, damp, ends, mid)
+        pb0, pbn, _ = _kv_line(q_b, v_b, n, -w_in, -w_out, c, floor, h_i, damp, ends, mid, b_own)
     return pa0, pb0, pan, pbn, worst
 
 
