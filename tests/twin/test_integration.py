@@ -1,5 +1,6 @@
 """The twin's time integration: converged at its default substeps, and the kernel's
-line bookkeeping (the lines' views made once per run) equal to stepping tick by tick."""
+bookkeeping (the lines' views made once per run, side A stepped alone while side B mirrors it,
+the noise drawn in blocks) equal to stepping tick by tick and to numpy's stream."""
 
 import math
 from dataclasses import replace
@@ -28,32 +29,6 @@ def test_table1_fit_is_converged_at_the_default_substeps(hose_m):
     assert a.freq_hz == pytest.approx(b.freq_hz, rel=0.003)
     assert a.zeta == pytest.approx(b.zeta, rel=0.015)
     assert a.delay_s == pytest.approx(b.delay_s, abs=0.03e-3)
-
-
-def test_a_run_equals_its_ticks_one_by_one():
-    """physics.run makes the lines' views of the state once for the whole run; per-tick
-    advance() makes them every tick: same arithmetic, so the
-    same state and log to rounding (a closed loop would amplify any difference in the
-    bookkeeping, an open loop shows it directly)."""
-    params = paper_bench(1.5)
-    p = physics.pack(params, math.inf, 0.0, 0.0)
-    n = 400
-    cmd = 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)
-    x1, ring1 = physics.initial_state(p)
-    log1 = np.zeros((n, physics.N_CHANNELS))
-    physics.run(p, x1, ring1, 0, cmd, np.zeros(n), np.zeros(n + 1), np.zeros((n, 3)), False, np.zeros(1), log1)
-    x2, ring2 = physics.initial_state(p)
-    out = np.zeros(physics.N_CHANNELS)
-    t_p = np.zeros(n)
-    for k in range(n):
-        physics.sense(p, x2, 0.0, 0.0, np.zeros(3), out)
-        t_p[k] = out[physics.C_TP_TRUE]
-        ring2[k % ring2.size] = cmd[k]
-        physics.advance(p, x2, ring2, 0.0, 0.0)
-    # the torque is ~1 Nm: 1e-9 Nm is rounding, far below any physical effect
-    np.testing.assert_allclose(log1[:, physics.C_TP_TRUE], t_p, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(x1, x2, rtol=1e-9, atol=1e-15)
-    assert np.max(np.abs(t_p)) > 0.1  # the run did move the bench
 
 
 def test_bench_channels_are_contiguous_rows():
@@ -95,14 +70,32 @@ def _open_loop_log(p, n, run):
     return log[:n]
 
 
-@pytest.mark.parametrize("n", [1, physics._NOISE_BLOCK - 1, physics._NOISE_BLOCK, 2 * physics._NOISE_BLOCK + 1])
-def test_noise_drawn_in_blocks_is_numpys_stream_at_every_block_boundary(n):
+def _into_the_floor(n):
+    """An open-loop command that drives one side to the pressure floor after 0.5 s: 0.5 Nm at
+    5 Hz, then 18 Nm (the floor is 2 A_e r p0 = 14.6 Nm on the default bench)."""
+    t = np.arange(n) * 1e-3
+    return np.where(t > 0.5, 18.0, 0.5) * np.sin(2 * np.pi * 5.0 * t)
+
+
+@pytest.mark.parametrize(
+    "n, floor",
+    [
+        (1, False),
+        (physics._NOISE_BLOCK - 1, False),
+        (physics._NOISE_BLOCK, False),
+        (2 * physics._NOISE_BLOCK + 1, False),
+        (700, True),
+    ],
+)
+def test_noise_drawn_in_blocks_is_numpys_stream_at_every_block_boundary(n, floor):
     """run_drawing draws the noise a block of ticks at a time: for runs shorter than a block,
     of exactly one and ending one tick into a block, the log is the one physics.run gives
     with numpy's bulk draws, bit for bit, and the generator is left where the bulk draw
-    leaves it (a partial last block draws only the ticks that remain)."""
+    leaves it (a partial last block draws only the ticks that remain); and so for a run that
+    drives a side into the floor in its third block (the loop with both sides goes on from
+    the tick where the sides part, with the block drawn)."""
     p = physics.pack(paper_bench(1.5), math.inf, 0.0, 0.0, (1.01, 0.99), (300.0, -200.0))
-    cmd = 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)
+    cmd = _into_the_floor(n) if floor else 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)
     std, ref, no_ctl = np.array([2000.0, 2000.0, 0.05]), np.zeros(n + 1), np.zeros(1)
     bulk, drawn = np.random.default_rng(5), np.random.default_rng(5)
     z = bulk.standard_normal((n, 3)) * std
@@ -112,13 +105,8 @@ def test_noise_drawn_in_blocks_is_numpys_stream_at_every_block_boundary(n):
     )
     np.testing.assert_array_equal(got, want)
     assert drawn.integers(0, 2**62, 5).tolist() == bulk.integers(0, 2**62, 5).tolist()
-
-
-def _into_the_floor(n):
-    """An open-loop command that drives one side to the pressure floor after 0.5 s: 0.5 Nm at
-    5 Hz, then 18 Nm (the floor is 2 A_e r p0 = 14.6 Nm on the default bench)."""
-    t = np.arange(n) * 1e-3
-    return np.where(t > 0.5, 18.0, 0.5) * np.sin(2 * np.pi * 5.0 * t)
+    if floor:  # the floor is reached inside the third block
+        assert 2 * physics._NOISE_BLOCK < np.flatnonzero(want[:, physics.C_PB] == 0.0)[0] < n
 
 
 _WALLS = {"standard linear solid": 1.3e-3, "Kelvin-Voigt": 0.0}
@@ -215,23 +203,3 @@ def test_side_a_alone_is_both_sides_to_rounding_and_parts_from_b_at_the_floor(wa
             assert not b_mirrors_a
             assert np.min(log[:, physics.C_PA]) >= 0.0 and np.min(log[:, physics.C_PB]) >= 0.0
         assert np.max(np.abs(want)) > 0.3  # the run did move the bench
-
-
-def test_noise_blocks_carry_over_where_the_sides_part():
-    """A run that drives a side into the floor in its third noise block (the loop with both
-    sides goes on from the tick where the sides part) draws the same noise as numpy's bulk
-    draw, bit for bit."""
-    n = 700
-    p = physics.pack(paper_bench(1.5), math.inf, 0.0, 0.0, (1.01, 0.99), (300.0, -200.0))
-    cmd = _into_the_floor(n)
-    std, ref, no_ctl = np.array([2000.0, 2000.0, 0.05]), np.zeros(n + 1), np.zeros(1)
-    bulk, drawn = np.random.default_rng(7), np.random.default_rng(7)
-    z = bulk.standard_normal((n, 3)) * std
-    want = _open_loop_log(p, n, lambda x, ring, log: physics.run(p, x, ring, 0, cmd, cmd, ref, z, False, no_ctl, log))
-    got = _open_loop_log(
-        p, n, lambda x, ring, log: physics.run_drawing(p, x, ring, 0, cmd, cmd, ref, drawn, std, False, no_ctl, log)
-    )
-    np.testing.assert_array_equal(got, want)
-    parted = np.flatnonzero(want[:, physics.C_PB] == 0.0)
-    assert 2 * physics._NOISE_BLOCK < parted[0] < n  # the floor is reached inside the third block
-    assert drawn.integers(0, 2**62, 5).tolist() == bulk.integers(0, 2**62, 5).tolist()

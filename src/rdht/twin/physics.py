@@ -458,6 +458,18 @@ def _wall_node(vol, d, c, s, inv_c):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _distal_node(q, v, n, f, p, w_out, c, floor, h_i, damp, ic_d, be_d, worst, b_own):
+    """A line pass's last node (the distal one, pistons ``w_out`` out of it) and its segment's
+    flow (``f`` the old flow into it, ``p`` the pressure before it); returns its gauge pressure
+    and ``worst`` (:func:`_floor`)."""
+    x, g = _node(v[n], f - w_out, c, be_d, ic_d)
+    v[n] = x
+    y, worst = _floor(g, floor, worst, b_own)
+    q[n - 1] = (f + h_i * (p - y)) * damp
+    return y, worst
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _kv_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own):
     """One substep of one line in place (flows ``q``, node volumes ``v``) with a Kelvin-Voigt
     hose wall (no relaxation time): each node's volume drifts by ``c`` (half a step, or a whole
@@ -483,10 +495,7 @@ def _kv_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own):
         y, worst = _floor(g, floor, worst, b_own)
         q[j - 1] = (f + h_i * (p - y)) * damp
         p, f = y, k
-    x, g = _node(v[n], f - w_out, c, be_d, ic_d)
-    v[n] = x
-    y, worst = _floor(g, floor, worst, b_own)
-    q[n - 1] = (f + h_i * (p - y)) * damp
+    y, worst = _distal_node(q, v, n, f, p, w_out, c, floor, h_i, damp, ic_d, be_d, worst, b_own)
     return p_first, y, worst
 
 
@@ -542,10 +551,7 @@ def _wall_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own):
         y, worst = _floor(a, floor, worst, b_own)
         q[j - 1] = (f + h_i * (p - y)) * damp
         p, f = y, g
-    x, g = _node(v[n], f - w_out, c, be_d, ic_d)
-    v[n] = x
-    y, worst = _floor(g, floor, worst, b_own)
-    q[n - 1] = (f + h_i * (p - y)) * damp
+    y, worst = _distal_node(q, v, n, f, p, w_out, c, floor, h_i, damp, ic_d, be_d, worst, b_own)
     return p_first, y, worst
 
 
