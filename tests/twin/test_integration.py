@@ -1,5 +1,6 @@
 """The twin's time integration: converged at its default substeps, and the kernel's
-line bookkeeping (the lines' views made once per run) equal to stepping tick by tick."""
+bookkeeping (the lines' views made once per run, side A stepped alone while side B mirrors it,
+the noise drawn in blocks) equal to stepping tick by tick and to numpy's stream."""
 
 import math
 from dataclasses import replace
@@ -28,32 +29,6 @@ def test_table1_fit_is_converged_at_the_default_substeps(hose_m):
     assert a.freq_hz == pytest.approx(b.freq_hz, rel=0.003)
     assert a.zeta == pytest.approx(b.zeta, rel=0.015)
     assert a.delay_s == pytest.approx(b.delay_s, abs=0.03e-3)
-
-
-def test_a_run_equals_its_ticks_one_by_one():
-    """physics.run makes the lines' views of the state once for the whole run; per-tick
-    advance() makes them every tick: same arithmetic, so the
-    same state and log to rounding (a closed loop would amplify any difference in the
-    bookkeeping, an open loop shows it directly)."""
-    params = paper_bench(1.5)
-    p = physics.pack(params, math.inf, 0.0, 0.0)
-    n = 400
-    cmd = 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)
-    x1, ring1 = physics.initial_state(p)
-    log1 = np.zeros((n, physics.N_CHANNELS))
-    physics.run(p, x1, ring1, 0, cmd, np.zeros(n), np.zeros(n + 1), np.zeros((n, 3)), False, np.zeros(1), log1)
-    x2, ring2 = physics.initial_state(p)
-    out = np.zeros(physics.N_CHANNELS)
-    t_p = np.zeros(n)
-    for k in range(n):
-        physics.sense(p, x2, 0.0, 0.0, np.zeros(3), out)
-        t_p[k] = out[physics.C_TP_TRUE]
-        ring2[k % ring2.size] = cmd[k]
-        physics.advance(p, x2, ring2, 0.0, 0.0)
-    # the torque is ~1 Nm: 1e-9 Nm is rounding, far below any physical effect
-    np.testing.assert_allclose(log1[:, physics.C_TP_TRUE], t_p, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(x1, x2, rtol=1e-9, atol=1e-15)
-    assert np.max(np.abs(t_p)) > 0.1  # the run did move the bench
 
 
 def test_bench_channels_are_contiguous_rows():
@@ -95,14 +70,32 @@ def _open_loop_log(p, n, run):
     return log[:n]
 
 
-@pytest.mark.parametrize("n", [1, physics._NOISE_BLOCK - 1, physics._NOISE_BLOCK, 2 * physics._NOISE_BLOCK + 1])
-def test_noise_drawn_in_blocks_is_numpys_stream_at_every_block_boundary(n):
+def _into_the_floor(n):
+    """An open-loop command that drives one side to the pressure floor after 0.5 s: 0.5 Nm at
+    5 Hz, then 18 Nm (the floor is 2 A_e r p0 = 14.6 Nm on the default bench)."""
+    t = np.arange(n) * 1e-3
+    return np.where(t > 0.5, 18.0, 0.5) * np.sin(2 * np.pi * 5.0 * t)
+
+
+@pytest.mark.parametrize(
+    "n, floor",
+    [
+        (1, False),
+        (physics._NOISE_BLOCK - 1, False),
+        (physics._NOISE_BLOCK, False),
+        (2 * physics._NOISE_BLOCK + 1, False),
+        (700, True),
+    ],
+)
+def test_noise_drawn_in_blocks_is_numpys_stream_at_every_block_boundary(n, floor):
     """run_drawing draws the noise a block of ticks at a time: for runs shorter than a block,
     of exactly one and ending one tick into a block, the log is the one physics.run gives
     with numpy's bulk draws, bit for bit, and the generator is left where the bulk draw
-    leaves it (a partial last block draws only the ticks that remain)."""
+    leaves it (a partial last block draws only the ticks that remain); and so for a run that
+    drives a side into the floor in its third block (the loop with both sides goes on from
+    the tick where the sides part, with the block drawn)."""
     p = physics.pack(paper_bench(1.5), math.inf, 0.0, 0.0, (1.01, 0.99), (300.0, -200.0))
-    cmd = 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)
+    cmd = _into_the_floor(n) if floor else 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)
     std, ref, no_ctl = np.array([2000.0, 2000.0, 0.05]), np.zeros(n + 1), np.zeros(1)
     bulk, drawn = np.random.default_rng(5), np.random.default_rng(5)
     z = bulk.standard_normal((n, 3)) * std
@@ -112,3 +105,101 @@ def test_noise_drawn_in_blocks_is_numpys_stream_at_every_block_boundary(n):
     )
     np.testing.assert_array_equal(got, want)
     assert drawn.integers(0, 2**62, 5).tolist() == bulk.integers(0, 2**62, 5).tolist()
+    if floor:  # the floor is reached inside the third block
+        assert 2 * physics._NOISE_BLOCK < np.flatnonzero(want[:, physics.C_PB] == 0.0)[0] < n
+
+
+_WALLS = {"standard linear solid": 1.3e-3, "Kelvin-Voigt": 0.0}
+
+
+def _bench_with_wall(wall):
+    base = paper_bench(1.5)
+    return replace(base, transmission=replace(base.transmission, hose_wall_relaxation_s=_WALLS[wall]))
+
+
+@pytest.mark.parametrize("wall", _WALLS)
+@pytest.mark.parametrize("floor", [False, True])
+def test_a_run_its_ticks_as_runs_and_advance_compute_the_same_bits(wall, floor):
+    """Every way of stepping the twin takes the same tick (side A alone while side B mirrors it,
+    both sides from where they part): one run, one run per tick (Bench's loop with a controller
+    outside numba) and advance() give the same state and log bit for bit, for either hose wall,
+    on a command that stays clear of the pressure floor and on one that drives a side into it
+    (where the sides part and a difference of one rounding would grow to newton-metres)."""
+    p = physics.pack(_bench_with_wall(wall), math.inf, 0.0, 0.0)
+    assert (p[physics.P.wall_e] > 0.0) == (_WALLS[wall] > 0.0)
+    n = 800
+    cmd = _into_the_floor(n) if floor else 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)
+    z3, ref, no_ctl = np.zeros((n, 3)), np.zeros(n + 1), np.zeros(1)
+    x1, ring1 = physics.initial_state(p)
+    log1 = np.zeros((n, physics.N_CHANNELS))
+    physics.run(p, x1, ring1, 0, cmd, cmd, ref, z3, False, no_ctl, log1)
+    x2, ring2 = physics.initial_state(p)
+    log2 = np.zeros((n, physics.N_CHANNELS))
+    for k in range(n):
+        physics.run(
+            p,
+            x2,
+            ring2,
+            k,
+            cmd[k : k + 1],
+            cmd[k : k + 1],
+            ref[k : k + 2],
+            z3[k : k + 1],
+            False,
+            no_ctl,
+            log2[k : k + 1],
+        )
+    x3, ring3 = physics.initial_state(p)
+    out, t_p = np.zeros(physics.N_CHANNELS), np.zeros(n)
+    for k in range(n):
+        physics.sense(p, x3, 0.0, 0.0, np.zeros(3), out)
+        t_p[k] = out[physics.C_TP_TRUE]
+        ring3[k % ring3.size] = cmd[k]
+        physics.advance(p, x3, ring3, 0.0, 0.0)
+    np.testing.assert_array_equal(log2, log1)
+    np.testing.assert_array_equal(x2, x1)
+    np.testing.assert_array_equal(t_p, log1[:, physics.C_TP_TRUE])
+    np.testing.assert_array_equal(x3, x1)
+    assert (log1[:, physics.C_PB].min() == 0.0) == floor  # the floor reached, or not
+
+
+@pytest.mark.parametrize("wall", _WALLS)
+def test_side_a_alone_is_both_sides_to_rounding_and_parts_from_b_at_the_floor(wall):
+    """The mirrored step against stepping both sides every tick (physics._step_both): clear of
+    the floor the two agree to rounding (the compiler contracts side A's pass differently with
+    B's beside it: a few 1e-15 Nm are seen; 1e-12 Nm is far below anything physical) and the
+    run ends with B's state written as A's negated; into the floor they agree to rounding up to
+    and through the tick the sides part in and 20 ticks after (the twin at the floor then
+    amplifies a rounding difference, as it does any perturbation), both sides' pressures stay
+    at or above zero, and B's state is its own."""
+    p = physics.pack(_bench_with_wall(wall), math.inf, 0.0, 0.0)
+    step = physics._wall(p)
+    n_seg = int(p[physics.P.n_seg])
+    qa, _, qb, _ = physics.line_offsets(n_seg)
+    n = 800
+    for cmd in (0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3), _into_the_floor(n)):
+        x1, ring1 = physics.initial_state(p)
+        log = np.zeros((n, physics.N_CHANNELS))
+        physics.run(p, x1, ring1, 0, cmd, cmd, np.zeros(n + 1), np.zeros((n, 3)), False, np.zeros(1), log)
+        x2, ring2 = physics.initial_state(p)
+        out = np.zeros(physics.N_CHANNELS)
+        want, p_a, p_b = np.zeros(n), np.zeros(n), np.zeros(n)
+        for k in range(n):
+            physics.sense(p, x2, 0.0, 0.0, np.zeros(3), out)
+            want[k], p_a[k], p_b[k] = out[physics.C_TP_TRUE], out[physics.C_PA], out[physics.C_PB]
+            ring2[k % ring2.size] = cmd[k]
+            physics._step_both(p, x2, ring2, 0.0, 0.0, step)
+        got = log[:, physics.C_TP_TRUE]
+        m = 3 * n_seg + 2  # a side's flows, node volumes and wall states
+        b_mirrors_a = np.array_equal(x1[qb : qb + m], -x1[qa : qa + m])
+        floor = np.flatnonzero((p_a == 0.0) | (p_b == 0.0))
+        if floor.size == 0:
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(x1, x2, rtol=1e-12, atol=1e-18)
+            assert b_mirrors_a
+        else:
+            k = floor[0] + 20
+            np.testing.assert_allclose(got[:k], want[:k], rtol=0, atol=1e-12)
+            assert not b_mirrors_a
+            assert np.min(log[:, physics.C_PA]) >= 0.0 and np.min(log[:, physics.C_PB]) >= 0.0
+        assert np.max(np.abs(want)) > 0.3  # the run did move the bench
