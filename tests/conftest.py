@@ -56,8 +56,8 @@ ZETA_T = math.sqrt(2.0) / 2.0
 
 #: short runs through every numba-compiled entry point, in two parts compiled by two processes
 #: side by side (the controller kernel and its reset and prime taps with the closed-loop
-#: simulator; the twin's batch run, open and closed loop, and its per-sample sense/advance), so
-#: that each is compiled into numba's on-disk cache once
+#: simulator; the twin's batch run, open and closed loop, with side A alone and with both sides,
+#: and its per-sample sense/advance), so that each is compiled into numba's on-disk cache once
 _WARM_NUMBA = (
     """
 import numpy as np
@@ -86,6 +86,9 @@ bench.run(clamped(bench.params), controller=ctl, setpoint=np.ones(50), settle_s=
 noisy = Bench.with_hose(1.5)  # the noise drawn inside the compiled loop: physics.run_drawing
 noisy.run(clamped(noisy.params), controller=ctl, setpoint=np.ones(50), settle_s=0.01)
 noisy.run(clamped(noisy.params), commands=np.ones(50), settle_s=0.01)
+# into the pressure floor (14.6 Nm): the loop with both sides, from the tick where they part
+bench.run(clamped(bench.params), commands=np.full(100, 19.0), settle_s=0.01)
+noisy.run(clamped(noisy.params), commands=np.full(100, 19.0), settle_s=0.01)
 LiveTwin(settle_s=0.01).tick(0.0)
 """,
 )

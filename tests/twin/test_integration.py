@@ -118,88 +118,109 @@ def _bench_with_wall(wall):
 
 
 @pytest.mark.parametrize("wall", _WALLS)
-@pytest.mark.parametrize("floor", [False, True])
-def test_a_run_its_ticks_as_runs_and_advance_compute_the_same_bits(wall, floor):
+@pytest.mark.parametrize("case", ["clear", "floor", "nan"])
+def test_a_run_its_ticks_as_runs_and_advance_compute_the_same_bits(wall, case):
     """Every way of stepping the twin takes the same tick (side A alone while side B mirrors it,
     both sides from where they part): one run, one run per tick (Bench's loop with a controller
     outside numba) and advance() give the same state and log bit for bit, for either hose wall,
-    on a command that stays clear of the pressure floor and on one that drives a side into it
-    (where the sides part and a difference of one rounding would grow to newton-metres)."""
+    on a command that stays clear of the pressure floor, on one that drives a side into it
+    (where the sides part and a difference of one rounding would grow to newton-metres), and
+    with a tip reference that is not a number for one tick (a state that is not a number
+    mirrors nothing: the sides part there too)."""
     p = physics.pack(_bench_with_wall(wall), math.inf, 0.0, 0.0)
     assert (p[physics.P.wall_e] > 0.0) == (_WALLS[wall] > 0.0)
     n = 800
-    cmd = _into_the_floor(n) if floor else 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)
+    cmd = _into_the_floor(n) if case == "floor" else 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)
     z3, ref, no_ctl = np.zeros((n, 3)), np.zeros(n + 1), np.zeros(1)
+    if case == "nan":
+        ref[100] = np.nan
     x1, ring1 = physics.initial_state(p)
     log1 = np.zeros((n, physics.N_CHANNELS))
     physics.run(p, x1, ring1, 0, cmd, cmd, ref, z3, False, no_ctl, log1)
     x2, ring2 = physics.initial_state(p)
     log2 = np.zeros((n, physics.N_CHANNELS))
     for k in range(n):
-        physics.run(
-            p,
-            x2,
-            ring2,
-            k,
-            cmd[k : k + 1],
-            cmd[k : k + 1],
-            ref[k : k + 2],
-            z3[k : k + 1],
-            False,
-            no_ctl,
-            log2[k : k + 1],
-        )
+        one = slice(k, k + 1)
+        physics.run(p, x2, ring2, k, cmd[one], cmd[one], ref[k : k + 2], z3[one], False, no_ctl, log2[one])
     x3, ring3 = physics.initial_state(p)
     out, t_p = np.zeros(physics.N_CHANNELS), np.zeros(n)
     for k in range(n):
-        physics.sense(p, x3, 0.0, 0.0, np.zeros(3), out)
+        physics.sense(p, x3, ref[k], (ref[k + 1] - ref[k]) / 1e-3, np.zeros(3), out)
         t_p[k] = out[physics.C_TP_TRUE]
         ring3[k % ring3.size] = cmd[k]
-        physics.advance(p, x3, ring3, 0.0, 0.0)
+        physics.advance(p, x3, ring3, ref[k], ref[k + 1])
     np.testing.assert_array_equal(log2, log1)
     np.testing.assert_array_equal(x2, x1)
     np.testing.assert_array_equal(t_p, log1[:, physics.C_TP_TRUE])
     np.testing.assert_array_equal(x3, x1)
-    assert (log1[:, physics.C_PB].min() == 0.0) == floor  # the floor reached, or not
+    if case == "nan":  # the run went on, not a number from the tick on (the readings quantised)
+        assert np.isnan(x1).any() and np.isnan(log1[100:, physics.C_TP_TRUE]).all()
+    else:  # the floor reached, or not
+        assert (log1[:, physics.C_PB].min() == 0.0) == (case == "floor")
 
 
 @pytest.mark.parametrize("wall", _WALLS)
-def test_side_a_alone_is_both_sides_to_rounding_and_parts_from_b_at_the_floor(wall):
+def test_side_a_alone_is_both_sides_to_rounding_and_parts_from_b_at_the_floor(wall, monkeypatch):
     """The mirrored step against stepping both sides every tick (physics._step_both): clear of
-    the floor the two agree to rounding (the compiler contracts side A's pass differently with
-    B's beside it: a few 1e-15 Nm are seen; 1e-12 Nm is far below anything physical) and the
-    run ends with B's state written as A's negated; into the floor they agree to rounding up to
-    and through the tick the sides part in and 20 ticks after (the twin at the floor then
-    amplifies a rounding difference, as it does any perturbation), both sides' pressures stay
-    at or above zero, and B's state is its own."""
+    the floor the run steps side A alone to its end (one call of the loop, with ``b_own`` None)
+    and agrees with both sides to rounding (the compiler contracts side A's pass differently
+    with B's beside it: a few 1e-15 Nm are seen; 1e-12 Nm is far below anything physical), and
+    ends with B's state written as A's negated; into the floor the mirrored loop hands a tick
+    to the loop with both sides (the tick where a node reaches the preload's magnitude, which
+    the both-sides reference crosses there too), the two agree to rounding up to and through it
+    and 20 ticks after (the twin at the floor then amplifies a rounding difference, as it does
+    any perturbation), and B's state is its own."""
     p = physics.pack(_bench_with_wall(wall), math.inf, 0.0, 0.0)
     step = physics._wall(p)
     n_seg = int(p[physics.P.n_seg])
     qa, _, qb, _ = physics.line_offsets(n_seg)
+    m = 3 * n_seg + 2  # a side's flows, node volumes and wall states
+    p0 = p[physics.P.p0]
+    loops = []
+    run_loop = physics._run
+
+    def spy(*args):
+        out = run_loop(*args)
+        loops.append((args[4], args[-1], out[0]))  # (first tick, b_own, next tick)
+        return out
+
+    monkeypatch.setattr(physics, "_run", spy)
     n = 800
-    for cmd in (0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3), _into_the_floor(n)):
+    for floor, cmd in ((False, 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)), (True, _into_the_floor(n))):
+        loops.clear()
         x1, ring1 = physics.initial_state(p)
         log = np.zeros((n, physics.N_CHANNELS))
         physics.run(p, x1, ring1, 0, cmd, cmd, np.zeros(n + 1), np.zeros((n, 3)), False, np.zeros(1), log)
         x2, ring2 = physics.initial_state(p)
-        out = np.zeros(physics.N_CHANNELS)
-        want, p_a, p_b = np.zeros(n), np.zeros(n), np.zeros(n)
+        want, reached, out = np.zeros(n), n, np.zeros(physics.N_CHANNELS)
         for k in range(n):
             physics.sense(p, x2, 0.0, 0.0, np.zeros(3), out)
-            want[k], p_a[k], p_b[k] = out[physics.C_TP_TRUE], out[physics.C_PA], out[physics.C_PB]
+            want[k] = out[physics.C_TP_TRUE]
             ring2[k % ring2.size] = cmd[k]
             physics._step_both(p, x2, ring2, 0.0, 0.0, step)
+            if reached == n and not _within_preload(x2, p, n_seg, p0):
+                reached = k
         got = log[:, physics.C_TP_TRUE]
-        m = 3 * n_seg + 2  # a side's flows, node volumes and wall states
         b_mirrors_a = np.array_equal(x1[qb : qb + m], -x1[qa : qa + m])
-        floor = np.flatnonzero((p_a == 0.0) | (p_b == 0.0))
-        if floor.size == 0:
+        if not floor:
+            assert loops == [(0, None, n)]
             np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
             np.testing.assert_allclose(x1, x2, rtol=1e-12, atol=1e-18)
             assert b_mirrors_a
         else:
-            k = floor[0] + 20
+            (first, mirrored, parted), (resumed, both, end) = loops
+            assert (first, mirrored, both, end) == (0, None, True, n) and resumed == parted
+            assert abs(parted - reached) <= 1  # where the reference's own state reaches the floor
+            k = parted + 20
             np.testing.assert_allclose(got[:k], want[:k], rtol=0, atol=1e-12)
             assert not b_mirrors_a
-            assert np.min(log[:, physics.C_PA]) >= 0.0 and np.min(log[:, physics.C_PB]) >= 0.0
         assert np.max(np.abs(want)) > 0.3  # the run did move the bench
+
+
+def _within_preload(x, p, n_seg, p0):
+    """Whether every node of side A of the state ``x`` has a gauge pressure of magnitude below
+    the preload (volume over compliance, plus the hose wall's relaxation pressure; the end nodes'
+    loss terms, which need the inflow, left out: an approximation, within a tick of the kernel's
+    own test)."""
+    d = physics.state_by_name(p, x)
+    return bool(np.all(np.abs(d["p_A"] - p0) < p0)) and bool(np.all(np.abs(d["p_B"] - p0) < p0))

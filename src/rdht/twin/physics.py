@@ -426,19 +426,20 @@ def load_cell_force(p, x, th_ref, w_ref):
 # arithmetic at half the lines' work, the same values to rounding (the compiler contracts A's
 # pass into fused multiply-adds a little differently without B's beside it; every way of
 # stepping the twin takes the same tick, so runs still agree bit for bit). A pass of side A
-# alone returns the largest |g| of its nodes, for that check, and floors none (a node past the
-# floor sends the tick back anyway).
+# alone returns whether every node's |g| stayed below p0 (False for a NaN as well: a state that
+# is not a number mirrors nothing), for that check, and floors none (a node past the floor
+# sends the tick back anyway).
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _floor(g, floor, worst, b_own):
-    """The gauge pressure ``g`` floored at ``floor`` (= -p0, Pa), and ``worst`` as it is; for side
-    A alone (``b_own`` None) ``g`` as it is and ``worst`` updated with its magnitude: a node at
-    p0 or more from the preload reaches one side's floor, where the sides part and the tick is
-    taken again with both (:func:`_run`), so a floor here would never count."""
+def _floor(g, floor, clear, b_own):
+    """The gauge pressure ``g`` floored at ``floor`` (= -p0, Pa), and ``clear`` as it is; for side
+    A alone (``b_own`` None) ``g`` as it is and ``clear`` and-ed with |g| < p0 (False for a NaN):
+    a node at p0 or more from the preload reaches one side's floor, where the sides part and the
+    tick is taken again with both (:func:`_run`), so a floor here would never count."""
     if b_own is None:
-        return g, max(worst, abs(g))
-    return (g if g > floor else floor), worst
+        return g, clear & (abs(g) < -floor)
+    return (g if g > floor else floor), clear
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -458,15 +459,15 @@ def _wall_node(vol, d, c, s, inv_c):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _distal_node(q, v, n, f, p, w_out, c, floor, h_i, damp, ic_d, be_d, worst, b_own):
+def _distal_node(q, v, n, f, p, w_out, c, floor, h_i, damp, ic_d, be_d, clear, b_own):
     """A line pass's last node (the distal one, pistons ``w_out`` out of it) and its segment's
     flow (``f`` the old flow into it, ``p`` the pressure before it); returns its gauge pressure
-    and ``worst`` (:func:`_floor`)."""
+    and ``clear`` (:func:`_floor`)."""
     x, g = _node(v[n], f - w_out, c, be_d, ic_d)
     v[n] = x
-    y, worst = _floor(g, floor, worst, b_own)
+    y, clear = _floor(g, floor, clear, b_own)
     q[n - 1] = (f + h_i * (p - y)) * damp
-    return y, worst
+    return y, clear
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -480,23 +481,23 @@ def _kv_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own):
     ``h_i`` = h / I). The pistons move ``w_in`` (m^3/s) into the proximal end and ``w_out`` out
     of the distal one. ``ends`` = (1/C, beta) of the proximal and distal nodes, ``mid`` = (1/C,
     beta, e, g) of the interior ones. Returns the end nodes' gauge pressures (Pa) and, for side
-    A alone, the largest magnitude of any node's (:func:`_floor`)."""
+    A alone, whether every node's magnitude stayed below the preload's (:func:`_floor`)."""
     ic_p, be_p, ic_d, be_d = ends
     ic_i, be_i = mid[0], mid[1]
     f = q[0]
     x, g = _node(v[0], w_in - f, c, be_p, ic_p)
     v[0] = x
-    p, worst = _floor(g, floor, 0.0, b_own)
+    p, clear = _floor(g, floor, True, b_own)
     p_first = p
     for j in range(1, n):
         k = q[j]
         x, g = _node(v[j], f - k, c, be_i, ic_i)
         v[j] = x
-        y, worst = _floor(g, floor, worst, b_own)
+        y, clear = _floor(g, floor, clear, b_own)
         q[j - 1] = (f + h_i * (p - y)) * damp
         p, f = y, k
-    y, worst = _distal_node(q, v, n, f, p, w_out, c, floor, h_i, damp, ic_d, be_d, worst, b_own)
-    return p_first, y, worst
+    y, clear = _distal_node(q, v, n, f, p, w_out, c, floor, h_i, damp, ic_d, be_d, clear, b_own)
+    return p_first, y, clear
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -522,7 +523,7 @@ def _wall_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own):
     f = q[0]
     x, g = _node(v[0], w_in - f, c, be_p, ic_p)
     v[0] = x
-    p, worst = _floor(g, floor, 0.0, b_own)
+    p, clear = _floor(g, floor, True, b_own)
     p_first = p
     j = 1
     while j + 1 < n:
@@ -534,8 +535,8 @@ def _wall_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own):
         x, a = _wall_node(v[j], f - g, c, s, ic_i)
         u, b = _wall_node(v[j + 1], g - k, c, s, ic_i)
         v[j], v[j + 1] = x, u
-        y, worst = _floor(a, floor, worst, b_own)
-        z, worst = _floor(b, floor, worst, b_own)
+        y, clear = _floor(a, floor, clear, b_own)
+        z, clear = _floor(b, floor, clear, b_own)
         q[j - 1] = (f + h_i * (p - y)) * damp
         q[j] = (g + h_i * (y - z)) * damp
         p, f = z, k
@@ -548,11 +549,11 @@ def _wall_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own):
         v[w] = s
         x, a = _wall_node(v[j], f - g, c, s, ic_i)
         v[j] = x
-        y, worst = _floor(a, floor, worst, b_own)
+        y, clear = _floor(a, floor, clear, b_own)
         q[j - 1] = (f + h_i * (p - y)) * damp
         p, f = y, g
-    y, worst = _distal_node(q, v, n, f, p, w_out, c, floor, h_i, damp, ic_d, be_d, worst, b_own)
-    return p_first, y, worst
+    y, clear = _distal_node(q, v, n, f, p, w_out, c, floor, h_i, damp, ic_d, be_d, clear, b_own)
+    return p_first, y, clear
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -561,18 +562,19 @@ def _lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, floor, h_i, damp, ends
     ``wall`` None, else :func:`_kv_line`): side A with the pistons' flows ``w_in``, ``w_out``,
     side B with their opposites; with ``b_own`` None side B is not stepped and its pressures
     are A's negated. Returns the gauge pressures (Pa) at the proximal and distal nodes of A and
-    B, and the largest magnitude of side A's (for :func:`_run`'s check that B still mirrors A)."""
+    B, and whether all of side A's stayed below the preload's magnitude (:func:`_floor`; for
+    :func:`_run`'s check that B still mirrors A)."""
     if wall is None:
-        pa0, pan, worst = _wall_line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own)
+        pa0, pan, clear = _wall_line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own)
     else:
-        pa0, pan, worst = _kv_line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own)
+        pa0, pan, clear = _kv_line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own)
     if b_own is None:
-        return pa0, -pa0, pan, -pan, worst
+        return pa0, -pa0, pan, -pan, clear
     if wall is None:
         pb0, pbn, _ = _wall_line(q_b, v_b, n, -w_in, -w_out, c, floor, h_i, damp, ends, mid, b_own)
     else:
         pb0, pbn, _ = _kv_line(q_b, v_b, n, -w_in, -w_out, c, floor, h_i, damp, ends, mid, b_own)
-    return pa0, pb0, pan, pbn, worst
+    return pa0, pb0, pan, pbn, clear
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -713,13 +715,14 @@ def _step_both(p, x, ring, th_ref0, th_ref1, wall):
 def _mirrored_step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, saved):
     """One tick of side A alone (:func:`_step` with ``b_own`` None), side B's state being A's
     negated. Returns whether B still mirrors A after it (B's own state not written); if a node
-    of A reached a magnitude of the preload (one side's floor: the sides part), the state is put
+    of A reached a magnitude of the preload (one side's floor: the sides part) or is not a
+    number, the state is put
     back as it was before the tick (the scalar state and side A's line, which lie first in
     ``x``, saved in ``saved``), B written as A negated, for the tick to be taken with both sides
     (:func:`_step_both`), and returns False."""
     for i in range(saved.size):
         saved[i] = x[i]
-    if _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, None) < p[P.p0]:
+    if _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, None):
         return True
     for i in range(saved.size):
         x[i] = saved[i]
@@ -753,8 +756,8 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, 
     a branch on ``is None`` only for an argument that is None) the other's line pass is not
     compiled at all; and so for ``b_own``: None steps side A alone, B taken as A negated
     (:func:`_lines_substep`; B's state is left as it was), True both sides.
-    Returns the largest magnitude of side A's gauge node pressures over the sample's substeps
-    (Pa; where it reaches the preload, B no longer mirrors A)."""
+    Returns whether every gauge node pressure of side A stayed below the preload's magnitude
+    over the sample's substeps (where one reaches it, or is not a number, B no longer mirrors A)."""
     nsub = int(p[P.n_sub])
     h = p[P.h]
     hh = 0.5 * h
@@ -786,7 +789,7 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, 
     c_cmp = cog_g * cog_a * (c_cog * p[P.cog_cp] - s_cog * p[P.cog_sp])
     a0, u0, u1, edge = _delayed_commands(ring, tick, p[P.d_sub], nsub)
     c = hh  # the volumes' first drift of the sample is a half step, later ones a whole
-    worst = 0.0
+    clear = True
     for i in range(nsub):
         u = _substep_command(a0 + i, u0, u1, edge)
         th_ref = th_ref0 + (th_ref1 - th_ref0) * ((i + 0.5) * inv_nsub)
@@ -795,10 +798,10 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, 
         th_o += hh * wo
         if not pinned:
             tip_p += hh * tip_v
-        pa0, pb0, pan, pbn, w = _lines_substep(
+        pa0, pb0, pan, pbn, ok = _lines_substep(
             q_a, v_a, q_b, v_b, n, aer * wm, aer * wo, c, floor, h_i, damp, ends, mid, wall, b_own
         )
-        worst = max(worst, w)
+        clear &= ok
         c = h
         # motor: drive current loop on command + cogging compensation, saturated; the current
         # loop's exact response over the substep, its average drives the rotor
@@ -833,7 +836,7 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, 
     x[X.theta_m], x[X.omega_m], x[X.torque_m], x[X.fric_m] = th_m, w_m, tq_m, fr_m
     x[X.theta_o], x[X.omega_o], x[X.accel_o], x[X.fric_o] = th_o, w_o, ac_o, fr_o
     x[X.tip_pos], x[X.tip_vel], x[X.tick] = tip_p, tip_v, tick
-    return worst
+    return clear
 
 
 @njit(cache=True, nogil=True, inline="always")
