@@ -30,7 +30,7 @@ per sample, second order, so the integration adds no lag of order h to the respo
 current loop by its exact exponential. The command path has an explicit (software) delay.
 The two sides' lines are driven by opposite piston flows, so until one side reaches the
 pressure floor side B is side A negated: the loop then steps side A alone (see the lines'
-section below), the first tick a node reaches the floor again with both sides.
+section below), and the first tick in which a node reaches the floor is taken again with both.
 
 The flat float arrays ``p`` (parameters) and ``x`` (state) are laid out by the declared field
 lists below; :data:`P` and :data:`X` hold the indices, :func:`state_by_name` reads a state back.
@@ -476,9 +476,8 @@ def _kv_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own):
     hose wall (no relaxation time): each node's volume drifts by ``c`` (half a step, or a whole
     one where the second half of a substep and the first of the next see the same flows), its
     gauge pressure follows, floored at ``floor`` (= -p0; side A alone, ``b_own`` None: not,
-    :func:`_floor`), then each flow is updated from the
-    pressure difference across it, friction implicit (``damp`` = 1 / (1 + h R / I),
-    ``h_i`` = h / I). The pistons move ``w_in`` (m^3/s) into the proximal end and ``w_out`` out
+    :func:`_floor`), then each flow is updated from the pressure difference across it,
+    friction implicit (``damp`` = 1 / (1 + h R / I), ``h_i`` = h / I). The pistons move ``w_in`` (m^3/s) into the proximal end and ``w_out`` out
     of the distal one. ``ends`` = (1/C, beta) of the proximal and distal nodes, ``mid`` = (1/C,
     beta, e, g) of the interior ones. Returns the end nodes' gauge pressures (Pa) and, for side
     A alone, whether every node's magnitude stayed below the preload's (:func:`_floor`)."""
@@ -716,10 +715,10 @@ def _mirrored_step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall,
     """One tick of side A alone (:func:`_step` with ``b_own`` None), side B's state being A's
     negated. Returns whether B still mirrors A after it (B's own state not written); if a node
     of A reached a magnitude of the preload (one side's floor: the sides part) or is not a
-    number, the state is put
-    back as it was before the tick (the scalar state and side A's line, which lie first in
-    ``x``, saved in ``saved``), B written as A negated, for the tick to be taken with both sides
-    (:func:`_step_both`), and returns False."""
+    number, the state is put back as it was before the tick (the scalar state and side A's
+    line, which lie first in ``x``, saved in ``saved``), B written as A negated, for the tick
+    to be taken with both sides (:func:`_step_both`, or :func:`_run`'s loop with both), and
+    returns False."""
     for i in range(saved.size):
         saved[i] = x[i]
     if _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, None):
@@ -907,15 +906,15 @@ def _run(
     and scaled by ``noise_std``) from tick ``k_first`` on, the ticks up to ``k_taken`` measured
     and commanded already; numba compiles each as its own specialization, the other branch
     pruned where the argument is None, and so for the hose wall ``wall`` (:func:`_wall`, see
-    :func:`_step`) and for ``b_own``. Per tick: measure, log, the command (``commands[k]`` open loop, else the
-    kernel's), store it in the ring, step the plant. The tick is written out here rather than
-    called: an inlined function's array arguments would be reference-counted (atomically) on
-    every tick.
+    :func:`_step`) and for ``b_own``. Per tick: measure, log, the command (``commands[k]``
+    open loop, else the kernel's), store it in the ring, step the plant. The tick is written
+    out here rather than called: an inlined function's array arguments would be
+    reference-counted (atomically) on every tick.
 
     ``b_own`` True steps both sides. None takes side B's state as A's negated and steps A
-    alone (:func:`_mirrored_step`), at half the lines' work: at once returns if B's
-    state is not A's negated; else runs until the sides part and returns with that tick's step
-    undone (its measurement and command stand), or to the end, where B's state is written out.
+    alone (:func:`_mirrored_step`), at half the lines' work: at once returns if B's state is
+    not A's negated; else runs until the sides part and returns with that tick's step undone
+    (its measurement and command stand), or to the end, where B's state is written out.
     Returns the next tick to step, the last one measured and ``i_block``: where the loop with
     both sides goes on from."""
     n = int(p[P.n_seg])
