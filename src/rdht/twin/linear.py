@@ -96,7 +96,7 @@ def _derivative(p: np.ndarray, z: np.ndarray, u: float, groups: np.ndarray | Non
     beta = np.full(n + 1, p[P.beta_int])
     beta[0], beta[n] = p[P.beta_prox], p[P.beta_dist]
     # the hose wall: Kelvin-Voigt (tau = 0), or a standard linear solid whose relaxation
-    # (physics._wall_line) is one state per pair of interior nodes,
+    # (physics._line) is one state per pair of interior nodes,
     # ds/dt = (beta mean(dV/dt) - s) / tau, with p = (V + s) / C at both
     tau = p[P.tau_int]
     wall = beta * inflow

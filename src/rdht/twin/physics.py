@@ -106,7 +106,7 @@ PARAM_FIELDS = (
     # derived once here for the substep loop: current-loop decay per substep and its average
     # over the substep, h / I_seg,
     # 1 / (1 + h R_seg / I_seg), the hose wall's relaxation over a substep (exp(-h / tau) and
-    # beta (1 - exp(-h / tau)) / C_seg, see _wall_line), cos and sin of the cogging compensation's phase error
+    # beta (1 - exp(-h / tau)) / C_seg, see _line), cos and sin of the cogging compensation's phase error
     "decay",
     "decay_avg",
     "h_i",
@@ -307,7 +307,7 @@ def _wall_substeps(n_sub: int, dt: float, w2: float, beta: float, tau: float) ->
     A Kelvin-Voigt wall (``tau`` = 0) is an explicit damping, h beta w^2 <= 1. A standard linear
     solid's relaxation is exact; what it changes is the stiffness a substep sees, by the factor
     1 + r at most, r = beta (1 - exp(-h / tau)) / h, and only on modes with a mean inflow over
-    the wall's pairs of nodes (:func:`_wall_line`): a mode of the discrete line at the
+    the wall's pairs of nodes (:func:`_line`): a mode of the discrete line at the
     fraction x = sin^2(k pi / 2n) of its top frequency keeps about the fraction 1 - x of its
     mean, so its stiffness grows to x (1 + r (1 - x)) of the top mode's, which for r <= 1 is
     largest at the top mode itself (x = 1), unchanged. Above r = 1 the substep is sized for the
@@ -333,7 +333,7 @@ def initial_state(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _node_walls(s: np.ndarray, n: int) -> np.ndarray:
     """Each node's hose-wall relaxation pressure from the stored states ``s`` (Pa, one per pair
-    of interior nodes, at the pair's first node; see :func:`_wall_line`)."""
+    of interior nodes, at the pair's first node; see :func:`_line`)."""
     out = np.zeros(n + 1)
     for j in range(1, n):
         out[j] = s[j - (j - 1) % 2]
@@ -459,53 +459,33 @@ def _wall_node(vol, d, c, s, inv_c):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _distal_node(q, v, n, f, p, w_out, c, floor, h_i, damp, ic_d, be_d, clear, b_own):
-    """A line pass's last node (the distal one, pistons ``w_out`` out of it) and its segment's
-    flow (``f`` the old flow into it, ``p`` the pressure before it); returns its gauge pressure
-    and ``clear`` (:func:`_floor`)."""
-    x, g = _node(v[n], f - w_out, c, be_d, ic_d)
-    v[n] = x
+def _segment(q, v, j, x, g, f, p, floor, h_i, damp, clear, b_own):
+    """Node ``j``'s new volume ``x`` stored, its gauge pressure ``g`` floored (:func:`_floor`),
+    and the flow of the segment into it updated from the pressure difference across it (``f``
+    its old flow, ``p`` the pressure of the node before), friction implicit (``damp`` = 1 / (1 +
+    h R / I), ``h_i`` = h / I). Returns the node's pressure and ``clear``."""
+    v[j] = x
     y, clear = _floor(g, floor, clear, b_own)
-    q[n - 1] = (f + h_i * (p - y)) * damp
+    q[j - 1] = (f + h_i * (p - y)) * damp
     return y, clear
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _kv_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own):
-    """One substep of one line in place (flows ``q``, node volumes ``v``) with a Kelvin-Voigt
-    hose wall (no relaxation time): each node's volume drifts by ``c`` (half a step, or a whole
-    one where the second half of a substep and the first of the next see the same flows), its
-    gauge pressure follows, floored at ``floor`` (= -p0; side A alone, ``b_own`` None: not,
-    :func:`_floor`), then each flow is updated from the pressure difference across it,
-    friction implicit (``damp`` = 1 / (1 + h R / I), ``h_i`` = h / I). The pistons move ``w_in`` (m^3/s) into the proximal end and ``w_out`` out
-    of the distal one. ``ends`` = (1/C, beta) of the proximal and distal nodes, ``mid`` = (1/C,
-    beta, e, g) of the interior ones. Returns the end nodes' gauge pressures (Pa) and, for side
-    A alone, whether every node's magnitude stayed below the preload's (:func:`_floor`)."""
-    ic_p, be_p, ic_d, be_d = ends
-    ic_i, be_i = mid[0], mid[1]
-    f = q[0]
-    x, g = _node(v[0], w_in - f, c, be_p, ic_p)
-    v[0] = x
-    p, clear = _floor(g, floor, True, b_own)
-    p_first = p
-    for j in range(1, n):
-        k = q[j]
-        x, g = _node(v[j], f - k, c, be_i, ic_i)
-        v[j] = x
-        y, clear = _floor(g, floor, clear, b_own)
-        q[j - 1] = (f + h_i * (p - y)) * damp
-        p, f = y, k
-    y, clear = _distal_node(q, v, n, f, p, w_out, c, floor, h_i, damp, ic_d, be_d, clear, b_own)
-    return p_first, y, clear
+def _line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, wall, b_own):
+    """One substep of one line in place (flows ``q``, node volumes ``v``): each node's volume
+    drifts by ``c`` (half a step, or a whole one where the second half of a substep and the
+    first of the next see the same flows), its gauge pressure follows, floored at ``floor``
+    (= -p0; side A alone, ``b_own`` None: not, :func:`_floor`), then each flow is updated from
+    the pressure difference across it (:func:`_segment`). The pistons move ``w_in`` (m^3/s)
+    into the proximal end and ``w_out`` out of the distal one. ``ends`` = (1/C, beta) of the
+    proximal and distal nodes, ``mid`` = (1/C, beta, e, g) of the interior ones. Returns the end
+    nodes' gauge pressures (Pa) and, for side A alone, whether every node's magnitude stayed
+    below the preload's (:func:`_floor`).
 
-
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _wall_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own):
-    """:func:`_kv_line` with a standard-linear-solid hose wall on the interior nodes
-    (``mid`` = (1/C, beta, e, g), e > 0).
-
-    A relaxation pressure s (Pa, stored after the n + 1 volumes in ``v``) adds to the node's
-    pressure and relaxes towards beta (dV/dt) / C with the time constant tau,
+    The interior nodes' hose wall is a standard linear solid for ``wall`` None (e > 0), else
+    Kelvin-Voigt (no relaxation time: its loss beta dV/dt in the node's pressure). The standard
+    linear solid's relaxation pressure s (Pa, stored after the n + 1 volumes in ``v``) adds to
+    the node's pressure and relaxes towards beta (dV/dt) / C with the time constant tau,
     ds/dt = (beta (dV/dt) / C - s) / tau, taken exactly over the substep for the inflow held
     (e = exp(-h / tau), g = beta (1 - e) / C). The state is resolved on pairs of interior nodes
     (stored at the pair's first node, driven by the pair's mean inflow; a last unpaired node
@@ -516,63 +496,61 @@ def _wall_line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own):
     the nodes of a line are independent of each other within the pass already, and one line's
     values fit the processor's registers where two lines' spill."""
     ic_p, be_p, ic_d, be_d = ends
-    ic_i, e_w, g_w = mid[0], mid[2], mid[3]
-    m = n + 1
-    g_half = 0.5 * g_w
+    ic_i = mid[0]
     f = q[0]
     x, g = _node(v[0], w_in - f, c, be_p, ic_p)
     v[0] = x
     p, clear = _floor(g, floor, True, b_own)
     p_first = p
-    j = 1
-    while j + 1 < n:
-        # the interior pair (j, j + 1) with its wall state at m + j
-        w = m + j
-        g, k = q[j], q[j + 1]
-        s = e_w * v[w] + g_half * (f - k)
-        v[w] = s
-        x, a = _wall_node(v[j], f - g, c, s, ic_i)
-        u, b = _wall_node(v[j + 1], g - k, c, s, ic_i)
-        v[j], v[j + 1] = x, u
-        y, clear = _floor(a, floor, clear, b_own)
-        z, clear = _floor(b, floor, clear, b_own)
-        q[j - 1] = (f + h_i * (p - y)) * damp
-        q[j] = (g + h_i * (y - z)) * damp
-        p, f = z, k
-        j += 2
-    if j < n:
-        # an unpaired last interior node
-        w = m + j
-        g = q[j]
-        s = e_w * v[w] + g_w * (f - g)
-        v[w] = s
-        x, a = _wall_node(v[j], f - g, c, s, ic_i)
-        v[j] = x
-        y, clear = _floor(a, floor, clear, b_own)
-        q[j - 1] = (f + h_i * (p - y)) * damp
-        p, f = y, g
-    y, clear = _distal_node(q, v, n, f, p, w_out, c, floor, h_i, damp, ic_d, be_d, clear, b_own)
+    if wall is None:
+        e_w, g_w = mid[2], mid[3]
+        m = n + 1
+        g_half = 0.5 * g_w
+        j = 1
+        while j + 1 < n:
+            # the interior pair (j, j + 1) with its wall state at m + j
+            w = m + j
+            g, k = q[j], q[j + 1]
+            s = e_w * v[w] + g_half * (f - k)
+            v[w] = s
+            x, a = _wall_node(v[j], f - g, c, s, ic_i)
+            u, b = _wall_node(v[j + 1], g - k, c, s, ic_i)
+            y, clear = _segment(q, v, j, x, a, f, p, floor, h_i, damp, clear, b_own)
+            p, clear = _segment(q, v, j + 1, u, b, g, y, floor, h_i, damp, clear, b_own)
+            f = k
+            j += 2
+        if j < n:
+            # an unpaired last interior node
+            w = m + j
+            g = q[j]
+            s = e_w * v[w] + g_w * (f - g)
+            v[w] = s
+            x, a = _wall_node(v[j], f - g, c, s, ic_i)
+            p, clear = _segment(q, v, j, x, a, f, p, floor, h_i, damp, clear, b_own)
+            f = g
+    else:
+        be_i = mid[1]
+        for j in range(1, n):
+            k = q[j]
+            x, g = _node(v[j], f - k, c, be_i, ic_i)
+            p, clear = _segment(q, v, j, x, g, f, p, floor, h_i, damp, clear, b_own)
+            f = k
+    x, g = _node(v[n], f - w_out, c, be_d, ic_d)
+    y, clear = _segment(q, v, n, x, g, f, p, floor, h_i, damp, clear, b_own)
     return p_first, y, clear
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, floor, h_i, damp, ends, mid, wall, b_own):
-    """One substep of both lines (:func:`_wall_line` for a standard-linear-solid hose wall,
-    ``wall`` None, else :func:`_kv_line`): side A with the pistons' flows ``w_in``, ``w_out``,
-    side B with their opposites; with ``b_own`` None side B is not stepped and its pressures
+    """One substep of both lines (:func:`_line`, with the hose wall ``wall``): side A with the
+    pistons' flows ``w_in``, ``w_out``, side B with their opposites; with ``b_own`` None side B is not stepped and its pressures
     are A's negated. Returns the gauge pressures (Pa) at the proximal and distal nodes of A and
     B, and whether all of side A's stayed below the preload's magnitude (:func:`_floor`; for
     :func:`_run`'s check that B still mirrors A)."""
-    if wall is None:
-        pa0, pan, clear = _wall_line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own)
-    else:
-        pa0, pan, clear = _kv_line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid, b_own)
+    pa0, pan, clear = _line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid, wall, b_own)
     if b_own is None:
         return pa0, -pa0, pan, -pan, clear
-    if wall is None:
-        pb0, pbn, _ = _wall_line(q_b, v_b, n, -w_in, -w_out, c, floor, h_i, damp, ends, mid, b_own)
-    else:
-        pb0, pbn, _ = _kv_line(q_b, v_b, n, -w_in, -w_out, c, floor, h_i, damp, ends, mid, b_own)
+    pb0, pbn, _ = _line(q_b, v_b, n, -w_in, -w_out, c, floor, h_i, damp, ends, mid, wall, b_own)
     return pa0, pb0, pan, pbn, clear
 
 
