@@ -426,20 +426,26 @@ def load_cell_force(p, x, th_ref, w_ref):
 # arithmetic at half the lines' work, the same values to rounding (the compiler contracts A's
 # pass into fused multiply-adds a little differently without B's beside it; every way of
 # stepping the twin takes the same tick, so runs still agree bit for bit). A pass of side A
-# alone returns whether every node's |g| stayed below p0 (False for a NaN as well: a state that
-# is not a number mirrors nothing), for that check, and floors none (a node past the floor
-# sends the tick back anyway).
+# alone floors no node (a node past the floor sends the tick back anyway) and keeps the span of
+# its gauge pressures, highest and lowest, for that check: two selects a node, where a flag
+# and-ed per node cost twice the instructions in a pass the processor's throughput bounds. A
+# NaN, which no comparison sees, shows in the flows at the tick's end: a node's NaN pressure
+# makes the flow beside it NaN, and a NaN flow stays NaN (a state that is not a number mirrors
+# nothing).
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _floor(g, floor, clear, b_own):
-    """The gauge pressure ``g`` floored at ``floor`` (= -p0, Pa), and ``clear`` as it is; for side
-    A alone (``b_own`` None) ``g`` as it is and ``clear`` and-ed with |g| < p0 (False for a NaN):
-    a node at p0 or more from the preload reaches one side's floor, where the sides part and the
-    tick is taken again with both (:func:`_run`), so a floor here would never count."""
+def _floor(g, floor, span, b_own):
+    """The gauge pressure ``g`` floored at ``floor`` (= -p0, Pa), and ``span`` as it is; for side
+    A alone (``b_own`` None) ``g`` as it is and ``span`` = (highest, lowest) gauge pressure so far
+    widened to take ``g`` in: a node at p0 or more from the preload reaches one side's floor,
+    where the sides part and the tick is taken again with both (:func:`_run`), so a floor here
+    would never count. (A NaN leaves ``span`` as it is, by the comparisons' rule; it does not
+    pass unseen: :func:`_step` finds it in the flows.)"""
     if b_own is None:
-        return g, clear & (abs(g) < -floor)
-    return (g if g > floor else floor), clear
+        hi, lo = span
+        return g, (g if g > hi else hi, g if g < lo else lo)
+    return (g if g > floor else floor), span
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -459,19 +465,19 @@ def _wall_node(vol, d, c, s, inv_c):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _segment(q, v, j, x, g, f, p, floor, h_i, damp, clear, b_own):
+def _segment(q, v, j, x, g, f, p, floor, h_i, damp, span, b_own):
     """Node ``j``'s new volume ``x`` stored, its gauge pressure ``g`` floored (:func:`_floor`),
     and the flow of the segment into it updated from the pressure difference across it (``f``
     its old flow, ``p`` the pressure of the node before), friction implicit (``damp`` = 1 / (1 +
-    h R / I), ``h_i`` = h / I). Returns the node's pressure and ``clear``."""
+    h R / I), ``h_i`` = h / I). Returns the node's pressure and ``span``."""
     v[j] = x
-    y, clear = _floor(g, floor, clear, b_own)
+    y, span = _floor(g, floor, span, b_own)
     q[j - 1] = (f + h_i * (p - y)) * damp
-    return y, clear
+    return y, span
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, wall, b_own):
+def _line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, span, wall, b_own):
     """One substep of one line in place (flows ``q``, node volumes ``v``): each node's volume
     drifts by ``c`` (half a step, or a whole one where the second half of a substep and the
     first of the next see the same flows), its gauge pressure follows, floored at ``floor``
@@ -479,8 +485,8 @@ def _line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, wall, b_own):
     the pressure difference across it (:func:`_segment`). The pistons move ``w_in`` (m^3/s)
     into the proximal end and ``w_out`` out of the distal one. ``ends`` = (1/C, beta) of the
     proximal and distal nodes, ``mid`` = (1/C, beta, e, g) of the interior ones. Returns the end
-    nodes' gauge pressures (Pa) and, for side A alone, whether every node's magnitude stayed
-    below the preload's (:func:`_floor`).
+    nodes' gauge pressures (Pa) and ``span``, for side A alone widened to take in every node's
+    gauge pressure (:func:`_floor`).
 
     The interior nodes' hose wall is a standard linear solid for ``wall`` None (e > 0), else
     Kelvin-Voigt (no relaxation time: its loss beta dV/dt in the node's pressure). The standard
@@ -500,7 +506,7 @@ def _line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, wall, b_own):
     f = q[0]
     x, g = _node(v[0], w_in - f, c, be_p, ic_p)
     v[0] = x
-    p, clear = _floor(g, floor, True, b_own)
+    p, span = _floor(g, floor, span, b_own)
     p_first = p
     if wall is None:
         e_w, g_w = mid[2], mid[3]
@@ -515,8 +521,8 @@ def _line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, wall, b_own):
             v[w] = s
             x, a = _wall_node(v[j], f - g, c, s, ic_i)
             u, b = _wall_node(v[j + 1], g - k, c, s, ic_i)
-            y, clear = _segment(q, v, j, x, a, f, p, floor, h_i, damp, clear, b_own)
-            p, clear = _segment(q, v, j + 1, u, b, g, y, floor, h_i, damp, clear, b_own)
+            y, span = _segment(q, v, j, x, a, f, p, floor, h_i, damp, span, b_own)
+            p, span = _segment(q, v, j + 1, u, b, g, y, floor, h_i, damp, span, b_own)
             f = k
             j += 2
         if j < n:
@@ -526,32 +532,32 @@ def _line(q, v, n, w_in, w_out, c, floor, h_i, damp, ends, mid, wall, b_own):
             s = e_w * v[w] + g_w * (f - g)
             v[w] = s
             x, a = _wall_node(v[j], f - g, c, s, ic_i)
-            p, clear = _segment(q, v, j, x, a, f, p, floor, h_i, damp, clear, b_own)
+            p, span = _segment(q, v, j, x, a, f, p, floor, h_i, damp, span, b_own)
             f = g
     else:
         be_i = mid[1]
         for j in range(1, n):
             k = q[j]
             x, g = _node(v[j], f - k, c, be_i, ic_i)
-            p, clear = _segment(q, v, j, x, g, f, p, floor, h_i, damp, clear, b_own)
+            p, span = _segment(q, v, j, x, g, f, p, floor, h_i, damp, span, b_own)
             f = k
     x, g = _node(v[n], f - w_out, c, be_d, ic_d)
-    y, clear = _segment(q, v, n, x, g, f, p, floor, h_i, damp, clear, b_own)
-    return p_first, y, clear
+    y, span = _segment(q, v, n, x, g, f, p, floor, h_i, damp, span, b_own)
+    return p_first, y, span
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, floor, h_i, damp, ends, mid, wall, b_own):
+def _lines_substep(q_a, v_a, q_b, v_b, n, w_in, w_out, c, floor, h_i, damp, ends, mid, span, wall, b_own):
     """One substep of both lines (:func:`_line`, with the hose wall ``wall``): side A with the
-    pistons' flows ``w_in``, ``w_out``, side B with their opposites; with ``b_own`` None side B is not stepped and its pressures
-    are A's negated. Returns the gauge pressures (Pa) at the proximal and distal nodes of A and
-    B, and whether all of side A's stayed below the preload's magnitude (:func:`_floor`; for
-    :func:`_run`'s check that B still mirrors A)."""
-    pa0, pan, clear = _line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid, wall, b_own)
+    pistons' flows ``w_in``, ``w_out``, side B with their opposites; with ``b_own`` None side B
+    is not stepped and its pressures are A's negated. Returns the gauge pressures (Pa) at the
+    proximal and distal nodes of A and B, and ``span``, for side A alone widened to take in all
+    of A's gauge pressures (:func:`_floor`; for :func:`_step`'s check that B still mirrors A)."""
+    pa0, pan, span = _line(q_a, v_a, n, w_in, w_out, c, floor, h_i, damp, ends, mid, span, wall, b_own)
     if b_own is None:
-        return pa0, -pa0, pan, -pan, clear
-    pb0, pbn, _ = _line(q_b, v_b, n, -w_in, -w_out, c, floor, h_i, damp, ends, mid, wall, b_own)
-    return pa0, pb0, pan, pbn, clear
+        return pa0, -pa0, pan, -pan, span
+    pb0, pbn, _ = _line(q_b, v_b, n, -w_in, -w_out, c, floor, h_i, damp, ends, mid, span, wall, b_own)
+    return pa0, pb0, pan, pbn, span
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -677,6 +683,7 @@ def _advance(p, x, ring, th_ref0, th_ref1, wall):
         if _mirrored_step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, saved):
             _mirror(q_a, v_a, q_b, v_b)
             return
+        _part(x, saved, q_a, v_a, q_b, v_b)
     _step_both(p, x, ring, th_ref0, th_ref1, wall)
 
 
@@ -691,20 +698,24 @@ def _step_both(p, x, ring, th_ref0, th_ref1, wall):
 @njit(cache=True, nogil=True, inline="always")
 def _mirrored_step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, saved):
     """One tick of side A alone (:func:`_step` with ``b_own`` None), side B's state being A's
-    negated. Returns whether B still mirrors A after it (B's own state not written); if a node
-    of A reached a magnitude of the preload (one side's floor: the sides part) or is not a
-    number, the state is put back as it was before the tick (the scalar state and side A's
-    line, which lie first in ``x``, saved in ``saved``), B written as A negated, for the tick
-    to be taken with both sides (:func:`_step_both`, or :func:`_run`'s loop with both), and
-    returns False."""
+    negated, the state before it (the scalar state and side A's line, which lie first in ``x``)
+    saved in ``saved``. Returns whether B still mirrors A after it (B's own state not written);
+    False if a node of A reached a magnitude of the preload (one side's floor: the sides part)
+    or is not a number, and then the caller puts the tick back (:func:`_part`) for it to be
+    taken with both sides (:func:`_step_both`, or :func:`_run`'s loop with both): outside the
+    loop of ticks, whose body carries no code for a parting but a branch."""
     for i in range(saved.size):
         saved[i] = x[i]
-    if _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, None):
-        return True
+    return _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, None)
+
+
+@njit(cache=True, nogil=True)
+def _part(x, saved, q_a, v_a, q_b, v_b):
+    """Undo a tick of side A alone that parted the sides (:func:`_mirrored_step`): the state put
+    back from ``saved`` and side B written as A negated."""
     for i in range(saved.size):
         x[i] = saved[i]
     _mirror(q_a, v_a, q_b, v_b)
-    return False
 
 
 def _wall(p):
@@ -734,7 +745,8 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, 
     compiled at all; and so for ``b_own``: None steps side A alone, B taken as A negated
     (:func:`_lines_substep`; B's state is left as it was), True both sides.
     Returns whether every gauge node pressure of side A stayed below the preload's magnitude
-    over the sample's substeps (where one reaches it, or is not a number, B no longer mirrors A)."""
+    over the sample's substeps (where one reaches it, or is not a number, B no longer mirrors A;
+    True with both sides)."""
     nsub = int(p[P.n_sub])
     h = p[P.h]
     hh = 0.5 * h
@@ -766,7 +778,7 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, 
     c_cmp = cog_g * cog_a * (c_cog * p[P.cog_cp] - s_cog * p[P.cog_sp])
     a0, u0, u1, edge = _delayed_commands(ring, tick, p[P.d_sub], nsub)
     c = hh  # the volumes' first drift of the sample is a half step, later ones a whole
-    clear = True
+    span = (0.0, 0.0)  # side A alone: its highest and lowest gauge node pressures, Pa
     for i in range(nsub):
         u = _substep_command(a0 + i, u0, u1, edge)
         th_ref = th_ref0 + (th_ref1 - th_ref0) * ((i + 0.5) * inv_nsub)
@@ -775,10 +787,9 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, 
         th_o += hh * wo
         if not pinned:
             tip_p += hh * tip_v
-        pa0, pb0, pan, pbn, ok = _lines_substep(
-            q_a, v_a, q_b, v_b, n, aer * wm, aer * wo, c, floor, h_i, damp, ends, mid, wall, b_own
+        pa0, pb0, pan, pbn, span = _lines_substep(
+            q_a, v_a, q_b, v_b, n, aer * wm, aer * wo, c, floor, h_i, damp, ends, mid, span, wall, b_own
         )
-        clear &= ok
         c = h
         # motor: drive current loop on command + cogging compensation, saturated; the current
         # loop's exact response over the substep, its average drives the rotor
@@ -813,7 +824,14 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, 
     x[X.theta_m], x[X.omega_m], x[X.torque_m], x[X.fric_m] = th_m, w_m, tq_m, fr_m
     x[X.theta_o], x[X.omega_o], x[X.accel_o], x[X.fric_o] = th_o, w_o, ac_o, fr_o
     x[X.tip_pos], x[X.tip_vel], x[X.tick] = tip_p, tip_v, tick
-    return clear
+    if b_own is not None:
+        return True
+    # side A alone: every node's |g| below p0, and no flow NaN (a sum of them is NaN then; or
+    # with flows of both infinite signs, after pressures the span has seen already)
+    q_sum = 0.0
+    for j in range(n):
+        q_sum += q_a[j]
+    return span[0] < -floor and span[1] > floor and q_sum == q_sum
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -934,6 +952,7 @@ def _run(
         s_cog, c_cog = _cogging_phase(p, x)
         if b_own is None:
             if not _mirrored_step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, saved):
+                _part(x, saved, q_a, v_a, q_b, v_b)
                 return k, k, i_block
         else:
             _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, True)
