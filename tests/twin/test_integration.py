@@ -165,9 +165,11 @@ def test_side_a_alone_is_both_sides_to_rounding_and_parts_from_b_at_the_floor(wa
     the floor the run steps side A alone to its end (one call of the loop, with ``b_own`` None)
     and agrees with both sides to rounding (the compiler contracts side A's pass differently
     with B's beside it: a few 1e-15 Nm are seen; 1e-12 Nm is far below anything physical), and
-    ends with B's state written as A's negated; into the floor the mirrored loop hands a tick
-    to the loop with both sides (the tick where a node reaches the preload's magnitude, which
-    the both-sides reference crosses there too), the two agree to rounding up to and through it
+    ends with B's state written as A's negated; into the floor (side B's first, and with the
+    command negated side A's: a node's gauge pressure reaching +p0 or -p0) the mirrored loop
+    hands a tick to the loop with both sides (the tick where a node reaches the preload's
+    magnitude, which the both-sides reference crosses there too), the two agree to rounding up
+    to and through it
     and 20 ticks after (the twin at the floor then amplifies a rounding difference, as it does
     any perturbation), and B's state is its own."""
     p = physics.pack(_bench_with_wall(wall), math.inf, 0.0, 0.0)
@@ -186,7 +188,8 @@ def test_side_a_alone_is_both_sides_to_rounding_and_parts_from_b_at_the_floor(wa
 
     monkeypatch.setattr(physics, "_run", spy)
     n = 800
-    for floor, cmd in ((False, 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)), (True, _into_the_floor(n))):
+    clear = 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)
+    for floor, cmd in ((False, clear), (True, _into_the_floor(n)), (True, -_into_the_floor(n))):
         loops.clear()
         x1, ring1 = physics.initial_state(p)
         log = np.zeros((n, physics.N_CHANNELS))
