@@ -169,9 +169,8 @@ def test_side_a_alone_is_both_sides_to_rounding_and_parts_from_b_at_the_floor(wa
     command negated side A's: a node's gauge pressure reaching +p0 or -p0) the mirrored loop
     hands a tick to the loop with both sides (the tick where a node reaches the preload's
     magnitude, which the both-sides reference crosses there too), the two agree to rounding up
-    to and through it
-    and 20 ticks after (the twin at the floor then amplifies a rounding difference, as it does
-    any perturbation), and B's state is its own."""
+    to and through it and 20 ticks after (the twin at the floor then amplifies a rounding
+    difference, as it does any perturbation), and B's state is its own."""
     p = physics.pack(_bench_with_wall(wall), math.inf, 0.0, 0.0)
     step = physics._wall(p)
     n_seg = int(p[physics.P.n_seg])
