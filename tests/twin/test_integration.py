@@ -226,3 +226,44 @@ def _within_preload(x, p, n_seg, p0):
     own test)."""
     d = physics.state_by_name(p, x)
     return bool(np.all(np.abs(d["p_A"] - p0) < p0)) and bool(np.all(np.abs(d["p_B"] - p0) < p0))
+
+
+@pytest.mark.parametrize("wall", _WALLS)
+def test_a_closed_loop_into_the_floor_parts_the_same_as_tick_by_tick(wall, monkeypatch):
+    """A closed loop (the controller's kernel in the twin's loop, the noise drawn in it) whose
+    setpoint drives a side into the pressure floor: the mirrored loop hands the parting tick to
+    the loop with both sides, measured and commanded once (the controller not stepped twice),
+    and one run gives the same log, state and controller state, bit for bit, as a run per
+    tick."""
+    from rdht.control.controller import TorqueController
+    from rdht.model.plant import PlantModel
+
+    p = physics.pack(_bench_with_wall(wall), math.inf, 0.0, 0.0)
+    ctl = TorqueController.design(PlantModel(freq_hz=32.77, zeta=0.0889, delay_s=3.09e-3), 25.0, math.sqrt(0.5))
+    n = 900
+    t = np.arange(n) * 1e-3
+    sp = np.where(t > 0.6, 18.0, 0.5) * np.sin(2 * np.pi * 5.0 * t)
+    std, ref = np.array([2000.0, 2000.0, 0.05]), np.zeros(n + 1)
+    loops = []
+    run_loop = physics._run
+
+    def spy(*args):
+        out = run_loop(*args)
+        loops.append((args[-1], out[0]))  # (b_own, next tick)
+        return out
+
+    monkeypatch.setattr(physics, "_run", spy)
+    x1, ring1 = physics.initial_state(p)
+    s1, log1 = ctl.state.copy(), np.zeros((n, physics.N_CHANNELS))
+    physics.run_drawing(p, x1, ring1, 0, sp, sp, ref, np.random.default_rng(7), std, True, s1, log1)
+    (mirrored, parted), (both, end) = loops
+    assert mirrored is None and both is True and 600 < parted < end == n
+    x2, ring2 = physics.initial_state(p)
+    s2, log2, rng2 = ctl.state.copy(), np.zeros((n, physics.N_CHANNELS)), np.random.default_rng(7)
+    for k in range(n):
+        one = slice(k, k + 1)
+        physics.run_drawing(p, x2, ring2, k, sp[one], sp[one], ref[k : k + 2], rng2, std, True, s2, log2[one])
+    np.testing.assert_array_equal(log2, log1)
+    np.testing.assert_array_equal(x2, x1)
+    np.testing.assert_array_equal(s2, s1)
+    assert min(log1[:, physics.C_PA].min(), log1[:, physics.C_PB].min()) == 0.0  # the floor reached
