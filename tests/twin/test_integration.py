@@ -2,7 +2,11 @@
 bookkeeping (the lines' views made once per run, side A stepped alone while side B mirrors it,
 the noise drawn in blocks) equal to stepping tick by tick and to numpy's stream."""
 
+import json
 import math
+import os
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -267,3 +271,58 @@ def test_a_closed_loop_into_the_floor_parts_the_same_as_tick_by_tick(wall, monke
     np.testing.assert_array_equal(x2, x1)
     np.testing.assert_array_equal(s2, s1)
     assert min(log1[:, physics.C_PA].min(), log1[:, physics.C_PB].min()) == 0.0  # the floor reached
+
+
+# the mirrored tick's decision against its definition, in pure Python (numba disabled, so the
+# pass's own functions can be watched): random states of side A with node pressures around the
+# preload's magnitude and B mirroring them, one tick each (every tenth with a reference that is
+# not a number, so a NaN arises inside the tick), the pressures of the mirrored attempt recorded
+_ORACLE = """
+import json, math, sys
+from dataclasses import replace
+import numpy as np
+from rdht.twin import paper_bench, physics
+base = paper_bench(1.5)
+wall = replace(base.transmission, hose_wall_relaxation_s=float(sys.argv[1]))
+p = physics.pack(replace(base, transmission=wall), math.inf, 0.0, 0.0)
+n, p0 = int(p[physics.P.n_seg]), p[physics.P.p0]
+qa, va, qb, vb = physics.line_offsets(n)
+c = np.full(n + 1, p[physics.P.c_int])
+c[0], c[-1] = p[physics.P.c_prox], p[physics.P.c_dist]
+seen, both = [], []
+floor, step_both = physics._floor, physics._step_both
+physics._floor = lambda g, f, span, b_own: (seen.append(g) if b_own is None else None, floor(g, f, span, b_own))[1]
+physics._step_both = lambda *a: (both.append(1), step_both(*a))[1]
+rng = np.random.default_rng(11)
+res = {"mismatch": [], "parted": 0, "kept": 0, "mid_tick": 0, "nan": 0}
+for trial in range(300):
+    x, ring = physics.initial_state(p)
+    x[va : va + n + 1] = rng.uniform(-1.0, 1.0, n + 1) * rng.uniform(0.5, 1.2) * p0 * c
+    x[qb : qb + 3 * n + 2] = -x[qa : qa + 3 * n + 2]
+    seen.clear(), both.clear()
+    physics.advance(p, x, ring, 0.0, np.nan if trial % 10 == 9 else 0.0)
+    reach = ~(np.abs(np.array(seen)) < p0)
+    want = bool(reach.any())
+    if want != bool(both):
+        res["mismatch"].append(trial)
+    res["parted" if want else "kept"] += 1
+    res["mid_tick"] += bool(want and not reach[-(n + 1) :].any())
+    res["nan"] += bool(np.isnan(seen).any())
+print(json.dumps(res))
+"""
+
+
+@pytest.mark.parametrize("wall", _WALLS)
+def test_a_mirrored_tick_parts_exactly_where_a_node_of_side_a_reaches_the_preload(wall):
+    """A tick of side A alone is handed to both sides if and only if a node's gauge pressure
+    reached the preload's magnitude (or was not a number) in any of its substeps: over 300
+    random states, some of them reaching it only before the tick's last substep (a node that
+    swings past and back within the tick), some with a NaN from inside the tick; the span kept
+    over the substeps and the flows' NaN test are what decide it."""
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    out = subprocess.run(
+        [sys.executable, "-c", _ORACLE, str(_WALLS[wall])], env=env, capture_output=True, text=True, check=True
+    )
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    assert res["mismatch"] == []
+    assert min(res["parted"], res["kept"]) > 40 and res["mid_tick"] > 20 and res["nan"] == 30

@@ -439,9 +439,9 @@ def _floor(g, floor, span, b_own):
     """The gauge pressure ``g`` floored at ``floor`` (= -p0, Pa), and ``span`` as it is; for side
     A alone (``b_own`` None) ``g`` as it is and ``span`` = (highest, lowest) gauge pressure so far
     widened to take ``g`` in: a node at p0 or more from the preload reaches one side's floor,
-    where the sides part and the tick is taken again with both (:func:`_run`), so a floor here
-    would never count. (A NaN leaves ``span`` as it is, by the comparisons' rule; it does not
-    pass unseen: :func:`_step` finds it in the flows.)"""
+    where the sides part and the tick is taken again with both (:func:`_run`,
+    :func:`_advance`), so a floor here would never count. (A NaN leaves ``span`` as it is, by
+    the comparisons' rule; it does not pass unseen: :func:`_step` finds it in the flows.)"""
     if b_own is None:
         hi, lo = span
         return g, (g if g > hi else hi, g if g < lo else lo)
@@ -745,8 +745,10 @@ def _step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, 
     compiled at all; and so for ``b_own``: None steps side A alone, B taken as A negated
     (:func:`_lines_substep`; B's state is left as it was), True both sides.
     Returns whether every gauge node pressure of side A stayed below the preload's magnitude
-    over the sample's substeps (where one reaches it, or is not a number, B no longer mirrors A;
-    True with both sides)."""
+    over the sample's substeps (where one reaches it, or is not a number, B no longer mirrors A)
+    and no flow of A is a NaN at the tick's end (which a NaN pressure leaves, :func:`_floor`;
+    flows infinite in both signs make their sum NaN too, and the sides part, which is always
+    exact); True with both sides."""
     nsub = int(p[P.n_sub])
     h = p[P.h]
     hh = 0.5 * h
