@@ -74,6 +74,25 @@ def _open_loop_log(p, n, run):
     return log[:n]
 
 
+def _clear_of_the_floor(n):
+    """An open-loop command that keeps both sides clear of the pressure floor: 0.5 Nm at 30 Hz."""
+    return 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)
+
+
+def _watch_loops(monkeypatch):
+    """The calls of the twin's loop (physics._run) a run makes, watched: a list that fills with
+    (first tick, b_own, next tick) per call."""
+    loops, run_loop = [], physics._run
+
+    def spy(*args):
+        out = run_loop(*args)
+        loops.append((args[4], args[-1], out[0]))
+        return out
+
+    monkeypatch.setattr(physics, "_run", spy)
+    return loops
+
+
 def _into_the_floor(n):
     """An open-loop command that drives one side to the pressure floor after 0.5 s: 0.5 Nm at
     5 Hz, then 18 Nm (the floor is 2 A_e r p0 = 14.6 Nm on the default bench)."""
@@ -99,7 +118,7 @@ def test_noise_drawn_in_blocks_is_numpys_stream_at_every_block_boundary(n, floor
     drives a side into the floor in its third block (the loop with both sides goes on from
     the tick where the sides part, with the block drawn)."""
     p = physics.pack(paper_bench(1.5), math.inf, 0.0, 0.0, (1.01, 0.99), (300.0, -200.0))
-    cmd = _into_the_floor(n) if floor else 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)
+    cmd = _into_the_floor(n) if floor else _clear_of_the_floor(n)
     std, ref, no_ctl = np.array([2000.0, 2000.0, 0.05]), np.zeros(n + 1), np.zeros(1)
     bulk, drawn = np.random.default_rng(5), np.random.default_rng(5)
     z = bulk.standard_normal((n, 3)) * std
@@ -134,7 +153,7 @@ def test_a_run_its_ticks_as_runs_and_advance_compute_the_same_bits(wall, case):
     p = physics.pack(_bench_with_wall(wall), math.inf, 0.0, 0.0)
     assert (p[physics.P.wall_e] > 0.0) == (_WALLS[wall] > 0.0)
     n = 800
-    cmd = _into_the_floor(n) if case == "floor" else 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)
+    cmd = _into_the_floor(n) if case == "floor" else _clear_of_the_floor(n)
     z3, ref, no_ctl = np.zeros((n, 3)), np.zeros(n + 1), np.zeros(1)
     if case == "nan":
         ref[100] = np.nan
@@ -181,18 +200,9 @@ def test_side_a_alone_is_both_sides_to_rounding_and_parts_from_b_at_the_floor(wa
     qa, _, qb, _ = physics.line_offsets(n_seg)
     m = 3 * n_seg + 2  # a side's flows, node volumes and wall states
     p0 = p[physics.P.p0]
-    loops = []
-    run_loop = physics._run
-
-    def spy(*args):
-        out = run_loop(*args)
-        loops.append((args[4], args[-1], out[0]))  # (first tick, b_own, next tick)
-        return out
-
-    monkeypatch.setattr(physics, "_run", spy)
+    loops = _watch_loops(monkeypatch)
     n = 800
-    clear = 0.5 * np.sin(2 * np.pi * 30.0 * np.arange(n) * 1e-3)
-    for floor, cmd in ((False, clear), (True, _into_the_floor(n)), (True, -_into_the_floor(n))):
+    for floor, cmd in ((False, _clear_of_the_floor(n)), (True, _into_the_floor(n)), (True, -_into_the_floor(n))):
         loops.clear()
         x1, ring1 = physics.initial_state(p)
         log = np.zeros((n, physics.N_CHANNELS))
@@ -248,20 +258,12 @@ def test_a_closed_loop_into_the_floor_parts_the_same_as_tick_by_tick(wall, monke
     t = np.arange(n) * 1e-3
     sp = np.where(t > 0.6, 18.0, 0.5) * np.sin(2 * np.pi * 5.0 * t)
     std, ref = np.array([2000.0, 2000.0, 0.05]), np.zeros(n + 1)
-    loops = []
-    run_loop = physics._run
-
-    def spy(*args):
-        out = run_loop(*args)
-        loops.append((args[-1], out[0]))  # (b_own, next tick)
-        return out
-
-    monkeypatch.setattr(physics, "_run", spy)
+    loops = _watch_loops(monkeypatch)
     x1, ring1 = physics.initial_state(p)
     s1, log1 = ctl.state.copy(), np.zeros((n, physics.N_CHANNELS))
     physics.run_drawing(p, x1, ring1, 0, sp, sp, ref, np.random.default_rng(7), std, True, s1, log1)
-    (mirrored, parted), (both, end) = loops
-    assert mirrored is None and both is True and 600 < parted < end == n
+    (first, mirrored, parted), (resumed, both, end) = loops
+    assert (first, mirrored, both, end) == (0, None, True, n) and resumed == parted > 600
     x2, ring2 = physics.initial_state(p)
     s2, log2, rng2 = ctl.state.copy(), np.zeros((n, physics.N_CHANNELS)), np.random.default_rng(7)
     for k in range(n):

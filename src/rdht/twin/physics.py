@@ -679,7 +679,7 @@ def _advance(p, x, ring, th_ref0, th_ref1, wall):
     q_a, v_a, q_b, v_b = _line_views(x, n)
     if _mirrored(q_a, v_a, q_b, v_b):
         s_cog, c_cog = _cogging_phase(p, x)
-        saved = np.empty(N_SCALAR_STATE + 3 * n + 2)
+        saved = np.empty(N_SCALAR_STATE + q_a.size + v_a.size)  # the scalar state and side A's line
         if _mirrored_step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, saved):
             _mirror(q_a, v_a, q_b, v_b)
             return
@@ -920,7 +920,7 @@ def _run(
     n_ticks = commands.size
     if b_own is None and not _mirrored(q_a, v_a, q_b, v_b):
         return k_first, k_taken, i_block
-    saved = np.empty(N_SCALAR_STATE + 3 * n + 2 if b_own is None else 0)
+    saved = np.empty(N_SCALAR_STATE + q_a.size + v_a.size if b_own is None else 0)  # as _advance's
     n_ring = ring.size
     head = (k0 + k_taken + 1) % n_ring  # where the ring stores the next command
     s_a, s_b, s_f = noise_std[0], noise_std[1], noise_std[2]
