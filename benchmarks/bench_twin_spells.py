@@ -1,0 +1,112 @@
+"""The host's slow spells, seen by the twin's kernel and by two references in the same rounds:
+why ``bench_twin``'s real-time factor swings between runs on a shared machine. No target.
+
+Each round times, one after the other (CPU time, a few ms each): the compiled kernel
+(``physics.run_drawing``, a 5 s closed-loop chirp at 1.5 m, noise drawn in the loop, as
+``bench_twin``'s "compiled loop with its noise draws" row), a pure-Python ``sum(range(2 *
+10**5))`` and a fixed compiled chain of dependent multiply-adds. Rounds where the kernel took at
+least 1.3x its fastest decile are the slow ones; the rows give their share and, for each of the
+three, its median in the slow rounds over its median in the others. A slowdown that the
+unchanged Python reference shares, round by round, is the host's, not the twin's code.
+
+    python benchmarks/bench_twin_spells.py [--rounds 400]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+from _load import Row, cpu_load, print_rows
+
+SLOW = 1.3  # a round is slow at >= 1.3x the kernel's fastest decile (the spells are 1.5-1.8x)
+
+
+def _rounds(n_rounds: int) -> np.ndarray:
+    """(kernel ns per tick, Python reference s, chain ns per step) of ``n_rounds`` rounds."""
+    from numba import njit
+
+    from rdht.control.controller import TorqueController
+    from rdht.ident.excitation import chirp
+    from rdht.model.plant import PlantModel
+    from rdht.twin import Bench, clamped, physics
+
+    @njit(cache=False)
+    def chain(n):
+        a, b = 0.5, 0.25
+        for _ in range(n):
+            a = a * 0.999 + b
+            b = b * 0.998 - a * 1e-3
+        return a + b
+
+    ctl = TorqueController.design(PlantModel(freq_hz=32.77, zeta=0.0889, delay_s=3.09e-3), 25.0, math.sqrt(0.5))
+    bench = Bench.with_hose(1.5, seed=0)
+    cond = clamped(bench.params)
+    p = physics.pack(bench.params, cond.mass_kg, cond.damping_n_s_m, cond.stiffness_n_m)
+    sp = chirp(0.0, 100.0, 5.0, 0.5).value
+    n = sp.size
+    ref, log = np.zeros(n + 1), np.zeros((physics.N_CHANNELS, n)).T
+
+    def kernel() -> float:
+        x, ring = physics.initial_state(p)
+        state = ctl.state.copy()
+        c = time.thread_time()
+        physics.run_drawing(p, x, ring, 0, sp, sp, ref, np.random.default_rng(1), bench._noise_std(), True, state, log)
+        return (time.thread_time() - c) / n
+
+    def timed(fn, *args) -> float:
+        c = time.thread_time()
+        fn(*args)
+        return time.thread_time() - c
+
+    kernel(), chain(10)
+    steps = 500_000
+    return np.array([(kernel(), timed(sum, range(200_000)), timed(chain, steps) / steps) for _ in range(n_rounds)])
+
+
+def _split(r: np.ndarray) -> tuple[float, np.ndarray, float]:
+    """(share of slow rounds, slow-over-fast median ratio of each column, correlation of the
+    kernel's time with the Python reference's across rounds)."""
+    slow = r[:, 0] >= SLOW * np.percentile(r[:, 0], 10)
+    corr = float(np.corrcoef(r[:, 0], r[:, 1])[0, 1])
+    if not slow.any():
+        return 0.0, np.full(3, np.nan), corr
+    return float(slow.mean()), np.median(r[slow], axis=0) / np.median(r[~slow], axis=0), corr
+
+
+def main(rounds: int = 400, n_load: int = 2) -> list[Row]:
+    """The rows: the kernel's time, the slow rounds' share and each measure's slow/fast ratio,
+    idle and with ``n_load`` busy processes."""
+    r_i = _rounds(rounds)
+    with cpu_load(n_load):
+        r_l = _rounds(rounds)
+    (f_i, q_i, c_i), (f_l, q_l, c_l) = _split(r_i), _split(r_l)
+
+    def one(v: float) -> np.ndarray:
+        return np.array([] if math.isnan(v) else [v])
+
+    return [
+        Row(
+            "compiled kernel with its noise draws, per tick (CPU), over the rounds",
+            "ns",
+            r_i[:, 0],
+            r_l[:, 0],
+            scale=1e9,
+        ),
+        Row(
+            f"rounds where the kernel took >= {SLOW:g}x its fastest decile (share)", "%", one(100 * f_i), one(100 * f_l)
+        ),
+        Row("  the kernel in those rounds / in the others", "x", one(q_i[0]), one(q_l[0])),
+        Row("  pure-Python sum(range(2*10**5)) in those rounds / in the others", "x", one(q_i[1]), one(q_l[1])),
+        Row("  fixed compiled chain in those rounds / in the others", "x", one(q_i[2]), one(q_l[2])),
+        Row("correlation of the kernel's time with the Python reference's, round by round", "", one(c_i), one(c_l)),
+    ]
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=400, help="rounds idle and loaded (default 400)")
+    args = ap.parse_args()
+    print_rows("the host's slow spells: the twin's kernel and two references, round by round", main(args.rounds))
