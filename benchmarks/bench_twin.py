@@ -26,7 +26,21 @@ import tempfile
 import numpy as np
 from _load import Row, cpu_load, print_rows
 
-CHILD = r"""
+# the fixed compiled chain of dependent multiply-adds the host's speed is also read by (here
+# and in bench_twin_spells): code that never changes
+CHAIN = r"""
+from numba import njit
+@njit(cache=False)
+def _chain(n):
+    a, b = 0.5, 0.25
+    for _ in range(n):
+        a = a * 0.999 + b
+        b = b * 0.998 - a * 1e-3
+    return a + b
+"""
+
+CHILD = (
+    r"""
 import json, math, sys, time
 import numpy as np
 t0 = time.perf_counter()
@@ -72,16 +86,12 @@ for _ in range(int(sys.argv[2])):
             physics.run(p, x, ring, 0, sp, sp, ref, zeros3, mode == "closed", state, log)
         kernel_cpu[mode].append(time.thread_time() - c2)
 # the machine's speed in the same process, code that never changes: pure Python (the sum the
-# host's speed is quoted by) and a fixed compiled chain of dependent multiply-adds (the kind of
-# work a tick is made of), so a reader sees whether a change in the factor is the code or the host
-from numba import njit
-@njit(cache=False)
-def _chain(n):
-    a, b = 0.5, 0.25
-    for _ in range(n):
-        a = a * 0.999 + b
-        b = b * 0.998 - a * 1e-3
-    return a + b
+# host's speed is quoted by) and a fixed compiled chain of dependent multiply-adds, so a reader
+# sees whether a change in the factor is the code or the host (the host's slow spells slow the
+# twin and the Python sum together and leave the chain as it is: bench_twin_spells)
+"""
+    + CHAIN
+    + r"""
 _chain(10)
 ref_py, ref_nb = [], []
 for _ in range(int(sys.argv[2])):
@@ -92,6 +102,7 @@ print(json.dumps({"ref_python_s": ref_py, "ref_chain_s": ref_nb, "import_s": imp
                   "kernel_open_cpu_s": kernel_cpu["open"],
                   "seconds": seconds}))
 """
+)
 
 
 def child(seconds: float, env_extra: dict, repeat: int = 3, twin: str = "") -> dict:

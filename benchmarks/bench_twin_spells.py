@@ -20,27 +20,21 @@ import time
 
 import numpy as np
 from _load import Row, cpu_load, print_rows
+from bench_twin import CHAIN
 
 SLOW = 1.3  # a round is slow at >= 1.3x the kernel's fastest decile (the spells are 1.5-1.8x)
 
 
 def _rounds(n_rounds: int) -> np.ndarray:
     """(kernel ns per tick, Python reference s, chain ns per step) of ``n_rounds`` rounds."""
-    from numba import njit
-
     from rdht.control.controller import TorqueController
     from rdht.ident.excitation import chirp
     from rdht.model.plant import PlantModel
     from rdht.twin import Bench, clamped, physics
 
-    @njit(cache=False)
-    def chain(n):
-        a, b = 0.5, 0.25
-        for _ in range(n):
-            a = a * 0.999 + b
-            b = b * 0.998 - a * 1e-3
-        return a + b
-
+    ns: dict = {}
+    exec(CHAIN, ns)  # bench_twin's reference chain, the same source
+    chain = ns["_chain"]
     ctl = TorqueController.design(PlantModel(freq_hz=32.77, zeta=0.0889, delay_s=3.09e-3), 25.0, math.sqrt(0.5))
     bench = Bench.with_hose(1.5, seed=0)
     cond = clamped(bench.params)
