@@ -109,6 +109,8 @@ def process_rows(run, baseline, labels: tuple[str, str], target_s: float, repeat
 
 def _num(v: float) -> str:
     a = abs(v)
+    if a == 0:
+        return "0"
     if a >= 100:
         return f"{v:.0f}"
     if a >= 10:

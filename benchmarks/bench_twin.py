@@ -5,9 +5,11 @@ Target: >= 3000x faster than real time on one core (the idle run; the loaded run
 core with busy processes and is shown beside it), so a calibration's many runs stay short.
 Where a tick's CPU time goes is shown beside it: the compiled loop alone on prepared arrays
 (``physics.run_drawing`` as Bench.run calls it, with the noise drawn; then ``physics.run``
-without noise, with the controller kernel and open loop). Since the host's speed varies by the hour, the same child measures a machine reference
-on code that never changes (a pure-Python sum and a fixed compiled chain of multiply-adds); the
-target stays absolute. Compile time is measured separately: a fresh process with an empty numba cache
+without noise, with the controller kernel and open loop). Since the host's speed varies by the
+hour, the same child measures machine references on code that never changes (a pure-Python sum,
+a fixed compiled chain of multiply-adds and a fixed compiled loop of periodic branches; the
+host's slow spells slow the sum and the branchy loop as they slow the twin, not the chain:
+``bench_twin_spells``); the target stays absolute. Compile time is measured separately: a fresh process with an empty numba cache
 (compile) and one with the cache filled (load). The twin is the embedded default at 1.5 m of hose, or
 a twin file's (``--twin``, at the same hose length).
 
@@ -38,6 +40,28 @@ def _chain(n):
         b = b * 0.998 - a * 1e-3
     return a + b
 """
+
+
+def _branchy_source(n_branches: int = 120) -> str:
+    """A fixed compiled reference of many distinct branches, each taken on a short fixed period
+    of the loop's counter (so a trained predictor foresees every one): branchy code, like
+    CPython's and the twin's, is what the host's slow spells slow; they leave the dependent
+    chain as it is (``bench_twin_spells``)."""
+    body = []
+    for j in range(n_branches):
+        k = 2 + (5 * j) % 6
+        a, b = j % 8, (j + 3) % 8
+        body.append(
+            f"        if i % {k} == {(3 * j) % k}:\n            a{a} = a{a} * 0.999 + 0.25\n"
+            f"        else:\n            a{b} = a{b} * 0.998 - 0.1"
+        )
+    return (
+        "from numba import njit\n@njit(cache=False)\ndef _branchy(n):\n    a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = 0.5\n"
+        "    for i in range(n):\n" + "\n".join(body) + "\n    return a0 + a1 + a2 + a3 + a4 + a5 + a6 + a7\n"
+    )
+
+
+BRANCHY = _branchy_source()
 
 CHILD = (
     r"""
@@ -86,18 +110,21 @@ for _ in range(int(sys.argv[2])):
             physics.run(p, x, ring, 0, sp, sp, ref, zeros3, mode == "closed", state, log)
         kernel_cpu[mode].append(time.thread_time() - c2)
 # the machine's speed in the same process, code that never changes: pure Python (the sum the
-# host's speed is quoted by) and a fixed compiled chain of dependent multiply-adds, so a reader
-# sees whether a change in the factor is the code or the host (the host's slow spells slow the
-# twin and the Python sum together and leave the chain as it is: bench_twin_spells)
+# host's speed is quoted by), a fixed compiled chain of dependent multiply-adds and a fixed
+# compiled loop of periodic branches, so a reader sees whether a change in the factor is the code
+# or the host (the host's slow spells slow the twin, the Python sum and the branchy loop together
+# and leave the chain as it is: bench_twin_spells)
 """
     + CHAIN
+    + BRANCHY
     + r"""
-_chain(10)
-ref_py, ref_nb = [], []
+_chain(10); _branchy(10)
+ref_py, ref_nb, ref_br = [], [], []
 for _ in range(int(sys.argv[2])):
     c2 = time.thread_time(); sum(range(10**7)); ref_py.append(time.thread_time() - c2)
     c2 = time.thread_time(); _chain(10**7); ref_nb.append((time.thread_time() - c2) / 10**7)
-print(json.dumps({"ref_python_s": ref_py, "ref_chain_s": ref_nb, "import_s": import_s, "first_call_s": first_s, "run_s": min(runs), "runs_s": runs, "cpu_s": cpu,
+    c2 = time.thread_time(); _branchy(10**6); ref_br.append((time.thread_time() - c2) / 10**6)
+print(json.dumps({"ref_python_s": ref_py, "ref_chain_s": ref_nb, "ref_branchy_s": ref_br, "import_s": import_s, "first_call_s": first_s, "run_s": min(runs), "runs_s": runs, "cpu_s": cpu,
                   "kernel_drawing_cpu_s": kernel_cpu["drawing"], "kernel_closed_cpu_s": kernel_cpu["closed"],
                   "kernel_open_cpu_s": kernel_cpu["open"],
                   "seconds": seconds}))
@@ -122,8 +149,9 @@ def child(seconds: float, env_extra: dict, repeat: int = 3, twin: str = "") -> d
 def _measure(cache: str, repeat: int, twin: str = "") -> tuple[np.ndarray, ...]:
     """(compiled s per tick, pure-Python s per tick, compiled CPU s per tick, the CPU s per
     tick of the compiled loop alone, closed loop with the noise drawn, closed and open loop without
-    noise, and the machine references: CPU s of a pure-Python ``sum(range(10**7))`` and per step of
-    a fixed compiled chain), over ``repeat`` runs."""
+    noise, and the machine references: CPU s of a pure-Python ``sum(range(10**7))``, per step of
+    a fixed compiled chain and per iteration of a fixed compiled branchy loop), over ``repeat``
+    runs."""
     warm = child(100.0, {"NUMBA_CACHE_DIR": cache}, repeat, twin)
     py = child(0.5, {"NUMBA_DISABLE_JIT": "1"}, max(2, repeat // 2), twin)
     per_tick = warm["seconds"] * 1000
@@ -136,6 +164,7 @@ def _measure(cache: str, repeat: int, twin: str = "") -> tuple[np.ndarray, ...]:
         np.array(warm["kernel_open_cpu_s"]) / per_tick,
         np.array(warm["ref_python_s"]),
         np.array(warm["ref_chain_s"]),
+        np.array(warm["ref_branchy_s"]),
     )
 
 
@@ -145,9 +174,9 @@ def main(repeat: int = 3, n_load: int = 2, twin: str = "") -> list[Row]:
     with tempfile.TemporaryDirectory() as cache:
         cold_i = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1, twin)
         cached_i = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1, twin)
-        c_i, p_i, u_i, kd_i, kc_i, ko_i, rp_i, rc_i = _measure(cache, repeat, twin)
+        c_i, p_i, u_i, kd_i, kc_i, ko_i, rp_i, rc_i, rb_i = _measure(cache, repeat, twin)
         with cpu_load(n_load):
-            c_l, p_l, u_l, kd_l, kc_l, ko_l, rp_l, rc_l = _measure(cache, repeat, twin)
+            c_l, p_l, u_l, kd_l, kc_l, ko_l, rp_l, rc_l, rb_l = _measure(cache, repeat, twin)
             cached_l = child(1.0, {"NUMBA_CACHE_DIR": cache}, 1, twin)
     rt_i, rt_l = 1e-3 / c_i, 1e-3 / c_l
     # "on one core": the run's own CPU time (thread_time), which other processes on a shared
@@ -169,6 +198,7 @@ def main(repeat: int = 3, n_load: int = 2, twin: str = "") -> list[Row]:
         # the host's speed, measured beside the factor on code that never changes
         Row("machine reference: pure-Python sum(range(10**7)) (CPU)", "s", rp_i, rp_l),
         Row("machine reference: fixed compiled chain, per multiply-add pair (CPU)", "ns", rc_i, rc_l, scale=1e9),
+        Row("machine reference: fixed compiled branchy loop, per 120 branches (CPU)", "ns", rb_i, rb_l, scale=1e9),
         Row("baseline: same loop in pure Python, per tick", "us", p_i, p_l, scale=1e6),
         Row("pure Python / compiled (speed ratio)", "x", np.median(p_i) / c_i, np.median(p_l) / c_l),
         Row("numba compile, empty cache (first call)", "s", np.array([cold_i["first_call_s"]]), np.array([])),
