@@ -9,9 +9,9 @@ without noise, with the controller kernel and open loop). Since the host's speed
 hour, the same child measures machine references on code that never changes (a pure-Python sum,
 a fixed compiled chain of multiply-adds and a fixed compiled loop of periodic branches; the
 host's slow spells slow the sum and the branchy loop as they slow the twin, not the chain:
-``bench_twin_spells``); the target stays absolute. Compile time is measured separately: a fresh process with an empty numba cache
-(compile) and one with the cache filled (load). The twin is the embedded default at 1.5 m of hose, or
-a twin file's (``--twin``, at the same hose length).
+``bench_twin_spells``); the target stays absolute. Compile time is measured separately: a fresh
+process with an empty numba cache (compile) and one with the cache filled (load). The twin is the
+embedded default at 1.5 m of hose, or a twin file's (``--twin``, at the same hose length).
 
     python benchmarks/bench_twin.py [--twin twin.json]
 """

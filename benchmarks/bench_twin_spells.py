@@ -118,4 +118,6 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=400, help="rounds idle and loaded (default 400)")
     args = ap.parse_args()
+    if args.rounds < 10:  # a decile and a split need rounds to stand on
+        ap.error(f"--rounds must be at least 10, got {args.rounds}")
     print_rows("the host's slow spells: the twin's kernel and three references, round by round", main(args.rounds))
