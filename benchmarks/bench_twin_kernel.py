@@ -44,16 +44,36 @@ def _base_physics(rev: str, folder: str):
     return mod
 
 
-def _cases(base, twins: list[str], seconds: float) -> tuple[dict, dict]:
-    """Every (twin, kernel) case's prepared arguments, and the shared run inputs."""
+def closed_loop_inputs(seconds: float) -> dict:
+    """The run inputs every kernel case shares: a 0-100 Hz chirp setpoint of ``seconds`` (0.5 Nm),
+    the tip's reference at rest, the paper's controller (25 Hz, zeta 0.707) and the log's channel
+    count."""
     from rdht.control.controller import TorqueController
     from rdht.ident.excitation import chirp
     from rdht.model.plant import PlantModel
-    from rdht.twin import Bench, clamped, paper_bench, physics
-    from rdht.twin.twinfile import load
+    from rdht.twin import physics
 
     ctl = TorqueController.design(PlantModel(freq_hz=32.77, zeta=0.0889, delay_s=3.09e-3), 25.0, math.sqrt(0.5))
     sp = chirp(0.0, 100.0, seconds, 0.5).value
+    return {"sp": sp, "ref": np.zeros(sp.size + 1), "ctl": ctl, "n": physics.N_CHANNELS}
+
+
+def kernel_cpu_s(mod, p, noise_std, inputs: dict, log) -> float:
+    """CPU seconds of one closed-loop run of the kernel ``mod.run_drawing`` on the packed
+    parameters ``p``, from rest, the noise drawn in the loop, into ``log``."""
+    sp, ref, ctl = inputs["sp"], inputs["ref"], inputs["ctl"]
+    x, ring = mod.initial_state(p)
+    state = ctl.state.copy()
+    t0 = time.thread_time()
+    mod.run_drawing(p, x, ring, 0, sp, sp, ref, np.random.default_rng(1), noise_std, True, state, log)
+    return time.thread_time() - t0
+
+
+def _cases(base, twins: list[str], seconds: float) -> tuple[dict, dict]:
+    """Every (twin, kernel) case's prepared arguments, and the shared run inputs."""
+    from rdht.twin import Bench, clamped, paper_bench, physics
+    from rdht.twin.twinfile import load
+
     cases = {}
     for twin in ["", *twins]:
         params = load(twin).with_hose(1.5) if twin else paper_bench(1.5)
@@ -63,27 +83,23 @@ def _cases(base, twins: list[str], seconds: float) -> tuple[dict, dict]:
         for tag, mod in (("base", base), ("tree", physics)):
             p = mod.pack(params, cond.mass_kg, cond.damping_n_s_m, cond.stiffness_n_m)
             cases[(name, tag)] = (mod, p, noise_std)
-    return cases, {"sp": sp, "ref": np.zeros(sp.size + 1), "ctl": ctl, "n": physics.N_CHANNELS}
+    return cases, closed_loop_inputs(seconds)
 
 
 def _rounds(cases: dict, inputs: dict, rounds: int) -> tuple[dict, dict]:
     """Per case, each round's CPU time over the base default's in the same round; and each
     case's last log."""
-    sp, ref, ctl = inputs["sp"], inputs["ref"], inputs["ctl"]
     keys = list(cases)
     times = {k: [] for k in keys}
     logs = {}
     for r in range(rounds + 1):
         for key in keys[r % len(keys) :] + keys[: r % len(keys)]:
             mod, p, noise_std = cases[key]
-            log = np.zeros((inputs["n"], sp.size)).T
+            log = np.zeros((inputs["n"], inputs["sp"].size)).T
             log[:] = 0.0  # first touch outside the timing
-            x, ring = mod.initial_state(p)
-            state = ctl.state.copy()
-            t0 = time.thread_time()
-            mod.run_drawing(p, x, ring, 0, sp, sp, ref, np.random.default_rng(1), noise_std, True, state, log)
+            cpu_s = kernel_cpu_s(mod, p, noise_std, inputs, log)
             if r > 0:  # the first round compiles and loads
-                times[key].append(time.thread_time() - t0)
+                times[key].append(cpu_s)
             logs[key] = log
     base = np.array(times[("default", "base")])
     return {k: np.array(v) / base for k, v in times.items()}, logs

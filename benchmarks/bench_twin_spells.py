@@ -25,6 +25,7 @@ import time
 import numpy as np
 from _load import Row, cpu_load, print_rows
 from bench_twin import BRANCHY, CHAIN
+from bench_twin_kernel import closed_loop_inputs, kernel_cpu_s
 
 SLOW = 1.3  # a round is slow at >= 1.3x the kernel's fastest decile (the spells are 1.5-1.8x)
 
@@ -32,29 +33,21 @@ SLOW = 1.3  # a round is slow at >= 1.3x the kernel's fastest decile (the spells
 def _rounds(n_rounds: int) -> np.ndarray:
     """(kernel s per tick, Python reference s, chain s per step, branchy reference s per
     iteration) of ``n_rounds`` rounds."""
-    from rdht.control.controller import TorqueController
-    from rdht.ident.excitation import chirp
-    from rdht.model.plant import PlantModel
     from rdht.twin import Bench, clamped, physics
 
     ns: dict = {}
     exec(CHAIN, ns)  # bench_twin's reference chain, the same source
     exec(BRANCHY, ns)  # and its branchy reference
     chain, branchy = ns["_chain"], ns["_branchy"]
-    ctl = TorqueController.design(PlantModel(freq_hz=32.77, zeta=0.0889, delay_s=3.09e-3), 25.0, math.sqrt(0.5))
     bench = Bench.with_hose(1.5, seed=0)
     cond = clamped(bench.params)
     p = physics.pack(bench.params, cond.mass_kg, cond.damping_n_s_m, cond.stiffness_n_m)
-    sp = chirp(0.0, 100.0, 5.0, 0.5).value
-    n = sp.size
-    ref, log = np.zeros(n + 1), np.zeros((physics.N_CHANNELS, n)).T
+    inputs = closed_loop_inputs(5.0)  # bench_twin_kernel's closed loop, 5 s of it
+    n = inputs["sp"].size
+    log = np.zeros((physics.N_CHANNELS, n)).T
 
     def kernel() -> float:
-        x, ring = physics.initial_state(p)
-        state = ctl.state.copy()
-        c = time.thread_time()
-        physics.run_drawing(p, x, ring, 0, sp, sp, ref, np.random.default_rng(1), bench._noise_std(), True, state, log)
-        return (time.thread_time() - c) / n
+        return kernel_cpu_s(physics, p, bench._noise_std(), inputs, log) / n
 
     def timed(fn, *args) -> float:
         c = time.thread_time()

@@ -198,7 +198,7 @@ def test_side_a_alone_is_both_sides_to_rounding_and_parts_from_b_at_the_floor(wa
     step = physics._wall(p)
     n_seg = int(p[physics.P.n_seg])
     qa, _, qb, _ = physics.line_offsets(n_seg)
-    m = 3 * n_seg + 2  # a side's flows, node volumes and wall states
+    m = qb - qa  # a side's flows, node volumes and wall states
     p0 = p[physics.P.p0]
     loops = _watch_loops(monkeypatch)
     n = 800
@@ -234,7 +234,7 @@ def test_side_a_alone_is_both_sides_to_rounding_and_parts_from_b_at_the_floor(wa
 
 
 def _within_preload(x, p, n_seg, p0):
-    """Whether every node of side A of the state ``x`` has a gauge pressure of magnitude below
+    """Whether every node of both sides of the state ``x`` has a gauge pressure of magnitude below
     the preload (volume over compliance, plus the hose wall's relaxation pressure; the end nodes'
     loss terms, which need the inflow, left out: an approximation, within a tick of the kernel's
     own test)."""
@@ -300,7 +300,7 @@ res = {"mismatch": [], "parted": 0, "kept": 0, "mid_tick": 0, "nan": 0}
 for trial in range(300):
     x, ring = physics.initial_state(p)
     x[va : va + n + 1] = rng.uniform(-1.0, 1.0, n + 1) * rng.uniform(0.5, 1.2) * p0 * c
-    x[qb : qb + 3 * n + 2] = -x[qa : qa + 3 * n + 2]
+    x[qb : qb + qb - qa] = -x[qa:qb]
     seen.clear(), both.clear()
     physics.advance(p, x, ring, 0.0, np.nan if trial % 10 == 9 else 0.0)
     reach = ~(np.abs(np.array(seen)) < p0)

@@ -679,7 +679,7 @@ def _advance(p, x, ring, th_ref0, th_ref1, wall):
     q_a, v_a, q_b, v_b = _line_views(x, n)
     if _mirrored(q_a, v_a, q_b, v_b):
         s_cog, c_cog = _cogging_phase(p, x)
-        saved = np.empty(N_SCALAR_STATE + q_a.size + v_a.size)  # the scalar state and side A's line
+        saved = _undo_buffer(q_a, v_a)
         if _mirrored_step(p, x, ring, th_ref0, th_ref1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, saved):
             _mirror(q_a, v_a, q_b, v_b)
             return
@@ -707,6 +707,13 @@ def _mirrored_step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall,
     for i in range(saved.size):
         saved[i] = x[i]
     return _step(p, x, ring, th0, th1, q_a, v_a, q_b, v_b, s_cog, c_cog, wall, None)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _undo_buffer(q_a, v_a):
+    """Room for what a tick of side A alone changes, to put it back (:func:`_mirrored_step`,
+    :func:`_part`): the scalar state and side A's line (``q_a``, ``v_a``), which lie first in x."""
+    return np.empty(N_SCALAR_STATE + q_a.size + v_a.size)
 
 
 @njit(cache=True, nogil=True)
@@ -920,7 +927,7 @@ def _run(
     n_ticks = commands.size
     if b_own is None and not _mirrored(q_a, v_a, q_b, v_b):
         return k_first, k_taken, i_block
-    saved = np.empty(N_SCALAR_STATE + q_a.size + v_a.size if b_own is None else 0)  # as _advance's
+    saved = _undo_buffer(q_a, v_a) if b_own is None else np.empty(0)
     n_ring = ring.size
     head = (k0 + k_taken + 1) % n_ring  # where the ring stores the next command
     s_a, s_b, s_f = noise_std[0], noise_std[1], noise_std[2]
